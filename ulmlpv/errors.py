@@ -1,0 +1,98 @@
+"""Exception hierarchy and the one place where exceptions become exit codes.
+
+Exit codes (documented in the README):
+
+====  =====================================================================
+0     success
+1     a gate failed (for example ``compare --fail-below``)
+2     usage or configuration error (bad scenario, unknown key, missing file)
+3     numerical failure (infeasible synthesis, solver failure, failed
+      verification, divergent simulation)
+4     internal error (a bug: please report it with the run record)
+130   interrupted (SIGINT)
+====  =====================================================================
+"""
+
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_GATE = 1
+EXIT_USAGE = 2
+EXIT_NUMERICAL = 3
+EXIT_INTERNAL = 4
+EXIT_INTERRUPTED = 130
+
+
+class UlmlpvError(Exception):
+    """Base class of every error ulmlpv raises on purpose."""
+
+    exit_code = EXIT_INTERNAL
+
+    def __init__(self, message: str, *, hint: str | None = None, details: dict | None = None):
+        super().__init__(message)
+        self.message = message
+        self.hint = hint
+        self.details = details or {}
+
+    def render(self) -> str:
+        text = self.message
+        if self.hint:
+            text += f"\n  hint: {self.hint}"
+        return text
+
+
+class ConfigError(UlmlpvError):
+    """A scenario or override is invalid. Raised before anything is written."""
+
+    exit_code = EXIT_USAGE
+
+
+class UsageError(UlmlpvError):
+    """A command line that cannot be carried out as given."""
+
+    exit_code = EXIT_USAGE
+
+
+class NotAvailableError(UlmlpvError):
+    """A stage whose library part has not been built yet."""
+
+    exit_code = EXIT_USAGE
+
+
+class NumericalError(UlmlpvError):
+    """Synthesis, verification or simulation failed for numerical reasons."""
+
+    exit_code = EXIT_NUMERICAL
+
+
+class InfeasibleError(NumericalError):
+    """The LMI problem has no solution (or the solver could not find one)."""
+
+
+class VerificationError(NumericalError):
+    """A solver result did not pass the independent a-posteriori check."""
+
+
+class DivergenceError(NumericalError):
+    """A closed-loop simulation left the physical range."""
+
+
+class GateFailed(UlmlpvError):
+    """A user-requested threshold (``--fail-below``) was not met."""
+
+    exit_code = EXIT_GATE
+
+
+class CacheError(UlmlpvError):
+    """A cache entry is corrupt or cannot be written."""
+
+    exit_code = EXIT_INTERNAL
+
+
+def exit_code_for(exc: BaseException) -> int:
+    """Map any exception to the documented exit code."""
+    if isinstance(exc, KeyboardInterrupt):
+        return EXIT_INTERRUPTED
+    if isinstance(exc, UlmlpvError):
+        return exc.exit_code
+    return EXIT_INTERNAL
