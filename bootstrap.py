@@ -1,0 +1,69 @@
+#!/usr/bin/env python3
+"""Set up a local virtual environment and run the main job or the test suite.
+
+    python3 bootstrap.py demo    # install what is missing, then synth -> simulate -> compare on scenarios/paper.yaml
+    python3 bootstrap.py test    # install what is missing, then the whole test suite
+
+Needs nothing but Python >= 3.11 with venv and pip. The venv lives in .venv/;
+it is reinstalled only when pyproject.toml changes (a stamp file records its hash).
+Extra arguments after the command are passed on (to pytest, or to ``ulmlpv compare``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+STAMP = VENV / ".bootstrap-stamp"
+EXTRAS = "test,slycot,dask,parquet"
+
+
+def _python() -> Path:
+    return VENV / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
+
+
+def _run(cmd: list[str], **kw) -> int:
+    print("+ " + " ".join(str(c) for c in cmd), file=sys.stderr, flush=True)
+    return subprocess.call([str(c) for c in cmd], **kw)
+
+
+def ensure_venv() -> Path:
+    if sys.version_info < (3, 11):
+        sys.exit(f"ulmlpv needs Python >= 3.11, this is {sys.version.split()[0]}")
+    want = hashlib.sha256((ROOT / "pyproject.toml").read_bytes() + EXTRAS.encode()).hexdigest()
+    py = _python()
+    if py.exists() and STAMP.exists() and STAMP.read_text().strip() == want:
+        return py
+    if not py.exists():
+        print(f"creating {VENV}", file=sys.stderr)
+        venv.EnvBuilder(with_pip=True, clear=False).create(VENV)
+    if _run([py, "-m", "pip", "install", "--quiet", "--upgrade", "pip"]) != 0:
+        sys.exit("pip upgrade failed")
+    if _run([py, "-m", "pip", "install", "--quiet", "-e", f"{ROOT}[{EXTRAS}]"]) != 0:
+        sys.exit("installing ulmlpv and its dependencies failed")
+    STAMP.write_text(want)
+    return py
+
+
+def main(argv: list[str]) -> int:
+    if not argv or argv[0] not in ("demo", "test"):
+        print(__doc__)
+        return 2
+    py = ensure_venv()
+    env = dict(os.environ)
+    env.setdefault("MPLBACKEND", "Agg")
+    if argv[0] == "test":
+        return _run([py, "-m", "pytest", *argv[1:]], cwd=ROOT, env=env)
+    # the main job: the comparison stage runs synth and simulate as its upstream stages
+    ulmlpv = [py, "-m", "ulmlpv"]
+    return _run([*ulmlpv, "compare", "scenarios/paper.yaml", *argv[1:]], cwd=ROOT, env=env)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,91 @@
+"""Every class of bad scenario: exit code 2, one clear message, no traceback, nothing written."""
+
+import pytest
+
+GOOD_HEAD = "extends: default\nname: t\n"
+
+CASES = {
+    # id: (file content (str or bytes), expected fragments in stderr)
+    "unknown_top_key": (GOOD_HEAD + "ulmm:\n  alpha: 5\n", ["ulmm", "unknown key", ":3"]),
+    "unknown_nested_key": (GOOD_HEAD + "ulm:\n  filter:\n    tauu: 0.1\n", ["ulm.filter.tauu", "unknown key", ":5"]),
+    "wrong_type": (GOOD_HEAD + "ulm:\n  alpha: fast\n", ["ulm.alpha", "valid number", "'fast'", ":4"]),
+    "alpha_zero": (GOOD_HEAD + "ulm:\n  alpha: 0\n", ["ulm.alpha", "greater than 0", ":4"]),
+    "alpha_negative": (GOOD_HEAD + "ulm:\n  alpha: -5\n", ["ulm.alpha", "greater than 0"]),
+    "filter_tau_zero": (GOOD_HEAD + "ulm:\n  filter:\n    tau: 0\n", ["ulm.filter.tau", "greater than 0", ":5"]),
+    "derivative_T_negative": (GOOD_HEAD + "ulm:\n  derivative_T: -0.1\n", ["ulm.derivative_T", "greater than 0"]),
+    "vmin_ge_vmax": (
+        GOOD_HEAD + "simulation:\n  random:\n    v_min: 30\n    v_max: 10\n",
+        ["simulation.random", "v_min must be below v_max", "v_min=30"],
+    ),
+    "nan_value": (GOOD_HEAD + "ulm:\n  alpha: .nan\n", ["ulm.alpha", "finite"]),
+    "inf_value": (GOOD_HEAD + "ulm:\n  alpha: .inf\n", ["ulm.alpha"]),
+    "huge_value": (GOOD_HEAD + "ulm:\n  alpha: 1.0e300\n", ["ulm.alpha", "less than or equal"]),
+    "empty_file": ("", ["empty"]),
+    "comment_only": ("# nothing here\n", ["empty"]),
+    "not_yaml": ("ulm: [alpha: 5\n  filter: {\n", ["not valid YAML"]),
+    "top_level_list": ("- a\n- b\n", ["expected a mapping", "list"]),
+    "section_not_mapping": (GOOD_HEAD + "ulm: 5\n", ["ulm", "valid dictionary"]),
+    "non_utf8": (b"name: t\nulm:\n  alpha: \xff\xfe\n", ["not valid UTF-8", ":3"]),
+    "bad_extends": ("extends: nosuchbase\n", ["extends", "nosuchbase", "not found"]),
+    "empty_list": (GOOD_HEAD + "simulation:\n  controllers: []\n", ["simulation.controllers", "at least 1"]),
+    "bad_enum": (GOOD_HEAD + "ulm:\n  form: sideways\n", ["ulm.form", "'feedforward'", "'sideways'"]),
+    "bad_rates": (GOOD_HEAD + "simulation:\n  controller_dt: 0.0015\n", ["simulation", "whole multiple"]),
+    "python_tag": (GOOD_HEAD + "ulm: !!python/object:os.system {}\n", ["not valid YAML"]),
+}
+
+
+def _assert_clean_failure(res, results, fragments, name):
+    assert res.returncode == 2, (res.returncode, res.stderr)
+    assert "Traceback" not in res.stderr + res.stdout
+    assert res.stderr.startswith("error:"), res.stderr
+    for frag in fragments:
+        assert frag in res.stderr, f"{frag!r} not in {res.stderr!r}"
+    assert name in res.stderr
+    assert not results.exists(), "a bad scenario must not write anything"
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_scenario(cli, tmp_path, case):
+    content, fragments = CASES[case]
+    f = tmp_path / f"{case}.yaml"
+    f.write_bytes(content if isinstance(content, bytes) else content.encode())
+    results = tmp_path / "results"
+    res = cli("synth", f, "--results-dir", results)
+    _assert_clean_failure(res, results, fragments, f.name)
+
+
+def test_missing_file(cli, tmp_path):
+    results = tmp_path / "results"
+    res = cli("simulate", tmp_path / "nope.yaml", "--results-dir", results)
+    _assert_clean_failure(res, results, ["no such file"], "nope.yaml")
+
+
+def test_directory_instead_of_file(cli, tmp_path):
+    d = tmp_path / "adir.yaml"
+    d.mkdir()
+    results = tmp_path / "results"
+    res = cli("compare", d, "--results-dir", results)
+    _assert_clean_failure(res, results, ["is a directory"], "adir.yaml")
+
+
+def test_json_format_reports_error_object(cli, tmp_path):
+    import json
+
+    f = tmp_path / "s.yaml"
+    f.write_text(GOOD_HEAD + "ulm:\n  alpha: 0\n")
+    res = cli("synth", f, "--format", "json", "--results-dir", tmp_path / "r")
+    assert res.returncode == 2
+    out = json.loads(res.stdout)
+    assert out["status"] == "error" and out["exit_code"] == 2 and "ulm.alpha" in out["error"]
+
+
+def test_every_shipped_scenario_is_valid():
+    from pathlib import Path
+
+    from ulmlpv.config import load_scenario
+
+    root = Path(__file__).resolve().parents[2]
+    files = sorted((root / "scenarios").glob("*.yaml"))
+    assert files
+    for f in files:
+        load_scenario(f)

@@ -1,0 +1,7 @@
+"""Command-line interface (``ulmlpv``, also ``python -m ulmlpv``)."""
+
+
+def main() -> None:
+    from ulmlpv.cli.app import main as _main
+
+    _main()

@@ -1,0 +1,444 @@
+"""The ``ulmlpv`` command line: a thin, typed shell over :mod:`ulmlpv.experiments`.
+
+Only the standard library, typer and ulmlpv's light modules are imported at
+start-up; every stage imports its numerical dependencies when it runs.
+stdout carries the requested output alone (table, JSON or markdown); logs and
+progress go to stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import traceback
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Callable, Optional
+
+import typer
+
+from ulmlpv import __version__
+from ulmlpv.errors import (
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    ConfigError,
+    UlmlpvError,
+    exit_code_for,
+)
+
+
+class Format(str, Enum):
+    table = "table"
+    json = "json"
+    md = "md"
+
+
+class Backend(str, Enum):
+    process = "process"
+    dask = "dask"
+
+
+app = typer.Typer(
+    name="ulmlpv",
+    help="LPV H-infinity control with an error-based ultra-local model: synth, simulate, tune-alpha, compare.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+config_app = typer.Typer(help="Inspect the resolved scenario.", no_args_is_help=True)
+cache_app = typer.Typer(help="List, verify or clear the artefact cache.", no_args_is_help=True)
+app.add_typer(config_app, name="config")
+app.add_typer(cache_app, name="cache")
+
+# ----------------------------------------------------------------------------- options
+ScenarioArg = Annotated[Path, typer.Argument(help="scenario YAML file, e.g. scenarios/paper.yaml")]
+SetOpt = Annotated[
+    Optional[list[str]],
+    typer.Option("--set", help="override dotted.key=value (value parsed as YAML); repeatable"),
+]
+SeedOpt = Annotated[Optional[int], typer.Option("--seed", help="root seed (overrides the scenario's)")]
+JobsOpt = Annotated[int, typer.Option("--jobs", "-j", min=1, max=256, help="parallel workers")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="recompute, ignore cached artefacts")]
+NoCacheOpt = Annotated[bool, typer.Option("--no-cache", help="neither read nor write the cache")]
+ResultsOpt = Annotated[
+    Optional[Path],
+    typer.Option("--results-dir", help="results folder (default results/, or $ULMLPV_RESULTS_DIR)"),
+]
+FormatOpt = Annotated[Format, typer.Option("--format", help="output on stdout")]
+QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress on stderr")]
+ProfileOpt = Annotated[
+    Optional[list[Path]],
+    typer.Option("--profile", help="t_s,v_kmh CSV to run on instead of the scenario's profiles; repeatable"),
+]
+BackendOpt = Annotated[Backend, typer.Option("--backend", help="parallel engine")]
+SchedulerOpt = Annotated[
+    Optional[str], typer.Option("--scheduler", help="Dask scheduler address tcp://host:port (default: local cluster)")
+]
+
+
+class _Common:
+    def __init__(self, set_, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend="process", scheduler=None):
+        self.overrides = list(set_ or [])
+        if seed is not None:
+            self.overrides.append(f"seed={seed}")
+        self.seed = seed
+        self.jobs = jobs
+        self.force = force
+        self.no_cache = no_cache
+        self.results_dir = results_dir
+        self.fmt = fmt
+        self.quiet = quiet
+        self.backend = getattr(backend, "value", backend)
+        self.scheduler = scheduler
+
+
+# ----------------------------------------------------------------------------- runner
+class _Terminated(Exception):
+    pass
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+def _emit_error(fmt: Format, code: int, message: str, record_path: str | None = None) -> None:
+    print(f"error: {message}", file=sys.stderr)
+    if fmt is Format.json:
+        out = {"status": "error", "exit_code": code, "error": message}
+        if record_path:
+            out["run_record"] = record_path
+        print(json.dumps(out))
+
+
+def _run_stage_command(command: str, scenario: Path, common: _Common, body: Callable) -> None:
+    """Load the scenario, run ``body(ctx, loaded) -> result dict``, print, record, exit."""
+    from ulmlpv.config.loader import load_scenario
+    from ulmlpv.experiments.runs import Context, RunRecord, default_results_dir
+
+    try:
+        loaded = load_scenario(scenario, common.overrides)
+    except UlmlpvError as exc:
+        _emit_error(common.fmt, exc.exit_code, exc.render())
+        raise typer.Exit(exc.exit_code) from None
+
+    results_dir = common.results_dir or default_results_dir()
+    record = None
+    old = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        record = RunRecord(results_dir, command, sys.argv[1:])
+        record.set(
+            scenario=str(scenario),
+            overrides=loaded.overrides,
+            seed=loaded.scenario.seed,
+            config=loaded.scenario.model_dump(mode="json"),
+        )
+        ctx = Context(
+            results_dir=results_dir,
+            force=common.force,
+            use_cache=not common.no_cache,
+            jobs=common.jobs,
+            seed=loaded.scenario.seed,
+            quiet=common.quiet,
+            backend=common.backend,
+            scheduler=common.scheduler,
+            record=record,
+        )
+        result = body(ctx, loaded) or {}
+        record.finish("ok", exit_code=result.get("exit_code", EXIT_OK))
+        _print_result(command, common.fmt, ctx, record, result)
+        code = result.get("exit_code", EXIT_OK)
+    except (KeyboardInterrupt, _Terminated) as exc:
+        code = EXIT_INTERRUPTED if isinstance(exc, KeyboardInterrupt) else 143
+        if record is not None:
+            record.finish("interrupted", "interrupted by signal", exit_code=code)
+        _emit_error(common.fmt, code, "interrupted; completed stages are cached, rerun to continue")
+    except UlmlpvError as exc:
+        code = exc.exit_code
+        if record is not None:
+            record.finish("failed", exc.render(), exit_code=code)
+        _emit_error(common.fmt, code, exc.render(), str(record.path) if record else None)
+    except Exception as exc:  # a bug: keep the traceback in the run folder, not on the terminal
+        code = exit_code_for(exc)
+        tb_path = None
+        if record is not None:
+            tb_path = record.path.parent / "traceback.txt"
+            tb_path.write_text(traceback.format_exc())
+            record.finish("failed", f"internal error: {type(exc).__name__}: {exc}", exit_code=code)
+        _emit_error(
+            common.fmt,
+            code,
+            f"internal error ({type(exc).__name__}: {exc}); traceback in {tb_path}; please report it",
+            str(record.path) if record else None,
+        )
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    if code != EXIT_OK:
+        raise typer.Exit(code)
+
+
+def _print_result(command: str, fmt: Format, ctx, record, result: dict) -> None:
+    stages = [o.as_json() for o in ctx.outcomes]
+    if fmt is Format.json:
+        out = {
+            "status": "ok" if result.get("exit_code", 0) == 0 else "gate_failed",
+            "command": command,
+            "run_record": str(record.path),
+            "stages": stages,
+        }
+        out.update({k: v for k, v in result.items() if k not in ("text", "markdown", "exit_code")})
+        print(json.dumps(out, allow_nan=False, default=str))
+        return
+    if fmt is Format.md:
+        print(result.get("markdown") or _stages_markdown(stages))
+        return
+    print(result.get("text") or _stages_table(stages))
+
+
+def _stages_table(stages: list[dict]) -> str:
+    rows = [f"{'stage':<12} {'cache':<6} {'seconds':>8}  path"]
+    for s in stages:
+        rows.append(f"{s['stage']:<12} {'hit' if s['cache_hit'] else 'miss':<6} {s['seconds']:>8.2f}  {s['path']}")
+    return "\n".join(rows)
+
+
+def _stages_markdown(stages: list[dict]) -> str:
+    rows = ["| stage | cache | seconds | path |", "|---|---|---|---|"]
+    for s in stages:
+        rows.append(f"| {s['stage']} | {'hit' if s['cache_hit'] else 'miss'} | {s['seconds']:.2f} | `{s['path']}` |")
+    return "\n".join(rows)
+
+
+# ----------------------------------------------------------------------------- commands
+@app.command()
+def synth(
+    scenario: ScenarioArg,
+    set_: SetOpt = None,
+    seed: SeedOpt = None,
+    jobs: JobsOpt = 1,
+    force: ForceOpt = False,
+    no_cache: NoCacheOpt = False,
+    results_dir: ResultsOpt = None,
+    fmt: FormatOpt = Format.table,
+    quiet: QuietOpt = False,
+):
+    """Synthesise and verify the LPV+ULM and LPV-only controllers of a scenario."""
+    from ulmlpv.experiments import stages
+
+    c = _Common(set_, seed, jobs, force, no_cache, results_dir, fmt, quiet)
+    _run_stage_command("synth", scenario, c, stages.synth)
+
+
+@app.command()
+def simulate(
+    scenario: ScenarioArg,
+    profile: ProfileOpt = None,
+    set_: SetOpt = None,
+    seed: SeedOpt = None,
+    jobs: JobsOpt = 1,
+    force: ForceOpt = False,
+    no_cache: NoCacheOpt = False,
+    results_dir: ResultsOpt = None,
+    fmt: FormatOpt = Format.table,
+    quiet: QuietOpt = False,
+):
+    """Run the scenario's controllers on its reference profiles (or on --profile files)."""
+    from ulmlpv.experiments import stages
+
+    c = _Common(_with_profiles(set_, profile), seed, jobs, force, no_cache, results_dir, fmt, quiet)
+    _run_stage_command("simulate", scenario, c, stages.simulate)
+
+
+@app.command("tune-alpha")
+def tune_alpha(
+    scenario: ScenarioArg,
+    method: Annotated[
+        Optional[str], typer.Option("--method", help="algorithm1 | bounded | grid (default: the scenario's)")
+    ] = None,
+    grid: Annotated[bool, typer.Option("--grid", help="plain sweep over tune_alpha.grid (paper Fig. 2)")] = False,
+    set_: SetOpt = None,
+    seed: SeedOpt = None,
+    jobs: JobsOpt = 1,
+    backend: BackendOpt = Backend.process,
+    scheduler: SchedulerOpt = None,
+    force: ForceOpt = False,
+    no_cache: NoCacheOpt = False,
+    results_dir: ResultsOpt = None,
+    fmt: FormatOpt = Format.table,
+    quiet: QuietOpt = False,
+):
+    """Tune alpha (paper Algorithm 1, a bounded minimiser, or a sweep drawing Fig. 2)."""
+    from ulmlpv.experiments import stages
+
+    overrides = list(set_ or [])
+    if grid:
+        overrides.append("tune_alpha.method=grid")
+    elif method:
+        overrides.append(f"tune_alpha.method={method}")
+    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler)
+    _run_stage_command("tune-alpha", scenario, c, stages.tune_alpha)
+
+
+@app.command()
+def compare(
+    scenario: ScenarioArg,
+    runs: Annotated[Optional[int], typer.Option("--runs", min=1, help="number of seeded random profiles")] = None,
+    profile: ProfileOpt = None,
+    fail_below: Annotated[
+        Optional[float], typer.Option("--fail-below", help="exit 1 if the MAE reduction vs LPV-only is below PCT")
+    ] = None,
+    set_: SetOpt = None,
+    seed: SeedOpt = None,
+    jobs: JobsOpt = 1,
+    backend: BackendOpt = Backend.process,
+    scheduler: SchedulerOpt = None,
+    force: ForceOpt = False,
+    no_cache: NoCacheOpt = False,
+    results_dir: ResultsOpt = None,
+    fmt: FormatOpt = Format.table,
+    quiet: QuietOpt = False,
+):
+    """Compare LPV+ULM with LPV-only, LPV + nominal feedforward and iP on the same profiles."""
+    from ulmlpv.experiments import stages
+
+    overrides = _with_profiles(set_, profile)
+    if runs is not None:
+        overrides.append(f"compare.runs={runs}")
+    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler)
+
+    def body(ctx, loaded):
+        return stages.compare(ctx, loaded, fail_below=fail_below)
+
+    _run_stage_command("compare", scenario, c, body)
+
+
+def _with_profiles(set_: list[str] | None, profile: list[Path] | None) -> list[str]:
+    out = list(set_ or [])
+    if profile:
+        out.append("simulation.files=" + json.dumps([str(p) for p in profile]))
+        out.append("simulation.random.count=0")
+    return out
+
+
+# ----------------------------------------------------------------------------- config
+@config_app.command("show")
+def config_show(
+    scenario: ScenarioArg,
+    set_: SetOpt = None,
+    seed: SeedOpt = None,
+    fmt: Annotated[str, typer.Option("--format", help="yaml | json")] = "yaml",
+):
+    """Print the fully resolved scenario (defaults, extends and overrides applied)."""
+    from ulmlpv.config.loader import load_scenario
+
+    overrides = list(set_ or []) + ([f"seed={seed}"] if seed is not None else [])
+    try:
+        loaded = load_scenario(scenario, overrides)
+    except ConfigError as exc:
+        _emit_error(Format.json if fmt == "json" else Format.table, exc.exit_code, exc.render())
+        raise typer.Exit(exc.exit_code) from None
+    data = loaded.scenario.model_dump(mode="json")
+    if fmt == "json":
+        print(json.dumps(data, indent=1))
+    else:
+        import yaml
+
+        print(yaml.safe_dump(data, sort_keys=False), end="")
+
+
+# ----------------------------------------------------------------------------- cache
+def _cache(results_dir: Path | None):
+    from ulmlpv.experiments.cache import Cache
+    from ulmlpv.experiments.runs import default_results_dir
+
+    return Cache((results_dir or default_results_dir()) / "cache")
+
+
+@cache_app.command("ls")
+def cache_ls(results_dir: ResultsOpt = None, fmt: FormatOpt = Format.table):
+    """List cache entries: stage, key, created, size."""
+    entries = _cache(results_dir).entries()
+    rows = []
+    for e in entries:
+        size = sum(f.get("size", 0) for f in e.meta.get("files", {}).values())
+        rows.append({"stage": e.stage, "key": e.key, "created": e.meta.get("created"), "bytes": size})
+    if fmt is Format.json:
+        print(json.dumps({"status": "ok", "entries": rows}))
+    else:
+        print(f"{'stage':<12} {'key':<14} {'created':<21} {'bytes':>10}")
+        for r in rows:
+            print(f"{r['stage']:<12} {r['key'][:12]:<14} {r['created'] or '?':<21} {r['bytes']:>10}")
+        print(f"{len(rows)} entries", file=sys.stderr)
+
+
+@cache_app.command("verify")
+def cache_verify(
+    results_dir: ResultsOpt = None,
+    fmt: FormatOpt = Format.table,
+    remove: Annotated[bool, typer.Option("--remove", help="move corrupt entries aside")] = False,
+):
+    """Re-hash every entry; report corrupt and incomplete ones (exit 1 if any are corrupt)."""
+    cache = _cache(results_dir)
+    rep = cache.verify()
+    if remove:
+        for key, _ in rep.corrupt:
+            cache._quarantine(key)
+    if fmt is Format.json:
+        print(
+            json.dumps(
+                {
+                    "status": "ok" if not rep.corrupt else "corrupt",
+                    "ok": len(rep.ok),
+                    "corrupt": [{"key": k, "reason": r} for k, r in rep.corrupt],
+                    "incomplete": rep.incomplete,
+                }
+            )
+        )
+    else:
+        print(f"{len(rep.ok)} ok, {len(rep.corrupt)} corrupt, {len(rep.incomplete)} incomplete")
+        for k, r in rep.corrupt:
+            print(f"corrupt {k[:12]}: {r}")
+        for k in rep.incomplete:
+            print(f"incomplete {k[:12]} (no meta.json; never loaded)")
+    if rep.corrupt:
+        raise typer.Exit(1)
+
+
+@cache_app.command("clear")
+def cache_clear(
+    results_dir: ResultsOpt = None,
+    stage: Annotated[Optional[str], typer.Option("--stage", help="only this stage's entries")] = None,
+):
+    """Remove cache entries (all, or one stage's)."""
+    n = _cache(results_dir).clear(stage)
+    print(f"removed {n} entries")
+
+
+def version_callback(value: bool):
+    if value:
+        print(f"ulmlpv {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=version_callback, is_eager=True, help="print the version")
+    ] = False,
+):
+    """LPV H-infinity control with an error-based ultra-local model."""
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(EXIT_INTERRUPTED)
+    except SystemExit:
+        raise
+    except Exception as exc:  # last resort: never a traceback on the terminal
+        print(f"error: internal error ({type(exc).__name__}: {exc})", file=sys.stderr)
+        sys.exit(EXIT_INTERNAL)

@@ -1,0 +1,290 @@
+"""Load a scenario: YAML (safe loader only) -> ``extends`` -> ``--set`` overrides -> validation.
+
+Every failure is a :class:`~ulmlpv.errors.ConfigError` whose message names the
+file, the line where known, the dotted key path, what was expected and what
+was found. Nothing is written while loading.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ulmlpv.errors import ConfigError
+
+MAX_FILE_BYTES = 1_000_000
+MAX_EXTENDS_DEPTH = 8
+
+
+def default_config_dir() -> Path:
+    """The shared ``configs/`` folder: ``$ULMLPV_CONFIG_DIR`` or the project's own."""
+    env = os.environ.get("ULMLPV_CONFIG_DIR")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2] / "configs"
+
+
+@dataclass
+class Source:
+    """Where a value came from, for error messages."""
+
+    file: str
+    line: int | None = None
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}" if self.line else self.file
+
+
+@dataclass
+class LoadedScenario:
+    """A validated scenario plus what is needed to explain and reproduce it."""
+
+    scenario: Any  # ulmlpv.config.schema.Scenario
+    path: Path
+    raw: dict
+    overrides: list[str] = field(default_factory=list)
+    sources: dict[tuple, Source] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- YAML
+def _read_text(path: Path) -> str:
+    if not path.exists():
+        raise ConfigError(f"{path}: no such file")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, expected a YAML scenario file")
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(f"{path}: {len(data)} bytes, larger than the {MAX_FILE_BYTES}-byte limit for a scenario")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise ConfigError(f"{path}:{line}: not valid UTF-8 (byte 0x{data[exc.start]:02x} at offset {exc.start})") from None
+
+
+def parse_yaml(text: str, name: str) -> tuple[Any, dict[tuple, Source]]:
+    """Parse YAML safely and return (data, {key path: Source with line}).
+
+    Only the standard YAML tags of the safe loader are accepted; the node
+    graph is walked once to record the line of every mapping key.
+    """
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{name}:{mark.line + 1}" if mark is not None else name
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{where}: not valid YAML ({problem})") from None
+    lines: dict[tuple, Source] = {}
+
+    def walk(n, path):
+        if isinstance(n, yaml.MappingNode):
+            for k, v in n.value:
+                key = k.value if isinstance(k, yaml.ScalarNode) else str(k)
+                p = path + (key,)
+                lines[p] = Source(name, k.start_mark.line + 1)
+                walk(v, p)
+        elif isinstance(n, yaml.SequenceNode):
+            for i, v in enumerate(n.value):
+                p = path + (i,)
+                lines[p] = Source(name, v.start_mark.line + 1)
+                walk(v, p)
+
+    if node is not None:
+        walk(node, ())
+    return data, lines
+
+
+def _deep_merge(base: dict, top: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in top.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _load_mapping(path: Path, depth: int, config_dir: Path) -> tuple[dict, dict[tuple, Source]]:
+    text = _read_text(path)
+    data, lines = parse_yaml(text, str(path))
+    if data is None:
+        raise ConfigError(f"{path}: the file is empty; expected a mapping of scenario sections")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}:1: expected a mapping of scenario sections at the top level, found {_kind(data)}")
+    for k in data:
+        if not isinstance(k, str):
+            raise ConfigError(f"{path}:{lines.get((k,), Source(str(path))).line}: key {k!r} must be a string")
+    base_name = data.pop("extends", None)
+    if base_name is None:
+        return data, lines
+    where = lines.get(("extends",), Source(str(path)))
+    if not isinstance(base_name, str) or not base_name.strip():
+        raise ConfigError(f"{where}: extends: expected a file name, found {_kind(base_name)}")
+    if depth >= MAX_EXTENDS_DEPTH:
+        raise ConfigError(f"{where}: extends: chain deeper than {MAX_EXTENDS_DEPTH} (a cycle?)")
+    base_path = _resolve_extends(base_name, path, config_dir)
+    if base_path is None:
+        raise ConfigError(
+            f"{where}: extends: {base_name!r} not found next to the scenario or in {config_dir}",
+            hint="name a file in configs/ (for example 'default') or a path relative to the scenario",
+        )
+    base, base_lines = _load_mapping(base_path, depth + 1, config_dir)
+    merged_lines = dict(base_lines)
+    merged_lines.update(lines)
+    return _deep_merge(base, data), merged_lines
+
+
+def _resolve_extends(name: str, scenario_path: Path, config_dir: Path) -> Path | None:
+    candidates = []
+    for stem in (name, name + ".yaml", name + ".yml"):
+        candidates.append(scenario_path.parent / stem)
+        candidates.append(config_dir / stem)
+    for c in candidates:
+        if c.is_file():
+            return c
+    return None
+
+
+def _kind(v: Any) -> str:
+    if v is None:
+        return "nothing (null)"
+    if isinstance(v, bool):
+        return f"a boolean ({v})"
+    if isinstance(v, (int, float)):
+        return f"a number ({v!r})"
+    if isinstance(v, str):
+        return f"a string ({v[:40]!r})"
+    if isinstance(v, list):
+        return f"a list of {len(v)} items"
+    if isinstance(v, dict):
+        return "a mapping"
+    return type(v).__name__
+
+
+# --------------------------------------------------------------------------- overrides
+def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
+    """Parse ``dotted.key=value``; the value is YAML (``alpha=5``, ``files=[a.csv]``)."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected dotted.key=value")
+    key, _, value = text.partition("=")
+    key = key.strip()
+    parts = tuple(key.split("."))
+    if not key or any(not p.strip() for p in parts):
+        raise ConfigError(f"--set {text!r}: the key must be a dotted path such as ulm.alpha")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"--set {text!r}: the value is not valid YAML ({getattr(exc, 'problem', exc)})") from None
+    return parts, parsed
+
+
+def apply_override(data: dict, parts: tuple[str, ...], value: Any, raw: str) -> None:
+    """Set ``data[parts] = value``. Unknown keys are caught by validation afterwards."""
+    from ulmlpv.config.schema import Scenario
+
+    model: Any = Scenario
+    node = data
+    for i, p in enumerate(parts):
+        fields = getattr(model, "model_fields", None)
+        if fields is None or p not in fields:
+            known = ", ".join(sorted(fields)) if fields else "none (not a section)"
+            raise ConfigError(
+                f"--set {raw}: unknown key '{'.'.join(parts[: i + 1])}'",
+                hint=f"keys here: {known}",
+            )
+        if i == len(parts) - 1:
+            node[p] = value
+            return
+        ann = fields[p].annotation
+        model = ann if isinstance(ann, type) and hasattr(ann, "model_fields") else None
+        if not isinstance(node.get(p), dict):
+            node[p] = {}
+        node = node[p]
+
+
+# --------------------------------------------------------------------------- validation
+def _format_validation(exc, path: Path, sources: dict[tuple, Source], overrides: dict[tuple, str]) -> str:
+    rows = []
+    for err in exc.errors():
+        loc = tuple(err["loc"])
+        # pydantic adds the model name for validator errors at a model; drop non-key parts
+        dotted = ".".join(str(p) for p in loc) or "(top level)"
+        src = None
+        for n in range(len(loc), 0, -1):
+            if loc[:n] in overrides:
+                src = f"--set {overrides[loc[:n]]}"
+                break
+            if loc[:n] in sources:
+                src = str(sources[loc[:n]])
+                break
+        src = src or str(path)
+        found = err.get("input")
+        kind = err["type"]
+        if kind == "extra_forbidden":
+            msg = "unknown key (not part of the scenario schema)"
+        elif kind == "missing":
+            msg = "required key is missing"
+        else:
+            msg = err["msg"]
+            if found is not None and not isinstance(found, dict):
+                msg += f"; found {_kind(found)}"
+        rows.append(f"{src}: {dotted}: {msg}")
+    return "invalid scenario\n  " + "\n  ".join(rows)
+
+
+def load_scenario(
+    path: str | os.PathLike,
+    overrides: list[str] | None = None,
+    *,
+    config_dir: Path | None = None,
+) -> LoadedScenario:
+    """Read, merge and validate a scenario file.
+
+    Parameters
+    ----------
+    path : path-like
+        The scenario YAML.
+    overrides : list of str
+        ``dotted.key=value`` strings, applied in order after ``extends``.
+    config_dir : Path, optional
+        Where ``extends:`` names are looked up (default :func:`default_config_dir`).
+
+    Raises
+    ------
+    ConfigError
+        For any problem, with file, line, key path, expected and found.
+    """
+    from pydantic import ValidationError
+
+    from ulmlpv.config.schema import Scenario
+
+    p = Path(path)
+    data, sources = _load_mapping(p, 0, config_dir or default_config_dir())
+    override_src: dict[tuple, str] = {}
+    for raw in overrides or []:
+        parts, value = parse_override(raw)
+        apply_override(data, parts, value, raw)
+        override_src[parts] = raw
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_validation(exc, p, sources, override_src)) from None
+    return LoadedScenario(scenario=scenario, path=p, raw=data, overrides=list(overrides or []), sources=sources)
+
+
+def section(scenario, dotted: str) -> Any:
+    """The JSON-able value of one section (``"ulm"``, ``"simulation.controller_dt"``)."""
+    node: Any = scenario.model_dump(mode="json")
+    for part in dotted.split("."):
+        node = node[part]
+    return node

@@ -1,0 +1,271 @@
+"""Scenario schema: pydantic v2 models, strict (``extra="forbid"``, no NaN/inf).
+
+A scenario is one YAML file (optionally ``extends:`` a file in ``configs/``).
+Each top-level section is read by the stages named in its docstring; the
+artefact cache keys a stage on exactly the sections it reads
+(:data:`STAGE_SECTIONS`), so editing ``compare.runs`` does not invalidate a
+synthesis.
+
+Units are SI unless a field name says otherwise (``_kmh``, ``_pct``).
+The pedal is the signed pedal position in percent, u in [-100, 100]
+(u > 0 throttle, u < 0 brake).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+SCHEMA_VERSION = 1
+
+PositiveTime = Annotated[float, Field(gt=0.0, le=1.0e4)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
+
+
+# --------------------------------------------------------------------------- vehicle
+class SensorConfig(_Strict):
+    """Measurement chain of the CAN-bus signals the controller sees."""
+
+    speed_noise_std: float = Field(0.02, ge=0.0, le=10.0, description="m/s, white")
+    accel_noise_std: float = Field(0.05, ge=0.0, le=50.0, description="m/s^2, white")
+    speed_quantum: float = Field(0.01, ge=0.0, le=1.0, description="m/s, 0 = none")
+    accel_quantum: float = Field(0.01, ge=0.0, le=1.0, description="m/s^2, 0 = none")
+    delay_s: float = Field(0.01, ge=0.0, le=1.0, description="transport delay, s")
+
+
+class RoadConfig(_Strict):
+    grade_pct: float = Field(0.0, ge=-30.0, le=30.0, description="road grade, percent")
+    wind_mps: float = Field(0.0, ge=-40.0, le=40.0, description="head wind (+) m/s")
+    mu: float = Field(1.0, gt=0.0, le=1.5, description="road friction scale")
+
+
+class VehicleConfig(_Strict):
+    """The truth plant. Read by: synth (identification), simulate, compare, tune-alpha."""
+
+    preset: str = Field("sedan", min_length=1, description="name from ulmlpv.vehicle.presets()")
+    plant: str | None = Field(
+        None,
+        pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
+        description="user plant 'module:Class' (runs with your rights); overrides preset",
+    )
+    payload_kg: float = Field(0.0, ge=0.0, le=5000.0)
+    sensors: SensorConfig = SensorConfig()
+    road: RoadConfig = RoadConfig()
+
+
+# --------------------------------------------------------------------------- nominal
+class NominalConfig(_Strict):
+    """Nominal model (paper eqs. 10-15). Read by: synth, simulate."""
+
+    source: Literal["identify", "config"] = "identify"
+    actuator_T: float | None = Field(None, gt=0.0, le=10.0, description="s; None = identified")
+    mass_kg: float | None = Field(None, gt=0.0, le=1.0e5, description="None = the preset's")
+    include_rolling_resistance: bool = False
+    gain_kind: Literal["secant", "slope"] = "secant"
+
+
+# --------------------------------------------------------------------------- ULM
+class FilterConfig(_Strict):
+    """The causal filter G_u applied to the applied pedal and to u_nomref."""
+
+    kind: Literal["delay", "lag"] = "lag"
+    tau: PositiveTime = Field(0.1, description="lag time constant, s (kind=lag)")
+
+
+class UlmConfig(_Strict):
+    """Error-based ultra-local model (paper §2, DESIGN §3). Read by: synth, simulate."""
+
+    alpha: float = Field(5.0, gt=0.0, le=1.0e4, description="(m/s^2) per % pedal")
+    form: Literal["feedforward", "disturbance"] = "feedforward"
+    filter: FilterConfig = FilterConfig()
+    derivative_T: PositiveTime = Field(0.05, description="T_i of G_f (eq. 18), s")
+    accel_source: Literal["measured", "filter"] = "measured"
+    schedule_alpha: bool = False
+    alpha_range: tuple[float, float] = (2.0, 20.0)
+
+    @model_validator(mode="after")
+    def _range(self):
+        lo, hi = self.alpha_range
+        if not (0.0 < lo < hi):
+            raise ValueError(f"alpha_range must satisfy 0 < low < high, got {list(self.alpha_range)}")
+        return self
+
+
+# --------------------------------------------------------------------------- design
+class TransferFunction(_Strict):
+    """A SISO weight num(s)/den(s), coefficients in descending powers of s."""
+
+    num: list[float] = Field(min_length=1, max_length=12)
+    den: list[float] = Field(min_length=1, max_length=12)
+
+    @model_validator(mode="after")
+    def _proper(self):
+        if all(c == 0.0 for c in self.den):
+            raise ValueError("den must not be all zeros")
+        if all(c == 0.0 for c in self.num):
+            raise ValueError("num must not be all zeros")
+        if len(_strip(self.num)) > len(_strip(self.den)):
+            raise ValueError("weight must be proper (deg num <= deg den)")
+        return self
+
+
+def _strip(c: list[float]) -> list[float]:
+    i = 0
+    while i < len(c) - 1 and c[i] == 0.0:
+        i += 1
+    return c[i:]
+
+
+class WeightsConfig(_Strict):
+    """Weights of Fig. 3 (DESIGN §5)."""
+
+    W_ref: TransferFunction = TransferFunction(num=[1.0], den=[0.125, 0.75, 1.5, 1.0])
+    W_z1: TransferFunction = TransferFunction(num=[0.5, 0.5], den=[1.0, 0.005])
+    W_z2: TransferFunction = TransferFunction(num=[0.01], den=[1.0])
+    W_n: TransferFunction = TransferFunction(num=[0.05, 0.005], den=[1.0, 10.0])
+    W_unomref: TransferFunction = TransferFunction(num=[1.0], den=[1.0])
+    W_ydotref: TransferFunction = TransferFunction(num=[1.0], den=[1.0])
+    z2_signal: Literal["u_lpv", "u_total"] = "u_lpv"
+
+
+class DesignConfig(_Strict):
+    """Generalised plant and scheduling box. Read by: synth."""
+
+    weights: WeightsConfig = WeightsConfig()
+    speed_range: tuple[float, float] = Field((1.0, 40.0), description="P_d box, m/s")
+    input_filter_tau: PositiveTime = Field(0.05, description="s; >= a few controller samples")
+    brake_hysteresis_pct: float = Field(0.5, ge=0.0, le=10.0)
+
+    @model_validator(mode="after")
+    def _range(self):
+        lo, hi = self.speed_range
+        if not (0.0 <= lo < hi):
+            raise ValueError(f"speed_range must satisfy 0 <= v_min < v_max, got {list(self.speed_range)}")
+        return self
+
+
+# --------------------------------------------------------------------------- synthesis
+class PoleRegionConfig(_Strict):
+    min_decay: float = Field(0.0, ge=0.0, le=1.0e4, description="Re(s) < -min_decay, 1/s")
+    max_modulus: float | None = Field(None, gt=0.0, le=1.0e7, description="|s| < r, rad/s; None = 0.5/h")
+    min_damping: float = Field(0.0, ge=0.0, lt=1.0)
+
+
+class SynthesisConfig(_Strict):
+    """LMI synthesis options (DESIGN §6). Read by: synth."""
+
+    gamma_backoff: float = Field(1.02, ge=1.0, le=10.0)
+    lyapunov_bound: float | None = Field(None, gt=0.0, le=1.0e12)
+    pole_region: PoleRegionConfig = PoleRegionConfig()
+    grid_points: int = Field(5, ge=2, le=50, description="per scheduling axis, a-posteriori check")
+    tolerance: float = Field(1e-8, gt=0.0, le=1e-2)
+
+
+# --------------------------------------------------------------------------- simulation
+class RandomProfilesConfig(_Strict):
+    count: int = Field(10, ge=0, le=100000)
+    duration_s: PositiveTime = 120.0
+    v_min: float = Field(5.0, ge=0.0, le=100.0, description="m/s")
+    v_max: float = Field(30.0, gt=0.0, le=100.0, description="m/s")
+    a_max: float = Field(1.5, gt=0.0, le=15.0, description="m/s^2")
+    jerk_max: float = Field(2.0, gt=0.0, le=100.0, description="m/s^3")
+    hold_min_s: PositiveTime = 5.0
+    hold_max_s: PositiveTime = 20.0
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.v_min >= self.v_max:
+            raise ValueError(f"v_min must be below v_max, got v_min={self.v_min}, v_max={self.v_max}")
+        if self.hold_min_s > self.hold_max_s:
+            raise ValueError(f"hold_min_s must not exceed hold_max_s, got {self.hold_min_s} > {self.hold_max_s}")
+        return self
+
+
+class SimulationConfig(_Strict):
+    """Closed loop and reference profiles. Read by: simulate, compare, tune-alpha."""
+
+    plant_dt: float = Field(0.001, gt=0.0, le=0.1, description="s")
+    controller_dt: float = Field(0.01, gt=0.0, le=1.0, description="s, multiple of plant_dt")
+    random: RandomProfilesConfig = RandomProfilesConfig()
+    files: list[str] = Field(default_factory=list, description="t_s,v_kmh CSV files")
+    controllers: list[Literal["lpv_ulm", "lpv_only", "lpv_ff", "ip"]] = Field(
+        default_factory=lambda: ["lpv_ulm", "lpv_only"], min_length=1
+    )
+
+    @model_validator(mode="after")
+    def _rates(self):
+        ratio = self.controller_dt / self.plant_dt
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                f"controller_dt must be a whole multiple of plant_dt, got {self.controller_dt} / {self.plant_dt}"
+            )
+        return self
+
+
+class BootstrapConfig(_Strict):
+    resamples: int = Field(2000, ge=100, le=1000000)
+    confidence: float = Field(0.95, gt=0.5, lt=1.0)
+
+
+class CompareConfig(_Strict):
+    """Monte Carlo comparison (DESIGN §7). Read by: compare."""
+
+    runs: int = Field(20, ge=1, le=100000)
+    baselines: list[Literal["lpv_only", "lpv_ff", "ip"]] = Field(
+        default_factory=lambda: ["lpv_only", "lpv_ff", "ip"], min_length=1
+    )
+    bootstrap: BootstrapConfig = BootstrapConfig()
+
+
+class TuneAlphaConfig(_Strict):
+    """alpha tuning (paper Algorithm 1, DESIGN §8). Read by: tune-alpha."""
+
+    method: Literal["algorithm1", "bounded", "grid"] = "algorithm1"
+    alpha0: float = Field(5.0, gt=0.0, le=1.0e4)
+    delta_alpha: float = Field(1.0, gt=0.0, le=1.0e4, description="step size of eq. 17")
+    fd_step: float = Field(0.05, gt=0.0, lt=1.0, description="relative finite-difference step")
+    max_steps: int = Field(10, ge=1, le=1000)
+    gamma_w: float = Field(10.0, ge=0.0, le=1.0e6, description="weight of |e| in eq. 16")
+    bounds: tuple[float, float] = (1.0, 50.0)
+    grid: list[float] = Field(default_factory=lambda: [1, 2, 3, 5, 8, 12, 20, 35], max_length=200)
+    runs: int = Field(5, ge=1, le=10000)
+
+    @model_validator(mode="after")
+    def _bounds(self):
+        lo, hi = self.bounds
+        if not (0.0 < lo < hi):
+            raise ValueError(f"bounds must satisfy 0 < low < high, got {list(self.bounds)}")
+        if any(a <= 0 for a in self.grid):
+            raise ValueError("every grid alpha must be > 0")
+        return self
+
+
+# --------------------------------------------------------------------------- scenario
+class Scenario(_Strict):
+    """A whole experiment. ``extends`` is resolved by the loader and not kept."""
+
+    name: str = Field("scenario", min_length=1, max_length=200)
+    description: str = ""
+    seed: int = Field(0, ge=0, le=2**63 - 1)
+    vehicle: VehicleConfig = VehicleConfig()
+    nominal: NominalConfig = NominalConfig()
+    ulm: UlmConfig = UlmConfig()
+    design: DesignConfig = DesignConfig()
+    synthesis: SynthesisConfig = SynthesisConfig()
+    simulation: SimulationConfig = SimulationConfig()
+    compare: CompareConfig = CompareConfig()
+    tune_alpha: TuneAlphaConfig = TuneAlphaConfig()
+
+
+#: Which scenario sections each stage reads (and is cache-keyed on).
+STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
+    "identify": ("vehicle", "nominal"),
+    "synth": ("vehicle", "nominal", "ulm", "design", "synthesis", "simulation.controller_dt"),
+    "simulate": ("vehicle", "nominal", "ulm", "simulation", "seed"),
+    "compare": ("vehicle", "nominal", "ulm", "simulation", "compare", "seed"),
+    "tune-alpha": ("vehicle", "nominal", "ulm", "design", "synthesis", "simulation", "tune_alpha", "seed"),
+}

@@ -1,0 +1,361 @@
+"""Content-addressed artefact cache.
+
+Layout under the results folder::
+
+    cache/<key>/meta.json      written last; an entry without it does not exist
+    cache/<key>/<files>        npz (allow_pickle=False), JSON, CSV, PNG, ...
+    cache/.tmp/<key>.<rand>/   entries being written
+    cache/.locks/<key>.lock    advisory lock: one process computes a key at a time
+    cache/.corrupt/<key>.<t>/  entries that failed their hash check, kept for inspection
+
+A key is the sha256 of the canonical JSON of (stage, schema version, the
+config values the stage reads, upstream keys, package version, a hash of the
+package source). An entry is written to a temporary folder and published by
+one atomic ``rename``; readers re-hash every file against ``meta.json`` and a
+mismatch is reported and recomputed, never loaded. No pickle anywhere.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+from ulmlpv import __version__
+from ulmlpv.errors import CacheError
+
+META = "meta.json"
+_SOURCE_HASH: str | None = None
+
+
+def canonical_json(obj: Any) -> str:
+    """JSON with sorted keys and no whitespace; floats in repr form (round-trip exact)."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, default=_json_default)
+
+
+def _json_default(o: Any):
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    if isinstance(o, tuple):
+        return list(o)
+    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
+
+
+def package_source_hash() -> str:
+    """sha256 over the package's .py files (path + content), computed once per process."""
+    global _SOURCE_HASH
+    if _SOURCE_HASH is None:
+        root = Path(__file__).resolve().parents[1]
+        h = hashlib.sha256()
+        for f in sorted(root.rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+        _SOURCE_HASH = h.hexdigest()
+    return _SOURCE_HASH
+
+
+def cache_key(stage: str, config: Any, upstream: dict[str, str] | None = None) -> str:
+    """The content hash of everything a stage's output depends on."""
+    from ulmlpv.config.schema import SCHEMA_VERSION
+
+    payload = {
+        "stage": stage,
+        "schema": SCHEMA_VERSION,
+        "config": config,
+        "upstream": dict(sorted((upstream or {}).items())),
+        "version": __version__,
+        "source": package_source_hash(),
+    }
+    return hashlib.sha256(canonical_json(payload).encode()).hexdigest()
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@dataclass
+class Entry:
+    """A published cache entry."""
+
+    key: str
+    path: Path
+    meta: dict
+
+    @property
+    def stage(self) -> str:
+        return self.meta.get("stage", "?")
+
+    def file(self, name: str) -> Path:
+        return self.path / name
+
+
+@dataclass
+class VerifyReport:
+    ok: list[str]
+    corrupt: list[tuple[str, str]]  # (key, reason)
+    incomplete: list[str]
+
+
+class Cache:
+    """The artefact store of one results folder.
+
+    Parameters
+    ----------
+    root : Path
+        The cache folder (normally ``<results>/cache``).
+    """
+
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root)
+
+    # ------------------------------------------------------------------ paths
+    def _dir(self, key: str) -> Path:
+        return self.root / key
+
+    def _ensure(self) -> None:
+        for sub in ("", ".tmp", ".locks", ".corrupt"):
+            (self.root / sub).mkdir(parents=True, exist_ok=True)
+
+    # ------------------------------------------------------------------ read
+    def get(self, key: str, *, warn: Callable[[str], None] | None = None) -> Entry | None:
+        """The entry for ``key`` if it is complete and intact, else None.
+
+        A corrupt entry is moved to ``.corrupt/`` (and reported through
+        ``warn``) so that the caller recomputes it.
+        """
+        d = self._dir(key)
+        meta_path = d / META
+        if not meta_path.is_file():
+            return None
+        reason = self._check(d)
+        if reason is not None:
+            self._quarantine(key)
+            if warn:
+                warn(f"cache entry {key[:12]} is corrupt ({reason}); recomputing")
+            return None
+        return Entry(key, d, json.loads(meta_path.read_text()))
+
+    def _check(self, d: Path) -> str | None:
+        try:
+            meta = json.loads((d / META).read_text())
+        except (OSError, ValueError) as exc:
+            return f"meta.json unreadable: {exc}"
+        files = meta.get("files")
+        if not isinstance(files, dict):
+            return "meta.json has no file list"
+        for name, rec in files.items():
+            f = d / name
+            if not f.is_file():
+                return f"{name} missing"
+            if f.stat().st_size != rec.get("size"):
+                return f"{name} has {f.stat().st_size} bytes, expected {rec.get('size')}"
+            if file_sha256(f) != rec.get("sha256"):
+                return f"{name} hash mismatch"
+        return None
+
+    def _quarantine(self, key: str) -> None:
+        self._ensure()
+        dest = self.root / ".corrupt" / f"{key}.{int(time.time() * 1e6)}"
+        with contextlib.suppress(OSError):
+            os.rename(self._dir(key), dest)
+
+    # ------------------------------------------------------------------ write
+    @contextlib.contextmanager
+    def lock(self, key: str) -> Iterator[None]:
+        """Advisory exclusive lock on ``key`` (flock; released if the process dies)."""
+        self._ensure()
+        with open(self.root / ".locks" / f"{key}.lock", "a+") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+
+    def publish(self, key: str, stage: str, write: Callable[[Path], dict | None]) -> Entry:
+        """Write an entry through ``write(tmpdir) -> extra meta`` and publish it atomically.
+
+        If another process published the same key meanwhile, its entry is kept
+        and ours discarded: identical work is stored once.
+        """
+        self._ensure()
+        tmp = self.root / ".tmp" / f"{key}.{uuid.uuid4().hex[:12]}"
+        tmp.mkdir()
+        try:
+            extra = write(tmp) or {}
+            files = {}
+            for f in sorted(tmp.rglob("*")):
+                if f.is_file():
+                    rel = str(f.relative_to(tmp))
+                    files[rel] = {"size": f.stat().st_size, "sha256": file_sha256(f)}
+            meta = {
+                "key": key,
+                "stage": stage,
+                "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                "version": __version__,
+                "files": files,
+                **extra,
+            }
+            _write_json_fsync(tmp / META, meta)
+            _fsync_dir(tmp)
+            dest = self._dir(key)
+            try:
+                os.rename(tmp, dest)
+            except OSError:
+                if (dest / META).is_file() and self._check(dest) is None:
+                    shutil.rmtree(tmp, ignore_errors=True)
+                else:
+                    # a stale incomplete folder (should not happen: rename is atomic); replace it
+                    self._quarantine(key)
+                    os.rename(tmp, dest)
+            _fsync_dir(self.root)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        entry = self.get(key)
+        if entry is None:
+            raise CacheError(f"cache entry {key[:12]} vanished right after publishing")
+        return entry
+
+    def get_or_compute(
+        self,
+        key: str,
+        stage: str,
+        write: Callable[[Path], dict | None],
+        *,
+        force: bool = False,
+        warn: Callable[[str], None] | None = None,
+    ) -> tuple[Entry, bool]:
+        """Return (entry, cache_hit). Concurrent callers of one key compute it once."""
+        if not force:
+            e = self.get(key, warn=warn)
+            if e is not None:
+                return e, True
+        with self.lock(key):
+            if not force:
+                e = self.get(key, warn=warn)
+                if e is not None:
+                    return e, True
+            else:
+                if self._dir(key).exists():
+                    self._quarantine_replace(key)
+            return self.publish(key, stage, write), False
+
+    def _quarantine_replace(self, key: str) -> None:
+        trash = self.root / ".tmp" / f"{key}.old.{uuid.uuid4().hex[:8]}"
+        with contextlib.suppress(OSError):
+            os.rename(self._dir(key), trash)
+            shutil.rmtree(trash, ignore_errors=True)
+
+    # ------------------------------------------------------------------ maintenance
+    def entries(self) -> list[Entry]:
+        out = []
+        if not self.root.is_dir():
+            return out
+        for d in sorted(self.root.iterdir()):
+            if d.name.startswith(".") or not (d / META).is_file():
+                continue
+            try:
+                meta = json.loads((d / META).read_text())
+            except (OSError, ValueError):
+                meta = {"stage": "?", "files": {}}
+            out.append(Entry(d.name, d, meta))
+        return out
+
+    def verify(self) -> VerifyReport:
+        rep = VerifyReport([], [], [])
+        if not self.root.is_dir():
+            return rep
+        for d in sorted(self.root.iterdir()):
+            if d.name.startswith("."):
+                continue
+            if not (d / META).is_file():
+                rep.incomplete.append(d.name)
+                continue
+            reason = self._check(d)
+            if reason is None:
+                rep.ok.append(d.name)
+            else:
+                rep.corrupt.append((d.name, reason))
+        return rep
+
+    def remove(self, key: str) -> None:
+        self._quarantine_replace(key)
+
+    def clear(self, stage: str | None = None) -> int:
+        n = 0
+        for e in self.entries():
+            if stage is None or e.stage == stage:
+                self.remove(e.key)
+                n += 1
+        if stage is None:
+            for sub in (".tmp", ".corrupt"):
+                shutil.rmtree(self.root / sub, ignore_errors=True)
+        return n
+
+
+def _write_json_fsync(path: Path, obj: Any) -> None:
+    with open(path, "w") as f:
+        f.write(json.dumps(obj, indent=1, sort_keys=True, allow_nan=False, default=_json_default))
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    """Write JSON to ``path`` via a temporary file and rename (readers never see half a file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        _write_json_fsync(tmp, obj)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def save_npz(path: Path, **arrays) -> None:
+    """np.savez of plain numeric/string arrays (object arrays refused: no pickle)."""
+    import numpy as np
+
+    clean = {}
+    for k, v in arrays.items():
+        a = np.asarray(v)
+        if a.dtype == object:
+            raise CacheError(f"array {k!r} has dtype object; only numeric/string arrays are stored")
+        clean[k] = a
+    with open(path, "wb") as f:
+        np.savez(f, **clean)
+
+
+def load_npz(path: Path) -> dict:
+    import numpy as np
+
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
