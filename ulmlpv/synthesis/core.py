@@ -1,0 +1,391 @@
+"""The synthesis pipeline shared by the LTI and the polytopic entry points.
+
+Stages (timings and figures of each go to ``info``):
+
+1. **scale** the plant(s) (:mod:`.scaling`), drop D22 (restored at the end, see
+   :func:`.reconstruct.d22_transform`);
+2. **gamma**: minimise gamma on the projected LMIs (full LMIs if a pole region is asked
+   for). On badly scaled plants the gamma-optimal Lyapunov pair runs off to infinity in
+   some directions (the infimum is not attained), the interior-point iterates stall and
+   the gamma returned is several per cent high (SP Example 2.11: 1.418 against 1.3659).
+3. **refine**: solve the bounded problem ``min t, X <= tI, Y <= tI`` at a gamma slightly
+   above the first estimate, move to the state coordinates in which that X and Y are
+   equal and diagonal (``T^-1 X T^-T = T^T Y T = Sigma``, the "balanced" coordinates of
+   the Lyapunov pair), and minimise gamma again there. Keep the lower of the two values
+   whose LMIs check out at the returned point.
+4. **controller**, a fallback chain, first step that verifies wins (``info["step"]``):
+   ``"backoff"``: full LMIs at ``gamma_backoff * gamma_opt`` minimising the conditioning
+   objective of :func:`.formulation.full_problem`;
+   ``"larger_backoff"``: the same at ``larger_backoff * gamma_opt``;
+   ``"bounded_lyapunov"``: minimise gamma with ``X, Y <= lyap_bound I`` and bounded
+   controller variables;
+   ``"optimal"``: minimise gamma on the full LMIs, no bounds; accepted only if it verifies.
+5. **verify** (:mod:`.verify`): LMI eigenvalues at the point, closed-loop stability and
+   H-inf norm at every vertex (and on the grid, for a polytope), pole region.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InfeasibleError, NumericalError, UsageError, VerificationError
+from .formulation import PoleRegion, full_problem, projected_problem
+from .plant import Controller, Plant
+from .reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
+from .scaling import compute_scaling, identity_scaling
+from .solve import solve
+from .verify import check_closed_loop
+
+__all__ = ["SynthesisOptions", "synthesise", "check_common"]
+
+
+@dataclass
+class SynthesisOptions:
+    """Options of :func:`ulmlpv.synthesis.hinfsyn` and ``hinfsyn_polytopic``.
+
+    Parameters
+    ----------
+    gamma_backoff : float
+        The controller is computed at ``gamma_backoff * gamma_opt`` with a conditioning
+        objective. Larger values give better-conditioned, slower controllers; the returned
+        ``gamma`` is this backed-off level (the certified bound).
+    larger_backoff : float
+        Back-off of the second step of the fallback chain.
+    lyap_bound : float
+        ``X, Y <= lyap_bound I`` (and ``||Theta|| <= lyap_bound**1.5``) in the
+        ``"bounded_lyapunov"`` step, in the scaled, balanced coordinates.
+    alpha_min, r_max, zeta_min : float, optional
+        Closed-loop pole region (see :class:`.formulation.PoleRegion`), rad/s.
+    eps : float
+        Strictness margin on every LMI (scaled coordinates).
+    scale : bool
+        State/input/output scaling of the plant before the LMIs.
+    refine : int
+        Passes of stage 3 (re-solve gamma in the Lyapunov-balanced coordinates); 0 skips.
+    ctrl_weight : float
+        Weight of the controller-variable bound in the conditioning objective.
+    margin_weight : float
+        Weight of the coupling margin ``[[X, I], [I, Y]] >= d I`` in the conditioning
+        objective (see :func:`.formulation.full_problem`).
+    tolerances : dict
+        Clarabel settings (see :data:`.solve.DEFAULT_TOLERANCES`).
+    backend : {"clarabel", "cvxpy"}
+    verify_rtol : float
+        A closed loop passes if its H-inf norm is ``<= gamma (1 + verify_rtol)``.
+    lmi_tol : float
+        An LMI ``F >= 0`` passes if ``min eig(F) >= -lmi_tol * max(1, ||F||)``.
+    raise_on_failure : bool
+        Raise :class:`VerificationError` when no step of the chain verifies (else return
+        the last attempt with ``info["verified"] = False``).
+    """
+
+    gamma_backoff: float = 1.01
+    larger_backoff: float = 1.05
+    lyap_bound: float = 1e6
+    alpha_min: float | None = None
+    r_max: float | None = None
+    zeta_min: float | None = None
+    eps: float = 1e-8
+    scale: bool = True
+    refine: int = 2
+    ctrl_weight: float = 1e-3
+    margin_weight: float = 1000.0
+    tolerances: dict = field(default_factory=dict)
+    backend: str = "clarabel"
+    verify_rtol: float = 1e-3
+    lmi_tol: float = 1e-7
+    raise_on_failure: bool = True
+
+    @classmethod
+    def from_kwargs(cls, kw: dict) -> "SynthesisOptions":
+        known = set(cls.__dataclass_fields__)
+        bad = sorted(set(kw) - known)
+        if bad:
+            raise UsageError(f"unknown synthesis option(s): {', '.join(bad)}",
+                             hint=f"known options: {', '.join(sorted(known))}")
+        o = cls(**kw)
+        if o.gamma_backoff < 1.0 or o.larger_backoff < o.gamma_backoff:
+            raise UsageError("need 1 <= gamma_backoff <= larger_backoff")
+        return o
+
+    @property
+    def region(self) -> PoleRegion:
+        return PoleRegion(self.alpha_min, self.r_max, self.zeta_min)
+
+
+_COMMON = ("B2", "C2", "D12", "D21", "D22")
+_FILTER_HINT = {
+    "B2": "put an input filter in front of the plant (ulmlpv.synthesis.add_input_filter)",
+    "D12": "put an input filter in front of the plant (ulmlpv.synthesis.add_input_filter)",
+    "C2": "put an output (measurement) filter after the plant",
+    "D21": "put an output (measurement) filter after the plant",
+    "D22": "put an input filter in front of the plant (it moves D22 into C2)",
+}
+
+
+def check_common(plants: list[Plant], rtol: float = 1e-10) -> None:
+    """Refuse vertices that differ in B2, C2, D12, D21 or D22 (UsageError)."""
+    dims = plants[0].dims
+    for i, p in enumerate(plants):
+        if p.dims != dims:
+            raise UsageError(f"vertex {i} has dimensions (n, nw, nu, nz, ny) = {p.dims}, "
+                             f"vertex 0 has {dims}")
+    for name in _COMMON:
+        ref = getattr(plants[0], name)
+        scale = max(1.0, float(np.max(np.abs(ref))) if ref.size else 1.0)
+        for i, p in enumerate(plants[1:], start=1):
+            diff = float(np.max(np.abs(getattr(p, name) - ref))) if ref.size else 0.0
+            if diff > rtol * scale:
+                raise UsageError(
+                    f"vertex plants differ in {name} (vertex {i} vs vertex 0, max difference "
+                    f"{diff:.3g}); the polytopic LMIs with one controller per vertex need "
+                    f"{', '.join(_COMMON)} independent of the parameters",
+                    hint=_FILTER_HINT[name])
+
+
+def _similarity(P: Plant, T: np.ndarray) -> Plant:
+    Ti = np.linalg.inv(T)
+    return P.replace(A=Ti @ P.A @ T, B1=Ti @ P.B1, B2=Ti @ P.B2, C1=P.C1 @ T, C2=P.C2 @ T)
+
+
+def _xy_balance(X, Y):
+    """T with ``T^-1 X T^-T = T^T Y T = diag(sigma)``; None if X or Y is not PD."""
+    try:
+        Lx = np.linalg.cholesky(0.5 * (X + X.T))
+        Ly = np.linalg.cholesky(0.5 * (Y + Y.T))
+    except np.linalg.LinAlgError:
+        return None, None
+    U, s, Vt = np.linalg.svd(Ly.T @ Lx)
+    T = (Lx @ Vt.T) / np.sqrt(s)[None, :]
+    if not np.all(np.isfinite(T)) or np.linalg.cond(T) > 1e12:
+        return None, None
+    return T, s
+
+
+def _lmis_ok(prob, x, tol) -> tuple[bool, dict]:
+    eigs = prob.lmi_eigs(x)
+    worst = min((e["rel_margin"] for e in eigs.values()), default=0.0)
+    return worst >= -tol, {"worst_rel_margin": worst,
+                           "worst_lmi": min(eigs, key=lambda k: eigs[k]["rel_margin"]),
+                           "lmis": eigs}
+
+
+def _timed_solve(prob, opts, timings, key):
+    r = solve(prob, backend=opts.backend, tolerances=opts.tolerances)
+    if r.x is None and r.status in ("NumericalError", "InsufficientProgress"):
+        # one retry with stronger static regularisation of the KKT system
+        tol = dict(opts.tolerances)
+        tol.setdefault("static_regularization_constant", 1e-7)
+        r2 = solve(prob, backend=opts.backend, tolerances=tol)
+        r2.solve_time += r.solve_time
+        r2.setup_time += r.setup_time
+        r2.extra["retried_after"] = r.status
+        r = r2
+    timings.setdefault(key + "_solver", 0.0)
+    timings[key + "_solver"] += r.solve_time
+    timings.setdefault(key + "_setup", 0.0)
+    timings[key + "_setup"] += r.setup_time
+    return r
+
+
+def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
+    """Run the pipeline on vertex plants (unscaled, possibly D22 != 0).
+
+    Parameters
+    ----------
+    plants : list of Plant
+        One (LTI) or more (polytope vertices) generalised plants.
+    opts : SynthesisOptions
+    grid : callable, optional
+        ``grid(controllers0, controller_transform) -> dict`` extra verification (the
+        polytopic entry point passes the interior grid check); must return a dict with
+        ``ok``.
+
+    Returns
+    -------
+    dict with ``gamma``, ``controllers`` (list of Controller, original coordinates, D22
+    restored), ``controllers0`` (before the D22 transformation; the ones to interpolate),
+    ``info``.
+    """
+    t_start = time.perf_counter()
+    timings: dict = {}
+    check_common(plants)
+    D22 = plants[0].D22.copy()
+    P0 = [p.replace(D22=np.zeros_like(p.D22)) for p in plants]
+    region = opts.region
+    t0 = time.perf_counter()
+    sc = compute_scaling(P0) if opts.scale else identity_scaling(P0[0])
+    Ps = [sc.apply(p) for p in P0]
+    timings["scaling"] = time.perf_counter() - t0
+    info: dict = {"n_vertices": len(plants), "dims": dict(zip(("n", "nw", "nu", "nz", "ny"),
+                                                              plants[0].dims)),
+                  "scaling": {"state": sc.T.tolist(), "u": sc.Su.tolist(), "y": sc.Sy.tolist()},
+                  "solves": []}
+
+    # -- stage 2: gamma -------------------------------------------------------------------
+    def gamma_problem(Pv, bound=None):
+        if region.active:
+            return full_problem(Pv, eps=opts.eps, region=region, lyap_bound=bound)
+        return projected_problem(Pv, eps=opts.eps, lyap_bound=bound)
+
+    def bounded_problem(Pv, g):
+        if region.active:
+            return full_problem(Pv, eps=opts.eps, region=region, gamma_fixed=g,
+                                objective="conditioning", ctrl_weight=opts.ctrl_weight)
+        return projected_problem(Pv, eps=opts.eps, gamma_fixed=g)
+
+    r1 = None
+    for bound in (None, 1e4, 1e6):
+        # a bound makes the problem compact when the unbounded one stalls (singular plants)
+        t0 = time.perf_counter()
+        prob1 = gamma_problem(Ps, bound)
+        timings["build"] = timings.get("build", 0.0) + time.perf_counter() - t0
+        r1 = _timed_solve(prob1, opts, timings, "gamma")
+        info["solves"].append({"stage": "gamma", "lyap_bound": bound, "status": r1.status,
+                               "iterations": r1.iterations})
+        if r1.x is not None:
+            break
+    if r1.x is None:
+        raise InfeasibleError(f"the H-infinity LMIs have no solution (solver status "
+                              f"{r1.status})", hint="check stabilisability/detectability of "
+                              "the plant and, for a polytope, that one quadratic Lyapunov "
+                              "function can exist; relax the pole region",
+                              details={"status": r1.status, "info": info})
+    g_opt = prob1.values(r1.x)["g"]
+    info["gamma_first"] = sc.unscale_gamma(g_opt)
+    Tcoord = np.eye(Ps[0].A.shape[0])
+
+    # -- stage 3: refine in Lyapunov-balanced coordinates ---------------------------------
+    for _ in range(opts.refine if Ps[0].A.shape[0] > 0 else 0):
+        t0 = time.perf_counter()
+        pb = bounded_problem(Ps, g_opt * 1.02)
+        timings["build"] += time.perf_counter() - t0
+        rb = _timed_solve(pb, opts, timings, "refine")
+        info["solves"].append({"stage": "refine_bounded", "status": rb.status,
+                               "iterations": rb.iterations})
+        if rb.x is None:
+            break
+        v = pb.values(rb.x)
+        T, sig = _xy_balance(v["X"], v["Y"])
+        if T is None:
+            break
+        Pb = [_similarity(p, T) for p in Ps]
+        t0 = time.perf_counter()
+        p2 = gamma_problem(Pb)
+        timings["build"] += time.perf_counter() - t0
+        r2 = _timed_solve(p2, opts, timings, "refine")
+        info["solves"].append({"stage": "refine_gamma", "status": r2.status,
+                               "iterations": r2.iterations})
+        # the balanced coordinates suit the controller stage whatever gamma came out
+        Ps, Tcoord = Pb, Tcoord @ T
+        info["balanced_sigma"] = [float(s) for s in sig]
+        if r2.x is None:
+            break
+        g2 = p2.values(r2.x)["g"]
+        ok2, _ = _lmis_ok(p2, r2.x, opts.lmi_tol)
+        if not (ok2 and g2 < g_opt * (1 - 1e-6)):
+            break
+        g_opt = g2
+    info["gamma_opt"] = sc.unscale_gamma(g_opt)
+
+    # -- stage 4: controller, fallback chain ----------------------------------------------
+    steps = [("backoff", dict(gamma_fixed=g_opt * opts.gamma_backoff, objective="conditioning")),
+             ("larger_backoff", dict(gamma_fixed=g_opt * opts.larger_backoff,
+                                     objective="conditioning")),
+             ("bounded_lyapunov", dict(objective="gamma", lyap_bound=opts.lyap_bound,
+                                       ctrl_bound=opts.lyap_bound ** 1.5)),
+             ("optimal", dict(objective="gamma"))]
+    attempts = []
+    result = None
+    for name, kw in steps:
+        att = {"step": name}
+        attempts.append(att)
+        t0 = time.perf_counter()
+        prob = full_problem(Ps, eps=opts.eps, region=region, ctrl_weight=opts.ctrl_weight,
+                            margin_weight=(opts.margin_weight if kw["objective"] == "conditioning"
+                                           else 0.0), **kw)
+        timings["build"] += time.perf_counter() - t0
+        r = _timed_solve(prob, opts, timings, "controller")
+        att.update(status=r.status, iterations=r.iterations)
+        info["solves"].append({"stage": f"controller:{name}", "status": r.status,
+                               "iterations": r.iterations})
+        if r.x is None:
+            att["failed"] = f"solver status {r.status}"
+            continue
+        t0 = time.perf_counter()
+        vals = prob.values(r.x)
+        g_s = kw.get("gamma_fixed", vals.get("g"))
+        lmi_ok, lmi_info = _lmis_ok(prob, r.x, opts.lmi_tol)
+        att["lmi"] = {k: lmi_info[k] for k in ("worst_rel_margin", "worst_lmi")}
+        try:
+            M, N, cinfo = split_mn(vals["X"], vals["Y"])
+            att["conditioning"] = cinfo
+            Ks = [reconstruct(Ps[i], vals["X"], vals["Y"], vals[f"Ah{i}"], vals[f"Bh{i}"],
+                              vals[f"Ch{i}"], vals[f"Dh{i}"], M, N) for i in range(len(Ps))]
+        except (NumericalError, np.linalg.LinAlgError) as exc:
+            att["failed"] = f"reconstruction: {exc}"
+            timings["verify"] = timings.get("verify", 0.0) + time.perf_counter() - t0
+            continue
+        Ks = balance_controllers([sc.unscale_controller(k) for k in Ks])
+        try:
+            Kd = [d22_transform(k, D22) for k in Ks]
+        except NumericalError as exc:
+            att["failed"] = f"D22 transformation: {exc}"
+            continue
+        gamma = sc.unscale_gamma(g_s)
+        vchecks = [check_closed_loop(plants[i], Kd[i], gamma, rtol=opts.verify_rtol,
+                                     region=region) for i in range(len(plants))]
+        att["vertices"] = vchecks
+        ok = lmi_ok and all(c["ok"] for c in vchecks)
+        if ok and grid is not None:
+            gres = grid(Ks, lambda k: d22_transform(k, D22), gamma)
+            att["grid"] = gres
+            ok = gres["ok"]
+        timings["verify"] = timings.get("verify", 0.0) + time.perf_counter() - t0
+        att["verified"] = bool(ok)
+        att["gamma"] = gamma
+        att["controller_poles_max_modulus"] = float(max(
+            (np.max(np.abs(np.linalg.eigvals(k.A))) if k.A.size else 0.0) for k in Kd))
+        result = {"gamma": gamma, "controllers": Kd, "controllers0": Ks, "step": name,
+                  "verified": bool(ok), "attempt": att}
+        if ok:
+            break
+        att["failed"] = _diagnose(att)
+
+    timings["total"] = time.perf_counter() - t_start
+    solver_total = sum(v for k, v in timings.items() if k.endswith("_solver"))
+    timings["solver_total"] = solver_total
+    timings["overhead_ratio"] = timings["total"] / solver_total if solver_total > 0 else np.nan
+    info.update(timings=timings, attempts=attempts, coordinates_cond=float(np.linalg.cond(Tcoord)))
+    if result is None or not result["verified"]:
+        diag = "; ".join(f"{a['step']}: {a.get('failed', 'not verified')}" for a in attempts)
+        if result is None or opts.raise_on_failure:
+            raise VerificationError(f"no step of the controller chain passed verification "
+                                    f"({diag})", details={"info": info})
+    info.update(step=result["step"], verified=result["verified"], gamma=result["gamma"],
+                verification=result["attempt"])
+    result["info"] = info
+    return result
+
+
+def _diagnose(att: dict) -> str:
+    """Short text naming the first check that failed, with its figures."""
+    lm = att.get("lmi", {})
+    if lm and lm.get("worst_rel_margin", 0) < 0:
+        msg = f"LMI {lm['worst_lmi']} min eigenvalue {lm['worst_rel_margin']:.3g} (relative)"
+    else:
+        msg = ""
+    for i, c in enumerate(att.get("vertices", [])):
+        if not c["ok"]:
+            if not c["stable"]:
+                return f"vertex {i}: closed loop unstable (max Re pole {c['max_real_pole']:.3g})"
+            if not c["norm_ok"]:
+                return f"vertex {i}: closed-loop norm {c['norm']:.6g} > gamma {c['gamma']:.6g}"
+            return f"vertex {i}: pole region violated {c.get('region')}"
+    g = att.get("grid")
+    if g is not None and not g["ok"]:
+        return g.get("diagnosis", "grid check failed")
+    return msg or "unknown"

@@ -1,0 +1,264 @@
+"""LMI problems as data: variables, affine matrix functions, coefficient extraction.
+
+An LMI problem here is
+
+    minimise  c^T x
+    s.t.      F_j(x) = F_j0 + sum_k x_k F_jk  >= 0      (symmetric, PSD)
+              g(x)   = g_0  + G x             >= 0      (elementwise)
+
+with x the stacked vector of all decision variables. Each ``F_j`` is written once as an
+ordinary numpy function of named matrix variables (``X``, ``Ahat``, ...) that also works on
+a leading batch axis. The coefficient matrices ``F_jk`` are obtained by evaluating that
+function on the basis of each variable in one vectorised call, which is exact because the
+function is affine. The same function evaluated at the solution gives the a-posteriori
+eigenvalue check, so the model the solver sees and the model that is verified are the same
+object. Nothing in this module talks to a solver (see :mod:`ulmlpv.synthesis.solve`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["Variable", "LMIProblem", "bblock", "sym_basis", "svec_index"]
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One named decision variable.
+
+    Parameters
+    ----------
+    name : str
+    kind : {"sym", "full", "scalar"}
+    shape : tuple of int
+        ``(n, n)`` for "sym", ``(p, q)`` for "full", ``()`` for "scalar".
+    offset : int
+        Position of the first entry in the stacked vector ``x``.
+    """
+
+    name: str
+    kind: str
+    shape: tuple
+    offset: int
+
+    @property
+    def size(self) -> int:
+        if self.kind == "sym":
+            n = self.shape[0]
+            return n * (n + 1) // 2
+        if self.kind == "full":
+            return int(self.shape[0] * self.shape[1])
+        return 1
+
+    def basis(self) -> np.ndarray:
+        """Basis matrices, shape ``(size, *shape)``; ``x_k`` multiplies ``basis[k]``."""
+        if self.kind == "sym":
+            return sym_basis(self.shape[0])
+        if self.kind == "full":
+            p, q = self.shape
+            return np.eye(p * q).reshape(p * q, p, q)
+        return np.ones((1,))
+
+    def value(self, x: np.ndarray) -> np.ndarray | float:
+        """The variable's value from the stacked vector ``x``."""
+        v = x[self.offset:self.offset + self.size]
+        if self.kind == "sym":
+            return np.tensordot(v, sym_basis(self.shape[0]), axes=1)
+        if self.kind == "full":
+            return v.reshape(self.shape)
+        return float(v[0])
+
+
+def sym_basis(n: int) -> np.ndarray:
+    """Basis of symmetric n x n matrices, shape ``(n(n+1)/2, n, n)``, upper triangle by rows."""
+    iu, ju = np.triu_indices(n)
+    k = np.arange(iu.size)
+    out = np.zeros((iu.size, n, n))
+    out[k, iu, ju] = 1.0
+    out[k, ju, iu] = 1.0
+    return out
+
+
+def svec_index(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row/column indices and weights of Clarabel's svec (upper triangle, column-major,
+    off-diagonal entries scaled by sqrt(2))."""
+    rows, cols = [], []
+    for j in range(m):
+        for i in range(j + 1):
+            rows.append(i)
+            cols.append(j)
+    rows = np.asarray(rows)
+    cols = np.asarray(cols)
+    w = np.where(rows == cols, 1.0, np.sqrt(2.0))
+    return rows, cols, w
+
+
+def bblock(rows: list[list]) -> np.ndarray:
+    """``np.block`` that broadcasts a leading batch axis.
+
+    Entries are arrays of shape ``(..., p, q)``; ``0`` or ``None`` means a zero block whose
+    size is inferred from its row and column neighbours.
+    """
+    batch = ()
+    heights = [None] * len(rows)
+    widths = [None] * len(rows[0])
+    for i, row in enumerate(rows):
+        for j, blk in enumerate(row):
+            if isinstance(blk, np.ndarray) and blk.ndim >= 2:
+                heights[i] = blk.shape[-2]
+                widths[j] = blk.shape[-1]
+                if blk.ndim > 2:
+                    batch = np.broadcast_shapes(batch, blk.shape[:-2])
+    if any(h is None for h in heights) or any(w is None for w in widths):
+        raise ValueError("every block row and column needs at least one sized block")
+    H = sum(heights)
+    W = sum(widths)
+    out = np.zeros(batch + (H, W))
+    r0 = 0
+    for i, row in enumerate(rows):
+        c0 = 0
+        for j, blk in enumerate(row):
+            if isinstance(blk, np.ndarray) and blk.ndim >= 2:
+                out[..., r0:r0 + heights[i], c0:c0 + widths[j]] = blk
+            c0 += widths[j]
+        r0 += heights[i]
+    return out
+
+
+@dataclass
+class _LMI:
+    name: str
+    func: Callable
+    size: int
+    coeff: sp.csc_matrix  # svec(F_k) as columns, shape (m(m+1)/2, nv)
+    const: np.ndarray     # svec(F_0)
+    var_names: list
+
+
+@dataclass
+class LMIProblem:
+    """A linear objective with LMI and elementwise-linear constraints, kept as data.
+
+    Build with :meth:`sym`, :meth:`full`, :meth:`scalar`, then :meth:`add_lmi`
+    (``F(vars) >= 0``), :meth:`add_linear` and :meth:`minimise`.
+    """
+
+    variables: dict = field(default_factory=dict)
+    lmis: list = field(default_factory=list)
+    lin_G: list = field(default_factory=list)
+    lin_g0: list = field(default_factory=list)
+    lin_names: list = field(default_factory=list)
+    objective: dict = field(default_factory=dict)
+    nv: int = 0
+
+    # -- variables ---------------------------------------------------------------------
+    def _add(self, name, kind, shape):
+        if name in self.variables:
+            raise ValueError(f"variable {name!r} already defined")
+        v = Variable(name, kind, tuple(shape), self.nv)
+        self.variables[name] = v
+        self.nv += v.size
+        return v
+
+    def sym(self, name: str, n: int) -> Variable:
+        return self._add(name, "sym", (n, n))
+
+    def full(self, name: str, p: int, q: int) -> Variable:
+        return self._add(name, "full", (p, q))
+
+    def scalar(self, name: str) -> Variable:
+        return self._add(name, "scalar", ())
+
+    # -- constraints -------------------------------------------------------------------
+    def _zero_vars(self, names):
+        out = {}
+        for nm in names:
+            v = self.variables[nm]
+            out[nm] = np.zeros(v.shape) if v.kind != "scalar" else np.zeros(())
+        return out
+
+    def add_lmi(self, name: str, func: Callable, var_names: list[str]) -> None:
+        """Add ``func(**vars) >= 0`` (PSD).
+
+        ``func`` takes the variables named in ``var_names`` as keyword arguments, each
+        either of its own shape or with one leading batch axis (scalars then have shape
+        ``(b, 1, 1)``), and returns a symmetric array ``(..., m, m)`` affine in them.
+        """
+        zeros = self._zero_vars(var_names)
+        F0 = np.asarray(func(**zeros), dtype=float)
+        m = F0.shape[-1]
+        ri, ci, w = svec_index(m)
+        const = F0[ri, ci] * w
+        blocks = []
+        for nm in var_names:
+            v = self.variables[nm]
+            basis = v.basis()
+            b = basis.shape[0]
+            args = {k: (z[None] if np.ndim(z) else np.zeros((b, 1, 1))) for k, z in zeros.items()}
+            args[nm] = basis if v.kind != "scalar" else np.ones((1, 1, 1))
+            Fk = np.asarray(func(**args), dtype=float) - F0
+            Fk = np.broadcast_to(Fk, (b, m, m))
+            S = Fk[:, ri, ci] * w  # (b, nsvec)
+            blocks.append((v.offset, S))
+        nsv = ri.size
+        # assemble column blocks densely then sparsify: the blocks are small and mostly sparse
+        dense = np.zeros((nsv, self.nv))
+        for off, S in blocks:
+            dense[:, off:off + S.shape[0]] += S.T
+        dense[np.abs(dense) < 1e-300] = 0.0
+        coeff = sp.csc_matrix(dense)
+        self.lmis.append(_LMI(name, func, m, coeff, const, list(var_names)))
+
+    def add_linear(self, name: str, G: np.ndarray, g0: np.ndarray) -> None:
+        """Add ``g0 + G x >= 0`` elementwise (``G`` of shape ``(k, nv)``)."""
+        self.lin_G.append(sp.csc_matrix(np.atleast_2d(G)))
+        self.lin_g0.append(np.atleast_1d(np.asarray(g0, dtype=float)))
+        self.lin_names.append(name)
+
+    def selector(self, var: str, index=None) -> np.ndarray:
+        """Row vector ``e`` with ``e @ x`` = the scalar variable (or one entry of a matrix)."""
+        v = self.variables[var]
+        e = np.zeros(self.nv)
+        if v.kind == "scalar":
+            e[v.offset] = 1.0
+        elif v.kind == "full":
+            i, j = index
+            e[v.offset + i * v.shape[1] + j] = 1.0
+        else:
+            raise ValueError("use trace_row for symmetric variables")
+        return e
+
+    def trace_row(self, var: str) -> np.ndarray:
+        """Row vector ``e`` with ``e @ x`` = trace of symmetric variable ``var``."""
+        v = self.variables[var]
+        e = np.zeros(self.nv)
+        iu, ju = np.triu_indices(v.shape[0])
+        e[v.offset + np.flatnonzero(iu == ju)] = 1.0
+        return e
+
+    def minimise(self, c: np.ndarray) -> None:
+        self.objective = {"c": np.asarray(c, dtype=float)}
+
+    # -- evaluation --------------------------------------------------------------------
+    def values(self, x: np.ndarray) -> dict:
+        """Named variable values at ``x``."""
+        return {nm: v.value(x) for nm, v in self.variables.items()}
+
+    def lmi_eigs(self, x: np.ndarray) -> dict:
+        """For each LMI ``F >= 0``: minimum eigenvalue and that divided by ``max(1, ||F||)``.
+
+        Computed from the original functions, not from the solver's slack.
+        """
+        vals = self.values(x)
+        out = {}
+        for lmi in self.lmis:
+            F = np.asarray(lmi.func(**{k: vals[k] for k in lmi.var_names}), dtype=float)
+            F = 0.5 * (F + F.T)
+            ev = np.linalg.eigvalsh(F)
+            scale = max(1.0, float(np.max(np.abs(ev))))
+            out[lmi.name] = {"min_eig": float(ev[0]), "rel_margin": float(ev[0] / scale)}
+        return out

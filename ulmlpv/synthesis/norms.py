@@ -1,0 +1,158 @@
+"""H-infinity norm of a continuous-time state-space system, computed from scratch.
+
+Level-set (Hamiltonian) iteration of Boyd & Balakrishnan (1990) with the midpoint rule of
+Bruinsma & Steinbuch (1990): a level ``g`` is exceeded by ``sigma_max(G(jw))`` exactly on
+the frequencies where the Hamiltonian ``H(g)`` has imaginary-axis eigenvalues, so the
+lower bound is raised to the largest singular value at the midpoints of those intervals
+until ``H((1 + 2 tol) g_lb)`` has none. The result is bracketed: ``lower <= norm <= upper``
+with ``upper = (1 + 2 tol) lower``.
+
+This module is the independent check of the LMI synthesis; it shares no code with it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["hinfnorm", "sigma_max", "is_stable"]
+
+
+def sigma_max(A, B, C, D, w) -> np.ndarray:
+    """Largest singular value of ``G(jw) = C (jwI - A)^-1 B + D`` for each ``w`` (rad/s)."""
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0]
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    out = np.empty(w.size)
+    if n == 0:
+        out[:] = np.linalg.norm(D, 2) if np.size(D) else 0.0
+        return out
+    # Hessenberg form makes each solve cheaper and is exactly a similarity
+    import scipy.linalg as sla
+
+    Hh, Q = sla.hessenberg(A, calc_q=True)
+    Bq = Q.T @ B
+    Cq = C @ Q
+    eye = np.eye(n)
+    for k, wk in enumerate(w):
+        G = Cq @ np.linalg.solve(1j * wk * eye - Hh, Bq) + D
+        out[k] = np.linalg.norm(G, 2) if G.size else 0.0
+    return out
+
+
+def is_stable(A, margin: float = 0.0) -> bool:
+    """True if every eigenvalue of ``A`` has real part ``< -margin``."""
+    A = np.asarray(A, dtype=float)
+    if A.size == 0:
+        return True
+    return bool(np.max(np.linalg.eigvals(A).real) < -margin)
+
+
+def hinfnorm(A, B, C, D, tol: float = 1e-7, max_iter: int = 100):
+    """H-infinity norm of a stable continuous-time system.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+    tol : float
+        Relative accuracy: the returned upper bound is ``(1 + 2 tol)`` times the lower.
+    max_iter : int
+
+    Returns
+    -------
+    norm : float
+        The upper end of the bracket (``inf`` if ``A`` is not Hurwitz).
+    info : dict
+        ``lower``, ``upper``, ``peak_frequency`` (rad/s; ``inf`` when the peak is at
+        infinite frequency, i.e. set by ``D``), ``iterations``.
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    C = np.asarray(C, dtype=float)
+    D = np.asarray(D, dtype=float)
+    n = A.shape[0]
+    p, m = D.shape
+    info = {"lower": 0.0, "upper": np.inf, "peak_frequency": np.nan, "iterations": 0}
+    if n and not is_stable(A):
+        return np.inf, info
+    dnorm = float(np.linalg.norm(D, 2)) if D.size else 0.0
+    if n == 0 or B.size == 0 or C.size == 0 or not np.any(B) or not np.any(C):
+        info.update(lower=dnorm, upper=dnorm, peak_frequency=np.inf)
+        return dnorm, info
+
+    # Initial lower bound: D, DC gain, and the frequencies of the poles (Bruinsma-Steinbuch)
+    # plus a coarse sweep, so that narrow peaks are not missed by the first level.
+    lam = np.linalg.eigvals(A)
+    cand = [0.0]
+    absl = np.abs(lam)
+    resonant = lam[np.abs(lam.imag) > 0]
+    if resonant.size:
+        r = resonant[np.argmax(np.abs(resonant.imag / resonant.real))]
+        cand.append(abs(r))
+    cand.extend(np.abs(lam.imag[lam.imag > 0]))
+    lo_w = max(np.min(absl[absl > 0]) if np.any(absl > 0) else 1.0, 1e-12) / 10
+    hi_w = max(np.max(absl), 1e-12) * 10
+    cand.extend(np.geomspace(lo_w, hi_w, 40))
+    cand = np.asarray(cand)
+    sv = sigma_max(A, B, C, D, cand)
+    k = int(np.argmax(sv))
+    lower = float(sv[k])
+    wpeak = float(cand[k])
+    if dnorm >= lower:
+        lower, wpeak = dnorm, np.inf
+
+    scale_h = max(1.0, np.linalg.norm(A, 1))
+    for it in range(1, max_iter + 1):
+        info["iterations"] = it
+        g = (1.0 + 2.0 * tol) * lower
+        w_im = _imag_axis_frequencies(A, B, C, D, g, scale_h)
+        if w_im.size == 0:
+            info.update(lower=lower, upper=g, peak_frequency=wpeak)
+            return g, info
+        w_im = np.sort(w_im)
+        if w_im.size == 1:
+            mids = w_im
+        else:
+            # geometric midpoints away from zero, arithmetic otherwise
+            a, b = w_im[:-1], w_im[1:]
+            mids = np.where(a > 0, np.sqrt(np.maximum(a, 1e-300) * b), 0.5 * (a + b))
+        sv = sigma_max(A, B, C, D, mids)
+        k = int(np.argmax(sv))
+        if sv[k] <= lower * (1.0 + tol):
+            # eigenvalues were flagged imaginary only within rounding: the level is
+            # not exceeded by more than tol anywhere we can see
+            info.update(lower=lower, upper=g, peak_frequency=wpeak)
+            return g, info
+        lower, wpeak = float(sv[k]), float(mids[k])
+    info.update(lower=lower, upper=(1.0 + 2.0 * tol) * lower, peak_frequency=wpeak)
+    return info["upper"], info
+
+
+def _imag_axis_frequencies(A, B, C, D, g, scale_h) -> np.ndarray:
+    """Non-negative frequencies w at which ``g`` is a singular value of ``G(jw)``.
+
+    Eigenvalues ``jw`` of the Hamiltonian
+
+        H = [[A + B R^-1 D^T C,          g B R^-1 B^T          ],
+             [-g C^T S^-1 C,            -(A + B R^-1 D^T C)^T  ]],
+        R = g^2 I - D^T D,  S = g^2 I - D D^T   (g > sigma_max(D)).
+    """
+    m = D.shape[1]
+    p = D.shape[0]
+    R = g * g * np.eye(m) - D.T @ D
+    S = g * g * np.eye(p) - D @ D.T
+    Ri_DtC = np.linalg.solve(R, D.T @ C)
+    Ri_Bt = np.linalg.solve(R, B.T)
+    Si_C = np.linalg.solve(S, C)
+    Ah = A + B @ Ri_DtC
+    H = np.block([[Ah, g * B @ Ri_Bt], [-g * C.T @ Si_C, -Ah.T]])
+    ev = np.linalg.eigvals(H)
+    hs = max(scale_h, np.linalg.norm(H, 1))
+    # rounding in eig is ~eps*||H||; a true crossing at level (1+2tol)*g_lb leaves its
+    # eigenvalues exactly on the axis, a near-miss leaves them ~sqrt(tol)*|w| away
+    on_axis = np.abs(ev.real) <= 1e-9 * np.abs(ev) + 1e-12 * hs
+    w = np.abs(ev.imag[on_axis])
+    if w.size:
+        # keep one of each +/- pair
+        w = np.unique(np.round(w, 12))
+    return w

@@ -1,0 +1,258 @@
+"""Polytopic (box) LPV H-infinity synthesis with a common quadratic Lyapunov pair.
+
+Vertex order
+------------
+For a box ``bounds = [(lo_1, hi_1), ..., (lo_p, hi_p)]`` the ``2**p`` vertices are in
+binary counting order with the **first parameter slowest** (``itertools.product`` order):
+vertex ``k`` has parameter ``j`` at its upper bound iff bit ``p-1-j`` of ``k`` is set. For
+two parameters: ``(lo1, lo2), (lo1, hi2), (hi1, lo2), (hi1, hi2)``. This is the order of
+the ``LPV_*`` benchmark files.
+
+Run-time controller
+-------------------
+``K(rho) = sum_k lambda_k(rho) K_k`` with the multilinear convex coordinates
+``lambda_k = prod_j (t_j if bit_j else 1 - t_j)``, ``t_j = (rho_j - lo_j)/(hi_j - lo_j)``
+clipped to [0, 1]. All vertex controllers share one state basis (common M, N), so the
+interpolation of their matrices is the controller for the interpolated plant, with the
+same quadratic Lyapunov function. If D22 != 0 the matrices interpolated are those of the
+controller designed for D22 = 0, and the loop transformation is applied afterwards
+(:meth:`PolytopicResult.controller_at` does this).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..errors import UsageError
+from .core import SynthesisOptions, synthesise
+from .plant import Controller, Plant, partition
+from .reconstruct import d22_transform
+from .verify import check_closed_loop
+
+__all__ = ["box_vertices", "multilinear_weights", "add_input_filter", "hinfsyn_polytopic",
+           "PolytopicResult", "interpolate_plants"]
+
+
+def _check_bounds(bounds) -> np.ndarray:
+    b = np.asarray(bounds, dtype=float)
+    if b.ndim != 2 or b.shape[1] != 2 or np.any(b[:, 1] <= b[:, 0]):
+        raise UsageError("bounds must be a list of (lo, hi) pairs with lo < hi")
+    return b
+
+
+def box_vertices(bounds) -> np.ndarray:
+    """Parameter values at the box vertices, shape ``(2**p, p)``, first parameter slowest."""
+    b = _check_bounds(bounds)
+    return np.array(list(itertools.product(*[(lo, hi) for lo, hi in b])))
+
+
+def multilinear_weights(rho, bounds) -> np.ndarray:
+    """Convex coordinates of ``rho`` in the box, shape ``(2**p,)``, sum 1, vertex order as
+    :func:`box_vertices`. ``rho`` outside the box is clipped to it."""
+    b = _check_bounds(bounds)
+    rho = np.atleast_1d(np.asarray(rho, dtype=float))
+    if rho.shape != (b.shape[0],):
+        raise UsageError(f"rho has {rho.size} entries, the box has {b.shape[0]} parameters")
+    t = np.clip((rho - b[:, 0]) / (b[:, 1] - b[:, 0]), 0.0, 1.0)
+    w = np.ones(1)
+    for tj in t:  # first parameter slowest: it is the outer factor of the Kronecker product
+        w = np.kron(w, np.array([1.0 - tj, tj]))
+    return w
+
+
+def interpolate_plants(plants: list[Plant], weights) -> Plant:
+    """``sum_k w_k P_k`` blockwise."""
+    w = np.asarray(weights, dtype=float)
+    fields = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
+    return Plant(*(sum(wk * getattr(p, f) for wk, p in zip(w, plants)) for f in fields))
+
+
+def add_input_filter(vertices, tau: float, ncon: int, nmeas: int, u_weight=None):
+    """Put ``u_f' = (u - u_f) / tau`` in front of each vertex plant.
+
+    The filter state ``u_f`` (ncon states) is appended to the plant state, the plant is
+    driven by ``u_f``, and the new control input is ``u``. The new B2 is ``[0; I/tau]``
+    for every vertex, so vertices that differed only in B2 (and D12) become admissible.
+    At run time the filter is part of the controller: the controller designed for the
+    augmented plant outputs ``u``, which is filtered to ``u_f`` before it reaches the
+    actuator. ``tau`` should be a few controller sample times or more.
+
+    Parameters
+    ----------
+    vertices : list of control.StateSpace
+        Vertex plants, inputs ``[w; u]``, outputs ``[z; y]``.
+    tau : float
+        Filter time constant, s.
+    ncon, nmeas : int
+    u_weight : array_like, optional
+        Extra performance outputs ``u_weight @ u`` (a weight on the new input, which keeps
+        D12 full column rank; ``z`` already contains ``D12 u_f`` through the state).
+
+    Returns
+    -------
+    list of control.StateSpace
+        Augmented vertex plants; ``ncon`` and ``nmeas`` unchanged, ``nz`` grows by the
+        rows of ``u_weight``.
+    """
+    import control
+
+    if not tau > 0:
+        raise UsageError("tau must be positive (s)")
+    out = []
+    for V in vertices:
+        p = partition(V, nmeas, ncon)
+        n, nw, nu, nz, ny = p.dims
+        A = np.block([[p.A, p.B2], [np.zeros((nu, n)), -np.eye(nu) / tau]])
+        B1 = np.vstack([p.B1, np.zeros((nu, nw))])
+        B2 = np.vstack([np.zeros((n, nu)), np.eye(nu) / tau])
+        C1 = np.hstack([p.C1, p.D12])
+        D12 = np.zeros((nz, nu))
+        D11 = p.D11
+        if u_weight is not None:
+            Wu = np.atleast_2d(np.asarray(u_weight, dtype=float))
+            C1 = np.vstack([C1, np.zeros((Wu.shape[0], n + nu))])
+            D11 = np.vstack([D11, np.zeros((Wu.shape[0], nw))])
+            D12 = np.vstack([D12, Wu])
+        C2 = np.hstack([p.C2, p.D22])
+        D21 = p.D21
+        D22 = np.zeros((ny, nu))
+        B = np.hstack([B1, B2])
+        C = np.vstack([C1, C2])
+        D = np.block([[D11, D12], [D21, D22]])
+        out.append(control.ss(A, B, C, D))
+    return out
+
+
+@dataclass
+class PolytopicResult:
+    """Result of :func:`hinfsyn_polytopic`.
+
+    Attributes
+    ----------
+    controllers : list of control.StateSpace
+        One controller per vertex (vertex order of the input), ``u = K_k y``.
+    gamma : float
+        Certified quadratic H-inf level over the polytope.
+    info : dict
+        As for :func:`ulmlpv.synthesis.hinfsyn`, plus ``grid`` (interior check).
+    bounds : ndarray or None
+        The box, if given.
+    """
+
+    controllers: list
+    gamma: float
+    info: dict
+    bounds: np.ndarray | None = None
+    _k0: list = field(default_factory=list, repr=False)
+    _d22: np.ndarray | None = field(default=None, repr=False)
+
+    def controller_at(self, weights):
+        """Controller for convex vertex weights (``sum = 1``), as ``control.StateSpace``."""
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (len(self._k0),) or np.any(w < -1e-12) or abs(w.sum() - 1) > 1e-9:
+            raise UsageError(f"weights must be {len(self._k0)} non-negative numbers summing "
+                             "to 1")
+        K = d22_transform(Controller.combine(self._k0, w), self._d22)
+        return K.to_statespace()
+
+    def controller_at_rho(self, rho):
+        """Controller at parameter value ``rho`` (needs ``bounds``)."""
+        if self.bounds is None:
+            raise UsageError("no bounds were given; use controller_at(weights)")
+        return self.controller_at(multilinear_weights(rho, self.bounds))
+
+
+def _grid_checker(plants, bounds, plant_at, grid_points, opts, region):
+    """Closure checking frozen-parameter closed loops on a grid inside the box."""
+    p = int(round(np.log2(len(plants))))
+    b = np.asarray(bounds, dtype=float) if bounds is not None else np.tile([0.0, 1.0], (p, 1))
+    axes = [np.linspace(lo, hi, grid_points) for lo, hi in b]
+
+    def check(K0s, transform, gamma):
+        worst = {"norm_ratio": 0.0}
+        ok = True
+        diagnosis = ""
+        count = 0
+        for rho in itertools.product(*axes):
+            rho = np.asarray(rho)
+            w = multilinear_weights(rho, b)
+            if plant_at is not None:
+                Pr = plant_at(rho) if bounds is not None else plant_at(w)
+                Pr = partition(Pr, plants[0].C2.shape[0], plants[0].B2.shape[1]) \
+                    if not isinstance(Pr, Plant) else Pr
+            else:
+                Pr = interpolate_plants(plants, w)
+            K = transform(Controller.combine(K0s, w))
+            c = check_closed_loop(Pr, K, gamma, rtol=opts.verify_rtol, region=region)
+            count += 1
+            ratio = c["norm"] / gamma if np.isfinite(c["norm"]) else np.inf
+            if ratio > worst["norm_ratio"]:
+                worst = {"norm_ratio": ratio, "rho": rho.tolist(), "norm": c["norm"],
+                         "max_real_pole": c["max_real_pole"]}
+            if not c["ok"] and ok:
+                ok = False
+                what = ("unstable (max Re pole %.3g)" % c["max_real_pole"] if not c["stable"]
+                        else "norm %.6g > gamma %.6g" % (c["norm"], gamma) if not c["norm_ok"]
+                        else f"pole region violated {c.get('region')}")
+                diagnosis = f"grid point rho={rho.tolist()}: closed loop {what}"
+        return {"ok": ok, "points": count, "worst": worst, "diagnosis": diagnosis,
+                "source": "plant_at" if plant_at is not None else "multilinear interpolation"}
+
+    return check
+
+
+def hinfsyn_polytopic(vertices, nmeas: int, ncon: int, bounds=None,
+                      plant_at: Callable | None = None, grid_points: int = 5,
+                      **options) -> PolytopicResult:
+    """Polytopic LPV H-inf synthesis: common (X, Y), one controller per vertex.
+
+    Parameters
+    ----------
+    vertices : list of control.StateSpace
+        Generalised plants at the ``2**p`` box vertices, in the order of
+        :func:`box_vertices` (first parameter slowest). B2, C2, D12, D21 and D22 must be
+        the same at every vertex (else :class:`UsageError`; see :func:`add_input_filter`).
+    nmeas, ncon : int
+    bounds : list of (lo, hi), optional
+        The parameter box; used for the interior grid check and ``controller_at_rho``.
+        Without it the grid is laid out in normalised coordinates ``[0, 1]^p``.
+    plant_at : callable, optional
+        ``plant_at(rho) -> control.StateSpace`` (or ``plant_at(weights)`` if ``bounds`` is
+        None): the true frozen plant for the grid check. Default: multilinear
+        interpolation of the vertices. A plant outside the convex hull of the vertices is
+        not covered by the LMI certificate; the grid check then says so honestly.
+    grid_points : int
+        Points per parameter of the grid check (including the vertices); 0 or 1 disables.
+    **options
+        As :func:`ulmlpv.synthesis.hinfsyn`.
+
+    Returns
+    -------
+    PolytopicResult
+    """
+    if len(vertices) == 0:
+        raise UsageError("no vertices given")
+    nvert = len(vertices)
+    p = int(round(np.log2(nvert)))
+    if 2 ** p != nvert:
+        raise UsageError(f"{nvert} vertices is not 2**p for a box of p parameters")
+    if bounds is not None:
+        bounds = _check_bounds(bounds)
+        if bounds.shape[0] != p:
+            raise UsageError(f"bounds give {bounds.shape[0]} parameters, {nvert} vertices "
+                             f"need {p}")
+    opts = SynthesisOptions.from_kwargs(options)
+    plants = [partition(V, nmeas, ncon) for V in vertices]
+    grid = None
+    if grid_points and grid_points > 1 and p > 0:
+        grid = _grid_checker(plants, bounds, plant_at, grid_points, opts, opts.region)
+    res = synthesise(plants, opts, grid=grid)
+    info = res["info"]
+    info["grid"] = info["verification"].get("grid")
+    return PolytopicResult(controllers=[k.to_statespace() for k in res["controllers"]],
+                           gamma=float(res["gamma"]), info=info, bounds=bounds,
+                           _k0=res["controllers0"], _d22=plants[0].D22.copy())

@@ -1,0 +1,108 @@
+"""Controller matrices from the SGC97 change of variables, and the D22 loop transformation.
+
+Given X, Y and per vertex (Ahat, Bhat, Chat, Dhat), pick M, N with ``M N^T = I - X Y``
+and invert
+
+    Ahat = N Ak M^T + N Bk C2 X + Y B2 Ck M^T + Y (A + B2 Dk C2) X
+    Bhat = N Bk + Y B2 Dk,   Chat = Ck M^T + Dk C2 X,   Dhat = Dk.
+
+The split is the balanced one from the SVD ``I - X Y = U S V^T``: ``M = U S^1/2``,
+``N = V S^1/2`` so ``cond(M) = cond(N) = sqrt(cond(I - X Y))`` (the smallest possible for
+both at once); a lopsided split such as ``N = I`` puts all of ``cond(I - XY)`` into one
+inverse. M, N are common to the vertices, so all vertex controllers share one state basis
+and can be interpolated.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import NumericalError
+from .plant import Controller, Plant
+
+__all__ = ["split_mn", "reconstruct", "d22_transform", "balance_controllers"]
+
+
+def split_mn(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Balanced factors ``M, N`` of ``I - X Y`` and their conditioning."""
+    n = X.shape[0]
+    IXY = np.eye(n) - X @ Y
+    U, s, Vt = np.linalg.svd(IXY)
+    if s[-1] <= 1e-14 * max(1.0, s[0]):
+        raise NumericalError("I - XY is singular: the Lyapunov pair sits on the coupling "
+                             "boundary (gamma too close to its optimum)",
+                             hint="increase gamma_backoff",
+                             details={"sigma_min": float(s[-1]), "sigma_max": float(s[0])})
+    r = np.sqrt(s)
+    M = U * r[None, :]
+    N = Vt.T * r[None, :]
+    info = {"cond_I_minus_XY": float(s[0] / s[-1]), "cond_M": float(r[0] / r[-1]),
+            "cond_X": float(np.linalg.cond(X)), "cond_Y": float(np.linalg.cond(Y))}
+    return M, N, info
+
+
+def reconstruct(P: Plant, X, Y, Ah, Bh, Ch, Dh, M, N) -> Controller:
+    """Controller at one vertex (plant with D22 = 0)."""
+    A, B2, C2 = P.A, P.B2, P.C2
+    Dk = Dh
+    # Ck M^T = Ch - Dk C2 X  ->  Ck = (Ch - Dk C2 X) M^-T
+    Ck = np.linalg.solve(M, (Ch - Dk @ C2 @ X).T).T
+    Bk = np.linalg.solve(N, Bh - Y @ B2 @ Dk)
+    R = Ah - N @ Bk @ C2 @ X - Y @ B2 @ Ck @ M.T - Y @ (A + B2 @ Dk @ C2) @ X
+    Ak = np.linalg.solve(N, np.linalg.solve(M, R.T).T)
+    return Controller(Ak, Bk, Ck, Dk)
+
+
+def d22_transform(K0: Controller, D22: np.ndarray) -> Controller:
+    """``K = K0 (I + D22 K0)^-1``: the controller for the plant with feedthrough D22.
+
+    K0 was designed for ``y0 = y - D22 u``; closing ``u = K0 (y - D22 u)`` gives the
+    realisation below, valid when ``I + Dk D22`` is invertible.
+    """
+    if not np.any(D22):
+        return K0
+    nu = K0.D.shape[0]
+    E = np.eye(nu) + K0.D @ D22
+    c = np.linalg.cond(E)
+    if not np.isfinite(c) or c > 1e12:
+        raise NumericalError("I + Dk D22 is singular: the loop transformation for D22 != 0 "
+                             "is ill-posed", details={"cond": float(c)})
+    Ei = np.linalg.inv(E)
+    Ck = Ei @ K0.C
+    Dk = Ei @ K0.D
+    Ak = K0.A - K0.B @ D22 @ Ck
+    Bk = K0.B @ (np.eye(D22.shape[0]) - D22 @ Dk)
+    return Controller(Ak, Bk, Ck, Dk)
+
+
+def balance_controllers(Ks: list[Controller]) -> list[Controller]:
+    """One diagonal (power-of-two) state similarity for all vertex controllers.
+
+    Same transfer functions; entries of comparable size, which matters once the
+    controller is discretised and run in floating point.
+    """
+    n = Ks[0].A.shape[0]
+    if n == 0:
+        return Ks
+    Aabs = np.max([np.abs(k.A) for k in Ks], axis=0)
+    Babs = np.max([np.abs(k.B) for k in Ks], axis=0)
+    Cabs = np.max([np.abs(k.C) for k in Ks], axis=0)
+    t = np.ones(n)
+    Ao = Aabs.copy()
+    np.fill_diagonal(Ao, 0.0)
+    for _ in range(30):
+        changed = False
+        for i in range(n):
+            col = np.hypot(np.linalg.norm(Ao[:, i] * t[i] / t), np.linalg.norm(Cabs[:, i]) * t[i])
+            row = np.hypot(np.linalg.norm(Ao[i, :] * t / t[i]), np.linalg.norm(Babs[i, :]) / t[i])
+            if col == 0.0 or row == 0.0:
+                continue
+            f = 2.0 ** np.round(np.log2(np.sqrt(row / col)))
+            if f != 1.0 and col * f + row / f < 0.95 * (col + row):
+                t[i] *= f
+                changed = True
+        if not changed:
+            break
+    ti = 1.0 / t
+    return [Controller(ti[:, None] * k.A * t[None, :], ti[:, None] * k.B, k.C * t[None, :], k.D)
+            for k in Ks]

@@ -1,0 +1,175 @@
+"""Hand an :class:`~ulmlpv.synthesis.lmi.LMIProblem` to a conic solver.
+
+Two back-ends take the same problem data:
+
+* ``"clarabel"`` (default): the cone program is assembled directly as sparse matrices for
+  ``clarabel.DefaultSolver`` (PSD cones in Clarabel's scaled upper-triangle svec). There is
+  no modelling-layer compile step, which is where most of the time of a plain cvxpy route
+  goes on small and medium LMIs (see ``benchmarks/bench_synthesis.py``).
+* ``"cvxpy"``: the same data as a cvxpy problem solved with Clarabel, kept as an
+  independent cross-check of the assembly.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from .lmi import LMIProblem
+
+__all__ = ["SolveResult", "solve", "DEFAULT_TOLERANCES"]
+
+#: Clarabel tolerances used unless overridden (tighter than Clarabel's 1e-8 gap defaults
+#: do not help: the limit is the conditioning of the LMI at the optimum).
+DEFAULT_TOLERANCES = {
+    "tol_gap_abs": 1e-9,
+    "tol_gap_rel": 1e-9,
+    "tol_feas": 1e-9,
+    "max_iter": 200,
+}
+
+
+@dataclass
+class SolveResult:
+    """What came back from the solver, before anyone trusts it."""
+
+    x: np.ndarray | None
+    status: str
+    iterations: int
+    solve_time: float  # s, solver's own timing
+    setup_time: float  # s, building the solver's data (matrices, cones)
+    objective: float
+    backend: str
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.x is not None and self.status in ("Solved", "AlmostSolved", "optimal",
+                                                      "optimal_inaccurate")
+
+
+def _cone_data(prob: LMIProblem):
+    """Stack all constraints into ``A x + s = b``, ``s`` in a product cone."""
+    nv = prob.nv
+    A_blocks, b_blocks, cones = [], [], []
+    if prob.lin_G:
+        G = sp.vstack([g if g.shape[1] == nv else _pad(g, nv) for g in prob.lin_G])
+        A_blocks.append(-G)
+        b_blocks.append(np.concatenate(prob.lin_g0))
+        cones.append(("nonneg", G.shape[0]))
+    for lmi in prob.lmis:
+        C = lmi.coeff if lmi.coeff.shape[1] == nv else _pad(lmi.coeff, nv)
+        A_blocks.append(-C)
+        b_blocks.append(lmi.const)
+        cones.append(("psd", lmi.size))
+    A = sp.vstack(A_blocks, format="csc")
+    b = np.concatenate(b_blocks)
+    return A, b, cones
+
+
+def _pad(M, nv):
+    M = sp.csc_matrix(M)
+    return sp.hstack([M, sp.csc_matrix((M.shape[0], nv - M.shape[1]))], format="csc")
+
+
+def solve(prob: LMIProblem, backend: str = "clarabel", tolerances: dict | None = None,
+          verbose: bool = False) -> SolveResult:
+    """Solve ``prob``; never raises on solver failure (the status says what happened).
+
+    Parameters
+    ----------
+    prob : LMIProblem
+    backend : {"clarabel", "cvxpy"}
+    tolerances : dict, optional
+        Clarabel settings (``tol_gap_abs``, ``tol_gap_rel``, ``tol_feas``, ``max_iter``,
+        ...) overriding :data:`DEFAULT_TOLERANCES`.
+    """
+    tol = dict(DEFAULT_TOLERANCES)
+    tol.update(tolerances or {})
+    if backend == "clarabel":
+        return _solve_clarabel(prob, tol, verbose)
+    if backend == "cvxpy":
+        return _solve_cvxpy(prob, tol, verbose)
+    raise ValueError(f"unknown backend {backend!r}")
+
+
+def _solve_clarabel(prob, tol, verbose):
+    import clarabel
+
+    t0 = time.perf_counter()
+    A, b, cones = _cone_data(prob)
+    cl_cones = [clarabel.NonnegativeConeT(k) if kind == "nonneg" else clarabel.PSDTriangleConeT(k)
+                for kind, k in cones]
+    q = prob.objective.get("c", np.zeros(prob.nv))
+    P = sp.csc_matrix((prob.nv, prob.nv))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = verbose
+    for k, v in tol.items():
+        setattr(settings, k, v)
+    solver = clarabel.DefaultSolver(P, q, A, b, cl_cones, settings)
+    t1 = time.perf_counter()
+    sol = solver.solve()
+    t2 = time.perf_counter()
+    status = str(sol.status)
+    x = np.asarray(sol.x, dtype=float) if status in ("Solved", "AlmostSolved") else None
+    # Clarabel's solve_time excludes the python-side call; use the wall time of solve().
+    return SolveResult(x=x, status=status, iterations=int(sol.iterations),
+                       solve_time=t2 - t1, setup_time=t1 - t0,
+                       objective=float(sol.obj_val), backend="clarabel",
+                       extra={"clarabel_solve_time": float(sol.solve_time)})
+
+
+def _solve_cvxpy(prob, tol, verbose):
+    import cvxpy as cp
+
+    t0 = time.perf_counter()
+    nv = prob.nv
+    x = cp.Variable(nv)
+    cons = []
+    for G, g0 in zip(prob.lin_G, prob.lin_g0):
+        G = G if G.shape[1] == nv else _pad(G, nv)
+        cons.append(G @ x + g0 >= 0)
+    for lmi in prob.lmis:
+        C = lmi.coeff if lmi.coeff.shape[1] == nv else _pad(lmi.coeff, nv)
+        m = lmi.size
+        # undo the svec weights and fill both triangles
+        ri, ci = [], []
+        for j in range(m):
+            for i in range(j + 1):
+                ri.append(i)
+                ci.append(j)
+        ri = np.asarray(ri)
+        ci = np.asarray(ci)
+        w = np.where(ri == ci, 1.0, 1.0 / np.sqrt(2.0))
+        rows_up = ri * m + ci
+        rows_lo = ci * m + ri
+        Wd = sp.diags(w)
+        Cw = Wd @ C
+        cw = w * lmi.const
+        Lfull = sp.vstack([Cw, Cw]).tocsr()
+        perm = sp.csr_matrix((np.ones(2 * ri.size), (np.concatenate([rows_up, rows_lo]),
+                                                     np.arange(2 * ri.size))),
+                             shape=(m * m, 2 * ri.size))
+        diag_fix = np.ones(m * m)
+        diag_fix[np.arange(m) * (m + 1)] = 0.5  # diagonal entries were added twice
+        L = sp.diags(diag_fix) @ (perm @ Lfull)
+        c = diag_fix * (perm @ np.concatenate([cw, cw]))
+        F = cp.reshape(L @ x + c, (m, m), order="C")
+        cons.append(0.5 * (F + F.T) >> 0)
+    c = prob.objective.get("c", np.zeros(nv))
+    problem = cp.Problem(cp.Minimize(c @ x), cons)
+    t1 = time.perf_counter()
+    problem.solve(solver=cp.CLARABEL, verbose=verbose,
+                  **{k: v for k, v in tol.items()})
+    t2 = time.perf_counter()
+    st = problem.solver_stats
+    stime = float(st.solve_time) if st is not None and st.solve_time is not None else t2 - t1
+    status = problem.status
+    xv = None if x.value is None else np.asarray(x.value, dtype=float)
+    return SolveResult(x=xv, status=status, iterations=int(getattr(st, "num_iters", 0) or 0),
+                       solve_time=stime, setup_time=(t1 - t0) + (t2 - t1 - stime),
+                       objective=float(problem.value) if problem.value is not None else np.nan,
+                       backend="cvxpy")

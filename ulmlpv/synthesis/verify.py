@@ -1,0 +1,74 @@
+"""A-posteriori checks that do not trust the solver.
+
+For each closed loop (a vertex, or a frozen parameter value on a grid inside the box):
+stability from the eigenvalues of the closed-loop A, the H-infinity norm from
+:func:`ulmlpv.synthesis.norms.hinfnorm`, compared with the gamma the LMIs claimed, and the
+pole region if one was requested. The eigenvalues of every LMI at the returned point are
+reported separately (``LMIProblem.lmi_eigs``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .norms import hinfnorm
+from .plant import Controller, Plant
+
+__all__ = ["closed_loop", "check_closed_loop"]
+
+
+def closed_loop(P: Plant, K: Controller):
+    """Closed loop of ``P`` with ``u = K y`` (positive feedback, D22 included).
+
+    Returns ``(A, B, C, D)`` with state ``[x; xk]``, input w, output z.
+    """
+    nu, ny = P.D22.shape[1], P.D22.shape[0]
+    E = np.eye(ny) - P.D22 @ K.D  # y = E^-1 (C2 x + D22 Ck xk + D21 w)
+    Ei = np.linalg.inv(E)
+    Cy_x = Ei @ P.C2
+    Cy_k = Ei @ P.D22 @ K.C
+    Dy_w = Ei @ P.D21
+    # u = Ck xk + Dk y
+    Cu_x = K.D @ Cy_x
+    Cu_k = K.C + K.D @ Cy_k
+    Du_w = K.D @ Dy_w
+    A = np.block([[P.A + P.B2 @ Cu_x, P.B2 @ Cu_k],
+                  [K.B @ Cy_x, K.A + K.B @ Cy_k]])
+    B = np.vstack([P.B1 + P.B2 @ Du_w, K.B @ Dy_w])
+    C = np.hstack([P.C1 + P.D12 @ Cu_x, P.D12 @ Cu_k])
+    D = P.D11 + P.D12 @ Du_w
+    return A, B, C, D
+
+
+def check_closed_loop(P: Plant, K: Controller, gamma: float, rtol: float = 1e-3,
+                      region=None, stability_margin: float = 0.0) -> dict:
+    """Stability, norm and pole-region figures of one closed loop.
+
+    Parameters
+    ----------
+    gamma : float
+        The level the synthesis claims; passes if ``norm <= gamma (1 + rtol)``.
+    region : PoleRegion, optional
+    stability_margin : float
+        Require ``max Re(eig) < -stability_margin`` (rad/s).
+    """
+    A, B, C, D = closed_loop(P, K)
+    ev = np.linalg.eigvals(A) if A.size else np.zeros(0)
+    max_re = float(np.max(ev.real)) if ev.size else -np.inf
+    stable = bool(max_re < -stability_margin)
+    out = {"stable": stable, "max_real_pole": max_re,
+           "max_pole_modulus": float(np.max(np.abs(ev))) if ev.size else 0.0}
+    if stable:
+        nrm, ninfo = hinfnorm(A, B, C, D)
+        out["norm"] = float(nrm)
+        out["peak_frequency"] = ninfo["peak_frequency"]
+    else:
+        out["norm"] = float("inf")
+    out["gamma"] = float(gamma)
+    out["norm_ok"] = bool(out["norm"] <= gamma * (1.0 + rtol))
+    out["ok"] = stable and out["norm_ok"]
+    if region is not None and region.active:
+        reg = region.contains(ev)
+        out["region"] = reg
+        out["ok"] = out["ok"] and reg["ok"]
+    return out
