@@ -79,7 +79,9 @@ class FilterConfig(_Strict):
 class UlmConfig(_Strict):
     """Error-based ultra-local model (paper §2, DESIGN §3). Read by: synth, simulate."""
 
-    alpha: float = Field(5.0, gt=0.0, le=1.0e4, description="(m/s^2) per % pedal")
+    alpha: float = Field(
+        5.0, gt=0.0, le=1.0e4, description="m/s^2 per full pedal (pedal normalised to [-1, 1], as the paper's Fig. 7)"
+    )
     form: Literal["feedforward", "disturbance"] = "feedforward"
     filter: FilterConfig = FilterConfig()
     derivative_T: PositiveTime = Field(0.05, description="T_i of G_f (eq. 18), s")
@@ -106,8 +108,6 @@ class TransferFunction(_Strict):
     def _proper(self):
         if all(c == 0.0 for c in self.den):
             raise ValueError("den must not be all zeros")
-        if all(c == 0.0 for c in self.num):
-            raise ValueError("num must not be all zeros")
         if len(_strip(self.num)) > len(_strip(self.den)):
             raise ValueError("weight must be proper (deg num <= deg den)")
         return self
@@ -121,15 +121,25 @@ def _strip(c: list[float]) -> list[float]:
 
 
 class WeightsConfig(_Strict):
-    """Weights of Fig. 3 (DESIGN §5)."""
+    """Weights of Fig. 3 (DESIGN §5). A weight with ``num: [0]`` switches its input off.
+
+    W_ref   reference model: unit input -> v_ref (m/s); relative degree >= 3 so that
+            a_ref and jerk exist inside the generalised plant.
+    W_z1    on the tracking error v_ref - v (near-integral).
+    W_z2    on the LPV controller output u_LPV (% pedal).
+    W_n     speed-measurement noise (m/s), high-pass.
+    W_d     acceleration disturbance (m/s^2): grade, model error.
+    W_unomref  error of the nominal inverse u_nomref (% pedal).
+    W_ydotref  error of the reference acceleration used by the ULM (m/s^2).
+"""
 
     W_ref: TransferFunction = TransferFunction(num=[1.0], den=[0.125, 0.75, 1.5, 1.0])
     W_z1: TransferFunction = TransferFunction(num=[0.5, 0.5], den=[1.0, 0.005])
     W_z2: TransferFunction = TransferFunction(num=[0.01], den=[1.0])
     W_n: TransferFunction = TransferFunction(num=[0.05, 0.005], den=[1.0, 10.0])
+    W_d: TransferFunction = TransferFunction(num=[0.3], den=[1.0])
     W_unomref: TransferFunction = TransferFunction(num=[1.0], den=[1.0])
-    W_ydotref: TransferFunction = TransferFunction(num=[1.0], den=[1.0])
-    z2_signal: Literal["u_lpv", "u_total"] = "u_lpv"
+    W_ydotref: TransferFunction = TransferFunction(num=[0.05], den=[1.0])
 
 
 class DesignConfig(_Strict):

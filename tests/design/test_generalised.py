@@ -1,0 +1,84 @@
+import numpy as np
+import pytest
+
+from ulmlpv.config.schema import WeightsConfig
+from ulmlpv.design.generalised import UlmSetup, Weights, generalised_plant
+from ulmlpv.design.scheduled import multilinear_weights
+from ulmlpv.ulm.extended import DesignModel, extended_continuous
+
+MODEL = DesignModel(1500.0, 0.396, 0.3)
+W = Weights.from_config(WeightsConfig())
+
+
+def _corners(bounds):
+    nb = len(bounds)
+    return [np.array([bounds[j][(i >> j) & 1] for j in range(nb)]) for i in range(2**nb)]
+
+
+def _plant(rho, ulm_alpha=None, scheduled_alpha=False):
+    b, P_d = rho[0], rho[1]
+    if ulm_alpha is None and not scheduled_alpha:
+        return generalised_plant(MODEL, W, 0.05, b, P_d, None)
+    alpha = 1.0 / rho[2] if scheduled_alpha else ulm_alpha
+    return generalised_plant(MODEL, W, 0.05, b, P_d, UlmSetup(alpha=alpha))
+
+
+@pytest.mark.parametrize("case", ["lpv_only", "ulm", "ulm_scheduled_alpha"])
+def test_plant_is_multilinear_in_the_box(case):
+    """Vertex plants with multilinear coordinates reproduce the plant inside the box exactly."""
+    bounds = [(8.0, 150.0), (1.0, 40.0)]
+    kw = {}
+    if case == "ulm":
+        kw = {"ulm_alpha": 5.0}
+    if case == "ulm_scheduled_alpha":
+        bounds.append((1 / 20.0, 1 / 2.0))
+        kw = {"scheduled_alpha": True}
+    verts = [_plant(c, **kw) for c in _corners(bounds)]
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        rho = np.array([rng.uniform(lo, hi) for lo, hi in bounds])
+        lam = np.zeros(len(verts))
+        multilinear_weights(rho, np.array(bounds), lam)
+        assert abs(lam.sum() - 1) < 1e-12 and lam.min() >= 0
+        P = _plant(rho, **kw)
+        for name in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21"):
+            interp = sum(l * getattr(v, name) for l, v in zip(lam, verts))
+            np.testing.assert_allclose(interp, getattr(P, name), rtol=1e-10, atol=1e-10, err_msg=name)
+
+
+def test_parameter_independent_input_and_measurement_matrices():
+    bounds = [(8.0, 150.0), (1.0, 40.0)]
+    verts = [_plant(c, ulm_alpha=5.0) for c in _corners(bounds)]
+    for name in ("B2", "C2", "D12", "D21", "D22"):
+        for v in verts[1:]:
+            np.testing.assert_array_equal(getattr(v, name), getattr(verts[0], name))
+
+
+def test_ulm_plant_matches_extended_model_at_frozen_parameters():
+    """The generalised plant's ULM loop (force coordinates) has the extended model's dynamics:
+    same transfer from the LPV increment to v at frozen (b, P_d)."""
+    b, P_d, alpha = 30.0, 12.0, 5.0
+    P = generalised_plant(MODEL, W, 0.05, b, P_d, UlmSetup(alpha=alpha, h=0.01, tau=0.1))
+    ext = extended_continuous(MODEL, b, P_d, alpha, "feedforward", 0.01, "lag", 0.1)
+    names = P.state_names
+    idx = [names.index(n) for n in ("v", "F", "gamma", "psi")]
+    iu = names.index("u_f")
+    A = P.A[np.ix_(idx, idx)]
+    b_uf = P.A[idx, iu]  # how the input-filter output u_LPV drives the ULM loop
+    for s in [0.1j, 1j, 5j, 0.3 + 2j]:
+        g_plant = np.linalg.solve(s * np.eye(4) - A, b_uf)[0]
+        g_ext = ext.C[0] @ np.linalg.solve(s * np.eye(4) - ext.A, ext.Bu[:, 0])
+        assert abs(g_plant - g_ext) < 1e-9 * max(1, abs(g_ext))
+
+
+def test_ulm_loop_is_an_integrator():
+    P = generalised_plant(MODEL, W, 0.05, 30.0, 12.0, UlmSetup(alpha=5.0))
+    assert np.min(np.abs(np.linalg.eigvals(P.A))) < 1e-9
+
+
+def test_w_ref_relative_degree_is_enforced():
+    from ulmlpv.errors import ConfigError
+
+    cfg = WeightsConfig(W_ref={"num": [1.0], "den": [0.5, 1.0]})
+    with pytest.raises(ConfigError, match="relative degree"):
+        Weights.from_config(cfg)

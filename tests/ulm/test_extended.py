@@ -1,0 +1,119 @@
+"""The extended plant against the run-time code (DESIGN §4)."""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from ulmlpv.design.scheduled import GainTables, KernelController, pack_params
+from ulmlpv.ulm.extended import DesignModel, extended_continuous, extended_discrete, zoh
+from ulmlpv.ulm.filters import lag_pole
+
+MODEL = DesignModel(mass=1500.0, k_drag=0.396, T=0.3)
+H = 0.01
+
+
+def _const_tables(b):
+    return GainTables(np.array([0.0, 100.0]), np.array([0.0, 100.0]), np.full((2, 2), b),
+                      np.array([0.0, 100.0]), np.full(2, b))
+
+
+def _kernel(b, alpha, form, kind, tau, lpv=(-1.0, 2.0, 0.5)):
+    a, bb, c = lpv
+    nv = 4
+    A = np.full((nv, 1, 1), a)
+    B = np.full((nv, 1), bb)
+    C = np.full((nv, 1), c)
+    D = np.zeros(nv)
+    p = pack_params(A, B, C, D, [[b - 1, b + 1], [0, 50]], _const_tables(b), h=H, use_ulm=True, form=form,
+                    phi=lag_pole(H, kind, tau), alpha=alpha, band=0.5)
+    return KernelController("t", H, p)
+
+
+def _inputs(N, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(N) * H
+    v_ref = 10 + 2 * np.sin(0.5 * t)
+    a_ref = np.cos(0.5 * t)
+    u_nom = 5 + 3 * np.sin(0.3 * t)
+    d = 0.1 * np.sign(np.sin(0.7 * t)) + 0.05 * rng.standard_normal(N)
+    return t, v_ref, a_ref, u_nom, d
+
+
+@pytest.mark.parametrize("form", ["feedforward", "disturbance"])
+@pytest.mark.parametrize("kind, tau", [("lag", 0.1), ("lag", 0.01), ("delay", 0.01)])
+def test_runtime_code_equals_discrete_extended_model(form, kind, tau):
+    b, P_d, alpha = 30.0, 12.0, 20.0  # a mild ULM: the check is about exactness, not performance
+    N = 600
+    t, v_ref, a_ref, u_nom, d = _inputs(N)
+    ctrl = _kernel(b, alpha, form, kind, tau)
+    A, Bu, Bd, Ca, Da = MODEL.matrices(b, P_d)
+    Ad, Bud_d = zoh(A, np.hstack([Bu, Bd]), H)
+    x = np.array([10.0, 60.0])
+    cs = ctrl.initial_state(10.0)
+    out = np.zeros(7)
+    u_prev = 0.0
+    V, U, ULPV = [], [], []
+    for k in range(N):
+        a_m = (Ca @ x)[0] + d[k]
+        meas = np.array([t[k], v_ref[k], a_ref[k], x[0], a_m, 3, 200.0, u_prev, u_nom[k]])
+        ctrl.kernel(cs, ctrl.params, meas, out)
+        u = out[0]
+        V.append(x[0]); U.append(u); ULPV.append(out[1])
+        x = Ad @ x + Bud_d[:, 0] * u + Bud_d[:, 1] * d[k]
+        u_prev = u
+    assert np.max(np.abs(U)) < 100  # no saturation in this check
+    ext = extended_discrete(MODEL, b, P_d, alpha, form, H, kind, tau)
+    w = np.column_stack([a_ref, u_nom, d])
+    # kernel state before step 0: g_u = g_nom = 0 and u_prev = u_nomref_prev = 0, so X0 = [x0, 0, 0]
+    from ulmlpv.ulm.extended import simulate_linear
+
+    sim = simulate_linear(ext, w, np.array(ULPV), x0=[10.0, 60.0, 0.0, 0.0])
+    np.testing.assert_allclose(sim["y"][:, 0], V, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(sim["y"][:, 1], U, rtol=0, atol=1e-8)
+
+
+def test_nominal_feedforward_does_not_cancel():
+    """Feeding u_nomref changes u in the feedforward form: the law is not the plain iP law."""
+    ext = extended_discrete(MODEL, 30.0, 12.0, 5.0, "feedforward", H, "lag", 0.1)
+    # u's direct feedthrough from u_nomref is 1 (the feedforward) and the g_nom filter is driven by it
+    assert ext.D[1, 1] == 1.0 and ext.B[3, 1] > 0
+    # at steady state (constant u_nomref, no error), g_nom = u_nomref so u_nomref - G[u_nomref] -> 0:
+    # the feedforward acts through its high-pass part, and the loop integrates only the mismatch.
+    dist = extended_discrete(MODEL, 30.0, 12.0, 5.0, "disturbance", H, "lag", 0.1)
+    assert dist.D[1, 1] == 0.0
+
+
+def _response(sysd, w, ulpv, x0):
+    from ulmlpv.ulm.extended import simulate_linear
+
+    return simulate_linear(sysd, w, ulpv, x0)["y"]
+
+
+@pytest.mark.parametrize("alpha", [2.0, 5.0, 10.0])
+@pytest.mark.parametrize("tau", [0.05, 0.1, 0.2, 0.5])
+def test_continuous_synthesis_model_matches_runtime_within_tolerance(alpha, tau):
+    """Continuous model (tau_eq) vs the discrete run-time model, h = 10 ms.
+
+    Stated tolerance: the speed responses to a disturbance step and to an LPV increment step
+    differ by at most 0.011 / (alpha * tau) of their peak (alpha in m/s^2 per full pedal, tau in s);
+    that is 2.2 % at the paper's alpha = 5 with tau = 0.1 s. The remaining error is the one-sample
+    lag of sampling a_m, which no continuous lag captures; measured 1.97 % there.
+    """
+    b, P_d = 30.0, 12.0
+    N = 800
+    cont = extended_continuous(MODEL, b, P_d, alpha, "feedforward", H, "lag", tau)
+    disc = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "lag", tau)
+    # exact ZOH discretisation of the continuous model for stepwise-constant inputs
+    Ad, Bd = zoh(cont.A, np.hstack([cont.B, cont.Bu]), H)
+    from ulmlpv.ulm.extended import LinearModel
+
+    cz = LinearModel(Ad, Bd[:, :3], Bd[:, 3:], cont.C, cont.D, cont.Du, H)
+    errs = []
+    for w, ul in [
+        (np.column_stack([np.zeros(N), np.zeros(N), np.full(N, 0.3)]), np.zeros(N)),
+        (np.zeros((N, 3)), np.full(N, 1.0)),
+    ]:
+        yc = _response(cz, w, ul, np.zeros(4))[:, 0]
+        yd = _response(disc, w, ul, np.zeros(4))[:, 0]
+        errs.append(np.max(np.abs(yc - yd)) / np.max(np.abs(yd)))
+    assert max(errs) < 0.011 / (alpha * tau), errs

@@ -1,0 +1,256 @@
+"""The generalised plant of paper Fig. 3 for both designs, at frozen scheduling values.
+
+Exogenous inputs ``w = [w_r, w_n, w_d, w_u, w_a]``:
+
+* ``w_r``  drives the reference model W_ref; v_ref, a_ref = s v_ref, jerk = s^2 v_ref and
+  u_nomref (the nominal inverse of the reference, DESIGN §3) are all generated from
+  its state, so they are consistent and never independent worst-case inputs (DESIGN §5);
+* ``w_n``  speed-measurement noise through W_n (m/s);
+* ``w_d``  acceleration disturbance through W_d (m/s^2): grade, model error;
+* ``w_u``  error of the nominal inverse u_nomref through W_unomref (% pedal);
+* ``w_a``  error of the a_ref the ULM uses, through W_ydotref (m/s^2).
+
+Control input ``u_c`` (% pedal): the LPV controller output, through the input filter
+1/(tau_in s + 1) that makes B2 parameter-independent; the filter is part of the
+controller at run time.
+
+Performance outputs ``z = [W_z1 e, W_z2 u_c]`` with e = v_ref - v (the report says
+W_z2 weights u_LPV). Measurement (the same for both designs) ``y = v_ref - v_m``,
+v_m = v + noise.
+
+Scheduling ``rho = (b, P_d)`` [+ 1/alpha when alpha is scheduled]: b is the
+pedal-to-force gain in use (A_t while throttling, A_b while braking; the paper's
+box [A_t, A_b, P_d] collapses to this because the merged pedal uses one at a time).
+In the ULM design the G_u filter states are carried in force units
+(gamma = b g_u, psi = b g_nom): at frozen b this is an exact similarity transform,
+and in these coordinates every matrix entry is multilinear in (b, P_d, 1/alpha), so
+the box-vertex plants with multilinear coordinates reproduce the plant inside the
+box exactly (tested).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ulmlpv.design.weights import SSBlock, relative_degree, tf_block
+from ulmlpv.ulm.filters import equivalent_tau
+from ulmlpv.ulm.law import FORMS, alpha_pct
+from ulmlpv.ulm.extended import DesignModel
+
+FORCE_SCALE = 1e-3  # forces carried in kN inside the generalised plant (conditioning)
+W_NAMES = ("w_r", "w_n", "w_d", "w_u", "w_a")
+
+
+@dataclass(frozen=True)
+class Weights:
+    """State-space blocks of the six weights (DESIGN §5)."""
+
+    W_ref: SSBlock
+    W_z1: SSBlock
+    W_z2: SSBlock
+    W_n: SSBlock
+    W_d: float
+    W_unomref: float
+    W_ydotref: float
+
+    @classmethod
+    def from_config(cls, cfg) -> "Weights":
+        """From :class:`ulmlpv.config.schema.WeightsConfig`. Checks the shapes DESIGN §5 requires."""
+        from ulmlpv.errors import ConfigError
+
+        if relative_degree(cfg.W_ref.num, cfg.W_ref.den) < 3:
+            raise ConfigError(
+                "design.weights.W_ref: relative degree must be >= 3 so that a_ref and the jerk exist",
+                hint="for example num: [1], den: [0.125, 0.75, 1.5, 1] = 1/(0.5 s + 1)^3",
+            )
+        static = {}
+        for name in ("W_d", "W_unomref", "W_ydotref"):
+            tf = getattr(cfg, name)
+            blk = tf_block(tf.num, tf.den)
+            if blk.n:
+                raise ConfigError(f"design.weights.{name}: must be a static gain (num: [k], den: [1])")
+            static[name] = float(blk.D[0, 0])
+        return cls(
+            W_ref=tf_block(cfg.W_ref.num, cfg.W_ref.den),
+            W_z1=tf_block(cfg.W_z1.num, cfg.W_z1.den),
+            W_z2=tf_block(cfg.W_z2.num, cfg.W_z2.den),
+            W_n=tf_block(cfg.W_n.num, cfg.W_n.den),
+            **static,
+        )
+
+
+@dataclass(frozen=True)
+class UlmSetup:
+    """What the ULM contributes to the plant: alpha (paper units), law form, G_u, sample time."""
+
+    alpha: float
+    form: str = "feedforward"
+    kind: str = "lag"
+    tau: float = 0.1
+    h: float = 0.01
+
+
+@dataclass
+class GeneralisedPlant:
+    """Matrices of P(rho) with inputs [w; u_c] and outputs [z; y]."""
+
+    A: np.ndarray
+    B1: np.ndarray
+    B2: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+    D11: np.ndarray
+    D12: np.ndarray
+    D21: np.ndarray
+    D22: np.ndarray
+    state_names: list[str] = field(default_factory=list)
+
+    def statespace(self):
+        import control
+
+        B = np.hstack([self.B1, self.B2])
+        C = np.vstack([self.C1, self.C2])
+        D = np.block([[self.D11, self.D12], [self.D21, self.D22]])
+        return control.ss(self.A, B, C, D)
+
+
+class _Builder:
+    """Index bookkeeping for a hand-assembled state-space model."""
+
+    def __init__(self):
+        self.names: list[str] = []
+        self.slices: dict[str, slice] = {}
+
+    def add(self, name: str, n: int) -> slice:
+        s = slice(len(self.names), len(self.names) + n)
+        self.names.extend(f"{name}{i}" if n > 1 else name for i in range(n))
+        self.slices[name] = s
+        return s
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+
+def generalised_plant(
+    model: DesignModel,
+    weights: Weights,
+    tau_in: float,
+    b: float,
+    P_d: float,
+    ulm: UlmSetup | None,
+) -> GeneralisedPlant:
+    """P(b, P_d) for the LPV+ULM design (``ulm`` given) or the LPV-only design (``ulm=None``).
+
+    Parameters
+    ----------
+    model : DesignModel
+        mass (kg), k_drag (N s^2/m^2), actuator T (s).
+    weights : Weights
+    tau_in : float
+        Input-filter time constant, s.
+    b : float
+        Pedal-to-force gain, N per % pedal (> 0).
+    P_d : float
+        Drag scheduling parameter = speed, m/s.
+    ulm : UlmSetup or None
+    """
+    m, k, T = model.mass, model.k_drag, model.T
+    fs = FORCE_SCALE
+    Wr, W1, W2, Wn = weights.W_ref, weights.W_z1, weights.W_z2, weights.W_n
+    sb = _Builder()
+    r = sb.add("x_ref", Wr.n)
+    iv = sb.add("v", 1).start
+    iF = sb.add("F", 1).start
+    if ulm is not None:
+        ig = sb.add("gamma", 1).start  # b * g_u, kN
+        ip = sb.add("psi", 1).start  # b * g_nom, kN
+    iu = sb.add("u_f", 1).start
+    z1 = sb.add("x_z1", W1.n)
+    xn = sb.add("x_n", Wn.n)
+    z2 = sb.add("x_z2", W2.n)
+    n, nw = sb.n, len(W_NAMES)
+    A = np.zeros((n, n))
+    B1 = np.zeros((n, nw))
+    B2 = np.zeros((n, 1))
+    WR, WN, WD, WU, WA = range(nw)
+
+    # reference model and the signals generated from it (rows over the full state)
+    A[r, r] = Wr.A
+    B1[r, WR] = Wr.B[:, 0]
+    v_ref = np.zeros(n)
+    v_ref[r] = Wr.C[0]
+    a_ref = np.zeros(n)
+    a_ref[r] = (Wr.C @ Wr.A)[0]
+    j_ref = np.zeros(n)
+    j_ref[r] = (Wr.C @ Wr.A @ Wr.A)[0]
+    F_cmd = m * a_ref + k * P_d * v_ref + T * (m * j_ref + k * P_d * a_ref)  # N, from x_ref
+
+    # measured acceleration a_m = (F - k P_d v)/m + d  (F state in kN)
+    a_m = np.zeros(n)
+    a_m[iF] = 1.0 / (m * fs)
+    a_m[iv] = -k * P_d / m
+    a_m_w = np.zeros(nw)
+    a_m_w[WD] = weights.W_d
+
+    # b*u (N) as a row over the state and over w
+    bu = np.zeros(n)
+    bu_w = np.zeros(nw)
+    if ulm is None:
+        bu[iu] = b
+    else:
+        ap = alpha_pct(ulm.alpha)
+        c_ff = FORMS[ulm.form]
+        bu += c_ff * F_cmd
+        bu_w[WU] += c_ff * b * weights.W_unomref
+        bu += (b / ap) * (a_ref - a_m)
+        bu_w[WA] += (b / ap) * weights.W_ydotref
+        bu_w -= (b / ap) * a_m_w
+        bu[ig] += 1.0 / fs
+        bu[ip] -= 1.0 / fs
+        bu[iu] += b
+
+    # plant
+    A[iv] = a_m
+    B1[iv] = a_m_w
+    A[iF] = fs * bu / T
+    A[iF, iF] -= 1.0 / T
+    B1[iF] = fs * bu_w / T
+    if ulm is not None:
+        te = equivalent_tau(ulm.h, ulm.kind, ulm.tau)
+        A[ig] = fs * bu / te
+        A[ig, ig] -= 1.0 / te
+        B1[ig] = fs * bu_w / te
+        A[ip] = fs * F_cmd / te
+        A[ip, ip] -= 1.0 / te
+        B1[ip, WU] = fs * b * weights.W_unomref / te
+    # input filter: the only place u_c enters (B2 constant)
+    A[iu, iu] = -1.0 / tau_in
+    B2[iu, 0] = 1.0 / tau_in
+
+    # tracking error e = v_ref - v, its weight, noise weight, control weight
+    e = v_ref.copy()
+    e[iv] -= 1.0
+    A[z1, z1] = W1.A
+    A[z1, :] += W1.B @ e[None, :]
+    A[xn, xn] = Wn.A
+    B1[xn, WN] = Wn.B[:, 0]
+    A[z2, z2] = W2.A
+    B2[z2, 0] = W2.B[:, 0]
+
+    C1 = np.zeros((2, n))
+    D11 = np.zeros((2, nw))
+    D12 = np.zeros((2, 1))
+    C1[0] = W1.D[0, 0] * e
+    C1[0, z1] += W1.C[0]
+    C1[1, z2] = W2.C[0]
+    D12[1, 0] = W2.D[0, 0]
+
+    C2 = e.copy()[None, :]
+    C2[0, xn] -= Wn.C[0]
+    D21 = np.zeros((1, nw))
+    D21[0, WN] = -Wn.D[0, 0]
+    D22 = np.zeros((1, 1))
+    return GeneralisedPlant(A, B1, B2, C1, C2, D11, D12, D21, D22, sb.names)

@@ -1,0 +1,89 @@
+"""The error-based ultra-local model law (paper eqs. 7-9; DESIGN §3), as one equation.
+
+Conventions (kept everywhere in ulmlpv):
+
+* output y = v (m/s), derivative order nu = 1;
+* tracking error ``e = v_ref - v`` (the paper's eq. 9 sign); the ULM's own
+  error derivative is written ``a_m - a_ref``;
+* pedal u in percent, signed, in [-100, 100]; ``alpha`` is given in the
+  paper's units, m/s^2 per *full* pedal (the paper normalises the pedal to 1,
+  Fig. 7), so inside the law ``alpha_pct = alpha / 100`` (m/s^2 per %);
+* ``a_m`` is the measured longitudinal acceleration. It includes g*sin(grade),
+  as a real accelerometer does; Delta_hat then absorbs the grade.
+
+The law at controller sample k (``G`` the one causal filter G_u of
+:mod:`ulmlpv.ulm.filters`, applied to the past *applied* pedal and to u_nomref)::
+
+    Delta_hat[k] = (a_m[k] - a_ref[k]) - alpha_pct * (G[u_applied][k] - G[u_nomref][k])
+    u_ULM[k]     = c_ff * u_nomref[k] - Delta_hat[k] / alpha_pct
+    u[k]         = sat(u_ULM[k] + u_LPV[k])
+
+``c_ff = 1`` is the default "feedforward" form; ``c_ff = 0`` is the paper's
+eq. 20 placement ("disturbance" form), in which the ULM loop integrates
+-u_nomref and the LPV controller must reject it. If u_nomref were not passed
+through the same G the nominal feedforward would cancel and the law would
+silently become the original Fliess-Join iP law; :func:`ulm_law_matrices`
+makes that impossible by construction and the tests check it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:  # the scalar law is compiled into the closed-loop kernel
+    from numba import njit
+except ImportError:  # pragma: no cover - numba is a hard dependency; keep the maths importable
+    def njit(*a, **k):
+        return a[0] if a and callable(a[0]) else (lambda f: f)
+
+
+FORMS = {"feedforward": 1.0, "disturbance": 0.0}
+
+
+def alpha_pct(alpha: float) -> float:
+    """alpha in m/s^2 per % pedal from the paper's m/s^2 per full pedal."""
+    return alpha / 100.0
+
+
+@njit(cache=True)
+def filter_step(g_prev: float, u_prev: float, phi: float) -> float:
+    """One sample of G_u: g[k] = phi g[k-1] + (1 - phi) u[k-1]."""
+    return phi * g_prev + (1.0 - phi) * u_prev
+
+
+@njit(cache=True)
+def delta_hat(a_m: float, a_ref: float, g_u: float, g_nom: float, alpha_pct: float) -> float:
+    """Estimate of Delta = F - F_nom (m/s^2) from the error dynamics edot = Delta + alpha u_tilde."""
+    return (a_m - a_ref) - alpha_pct * (g_u - g_nom)
+
+
+@njit(cache=True)
+def ulm_control(a_m: float, a_ref: float, u_nomref: float, g_u: float, g_nom: float, alpha_pct: float, c_ff: float) -> float:
+    """u_ULM (% pedal) of the law above."""
+    return c_ff * u_nomref - delta_hat(a_m, a_ref, g_u, g_nom, alpha_pct) / alpha_pct
+
+
+def ulm_law_matrices(Ca: np.ndarray, Da: np.ndarray, alpha: float, form: str) -> tuple[np.ndarray, np.ndarray]:
+    """The law as ``u = G_x [x_p; g_u; g_nom] + G_w [a_ref; u_nomref; d] + u_LPV``.
+
+    Parameters
+    ----------
+    Ca : (1, n_p) array
+        Row giving the measured acceleration from the plant state, a_m = Ca x_p + Da d.
+    Da : (1, 1) array
+        Feedthrough of the acceleration disturbance d into a_m.
+    alpha : float
+        m/s^2 per full pedal.
+    form : {"feedforward", "disturbance"}
+
+    Returns
+    -------
+    G_x : (1, n_p + 2) array
+    G_w : (1, 3) array
+    """
+    a = alpha_pct(alpha)
+    c_ff = FORMS[form]
+    Ca = np.atleast_2d(Ca)
+    G_x = np.hstack([-Ca / a, [[1.0, -1.0]]])
+    G_w = np.array([[1.0 / a, c_ff, -float(np.asarray(Da).ravel()[0]) / a]])
+    return G_x, G_w
