@@ -11,8 +11,9 @@ W = Weights.from_config(WeightsConfig())
 
 
 def _corners(bounds):
-    nb = len(bounds)
-    return [np.array([bounds[j][(i >> j) & 1] for j in range(nb)]) for i in range(2**nb)]
+    from ulmlpv.synthesis import box_vertices
+
+    return list(box_vertices(bounds))
 
 
 def _plant(rho, ulm_alpha=None, scheduled_alpha=False):
@@ -40,6 +41,9 @@ def test_plant_is_multilinear_in_the_box(case):
         lam = np.zeros(len(verts))
         multilinear_weights(rho, np.array(bounds), lam)
         assert abs(lam.sum() - 1) < 1e-12 and lam.min() >= 0
+        from ulmlpv.synthesis import multilinear_weights as reference_weights
+
+        np.testing.assert_allclose(lam, reference_weights(rho, bounds), atol=1e-14)
         P = _plant(rho, **kw)
         for name in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21"):
             interp = sum(l * getattr(v, name) for l, v in zip(lam, verts))

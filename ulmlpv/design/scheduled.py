@@ -46,7 +46,8 @@ OUT_NAMES = ("u_lpv", "u_ulm", "u_ff", "rho_b", "rho_pd", "delta_hat")
 
 @njit(cache=True)
 def multilinear_weights(rho, bounds, lam):
-    """Convex coordinates of rho in the box; vertex i has parameter j at its upper bound iff bit j of i is set."""
+    """Convex coordinates of rho in the box (vertex order of :func:`ulmlpv.synthesis.box_vertices`:
+    first parameter slowest, vertex i has parameter j at its upper bound iff bit npar-1-j of i is set)."""
     npar = rho.shape[0]
     nv = lam.shape[0]
     for i in range(nv):
@@ -56,7 +57,7 @@ def multilinear_weights(rho, bounds, lam):
         hi = bounds[j, 1]
         s = 0.0 if hi <= lo else (min(max(rho[j], lo), hi) - lo) / (hi - lo)
         for i in range(nv):
-            if (i >> j) & 1:
+            if (i >> (npar - 1 - j)) & 1:
                 lam[i] *= s
             else:
                 lam[i] *= 1.0 - s

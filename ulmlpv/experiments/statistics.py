@@ -1,0 +1,77 @@
+"""Reductions between controllers with bootstrap confidence intervals over seeds.
+
+The reduction of a metric against a baseline is ``1 - mean(metric_ULM) / mean(metric_base)``
+over the runs (ratio of means: every run weighs by its size, not by its ratio). Its
+confidence interval resamples the runs with replacement, *paired* (both controllers ran
+on the same profile and noise), and takes percentiles of the resampled reductions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Reduction:
+    """Percent reduction with its bootstrap interval."""
+
+    value: float
+    ci_low: float
+    ci_high: float
+    n: int
+
+    def as_json(self, prefix: str) -> dict:
+        return {prefix: self.value, f"{prefix}_ci_low": self.ci_low, f"{prefix}_ci_high": self.ci_high}
+
+
+def reduction(ours: np.ndarray, base: np.ndarray, *, resamples: int = 2000, confidence: float = 0.95,
+              seed: int = 0) -> Reduction:
+    """1 - mean(ours)/mean(base), in percent, with a paired percentile bootstrap CI.
+
+    Parameters
+    ----------
+    ours, base : (n,) arrays
+        The metric per run for the two controllers, paired by run.
+    resamples : int
+    confidence : float
+        Two-sided level, e.g. 0.95.
+    seed : int
+        Seed of the resampling (results are reproducible).
+    """
+    ours = np.asarray(ours, float)
+    base = np.asarray(base, float)
+    if ours.shape != base.shape or ours.ndim != 1 or ours.size == 0:
+        raise ValueError("need two paired, non-empty 1-D arrays")
+    n = ours.size
+    point = 100.0 * (1.0 - ours.mean() / base.mean())
+    if n == 1:
+        return Reduction(point, point, point, 1)
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, n, size=(resamples, n))
+    r = 100.0 * (1.0 - ours[idx].mean(axis=1) / base[idx].mean(axis=1))
+    a = (1.0 - confidence) / 2.0
+    lo, hi = np.quantile(r, [a, 1.0 - a])
+    return Reduction(float(point), float(lo), float(hi), n)
+
+
+def pedal_activity(u: np.ndarray, dt: float) -> float:
+    """Mean absolute pedal rate, % per second."""
+    u = np.asarray(u, float)
+    if u.size < 2:
+        return 0.0
+    return float(np.mean(np.abs(np.diff(u))) / dt)
+
+
+def pedal_switches(u: np.ndarray, band: float = 1.0) -> int:
+    """Throttle/brake switches: sign changes of the pedal outside a +-band (%) dead zone."""
+    state = 0
+    n = 0
+    for x in np.asarray(u, float):
+        s = 1 if x > band else (-1 if x < -band else 0)
+        if s and state and s != state:
+            n += 1
+        if s:
+            state = s
+    return n
