@@ -9,14 +9,18 @@ def test_reduction_point_value_is_ratio_of_means():
     assert r.value == pytest.approx(50.0)
 
 
-def test_reduction_ci_covers_a_known_effect():
+def test_reduction_ci_has_its_nominal_coverage():
+    """Over 200 synthetic experiments with a true 40 % reduction, the 90 % CI covers it ~90 % of the time."""
     rng = np.random.default_rng(3)
-    base = rng.uniform(1.0, 2.0, 400)
-    ours = base * 0.6 * rng.uniform(0.9, 1.1, 400)  # 40 % reduction, small spread
-    r = reduction(ours, base, resamples=2000, seed=1)
-    assert r.ci_low < 40.0 < r.ci_high
-    assert r.ci_high - r.ci_low < 3.0
-    assert r.ci_low < r.value < r.ci_high
+    hits = 0
+    trials = 200
+    for t in range(trials):
+        base = rng.uniform(1.0, 2.0, 30)
+        ours = base * 0.6 * rng.uniform(0.7, 1.3, 30)  # E[ratio of means] = 0.6
+        r = reduction(ours, base, resamples=1000, confidence=0.9, seed=t)
+        assert r.ci_low <= r.value <= r.ci_high
+        hits += r.ci_low < 40.0 < r.ci_high
+    assert 0.82 <= hits / trials <= 0.97, hits
 
 
 def test_reduction_ci_is_reproducible_and_widens_with_noise():
