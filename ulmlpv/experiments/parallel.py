@@ -1,0 +1,146 @@
+"""Running independent tasks: serially, on a local process pool, or on Dask distributed.
+
+Results come back in task order whatever the backend or the number of workers, and
+every task's randomness comes from :func:`run_seeds` (one root seed split *by position*),
+so a run's result never depends on completion order: ``--jobs 1``, ``--jobs 4`` and Dask
+give identical numbers.
+
+``fn`` must be a module-level function and the tasks plain data (they cross process
+boundaries).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+BACKENDS = ("process", "dask")
+
+
+def run_seeds(root: int, n: int) -> list[int]:
+    """n independent 63-bit seeds derived from ``root`` by position (SeedSequence.spawn)."""
+    children = np.random.SeedSequence(int(root)).spawn(n)
+    return [int(c.generate_state(2, np.uint64)[0] >> np.uint64(1)) for c in children]
+
+
+class _Progress:
+    """A progress line on stderr (rich when stderr is a terminal)."""
+
+    def __init__(self, total: int, label: str, quiet: bool):
+        self.total, self.label, self.quiet = total, label, quiet
+        self.done = 0
+        self._t0 = time.perf_counter()
+        self._last = 0.0
+        self._rich = None
+        if not quiet and sys.stderr.isatty():
+            from rich.progress import Progress
+
+            self._rich = Progress(transient=True)
+            self._rich.start()
+            self._task = self._rich.add_task(label, total=total)
+
+    def step(self) -> None:
+        self.done += 1
+        if self.quiet:
+            return
+        if self._rich is not None:
+            self._rich.update(self._task, completed=self.done)
+            return
+        now = time.perf_counter()
+        if now - self._last > 5.0 or self.done == self.total:
+            self._last = now
+            print(f"{self.label}: {self.done}/{self.total} ({now - self._t0:.1f} s)", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self._rich is not None:
+            self._rich.stop()
+
+
+def run_tasks(
+    fn: Callable[[Any], Any],
+    tasks: Sequence[Any],
+    *,
+    backend: str = "process",
+    jobs: int = 1,
+    scheduler: str | None = None,
+    label: str = "runs",
+    quiet: bool = False,
+) -> list[Any]:
+    """``[fn(t) for t in tasks]``, possibly in parallel, in task order.
+
+    Parameters
+    ----------
+    backend : {"process", "dask"}
+        ``process``: serial for ``jobs == 1``, else a spawn-context process pool.
+        ``dask``: a ``dask.distributed`` client on ``scheduler`` (``tcp://host:port``),
+        or a local cluster of ``jobs`` single-threaded worker processes.
+    """
+    if backend not in BACKENDS:
+        from ulmlpv.errors import UsageError
+
+        raise UsageError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    tasks = list(tasks)
+    prog = _Progress(len(tasks), label, quiet)
+    try:
+        if backend == "dask":
+            return _run_dask(fn, tasks, jobs, scheduler, prog)
+        if jobs <= 1 or len(tasks) <= 1:
+            out = []
+            for t in tasks:
+                out.append(fn(t))
+                prog.step()
+            return out
+        return _run_pool(fn, tasks, jobs, prog)
+    finally:
+        prog.close()
+
+
+def _run_pool(fn, tasks, jobs, prog):
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    out: list[Any] = [None] * len(tasks)
+    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=mp.get_context("spawn")) as ex:
+        futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
+        try:
+            for f in as_completed(futs):
+                out[futs[f]] = f.result()
+                prog.step()
+        except BaseException:
+            for f in futs:
+                f.cancel()
+            raise
+    return out
+
+
+def _run_dask(fn, tasks, jobs, scheduler, prog):
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        from ulmlpv.errors import UsageError
+
+        raise UsageError(
+            "the dask backend needs the optional extra: pip install 'ulmlpv[dask]'"
+        ) from None
+    cluster = None
+    if scheduler:
+        client = Client(scheduler, timeout="20s")
+    else:
+        cluster = LocalCluster(n_workers=max(1, jobs), threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        futs = client.map(fn, tasks, pure=False)
+        index = {f.key: i for i, f in enumerate(futs)}
+        out: list[Any] = [None] * len(tasks)
+        for f in as_completed(futs):
+            out[index[f.key]] = f.result()
+            prog.step()
+        return out
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
