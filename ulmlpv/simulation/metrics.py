@@ -1,0 +1,56 @@
+"""Tracking metrics: MAE, RMS, max error, and the drive-cycle tolerance band.
+
+Band (EPA-style): at time t the speed must lie within ``dv`` of the trace's speed at
+some time in [t - dt, t + dt]. For the piecewise-linear trace that set of speeds is the
+interval [min, max] over the window, so the test is
+``min_window - dv <= v(t) <= max_window + dv``. Default dv = 2 mph = 0.894 m/s, dt = 1 s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def mae(e) -> float:
+    """Mean absolute value."""
+    return float(np.mean(np.abs(np.asarray(e, float))))
+
+
+def rms(e) -> float:
+    """Root mean square."""
+    e = np.asarray(e, float)
+    return float(np.sqrt(np.mean(e * e)))
+
+
+def max_abs(e) -> float:
+    """Largest absolute value."""
+    return float(np.max(np.abs(np.asarray(e, float))))
+
+
+def band_limits(t, t_ref, v_ref, dt: float = 1.0):
+    """Lowest and highest trace speed over [t - dt, t + dt] for each t (shape of t)."""
+    t = np.asarray(t, float)
+    t_ref = np.asarray(t_ref, float)
+    v_ref = np.asarray(v_ref, float)
+    lo_end = np.interp(t - dt, t_ref, v_ref)
+    hi_end = np.interp(t + dt, t_ref, v_ref)
+    vmin = np.minimum(lo_end, hi_end)
+    vmax = np.maximum(lo_end, hi_end)
+    i0 = np.searchsorted(t_ref, t - dt, side="right")   # first sample inside the window
+    i1 = np.searchsorted(t_ref, t + dt, side="left")    # one past the last inside
+    width = int(np.max(i1 - i0)) if len(t) else 0
+    for k in range(max(width, 0)):
+        idx = i0 + k
+        inside = idx < i1
+        vals = v_ref[np.minimum(idx, len(v_ref) - 1)]
+        vmin = np.where(inside, np.minimum(vmin, vals), vmin)
+        vmax = np.where(inside, np.maximum(vmax, vals), vmax)
+    return vmin, vmax
+
+
+def time_outside_band(t, v, t_ref, v_ref, dv: float = 0.894, dt: float = 1.0) -> float:
+    """Fraction of the samples (t, v) outside the +-dv / +-dt band of the trace (t_ref, v_ref)."""
+    v = np.asarray(v, float)
+    vmin, vmax = band_limits(t, t_ref, v_ref, dt)
+    out = (v < vmin - dv) | (v > vmax + dv) | ~np.isfinite(v)
+    return float(np.mean(out))

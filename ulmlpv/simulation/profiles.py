@@ -1,0 +1,273 @@
+"""Reference profiles: v_ref, a_ref and jerk_ref on a uniform time grid (SI units).
+
+* :func:`random_profile` - the paper's kind of test: random target speeds in
+  [v_min, v_max] held for random durations, joined by acceleration- and jerk-limited
+  transitions (piecewise-constant jerk, evaluated exactly), seeded with
+  ``numpy.random.default_rng(seed)``. v and a are continuous, jerk is bounded.
+* :func:`drive_cycle` / :func:`load_cycle_csv` - regulatory cycles from ``t_s,v_kmh``
+  CSV files. A 1 Hz trace has no derivative, so it is smoothed: the piecewise-linear
+  trace is convolved three times with a centred box of width ``smooth_s`` (a quadratic
+  B-spline kernel, standard deviation smooth_s / 2), which makes v three times
+  differentiable; a and jerk are the derivatives of the smoothed trace. The kernel is
+  symmetric, so there is no lag; with the default 1 s the smoothed WLTC, UDDS and HWFET
+  stay inside the +-2 mph / +-1 s tolerance band of the original at every sample
+  (asserted by the tests).
+* :func:`constant_profile`, :func:`step_profile` - for tests (a step is jerk-limited too).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+
+MPH = 0.44704  # m/s
+
+
+@dataclass
+class Profile:
+    """A reference trajectory sampled every ``dt`` seconds.
+
+    Attributes
+    ----------
+    t, v, a, jerk : ndarray, shape (n,)
+        Time (s), speed (m/s), acceleration (m/s^2), jerk (m/s^3).
+    name : str
+    grade : ndarray or None, shape (n,)
+        Road grade (rise/run) along the profile, None = flat.
+    source : tuple of ndarray or None
+        For drive cycles, the original (t_s, v_m/s) samples (for the tolerance band).
+    """
+
+    t: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    jerk: np.ndarray
+    name: str = "profile"
+    grade: np.ndarray | None = None
+    source: tuple | None = field(default=None, repr=False)
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def resample(self, dt: float) -> "Profile":
+        """The profile on a grid of step dt from t[0] to t[-1] (linear interpolation)."""
+        n = int(math.floor(self.duration / dt + 1e-9)) + 1
+        t = self.t[0] + dt * np.arange(n)
+        g = None if self.grade is None else np.interp(t, self.t, self.grade)
+        return Profile(t, np.interp(t, self.t, self.v), np.interp(t, self.t, self.a),
+                       np.interp(t, self.t, self.jerk), self.name, g, self.source)
+
+
+# ---------------------------------------------------------------------------- jerk-limited moves
+def _move_segments(v0: float, v1: float, a_max: float, j_max: float):
+    """Piecewise-constant jerk (durations, jerks) taking speed v0 to v1 at rest accel."""
+    dv = v1 - v0
+    if dv == 0.0:
+        return []
+    sgn = 1.0 if dv > 0 else -1.0
+    dv = abs(dv)
+    if dv >= a_max * a_max / j_max:  # trapezoidal acceleration
+        tj = a_max / j_max
+        tc = (dv - a_max * tj) / a_max
+    else:  # triangular: peak a_p = sqrt(dv j)
+        tj = math.sqrt(dv / j_max)
+        tc = 0.0
+    return [(tj, sgn * j_max), (tc, 0.0), (tj, -sgn * j_max)]
+
+
+def _evaluate(segments, t, v0):
+    """Exact v, a, jerk on grid t of a piecewise-constant-jerk trajectory starting at rest."""
+    v = np.empty_like(t)
+    a = np.empty_like(t)
+    j = np.empty_like(t)
+    t0, vs, as_ = 0.0, v0, 0.0
+    k = 0
+    n = len(t)
+    for dur, jk in segments:
+        t1 = t0 + dur
+        while k < n and t[k] < t1:
+            tau = t[k] - t0
+            j[k] = jk
+            a[k] = as_ + jk * tau
+            v[k] = vs + as_ * tau + 0.5 * jk * tau * tau
+            k += 1
+        vs = vs + as_ * dur + 0.5 * jk * dur * dur
+        as_ = as_ + jk * dur
+        t0 = t1
+    while k < n:
+        tau = t[k] - t0
+        j[k] = 0.0
+        a[k] = as_
+        v[k] = vs + as_ * tau
+        k += 1
+    return v, a, j
+
+
+def _check_positive(**kw):
+    for k, val in kw.items():
+        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
+            raise ConfigError(f"profile parameter {k} must be a positive number, got {val!r}")
+
+
+def random_profile(seed: int, duration: float = 120.0, dt: float = 0.01, v_min: float = 5.0,
+                   v_max: float = 30.0, a_max: float = 1.5, jerk_max: float = 2.0,
+                   hold_min: float = 5.0, hold_max: float = 20.0, v0: float | None = None,
+                   name: str | None = None) -> Profile:
+    """Seeded random speed profile (paper §4 style).
+
+    Parameters
+    ----------
+    seed : int
+        ``numpy.random.default_rng(seed)``.
+    duration, dt : float
+        Length and sample time (s).
+    v_min, v_max : float
+        Range of the target speeds (m/s).
+    a_max, jerk_max : float
+        Transition limits (m/s^2, m/s^3).
+    hold_min, hold_max : float
+        Range of the hold time at each target (s).
+    v0 : float, optional
+        Start speed (m/s); default a random target.
+    """
+    _check_positive(duration=duration, dt=dt, v_max=v_max, a_max=a_max, jerk_max=jerk_max,
+                    hold_min=hold_min, hold_max=hold_max)
+    if not 0.0 <= v_min < v_max:
+        raise ConfigError(f"random profile needs 0 <= v_min < v_max, got {v_min}, {v_max}")
+    if hold_min > hold_max:
+        raise ConfigError(f"random profile needs hold_min <= hold_max, got {hold_min}, {hold_max}")
+    rng = np.random.default_rng(seed)
+    vs = float(rng.uniform(v_min, v_max)) if v0 is None else float(v0)
+    segs, t_acc, vc = [], 0.0, vs
+    while t_acc < duration:
+        hold = float(rng.uniform(hold_min, hold_max))
+        segs.append((hold, 0.0))
+        t_acc += hold
+        target = float(rng.uniform(v_min, v_max))
+        move = _move_segments(vc, target, a_max, jerk_max)
+        segs.extend(move)
+        t_acc += sum(d for d, _ in move)
+        vc = target
+    n = int(math.floor(duration / dt + 1e-9)) + 1
+    t = dt * np.arange(n)
+    v, a, j = _evaluate(segs, t, vs)
+    return Profile(t, v, a, j, name or f"random-{seed}")
+
+
+def constant_profile(v: float, duration: float, dt: float = 0.01, name: str | None = None) -> Profile:
+    """Constant speed v (m/s)."""
+    _check_positive(duration=duration, dt=dt)
+    n = int(math.floor(duration / dt + 1e-9)) + 1
+    t = dt * np.arange(n)
+    z = np.zeros(n)
+    return Profile(t, np.full(n, float(v)), z, z.copy(), name or f"constant-{v:g}")
+
+
+def step_profile(v0: float, v1: float, t_step: float, duration: float, dt: float = 0.01,
+                 a_max: float = 2.0, jerk_max: float = 5.0, name: str | None = None) -> Profile:
+    """Hold v0 until t_step, then a jerk-limited change to v1 (m/s)."""
+    _check_positive(duration=duration, dt=dt, a_max=a_max, jerk_max=jerk_max)
+    segs = [(float(t_step), 0.0), *_move_segments(float(v0), float(v1), a_max, jerk_max)]
+    n = int(math.floor(duration / dt + 1e-9)) + 1
+    t = dt * np.arange(n)
+    v, a, j = _evaluate(segs, t, float(v0))
+    return Profile(t, v, a, j, name or f"step-{v0:g}-{v1:g}")
+
+
+# ---------------------------------------------------------------------------- drive cycles
+def cycle_names() -> list[str]:
+    """Names of the shipped drive cycles (files in ``ulmlpv/data/drive-cycles``)."""
+    return sorted(p.stem for p in _cycle_dir().glob("*.csv"))
+
+
+def _cycle_dir() -> Path:
+    return Path(str(resources.files("ulmlpv") / "data" / "drive-cycles"))
+
+
+def load_cycle_csv(path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a ``t_s,v_kmh`` CSV. Returns (t in s, v in m/s).
+
+    Raises
+    ------
+    ConfigError
+        missing/other header, wrong column count, non-numeric or non-finite value,
+        time not strictly increasing, negative speed - naming the file and line.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read drive cycle: {exc.strerror or exc}") from None
+    rows = list(csv.reader(text.splitlines()))
+    if not rows or [c.strip() for c in rows[0]] != ["t_s", "v_kmh"]:
+        got = ",".join(rows[0]) if rows else "<empty file>"
+        raise ConfigError(f"{path}:1: expected the header 't_s,v_kmh', got {got!r}")
+    ts, vs = [], []
+    for lineno, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != 2:
+            raise ConfigError(f"{path}:{lineno}: expected 2 columns (t_s,v_kmh), got {len(row)}")
+        try:
+            t, v = float(row[0]), float(row[1])
+        except ValueError:
+            raise ConfigError(f"{path}:{lineno}: non-numeric value in {','.join(row)!r}") from None
+        if not (math.isfinite(t) and math.isfinite(v)):
+            raise ConfigError(f"{path}:{lineno}: non-finite value in {','.join(row)!r}")
+        if ts and t <= ts[-1]:
+            raise ConfigError(f"{path}:{lineno}: time {t:g} s is not after the previous {ts[-1]:g} s")
+        if v < 0:
+            raise ConfigError(f"{path}:{lineno}: negative speed {v:g} km/h")
+        ts.append(t)
+        vs.append(v)
+    if len(ts) < 2:
+        raise ConfigError(f"{path}: a drive cycle needs at least two samples")
+    return np.array(ts), np.array(vs) / 3.6
+
+
+def _box(sig: np.ndarray, m: int) -> np.ndarray:
+    """Centred moving average over m samples (m odd), edges held at the end values."""
+    h = m // 2
+    pad = np.concatenate([np.full(h, sig[0]), sig, np.full(h, sig[-1])])
+    c = np.cumsum(np.concatenate([[0.0], pad]))
+    return (c[m:] - c[:-m]) / m
+
+
+def smooth_trace(t_src: np.ndarray, v_src: np.ndarray, dt: float = 0.01, smooth_s: float = 1.0):
+    """Jerk-limited reference from samples: (t, v, a, jerk), see the module docstring."""
+    _check_positive(dt=dt, smooth_s=smooth_s)
+    n = int(math.floor((t_src[-1] - t_src[0]) / dt + 1e-9)) + 1
+    t = t_src[0] + dt * np.arange(n)
+    v = np.interp(t, t_src, v_src)
+    m = max(1, int(round(smooth_s / dt)))
+    m += 1 - m % 2
+    for _ in range(3):
+        v = _box(v, m)
+    v = np.maximum(v, 0.0)
+    a = np.gradient(v, dt)
+    jerk = np.gradient(a, dt)
+    return t, v, a, jerk
+
+
+def drive_cycle(name_or_path: str, dt: float = 0.01, smooth_s: float = 1.0) -> Profile:
+    """A shipped cycle by name (:func:`cycle_names`) or any ``t_s,v_kmh`` CSV path."""
+    p = Path(name_or_path)
+    if p.suffix.lower() != ".csv":
+        p = _cycle_dir() / f"{name_or_path}.csv"
+        if not p.is_file():
+            raise ConfigError(f"unknown drive cycle {name_or_path!r}", hint=f"shipped: {', '.join(cycle_names())}")
+    t_src, v_src = load_cycle_csv(p)
+    t, v, a, j = smooth_trace(t_src, v_src, dt, smooth_s)
+    return Profile(t - t[0], v, a, j, p.stem, None, (t_src - t_src[0], v_src))

@@ -1,0 +1,146 @@
+"""Small compiled numerical helpers shared by the plant components.
+
+Tables live in flat float64 parameter arrays with a fixed capacity and an explicit
+count, so every helper takes ``(xs, ys, n)`` and only reads the first ``n`` entries.
+All lookups clamp at the table ends (no extrapolation): a plant must not invent torque
+outside the range its data covers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _segment(xs, n, x):
+    """Index i with xs[i] <= x < xs[i+1] (clamped to [0, n-2]). Tables are short: linear scan."""
+    i = 0
+    while i < n - 2 and x >= xs[i + 1]:
+        i += 1
+    return i
+
+
+@njit(cache=True)
+def interp1(xs, ys, n, x):
+    """Linear interpolation of (xs[:n], ys[:n]) at x, clamped at both ends.
+
+    Returns
+    -------
+    y, dy_dx : float
+        Value and slope (slope 0 outside the table).
+    """
+    if n == 1:
+        return ys[0], 0.0
+    if x <= xs[0]:
+        return ys[0], 0.0
+    if x >= xs[n - 1]:
+        return ys[n - 1], 0.0
+    i = _segment(xs, n, x)
+    h = xs[i + 1] - xs[i]
+    s = (ys[i + 1] - ys[i]) / h
+    return ys[i] + s * (x - xs[i]), s
+
+
+@njit(cache=True)
+def interp2(xs, nx, ys, ny, z, x, y):
+    """Bilinear interpolation of a row-major table z[i*ny + j] over (xs[:nx], ys[:ny]).
+
+    Clamped at the edges. Returns the value only.
+    """
+    if x <= xs[0]:
+        i, fx = 0, 0.0
+    elif x >= xs[nx - 1]:
+        i, fx = nx - 2, 1.0
+    else:
+        i = _segment(xs, nx, x)
+        fx = (x - xs[i]) / (xs[i + 1] - xs[i])
+    if ny == 1:
+        return (1.0 - fx) * z[i] + fx * z[i + 1]
+    if y <= ys[0]:
+        j, fy = 0, 0.0
+    elif y >= ys[ny - 1]:
+        j, fy = ny - 2, 1.0
+    else:
+        j = _segment(ys, ny, y)
+        fy = (y - ys[j]) / (ys[j + 1] - ys[j])
+    z00 = z[i * ny + j]
+    z01 = z[i * ny + j + 1]
+    z10 = z[(i + 1) * ny + j]
+    z11 = z[(i + 1) * ny + j + 1]
+    return (1.0 - fx) * ((1.0 - fy) * z00 + fy * z01) + fx * ((1.0 - fy) * z10 + fy * z11)
+
+
+@njit(cache=True)
+def clip(x, lo, hi):
+    return lo if x < lo else (hi if x > hi else x)
+
+
+@njit(cache=True)
+def lag_factor(dt, tau):
+    """Exact discrete first-order-lag blend factor 1 - exp(-dt/tau) (tau <= 0: no lag)."""
+    if tau <= 0.0:
+        return 1.0
+    return 1.0 - math.exp(-dt / tau)
+
+
+@njit(cache=True)
+def delay_steps(delay, dt, nbuf):
+    """Whole plant steps of a transport delay, limited to what a ring buffer of nbuf holds."""
+    if delay <= 0.0 or dt <= 0.0:
+        return 0
+    k = int(delay / dt + 0.5)
+    return k if k < nbuf else nbuf - 1
+
+
+@njit(cache=True)
+def ring_read(buf, idx, nbuf, k):
+    """Value written k pushes ago (k = 0: the latest) in a ring buffer whose next slot is idx."""
+    j = idx - 1 - k
+    while j < 0:
+        j += nbuf
+    return buf[j]
+
+
+@njit(cache=True)
+def solve4(a, b):
+    """Solve the 4x4 system a @ x = b in place by Gaussian elimination with partial pivoting.
+
+    ``a`` (4, 4) and ``b`` (4,) are overwritten; the solution is returned in ``b``.
+    """
+    n = 4
+    for k in range(n):
+        p = k
+        big = abs(a[k, k])
+        for i in range(k + 1, n):
+            if abs(a[i, k]) > big:
+                big = abs(a[i, k])
+                p = i
+        if p != k:
+            for j in range(n):
+                t = a[k, j]
+                a[k, j] = a[p, j]
+                a[p, j] = t
+            t = b[k]
+            b[k] = b[p]
+            b[p] = t
+        piv = a[k, k]
+        for i in range(k + 1, n):
+            f = a[i, k] / piv
+            if f != 0.0:
+                for j in range(k, n):
+                    a[i, j] -= f * a[k, j]
+                b[i] -= f * b[k]
+    for k in range(n - 1, -1, -1):
+        s = b[k]
+        for j in range(k + 1, n):
+            s -= a[k, j] * b[j]
+        b[k] = s / a[k, k]
+    return b
+
+
+def as_f8(values) -> np.ndarray:
+    """Contiguous float64 copy (what every kernel expects)."""
+    return np.ascontiguousarray(np.asarray(values, dtype=np.float64))

@@ -1,0 +1,64 @@
+"""Longitudinal tyre force (Pacejka magic formula) and axle normal loads.
+
+Slip ratio with a low-speed floor::
+
+    kappa = (w r - v) / max(|v|, v_low)
+
+The floor keeps kappa finite at standstill; with the linearly implicit update the tyre
+then behaves as a stiff damper around zero relative speed instead of chattering.
+
+Force (pure longitudinal slip)::
+
+    Fx = mu Fz sin(C atan(B kappa - E (B kappa - atan(B kappa))))
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True)
+def slip_ratio(w, radius, v, v_low):
+    """Slip ratio and its partial derivatives (kappa, dk/dw, dk/dv)."""
+    av = abs(v)
+    if av > v_low:
+        d = av
+        dk_dv = -w * radius / (v * av)
+    else:
+        d = v_low
+        dk_dv = -1.0 / v_low
+    return (w * radius - v) / d, radius / d, dk_dv
+
+
+@njit(cache=True)
+def magic_formula(kappa, fz, mu, b, c, e):
+    """Longitudinal force Fx (N) and dFx/dkappa for normal load fz (N)."""
+    if fz <= 0.0:
+        return 0.0, 0.0
+    bk = b * kappa
+    at = math.atan(bk)
+    phi = bk - e * (bk - at)
+    dphi = b - e * (b - b / (1.0 + bk * bk))
+    ang = c * math.atan(phi)
+    d = mu * fz
+    return d * math.sin(ang), d * math.cos(ang) * c / (1.0 + phi * phi) * dphi
+
+
+@njit(cache=True)
+def normal_loads(mass, g, cos_th, specific_force, front_static, h_cg, wheelbase):
+    """Front and rear axle loads (N) with longitudinal load transfer.
+
+    ``specific_force`` is a_x + g sin(grade): what an accelerometer reads, and what
+    shifts load to the front axle when braking or going downhill.
+    """
+    dz = mass * specific_force * h_cg / wheelbase
+    w = mass * g * cos_th
+    fzf = w * front_static - dz
+    fzr = w * (1.0 - front_static) + dz
+    if fzf < 0.0:
+        fzf = 0.0
+    if fzr < 0.0:
+        fzr = 0.0
+    return fzf, fzr
