@@ -35,7 +35,7 @@ from ..errors import InfeasibleError, NumericalError, UsageError, VerificationEr
 from .formulation import PoleRegion, full_problem, projected_problem
 from .plant import Controller, Plant
 from .reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
-from .scaling import compute_scaling, identity_scaling
+from .scaling import Scaling, compute_scaling, identity_scaling
 from .solve import solve
 from .verify import check_closed_loop
 
@@ -256,6 +256,14 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
                               details={"status": r1.status, "info": info})
     g_opt = prob1.values(r1.x)["g"]
     info["gamma_first"] = sc.unscale_gamma(g_opt)
+    if opts.scale and g_opt > 0:
+        # one common factor on z so that gamma ~ 1: the -gamma I blocks then have the size
+        # of the identity in the coupling LMI (a gamma of 1e3 made the margin invisible)
+        cz = float(2.0 ** np.round(np.log2(sc.unscale_gamma(g_opt))))
+        sc = Scaling(sc.T, sc.Su, sc.Sy, cz)
+        Ps = [sc.apply(p) for p in P0]
+        g_opt = info["gamma_first"] / cz
+        info["scaling"]["z"] = cz
     Tcoord = np.eye(Ps[0].A.shape[0])
 
     # -- stage 3: refine in Lyapunov-balanced coordinates ---------------------------------

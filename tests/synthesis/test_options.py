@@ -1,0 +1,62 @@
+"""Options: pole regions, fallback reporting, refusals, lazy import."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import load, to_ss
+from ulmlpv.errors import UsageError
+from ulmlpv.synthesis import hinfsyn
+
+
+def test_pole_region_is_respected():
+    P = to_ss(load("SGC97_Example7_Hinf"))
+    K0, CL0, g0, info0 = hinfsyn(P, 1, 1)
+    poles0 = np.linalg.eigvals(CL0.A)
+    r_max = 0.5 * np.max(np.abs(poles0))
+    alpha = 0.5
+    K, CL, g, info = hinfsyn(P, 1, 1, r_max=r_max, alpha_min=alpha, zeta_min=0.3)
+    p = np.linalg.eigvals(CL.A)
+    assert np.max(np.abs(p)) < r_max
+    assert np.max(p.real) < -alpha
+    assert np.min(-p.real / np.abs(p)) > 0.3
+    assert info["verification"]["vertices"][0]["region"]["ok"]
+    assert g >= g0 / 1.01 * (1 - 1e-6)  # a region can only cost performance
+
+
+def test_info_reports_the_chain_and_margins():
+    P = to_ss(load("RCT_hinfopt_Problem2"))
+    K, CL, g, info = hinfsyn(P, 1, 1)
+    assert info["step"] == "backoff" and info["verified"]
+    assert g == pytest.approx(info["gamma_opt"] * 1.01, rel=1e-12)
+    v = info["verification"]
+    assert v["lmi"]["worst_rel_margin"] > -1e-7
+    assert v["vertices"][0]["stable"] and v["vertices"][0]["norm"] <= g
+    assert set(info["timings"]) >= {"build", "solver_total", "verify", "total"}
+    assert all("status" in s for s in info["solves"])
+
+
+def test_unknown_option_and_bad_partition():
+    P = to_ss(load("RCT_hinfopt_Problem2"))
+    with pytest.raises(UsageError, match="gamma_bakcoff"):
+        hinfsyn(P, 1, 1, gamma_bakcoff=1.1)
+    with pytest.raises(UsageError):
+        hinfsyn(P, 3, 1)
+
+
+def test_cvxpy_backend_gives_the_same_gamma():
+    P = to_ss(load("BenMX07_Ex6_3"))
+    g1 = hinfsyn(P, 1, 1)[3]["gamma_opt"]
+    g2 = hinfsyn(P, 1, 1, backend="cvxpy")[3]["gamma_opt"]
+    assert g1 == pytest.approx(g2, rel=1e-5)
+
+
+def test_import_is_lazy():
+    code = ("import sys, ulmlpv.synthesis as s; "
+            "assert 'cvxpy' not in sys.modules and 'control' not in sys.modules "
+            "and 'clarabel' not in sys.modules, sorted(m for m in sys.modules if "
+            "m.split('.')[0] in ('cvxpy', 'control', 'clarabel')); "
+            "assert callable(s.hinfsyn)")
+    subprocess.run([sys.executable, "-c", code], check=True)
