@@ -13,6 +13,7 @@ The pedal is the signed pedal position in percent, u in [-100, 100]
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -208,8 +209,8 @@ class SimulationConfig(_Strict):
 
     @model_validator(mode="after")
     def _rates(self):
-        ratio = self.controller_dt / self.plant_dt
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        ratio = self.controller_dt / self.plant_dt  # inf for a subnormal plant_dt: round() would raise
+        if not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(
                 f"controller_dt must be a whole multiple of plant_dt, got {self.controller_dt} / {self.plant_dt}"
             )
