@@ -8,6 +8,7 @@ was found. Nothing is written while loading.
 from __future__ import annotations
 
 import copy
+import errno
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,12 @@ from ulmlpv.errors import ConfigError
 
 MAX_FILE_BYTES = 1_000_000
 MAX_EXTENDS_DEPTH = 8
+#: YAML nesting limit (after alias expansion); a scenario needs about 5 levels.
+MAX_YAML_DEPTH = 64
+#: Limit on the number of YAML nodes once aliases are expanded (a scenario has a few
+#: hundred). Aliases of aliases grow exponentially ("billion laughs"); without this
+#: limit the key-line walk and validation would never finish.
+MAX_YAML_NODES = 100_000
 
 
 def default_config_dir() -> Path:
@@ -53,16 +60,25 @@ class LoadedScenario:
 
 # --------------------------------------------------------------------------- YAML
 def _read_text(path: Path) -> str:
-    if not path.exists():
-        raise ConfigError(f"{path}: no such file")
-    if path.is_dir():
-        raise ConfigError(f"{path}: is a directory, expected a YAML scenario file")
+    # One bounded read: a device such as /dev/zero must not be read forever, and the
+    # error depends on what open() says rather than on a racy exists()/is_dir().
     try:
-        data = path.read_bytes()
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        if path.is_symlink():
+            raise ConfigError(f"{path}: no such file (a symbolic link whose target does not exist)") from None
+        raise ConfigError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a directory, expected a YAML scenario file") from None
     except OSError as exc:
-        raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from None
+        if exc.errno == errno.ELOOP:
+            raise ConfigError(f"{path}: cannot be read (a loop of symbolic links)") from None
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    except ValueError as exc:  # an embedded NUL byte in the name
+        raise ConfigError(f"{str(path)!r}: not a usable file name ({exc})") from None
     if len(data) > MAX_FILE_BYTES:
-        raise ConfigError(f"{path}: {len(data)} bytes, larger than the {MAX_FILE_BYTES}-byte limit for a scenario")
+        raise ConfigError(f"{path}: larger than the {MAX_FILE_BYTES}-byte limit for a scenario")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -70,38 +86,129 @@ def _read_text(path: Path) -> str:
         raise ConfigError(f"{path}:{line}: not valid UTF-8 (byte 0x{data[exc.start]:02x} at offset {exc.start})") from None
 
 
+class _GuardedSafeLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with limits on nesting and on alias expansion.
+
+    Sizes are computed bottom-up while composing, so the cost is linear in the
+    text even for an alias bomb; an alias to a node still being composed (a
+    recursive structure) is refused. Constructor failures outside PyYAML's own
+    error classes (an integer of more than 4300 digits, a date such as
+    2020-13-45) become YAML errors with the value's position.
+    """
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+        self._sizes: dict[int, tuple[int, int]] = {}  # id(node) -> (expanded nodes, expanded depth)
+
+    def _refuse(self, problem: str, mark):
+        raise yaml.composer.ComposerError(None, None, problem, mark)
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                self._refuse(f"nested deeper than {MAX_YAML_DEPTH} levels", event.start_mark)
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        if isinstance(event, yaml.AliasEvent):
+            if id(node) not in self._sizes:
+                self._refuse(f"alias *{event.anchor} refers to a node that contains it (recursive)", event.start_mark)
+            size, depth = self._sizes[id(node)]
+            if self._depth + depth > MAX_YAML_DEPTH:
+                self._refuse(f"nested deeper than {MAX_YAML_DEPTH} levels once aliases are expanded", event.start_mark)
+            return node
+        if isinstance(node, yaml.MappingNode):
+            children = [c for pair in node.value for c in pair]
+        elif isinstance(node, yaml.SequenceNode):
+            children = node.value
+        else:
+            children = []
+        size = 1 + sum(self._sizes[id(c)][0] for c in children)
+        depth = 1 + max((self._sizes[id(c)][1] for c in children), default=0)
+        if size > MAX_YAML_NODES:
+            self._refuse(
+                f"more than {MAX_YAML_NODES} values once aliases are expanded (an alias bomb?)", node.start_mark
+            )
+        self._sizes[id(node)] = (size, depth)
+        return node
+
+    def construct_object(self, node, deep=False):
+        try:
+            return super().construct_object(node, deep=deep)
+        except (ValueError, OverflowError) as exc:
+            what = f"the value {node.value[:40]!r}" if isinstance(node.value, str) else f"this {node.id}"
+            raise yaml.constructor.ConstructorError(
+                None, None, f"cannot read {what} ({str(exc)[:200]})", node.start_mark
+            ) from None
+
+
+def _yaml_error(exc: yaml.YAMLError, name: str) -> ConfigError:
+    mark = getattr(exc, "problem_mark", None)
+    where = f"{name}:{mark.line + 1}" if mark is not None else name
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    return ConfigError(f"{where}: not valid YAML ({problem})")
+
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
 def parse_yaml(text: str, name: str) -> tuple[Any, dict[tuple, Source]]:
     """Parse YAML safely and return (data, {key path: Source with line}).
 
-    Only the standard YAML tags of the safe loader are accepted; the node
-    graph is walked once to record the line of every mapping key.
+    Only the standard YAML tags of the safe loader are accepted; nesting and
+    alias expansion are bounded (:data:`MAX_YAML_DEPTH`, :data:`MAX_YAML_NODES`);
+    a key given twice in one mapping is an error (PyYAML would silently keep the
+    last). The node graph is walked once, before construction (which rewrites
+    merge keys in place), to record the line of every key.
     """
-    try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{name}:{mark.line + 1}" if mark is not None else name
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{where}: not valid YAML ({problem})") from None
     lines: dict[tuple, Source] = {}
 
-    def walk(n, path):
+    def record(p, line, merged):
+        if merged:  # a key from a `<<: *anchor` merge: an explicit key of the same name wins
+            lines.setdefault(p, Source(name, line))
+        else:
+            lines[p] = Source(name, line)
+
+    def walk(n, path, merged=False):
         if isinstance(n, yaml.MappingNode):
+            seen: dict[tuple, int] = {}
             for k, v in n.value:
-                key = k.value if isinstance(k, yaml.ScalarNode) else str(k)
+                if isinstance(k, yaml.ScalarNode) and k.tag == _MERGE_TAG:
+                    for m in v.value if isinstance(v, yaml.SequenceNode) else [v]:
+                        walk(m, path, merged=True)
+                    continue
+                key = k.value if isinstance(k, yaml.ScalarNode) else f"<{k.id} key>"
                 p = path + (key,)
-                lines[p] = Source(name, k.start_mark.line + 1)
-                walk(v, p)
+                line = k.start_mark.line + 1
+                if isinstance(k, yaml.ScalarNode) and not merged:
+                    if (k.tag, k.value) in seen:
+                        dotted = ".".join(str(x) for x in p)
+                        raise ConfigError(
+                            f"{name}:{line}: {dotted}: duplicate key (first given on line {seen[k.tag, k.value]})"
+                        )
+                    seen[k.tag, k.value] = line
+                record(p, line, merged)
+                walk(v, p, merged)
         elif isinstance(n, yaml.SequenceNode):
             for i, v in enumerate(n.value):
                 p = path + (i,)
-                lines[p] = Source(name, v.start_mark.line + 1)
-                walk(v, p)
+                record(p, v.start_mark.line + 1, merged)
+                walk(v, p, merged)
 
-    if node is not None:
+    loader = _GuardedSafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None, lines
         walk(node, ())
-    return data, lines
+        return loader.construct_document(node), lines
+    except yaml.YAMLError as exc:
+        raise _yaml_error(exc, name) from None
+    finally:
+        loader.dispose()
 
 
 def _deep_merge(base: dict, top: dict) -> dict:
@@ -150,8 +257,11 @@ def _resolve_extends(name: str, scenario_path: Path, config_dir: Path) -> Path |
         candidates.append(scenario_path.parent / stem)
         candidates.append(config_dir / stem)
     for c in candidates:
-        if c.is_file():
-            return c
+        try:
+            if c.is_file():
+                return c
+        except (OSError, ValueError):  # a name too long for the file system, for example
+            continue
     return None
 
 
@@ -161,7 +271,8 @@ def _kind(v: Any) -> str:
     if isinstance(v, bool):
         return f"a boolean ({v})"
     if isinstance(v, (int, float)):
-        return f"a number ({v!r})"
+        r = repr(v) if not isinstance(v, int) or abs(v) < 10**40 else f"{str(v)[:12]}... ({len(str(abs(v)))} digits)"
+        return f"a number ({r})"
     if isinstance(v, str):
         return f"a string ({v[:40]!r})"
     if isinstance(v, list):
@@ -182,9 +293,12 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
     if not key or any(not p.strip() for p in parts):
         raise ConfigError(f"--set {text!r}: the key must be a dotted path such as ulm.alpha")
     try:
-        parsed = yaml.safe_load(value) if value.strip() else None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"--set {text!r}: the value is not valid YAML ({getattr(exc, 'problem', exc)})") from None
+        parsed = parse_yaml(value, "--set")[0] if value.strip() else None
+    except ConfigError as exc:  # "--set:LINE: not valid YAML (problem)" or a duplicate key
+        detail = exc.message.split(": ", 1)[-1]
+        if detail.startswith("not valid YAML"):
+            detail = detail[len("not valid YAML") :].strip(" ()")
+        raise ConfigError(f"--set {text!r}: the value is not valid YAML ({detail})") from None
     return parts, parsed
 
 
