@@ -136,6 +136,9 @@ P_BRK_PED = _P.add("brk_ped", 16)
 P_BRK_P = _P.add("brk_p", 16)
 P_BRK_WEPS = _P.add("brk_weps")
 P_ABS_MARGIN = _P.add("abs_margin")
+P_TCS_TAU = _P.add("tcs_tau")
+P_TCS_SLIP = _P.add("tcs_slip")
+P_TCS_GAIN = _P.add("tcs_gain")
 P_SV_STD = _P.add("sv_std")
 P_SV_Q = _P.add("sv_q")
 P_SA_STD = _P.add("sa_std")
@@ -174,6 +177,8 @@ X_WT = _X.add("wt")
 X_RIDX = _X.add("ridx")
 X_VM = _X.add("vm")
 X_AM = _X.add("am")
+X_TCS = _X.add("tcs")    # traction-control torque factor 0..1
+X_TAX = _X.add("tax")    # axle drive torque of the last step, N·m
 X_SCR = _X.add("scratch", 20)  # linear-solve workspace (no per-step allocation)
 X_BUF_B = _X.add("buf_b", NBUF)
 X_BUF_V = _X.add("buf_v", NBUF)
@@ -293,6 +298,9 @@ def pack_params(cfg: dict, mu_scale: float = 1.0, gear_lock: int = 0) -> np.ndar
     p[P_BRK_PED:P_BRK_PED + n] = bp["pedal_pct"]
     p[P_BRK_P:P_BRK_P + n] = bp["pressure_frac"]
     p[P_BRK_WEPS], p[P_ABS_MARGIN] = br["standstill_rads"], br["abs_margin"]
+    p[P_TCS_TAU] = 0.15     # torque recovery once the slip is back below the limit, s
+    p[P_TCS_SLIP] = 0.8 * _peak_slip(ty["B"], ty["C"], ty["E"])
+    p[P_TCS_GAIN] = 10.0    # 1/s per unit of excess slip
     p[P_SV_STD], p[P_SV_Q] = se["speed_noise_std"], se["speed_quantum"]
     p[P_SA_STD], p[P_SA_Q] = se["accel_noise_std"], se["accel_quantum"]
     p[P_S_DELAY] = se["delay_s"]
@@ -302,6 +310,14 @@ def pack_params(cfg: dict, mu_scale: float = 1.0, gear_lock: int = 0) -> np.ndar
     p[P_V_HOLD] = 0.05
     p[P_TAU_AF] = 0.1  # pitch response of the load transfer
     return p
+
+
+def _peak_slip(b: float, c: float, e: float) -> float:
+    """Slip ratio at the magic formula's force peak (numerically, on a fine grid)."""
+    k = np.linspace(1e-4, 1.0, 20001)
+    bk = b * k
+    f = np.sin(c * np.arctan(bk - e * (bk - np.arctan(bk))))
+    return float(k[np.argmax(f)])
 
 
 @njit(cache=True)
@@ -349,6 +365,7 @@ def plant_reset(x, p, v0, grade):
     x[X_VM] = vw
     x[X_AM] = x[X_AF]
     x[X_PEDF] = 15.0 if v0 > 0.0 else 0.0
+    x[X_TCS] = 1.0
 
 
 @njit(cache=True)
@@ -422,7 +439,18 @@ def plant_step(x, p, u, dt, grade, wind):
                           int(p[P_PM_NR]), p[P_PM_FRAC:P_PM_FRAC + 128])
     x[X_TPED] += (frac * (tfl + tfr) - x[X_TPED]) * lag_factor(dt, p[P_TAU_ENG])
     flim = limiter_factor(we, p[P_W_CUT], p[P_W_CUT_BAND]) * limiter_factor(v_out, p[P_V_LIMIT], p[P_V_LIMIT_BAND])
-    tped = flim * x[X_TPED]
+    # traction control: an integral slip limiter on the engine's pedal-path torque keeps the
+    # driven wheels below the slip of the tyre's force peak (ESC/TCS is standard equipment)
+    # slip speed beyond max(tcs_slip |v|, 0.5 m/s), in units of slip ratio
+    dv_f = wf * r - v - max(p[P_TCS_SLIP] * abs(v), 0.5)
+    dv_r = wr * r - v - max(p[P_TCS_SLIP] * abs(v), 0.5)
+    excess = max(dv_f if s > 0.0 else -1.0, dv_r if s < 1.0 else -1.0) / max(abs(v), 1.0)
+    if excess > 0.0:
+        x[X_TCS] -= dt * p[P_TCS_GAIN] * excess
+    else:
+        x[X_TCS] += (1.0 - x[X_TCS]) * lag_factor(dt, p[P_TCS_TAU])
+    x[X_TCS] = clip(x[X_TCS], 0.0, 1.0)
+    tped = flim * x[X_TCS] * x[X_TPED]
     tfr_idle, _ = friction_torque(p[P_W_IDLE], p[P_FR_C0], p[P_FR_C1], p[P_FR_C2])
     tidle, dtidle = idle_governor(we, p[P_W_IDLE], p[P_K_IDLE], p[P_T_IDLE_MAX], tfr_idle)
     if tped >= tidle:
@@ -543,6 +571,7 @@ def plant_step(x, p, u, dt, grade, wind):
     x[X_UT] = ut
     x[X_UB] = ub
     x[X_TENG] = te
+    x[X_TAX] = tax
     x[X_FX] = fxf + fxr
     x[X_WT] = i_tot * (s * wf_n + (1.0 - s) * wr_n)
 

@@ -1,0 +1,13 @@
+import pytest
+
+from ulmlpv.vehicle import Vehicle
+
+
+@pytest.fixture(scope="session", params=["sedan", "bmw_m8"])
+def preset(request):
+    return request.param
+
+
+@pytest.fixture(scope="session")
+def vehicles():
+    return {name: Vehicle.from_preset(name) for name in ("sedan", "bmw_m8")}

@@ -1,0 +1,199 @@
+"""Identification of the nominal model's characteristics on the truth plant (a test bench).
+
+Procedure (every run starts from ``plant_reset`` at the test speed, flat road, no wind):
+
+1. **Throttle map, chassis dyno.** For each speed v on ``v_grid`` and pedal u on
+   ``u_grid`` the roller holds the car at v (the speed state is reset to v after every
+   plant step; engine, converter, gearbox, wheels and tyre slip evolve freely) while u is
+   held for ``settle_s``; the net longitudinal force the car would accelerate with,
+   F_net = m dv/dt, is averaged over the last ``average_s``. The nominal model needs
+   F_t(u, v) = F_net + R_nom(v): the force its own eq. 10 balances against its own
+   resistance R_nom (aero drag, plus rolling resistance if ``include_rolling``). So F_t
+   contains all the road load the nominal leaves out; F_t(0, v) < 0 is the coast force.
+   The gear is whatever the shift schedule selects at (u, v) from a fresh start.
+2. **Brake map.** Same bench, pedal -u_b at the speeds ``brake_speeds``:
+   F_b(u_b) = mean over speeds of F_net(-u_b, v) - F_net(0, v) (the brake's own part).
+3. **Monotone clean-up.** F_t is made non-decreasing in u and F_b non-increasing
+   (running max/min) so that the pedal inverse is unique; the largest correction is
+   recorded in ``meta["monotone_fix_N"]``.
+4. **Actuator time constant (step tests).** At ``step_speed`` on the bench, a throttle
+   step ``throttle_step`` and a brake step ``brake_step``; each T is the time from the
+   step to 63.2 % of the force change (the best single-lag fit through dead time and
+   lag). The nominal T is their mean; both are kept in ``meta``.
+
+The bench reads only what a real one measures (force at the roller for the held
+speed, time); mass and drag coefficients are the nominal's own (known) data.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..errors import ConfigError
+from . import kernel as K
+from .nominal import NominalModel
+
+
+@njit(cache=True)
+def dyno_run(x, p, u, v_hold, dt, force):
+    """Run the plant on a speed-holding roller: pedal u[k] for step k; force[k] = m dv/dt."""
+    for k in range(len(u)):
+        K.plant_step(x, p, u[k], dt, 0.0, 0.0)
+        force[k] = p[K.P_MASS] * x[K.X_A]
+        x[K.X_V] = v_hold
+        x[K.X_HELD] = 0.0
+
+
+@njit(cache=True)
+def _map(p, v_grid, pedals, n_steps, n_avg, dt, out):
+    """out[i, j] = settled F_net at pedal pedals[i], speed v_grid[j]."""
+    x = np.zeros(K.NX)
+    u = np.empty(n_steps)
+    f = np.empty(n_steps)
+    for j in range(len(v_grid)):
+        for i in range(len(pedals)):
+            K.plant_reset(x, p, v_grid[j], 0.0)
+            u[:] = pedals[i]
+            dyno_run(x, p, u, v_grid[j], dt, f)
+            out[i, j] = np.mean(f[n_steps - n_avg:])
+
+
+def _bench_force(vehicle, v, u_seq, dt):
+    x, p = vehicle.kernel_data()
+    K.plant_reset(x, p, float(v), 0.0)
+    f = np.empty(len(u_seq))
+    dyno_run(x, p, np.ascontiguousarray(u_seq, dtype=float), float(v), dt, f)
+    return f
+
+
+def _time_constant(f, k_step, dt, settle_avg):
+    f0 = np.mean(f[k_step - settle_avg:k_step])
+    f1 = np.mean(f[-settle_avg:])
+    if abs(f1 - f0) < 1e-6:
+        raise ConfigError("identification step test: the step did not change the force")
+    frac = (f[k_step:] - f0) / (f1 - f0)
+    hit = np.flatnonzero(frac >= 1.0 - math.exp(-1.0))
+    return float((hit[0] + 1) * dt) if len(hit) else float("nan")
+
+
+def steady_state_map(vehicle, v_grid, pedals, settle_s=4.0, average_s=1.0, dt=1e-3) -> np.ndarray:
+    """Settled bench force F_net (N), shape (len(pedals), len(v_grid)); pedal signed (%)."""
+    n_steps = int(round(settle_s / dt))
+    n_avg = max(1, int(round(average_s / dt)))
+    if n_avg >= n_steps:
+        raise ConfigError("identification: average_s must be shorter than settle_s")
+    out = np.zeros((len(pedals), len(v_grid)))
+    _, p = vehicle.kernel_data()
+    _map(p, np.ascontiguousarray(v_grid, float), np.ascontiguousarray(pedals, float), n_steps, n_avg, dt, out)
+    return out
+
+
+def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_speeds=(10.0, 20.0),
+                     settle_s: float = 4.0, average_s: float = 1.0, dt: float = 1e-3,
+                     include_rolling: bool = False, step_speed: float = 15.0,
+                     throttle_step=(15.0, 30.0), brake_step=(0.0, 30.0), mass: float | None = None) -> NominalModel:
+    """Identify a :class:`NominalModel` on a built-in :class:`~ulmlpv.vehicle.Vehicle`.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    v_grid : array_like, optional
+        Bench speeds, m/s (default 0..8 m/s by 1, 8..14 by 1.5, then by 2.5 up to
+        min(40, 0.8 v_max)).
+    u_grid, u_b_grid : array_like, optional
+        Throttle / brake pedal grids, % (default 0..100 in 5 % / 10 % steps).
+    brake_speeds : sequence of float
+        Speeds of the brake map, m/s.
+    settle_s, average_s, dt : float
+        Hold time per point, averaging window, plant step (s).
+    include_rolling : bool
+        Put crr m g into the nominal resistance (default False: aero only, as the paper).
+    step_speed, throttle_step, brake_step
+        Step tests for T (m/s; (from, to) pedal in %).
+    mass : float, optional
+        Nominal mass (default the vehicle's total mass).
+    """
+    if not hasattr(vehicle, "kernel_data"):
+        raise ConfigError("identify_nominal needs the built-in Vehicle (a user plant has no test bench); "
+                          "give the nominal characteristics in the config instead")
+    cfg = vehicle.cfg
+    v_top = min(40.0, 0.8 * vehicle.v_max)
+    if v_grid is None:  # dense where converter slip and low gears bend the map
+        v_grid = np.r_[np.arange(0.0, 8.0, 1.0), np.arange(8.0, 14.0, 1.5), np.arange(14.0, v_top + 1e-9, 2.5)]
+    v_grid = np.asarray(v_grid, float)
+    u_grid = np.linspace(0.0, 100.0, 21) if u_grid is None else np.asarray(u_grid, float)
+    u_b_grid = np.linspace(0.0, 100.0, 11) if u_b_grid is None else np.asarray(u_b_grid, float)
+    m = vehicle.mass if mass is None else float(mass)
+    rho, cd, area = cfg["aero"]["rho_air"], cfg["aero"]["c_d"], cfg["aero"]["area_m2"]
+    crr = float(cfg["rolling"]["crr0"]) if include_rolling else 0.0
+    proto = NominalModel(m, rho, cd, area, 1.0, np.array([0.0, 100.0]), np.array([0.0, 1.0]),
+                         np.zeros((2, 2)), np.array([0.0, 100.0]), np.zeros(2), crr)
+    f_thr = steady_state_map(vehicle, v_grid, u_grid, settle_s, average_s, dt)
+    F_t = f_thr + proto.resistance(v_grid)[None, :]
+    F_t_mono = np.maximum.accumulate(F_t, axis=0)
+    bs = np.asarray(brake_speeds, float)
+    f_brk = steady_state_map(vehicle, bs, -u_b_grid, settle_s, average_s, dt)
+    F_b = np.mean(f_brk - f_brk[0:1, :], axis=1)
+    F_b[0] = 0.0
+    F_b_mono = np.minimum.accumulate(F_b)
+    # a strictly monotone table keeps the inverse unique (1 mN per grid step)
+    F_t_mono = F_t_mono + 1e-3 * np.arange(len(u_grid))[:, None]
+    F_b_mono = F_b_mono - 1e-3 * np.arange(len(u_b_grid))
+    # step tests
+    n_pre, n_post = int(round(settle_s / dt)), int(round(settle_s / dt))
+    avg = max(1, int(round(average_s / dt)))
+    u_seq = np.r_[np.full(n_pre, throttle_step[0]), np.full(n_post, throttle_step[1])]
+    T_thr = _time_constant(_bench_force(vehicle, step_speed, u_seq, dt), n_pre, dt, avg)
+    u_seq = np.r_[np.full(n_pre, -brake_step[0]), np.full(n_post, -brake_step[1])]
+    T_brk = _time_constant(_bench_force(vehicle, step_speed, u_seq, dt), n_pre, dt, avg)
+    if not (math.isfinite(T_thr) and math.isfinite(T_brk)):
+        raise ConfigError("identification step test did not settle; lengthen settle_s")
+    meta = {
+        "procedure": "chassis-dyno steady state + step tests (ulmlpv.vehicle.identification)",
+        "vehicle": vehicle.name, "settle_s": settle_s, "average_s": average_s, "dt": dt,
+        "brake_speeds": bs.tolist(), "brake_speed_spread_N": float(np.max(np.ptp(f_brk - f_brk[0:1], axis=1))),
+        "T_throttle": T_thr, "T_brake": T_brk, "include_rolling": include_rolling,
+        "monotone_fix_N": float(max(np.max(F_t_mono - F_t), np.max(F_b - F_b_mono))),
+        "step_speed": step_speed, "throttle_step": list(throttle_step), "brake_step": list(brake_step),
+    }
+    return NominalModel(m, rho, cd, area, 0.5 * (T_thr + T_brk), u_grid, v_grid, F_t_mono, u_b_grid, F_b_mono,
+                        crr, 9.81, meta)
+
+
+@njit(cache=True)
+def _open_loop(x, p, u, dt, grade, wind, rec):
+    out = np.zeros(K.N_OUT)
+    for k in range(len(u)):
+        K.plant_step(x, p, u[k], dt, grade, wind)
+        K.plant_outputs(x, p, out)
+        rec[k, 0] = out[K.O_T]
+        rec[k, 1] = out[K.O_V]
+        rec[k, 2] = out[K.O_A]
+        rec[k, 3] = out[K.O_GEAR]
+        rec[k, 4] = out[K.O_POS]
+        rec[k, 5] = out[K.O_WE]
+        rec[k, 6] = out[K.O_AM]
+        rec[k, 7] = out[K.O_VM]
+        rec[k, 8] = out[K.O_NSHIFT]
+
+
+def run_open_loop(vehicle, u, duration: float, v0: float = 0.0, dt: float = 1e-3, grade: float = 0.0,
+                  wind: float = 0.0) -> dict:
+    """Proving-ground run: pedal ``u`` (a constant, or an array per plant step) for ``duration`` s.
+
+    Returns a dict of arrays per plant step: t, v, a (true), gear, pos, engine_speed, a_m and
+    v_m (CAN signals before noise), n_shift (cumulative).
+    """
+    n = int(round(duration / dt))
+    u = np.full(n, float(u)) if np.ndim(u) == 0 else np.ascontiguousarray(u, dtype=float)[:n]
+    if len(u) != n:
+        raise ConfigError(f"run_open_loop: need {n} pedal samples, got {len(u)}")
+    x, p = vehicle.kernel_data()
+    K.plant_reset(x, p, float(v0), float(grade))
+    rec = np.zeros((n, 9))
+    _open_loop(x, p, u, float(dt), float(grade), float(wind), rec)
+    keys = ("t", "v", "a", "gear", "pos", "engine_speed", "a_m", "v_m", "n_shift")
+    return {k: rec[:, i] for i, k in enumerate(keys)}
