@@ -1,0 +1,150 @@
+"""Timing of the LMI synthesis against a plain cvxpy route, per problem size.
+
+    python benchmarks/bench_synthesis.py [--quick]
+
+For plant orders 4, 8, 12, 16 and 1 or 8 vertices (seeded random plants with common B2,
+C2, D12, D21), prints for
+
+* ``ulmlpv``: the full pipeline of :func:`ulmlpv.synthesis.hinfsyn_polytopic`
+  (projected gamma solve, two refinement passes, conditioning solve, reconstruction,
+  verification at the vertices and on a 3**p grid) with problem data assembled directly
+  for Clarabel;
+* ``naive``: the same SGC97 LMIs (min gamma, one solve) written as cvxpy expressions per
+  vertex and solved by ``prob.solve(solver=CLARABEL)``, no scaling, no verification;
+
+the build/compile time, the solver time, the verification time, the total and the
+overhead ratio ``total / solver``. Note that the ulmlpv route makes several solver calls
+(its solver time is the sum), the naive route one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def random_polytope(n, nvert, seed, nw=2, nz=2, nu=1, ny=1):
+    import control
+
+    rng = np.random.default_rng(seed)
+    A0 = rng.standard_normal((n, n)) / np.sqrt(n) - 1.2 * np.eye(n)
+    B1 = 0.5 * rng.standard_normal((n, nw))
+    B2 = rng.standard_normal((n, nu))
+    C1 = 0.5 * rng.standard_normal((nz, n))
+    C2 = rng.standard_normal((ny, n))
+    D12 = np.vstack([np.zeros((nz - nu, nu)), np.eye(nu)])
+    D21 = np.hstack([np.zeros((ny, nw - ny)), np.eye(ny)])
+    p = int(round(np.log2(nvert)))
+    dirs = [0.1 * rng.standard_normal((n, n)) / np.sqrt(n) for _ in range(p)]
+    out = []
+    for k in range(nvert):
+        bits = [(k >> (p - 1 - j)) & 1 for j in range(p)]
+        A = A0 + sum((2 * b - 1) * Dj for b, Dj in zip(bits, dirs))
+        out.append(control.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]),
+                              np.block([[np.zeros((nz, nw)), D12],
+                                        [D21, np.zeros((ny, nu))]])))
+    return out
+
+
+def naive_cvxpy(vertices, nmeas, ncon):
+    """Plain cvxpy: SGC97 LMIs per vertex as expressions, one solve."""
+    import cvxpy as cp
+
+    t0 = time.perf_counter()
+    V0 = vertices[0]
+    n = V0.nstates
+    nw, nz = V0.ninputs - ncon, V0.noutputs - nmeas
+    B = np.asarray(V0.B); C = np.asarray(V0.C); D = np.asarray(V0.D)
+    B2, C2 = B[:, nw:], C[nz:]
+    D12, D21 = D[:nz, nw:], D[nz:, :nw]
+    X = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((n, n), symmetric=True)
+    g = cp.Variable()
+    cons = [cp.bmat([[X, np.eye(n)], [np.eye(n), Y]]) >> 1e-8 * np.eye(2 * n)]
+    for V in vertices:
+        A = np.asarray(V.A); B1 = np.asarray(V.B)[:, :nw]
+        C1 = np.asarray(V.C)[:nz]; D11 = np.asarray(V.D)[:nz, :nw]
+        Ah = cp.Variable((n, n)); Bh = cp.Variable((n, nmeas))
+        Ch = cp.Variable((ncon, n)); Dh = cp.Variable((ncon, nmeas))
+        p11 = A @ X + X @ A.T + B2 @ Ch + (B2 @ Ch).T
+        p21 = Ah + (A + B2 @ Dh @ C2).T
+        p22 = A.T @ Y + Y @ A + Bh @ C2 + (Bh @ C2).T
+        p31 = (B1 + B2 @ Dh @ D21).T
+        p32 = (Y @ B1 + Bh @ D21).T
+        p41 = C1 @ X + D12 @ Ch
+        p42 = C1 + D12 @ Dh @ C2
+        p43 = D11 + D12 @ Dh @ D21
+        M = cp.bmat([[p11, p21.T, p31.T, p41.T],
+                     [p21, p22, p32.T, p42.T],
+                     [p31, p32, -g * np.eye(nw), p43.T],
+                     [p41, p42, p43, -g * np.eye(nz)]])
+        cons.append(0.5 * (M + M.T) << -1e-8 * np.eye(M.shape[0]))
+    prob = cp.Problem(cp.Minimize(g), cons)
+    prob.solve(solver=cp.CLARABEL)
+    t1 = time.perf_counter()
+    st = prob.solver_stats.solve_time
+    return {"status": prob.status, "gamma": float(g.value) if g.value is not None else np.nan,
+            "total": t1 - t0, "solver": st, "build": (t1 - t0) - st}
+
+
+def ours(vertices, nmeas, ncon):
+    from ulmlpv.synthesis import hinfsyn_polytopic
+
+    t0 = time.perf_counter()
+    res = hinfsyn_polytopic(vertices, nmeas, ncon, grid_points=3 if len(vertices) > 1 else 0,
+                            raise_on_failure=False)
+    t1 = time.perf_counter()
+    tm = res.info["timings"]
+    build = tm.get("build", 0.0) + sum(v for k, v in tm.items() if k.endswith("_setup"))
+    return {"status": res.info["step"] + ("" if res.info["verified"] else " (NOT verified)"),
+            "gamma": res.gamma, "gamma_opt": res.info["gamma_opt"], "total": t1 - t0,
+            "solver": tm["solver_total"], "build": build, "verify": tm.get("verify", 0.0),
+            "solves": len(res.info["solves"])}
+
+
+def _guard(route, V):
+    """Run a route; a failure is a row of the table, not the end of the run."""
+    import warnings
+
+    t0 = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return route(V, 1, 1)
+    except Exception as exc:  # noqa: BLE001 - reported in the table
+        t = time.perf_counter() - t0
+        return {"status": f"FAILED {type(exc).__name__}", "gamma": np.nan, "gamma_opt": np.nan,
+                "total": t, "solver": np.nan, "build": np.nan, "verify": np.nan, "solves": 0}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="orders 4 and 8 only")
+    args = ap.parse_args()
+    orders = (4, 8) if args.quick else (4, 8, 12, 16)
+    # warm-up: first calls pay for imports and thread pools
+    ours(random_polytope(3, 1, 0), 1, 1)
+    naive_cvxpy(random_polytope(3, 1, 0), 1, 1)
+    hdr = (f"{'route':7s} {'status':22s} {'gamma':>10s} {'solves':>6s} {'build':>7s} "
+           f"{'solver':>7s} {'verify':>7s} {'total':>7s} {'total/solver':>12s}")
+    for nvert in (1, 8):
+        for n in orders:
+            V = random_polytope(n, nvert, seed=1000 + 100 * n + nvert)
+            print(f"\n== plant order {n}, {nvert} vertices  (times in s)")
+            print(hdr)
+            o = _guard(ours, V)
+            nv = _guard(naive_cvxpy, V)
+            print(f"{'ulmlpv':7s} {o['status'][:22]:22s} {o['gamma']:10.5g} {o['solves']:6d} "
+                  f"{o['build']:7.3f} {o['solver']:7.3f} {o['verify']:7.3f} {o['total']:7.3f} "
+                  f"{o['total'] / o['solver']:12.2f}")
+            print(f"{'naive':7s} {nv['status'][:22]:22s} {nv['gamma']:10.5g} {1:6d} "
+                  f"{nv['build']:7.3f} {nv['solver']:7.3f} {'-':>7s} {nv['total']:7.3f} "
+                  f"{nv['total'] / nv['solver']:12.2f}")
+            print(f"        (ulmlpv gamma_opt {o['gamma_opt']:.6g}; certified gamma is "
+                  f"gamma_opt x back-off)")
+
+
+if __name__ == "__main__":
+    main()
