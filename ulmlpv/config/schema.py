@@ -63,10 +63,18 @@ class NominalConfig(_Strict):
     """Nominal model (paper eqs. 10-15). Read by: synth, simulate."""
 
     source: Literal["identify", "config"] = "identify"
+    file: str | None = Field(None, description="nominal model JSON (source: config), as NominalModel.save writes")
     actuator_T: float | None = Field(None, gt=0.0, le=10.0, description="s; None = identified")
     mass_kg: float | None = Field(None, gt=0.0, le=1.0e5, description="None = the preset's")
     include_rolling_resistance: bool = False
     gain_kind: Literal["secant", "slope"] = "secant"
+    gain_floor_pct: float = Field(5.0, gt=0.0, lt=100.0, description="gains looked up at |u| >= this, %")
+
+    @model_validator(mode="after")
+    def _file(self):
+        if self.source == "config" and not self.file:
+            raise ValueError("source: config needs file: (a nominal model JSON)")
+        return self
 
 
 # --------------------------------------------------------------------------- ULM
@@ -89,6 +97,8 @@ class UlmConfig(_Strict):
     accel_source: Literal["measured", "filter"] = "measured"
     schedule_alpha: bool = False
     alpha_range: tuple[float, float] = (2.0, 20.0)
+    ip_kp: float = Field(1.0, ge=0.0, le=100.0, description="iP/iPI baseline: K_P, 1/s")
+    ip_ki: float = Field(0.25, ge=0.0, le=100.0, description="iP/iPI baseline: K_I, 1/s^2 (0 = iP)")
 
     @model_validator(mode="after")
     def _range(self):
@@ -173,7 +183,7 @@ class SynthesisConfig(_Strict):
     lyapunov_bound: float | None = Field(None, gt=0.0, le=1.0e12)
     pole_region: PoleRegionConfig = PoleRegionConfig()
     grid_points: int = Field(5, ge=2, le=50, description="per scheduling axis, a-posteriori check")
-    tolerance: float = Field(1e-8, gt=0.0, le=1e-2)
+    tolerance: float = Field(1e-9, gt=0.0, le=1e-2, description="Clarabel gap and feasibility tolerances")
 
 
 # --------------------------------------------------------------------------- simulation

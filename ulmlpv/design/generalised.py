@@ -106,6 +106,7 @@ class GeneralisedPlant:
     D21: np.ndarray
     D22: np.ndarray
     state_names: list[str] = field(default_factory=list)
+    e_row: np.ndarray | None = None  # tracking error v_ref - v as a row over the state (for analysis)
 
     def statespace(self):
         import control
@@ -253,4 +254,4 @@ def generalised_plant(
     D21 = np.zeros((1, nw))
     D21[0, WN] = -Wn.D[0, 0]
     D22 = np.zeros((1, 1))
-    return GeneralisedPlant(A, B1, B2, C1, C2, D11, D12, D21, D22, sb.names)
+    return GeneralisedPlant(A, B1, B2, C1, C2, D11, D12, D21, D22, sb.names, e)

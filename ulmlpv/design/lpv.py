@@ -119,7 +119,7 @@ def with_input_filter(A, B, C, D, tau_in: float):
     return Aa, Ba, Ca, np.zeros((1, 1))
 
 
-def design(spec: DesignSpec, name: str, log=None) -> DesignResult:
+def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = None) -> DesignResult:
     """Synthesise and verify one vehicle controller.
 
     Raises
@@ -145,6 +145,7 @@ def design(spec: DesignSpec, name: str, log=None) -> DesignResult:
         zeta_min=spec.zeta_min,
         gamma_backoff=spec.gamma_backoff,
         larger_backoff=max(1.05, spec.gamma_backoff),
+        **(extra_options or {}),
     )
     grid = res.info.get("grid") or {}
     if not grid.get("ok", False):

@@ -1,18 +1,24 @@
 """The pipeline's stages, as functions of (context, scenario).
 
-Each stage reads only the scenario sections listed in
-:data:`ulmlpv.config.schema.STAGE_SECTIONS`, keys its cache entry on them and
-on its upstream keys, and returns :class:`~ulmlpv.experiments.runs.StageOutcome`.
-A stage whose library part has not landed says so and raises
-:class:`~ulmlpv.errors.NotAvailableError` (exit 2); it never pretends.
+identify -> synth -> simulate; compare and tune-alpha build on synth (see
+:mod:`.compare` and :mod:`.tuning`). Each stage reads only the scenario sections listed
+in :data:`ulmlpv.config.schema.STAGE_SECTIONS`, keys its cache entry on them and on its
+upstream keys, writes its artefacts into the folder it is given, and returns a summary.
+A stage that fails raises (nothing is published); a stage whose library part has not
+landed raises :class:`~ulmlpv.errors.NotAvailableError` (exit 2).
 """
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+import numpy as np
+
 from ulmlpv.config.loader import LoadedScenario, section
 from ulmlpv.config.schema import STAGE_SECTIONS
-from ulmlpv.errors import NotAvailableError
-from ulmlpv.experiments.runs import Context
+from ulmlpv.errors import DivergenceError
+from ulmlpv.experiments.runs import Context, StageOutcome
 
 
 def stage_config(loaded: LoadedScenario, stage: str) -> dict:
@@ -20,24 +26,297 @@ def stage_config(loaded: LoadedScenario, stage: str) -> dict:
     return {name: section(loaded.scenario, name) for name in STAGE_SECTIONS[stage]}
 
 
-def _not_yet(stage: str, needs: str) -> NotAvailableError:
-    return NotAvailableError(
-        f"the '{stage}' stage is not available yet: it needs {needs}, which has not landed in this version",
-        hint="see the README's status table",
-    )
+def _jsonable(obj):
+    """Strip an info dict down to JSON (numpy -> lists, non-finite -> strings)."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if np.isfinite(f) else str(f)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (str, int, bool)) or obj is None:
+        return obj
+    return str(obj)
+
+
+def write_json(path: Path, obj) -> None:
+    path.write_text(json.dumps(_jsonable(obj), indent=1, sort_keys=True))
+
+
+# ----------------------------------------------------------------------------- identify
+def identify(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
+    """Steady-state and step tests on the truth plant -> nominal model (paper Fig. 1, eqs. 10-15)."""
+    from ulmlpv.experiments import build
+
+    sc = loaded.scenario
+
+    def write(folder: Path) -> dict:
+        nm = build.nominal_model(sc)
+        nm.save(folder / "nominal.json")
+        lo, hi = build.gain_box(sc, nm)
+        return {"mass_kg": nm.mass, "T_s": nm.T, "b_range": [lo, hi], "meta": _jsonable(nm.meta)}
+
+    return ctx.run_stage("identify", stage_config(loaded, "identify"), write)
+
+
+def load_nominal(outcome: StageOutcome):
+    from ulmlpv.vehicle.nominal import NominalModel
+
+    return NominalModel.load(outcome.path / "nominal.json")
+
+
+# ----------------------------------------------------------------------------- synth
+def _design_task(task):
+    """One controller synthesis (module-level: it may run in a worker process)."""
+    from ulmlpv.design.lpv import design
+
+    name, spec, opts = task
+    return design(spec, name, extra_options=opts)
+
+
+def synth_stage(ctx: Context, loaded: LoadedScenario) -> tuple[StageOutcome, StageOutcome]:
+    """Synthesise and verify LPV+ULM and LPV-only; returns (identify, synth) outcomes."""
+    from ulmlpv.experiments import build
+    from ulmlpv.experiments.parallel import run_tasks
+
+    sc = loaded.scenario
+    ident = identify(ctx, loaded)
+
+    def write(folder: Path) -> dict:
+        from ulmlpv.design.lpv import export_mat, save_controller
+
+        nm = load_nominal(ident)
+        specs = build.design_specs(sc, nm)
+        opts = build.synthesis_options(sc)
+        tasks = [(name, spec, opts) for name, spec in specs.items()]
+        ctx.log(f"synth: {len(tasks)} designs, box b in [{specs['lpv_only'].b_range[0]:.4g}, "
+                f"{specs['lpv_only'].b_range[1]:.4g}] N/%, P_d in {list(sc.design.speed_range)} m/s")
+        results = run_tasks(_design_task, tasks, jobs=min(ctx.jobs, len(tasks)), label="synth", quiet=ctx.quiet)
+        summary, report = {}, {}
+        for r in results:
+            save_controller(folder / f"controller_{r.name}.npz", r)
+            export_mat(folder / f"controller_{r.name}.mat", r)
+            grid = r.info.get("grid") or {}
+            summary[r.name] = {
+                "gamma": r.gamma,
+                "vertices": int(r.AK.shape[0]),
+                "controller_order": int(r.AK.shape[1]),
+                "rho_names": r.rho_names,
+                "bounds": r.bounds.tolist(),
+                "verified": bool(r.info.get("verified", False)) and bool(grid.get("ok", False)),
+                "step": r.info.get("step"),
+                "grid_points": grid.get("points"),
+                "grid_worst_norm_ratio": (grid.get("worst") or {}).get("norm_ratio"),
+                "controller_pole_max_times_h": r.info.get("controller_pole_max_times_h"),
+                "seconds": r.info.get("seconds"),
+                "z2_weights": "u_LPV (the LPV controller output)",
+                "ulm_form": sc.ulm.form if r.name == "lpv_ulm" else None,
+            }
+            report[r.name] = r.info
+        write_json(folder / "verification.json", report)
+        write_json(folder / "summary.json", summary)
+        _design_figure(folder / "design.png", sc, specs, results)
+        return summary
+
+    syn = ctx.run_stage("synth", stage_config(loaded, "synth"), write, upstream={"identify": ident.key})
+    return ident, syn
+
+
+def _design_figure(path, sc, specs, results) -> None:
+    """Weights against the achieved closed-loop maps on a 3 x 3 grid of (b, P_d) at the configured alpha."""
+    from ulmlpv.experiments.figures import design_plot
+
+    designs = {}
+    for r in results:
+        spec = specs[r.name]
+        rows = [[b, v] for b in np.linspace(*spec.b_range, 3) for v in np.linspace(*spec.speed_range, 3)]
+        if r.AK.shape[0] == 8:  # alpha scheduled: third coordinate 1/alpha
+            rows = [row + [1.0 / sc.ulm.alpha] for row in rows]
+        designs[r.name] = (r, spec.plant_at, np.array(rows))
+    design_plot(path, designs, sc.design.weights)
 
 
 def synth(ctx: Context, loaded: LoadedScenario) -> dict:
-    raise _not_yet("synth", "the vehicle LPV design (issue #5)")
+    ident, syn = synth_stage(ctx, loaded)
+    s = syn.summary
+    rows = [f"{'controller':<10} {'gamma':>9} {'vertices':>8} {'verified':>8}  step"]
+    for name, r in s.items():
+        rows.append(f"{name:<10} {r['gamma']:>9.4g} {r['vertices']:>8} {str(r['verified']):>8}  {r.get('step')}")
+    md = ["| controller | gamma | vertices | verified | step |", "|---|---|---|---|---|"]
+    md += [f"| {n} | {r['gamma']:.4g} | {r['vertices']} | {r['verified']} | {r.get('step')} |" for n, r in s.items()]
+    return {"synth": s, "text": "\n".join(rows) + f"\nartefacts: {syn.path}", "markdown": "\n".join(md)}
+
+
+# ----------------------------------------------------------------------------- simulate
+def load_designs(syn: StageOutcome) -> dict:
+    from ulmlpv.design.lpv import load_controller
+
+    return {n: load_controller(syn.path / f"controller_{n}.npz") for n in ("lpv_ulm", "lpv_only")}
+
+
+def simulate_task(task) -> dict:
+    """One (controller, profile) run; module-level so that it can run in a worker process.
+
+    ``task`` = (scenario JSON, nominal path, synth folder, controller name, profile spec,
+    noise seed, keep_series). Returns metrics and, if asked, the logged series.
+    """
+    from ulmlpv.config.schema import Scenario
+    from ulmlpv.experiments import build
+    from ulmlpv.simulation.closed_loop import simulate
+    from ulmlpv.vehicle.nominal import NominalModel
+
+    sc_json, nominal_path, synth_dir, name, spec, seed, keep = task
+    sc = Scenario.model_validate(sc_json)
+    nm = NominalModel.load(nominal_path)
+    designs = {}
+    if name != "ip":
+        from ulmlpv.design.lpv import load_controller
+
+        designs = {n: load_controller(Path(synth_dir) / f"controller_{n}.npz") for n in ("lpv_ulm", "lpv_only")}
+    ctrl = build.runtime_controllers(sc, designs, nm, [name])[name]
+    prof = build.make_profile(sc, spec)
+    veh = build.build_vehicle(sc, seed=seed)
+    res = simulate(veh, ctrl, prof, seed=seed, dt=sc.simulation.plant_dt)
+    return summarise_run(res, prof, name, keep)
+
+
+def summarise_run(res, prof, name: str, keep: bool) -> dict:
+    from ulmlpv.experiments.statistics import pedal_activity, pedal_switches
+    from ulmlpv.simulation.metrics import mae, max_abs, rms, time_outside_band
+
+    d = res.data
+    ok = np.isfinite(d["e"])
+    e = d["e"][ok]
+    out = {
+        "controller": name,
+        "profile": prof.name,
+        "diverged": bool(res.diverged),
+        "diverged_at": res.diverged_at,
+        "divergence_signal": res.divergence_signal,
+        "mae": mae(e) if e.size else float("nan"),
+        "rms": rms(e) if e.size else float("nan"),
+        "max": max_abs(e) if e.size else float("nan"),
+        "pedal_activity": pedal_activity(d["u"][ok], float(prof.dt)),
+        "switches": pedal_switches(d["u"][ok]),
+    }
+    if prof.source is not None and not res.diverged:
+        t_src, v_src = prof.source
+        out["outside_band"] = time_outside_band(d["t"], d["v"], t_src, v_src)
+    else:
+        # random profiles: the same +-2 mph / +-1 s band around the reference itself
+        out["outside_band"] = time_outside_band(d["t"][ok], d["v"][ok], prof.t, prof.v) if not res.diverged else 1.0
+    if keep:
+        out["series"] = {k: np.asarray(v) for k, v in d.items()}
+    return out
+
+
+def _divergence(runs: list[dict]) -> DivergenceError | None:
+    bad = [r for r in runs if r["diverged"]]
+    if not bad:
+        return None
+    r = bad[0]
+    return DivergenceError(
+        f"{len(bad)} of {len(runs)} runs diverged; first: controller {r['controller']!r} on {r['profile']!r} "
+        f"at t = {r['diverged_at']:.3f} s ({r['divergence_signal']})",
+        hint="a too small ulm.alpha makes the ULM loop oscillate (paper §2.3); try a larger alpha",
+        details={"runs": [{k: b[k] for k in ("controller", "profile", "diverged_at", "divergence_signal")} for b in bad]},
+    )
+
+
+def simulate_stage(ctx: Context, loaded: LoadedScenario):
+    from ulmlpv.experiments import build
+    from ulmlpv.experiments.parallel import run_tasks
+
+    sc = loaded.scenario
+    ident, syn = synth_stage(ctx, loaded)
+
+    def write(folder: Path) -> dict:
+        specs = build.profile_specs(sc)
+        seeds = [s[2] if s[0] == "random" else sc.seed for s in specs]
+        names = list(sc.simulation.controllers)
+        sc_json = sc.model_dump(mode="json")
+        tasks = [(sc_json, str(ident.path / "nominal.json"), str(syn.path), n, sp, sd, True)
+                 for sp, sd in zip(specs, seeds) for n in names]
+        runs = run_tasks(simulate_task, tasks, backend=ctx.backend, jobs=ctx.jobs, scheduler=ctx.scheduler,
+                         label="simulate", quiet=ctx.quiet)
+        err = _divergence(runs)
+        if err is not None:
+            _save_failed_series(ctx, runs)
+            raise err
+        ts = folder / "timeseries"
+        ts.mkdir()
+        for r in runs:
+            _write_series(ts / f"{r['controller']}__{r['profile']}", r.pop("series"))
+        first = runs[0]["profile"]
+        from ulmlpv.experiments.figures import paper_figures
+
+        series = {n: _read_series(ts / f"{n}__{first}") for n in names}
+        paper_figures(folder / f"figures_{first}.png", series, title=f"{sc.name}: {first}")
+        write_json(folder / "runs.json", runs)
+        return {"runs": runs}
+
+    sim = ctx.run_stage("simulate", stage_config(loaded, "simulate"), write,
+                        upstream={"identify": ident.key, "synth": syn.key})
+    return ident, syn, sim
+
+
+def _write_series(stem: Path, series: dict) -> None:
+    import pandas as pd
+
+    df = pd.DataFrame(series)
+    try:
+        import pyarrow  # noqa: F401
+
+        df.to_parquet(stem.with_suffix(".parquet"), index=False)
+    except ImportError:
+        pass
+    df.to_csv(stem.with_suffix(".csv"), index=False, float_format="%.6g")
+
+
+def _read_series(stem: Path) -> dict:
+    import pandas as pd
+
+    df = pd.read_csv(stem.with_suffix(".csv"))
+    return {c: df[c].to_numpy() for c in df.columns}
+
+
+def _save_failed_series(ctx: Context, runs: list[dict]) -> None:
+    """Keep the logs of diverged runs in the run folder for diagnosis (never in the cache)."""
+    if ctx.record is None:
+        return
+    d = ctx.record.path.parent / "diverged"
+    d.mkdir(parents=True, exist_ok=True)
+    for r in runs:
+        if r["diverged"] and "series" in r:
+            _write_series(d / f"{r['controller']}__{r['profile']}", r["series"])
 
 
 def simulate(ctx: Context, loaded: LoadedScenario) -> dict:
-    raise _not_yet("simulate", "the vehicle LPV design (issue #5)")
+    ident, syn, sim = simulate_stage(ctx, loaded)
+    runs = sim.summary["runs"]
+    rows = [f"{'controller':<9} {'profile':<14} {'MAE m/s':>8} {'max m/s':>8} {'outside band':>12}"]
+    for r in runs:
+        rows.append(f"{r['controller']:<9} {r['profile']:<14} {r['mae']:>8.4f} {r['max']:>8.3f} "
+                    f"{100 * r['outside_band']:>11.2f}%")
+    md = ["| controller | profile | MAE (m/s) | max (m/s) | outside band |", "|---|---|---|---|---|"]
+    md += [f"| {r['controller']} | {r['profile']} | {r['mae']:.4f} | {r['max']:.3f} | {100 * r['outside_band']:.2f} % |"
+           for r in runs]
+    return {"runs": runs, "text": "\n".join(rows) + f"\nartefacts: {sim.path}", "markdown": "\n".join(md)}
 
 
+# ----------------------------------------------------------------------------- compare, tune
 def compare(ctx: Context, loaded: LoadedScenario, fail_below: float | None = None) -> dict:
-    raise _not_yet("compare", "the comparison stage (issue #6)")
+    from ulmlpv.experiments.compare import compare as run_compare
+
+    return run_compare(ctx, loaded, fail_below=fail_below)
 
 
 def tune_alpha(ctx: Context, loaded: LoadedScenario) -> dict:
-    raise _not_yet("tune-alpha", "the alpha tuning stage (issue #6)")
+    from ulmlpv.experiments.tuning import tune_alpha as run_tune
+
+    return run_tune(ctx, loaded)

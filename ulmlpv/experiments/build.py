@@ -1,0 +1,248 @@
+"""From a validated scenario to library objects: vehicle, nominal model, design specs, controllers, profiles.
+
+Pure functions of (scenario, upstream artefacts); the stages in :mod:`.stages` call
+them and take care of caching. Every scenario-level inconsistency that the schema
+cannot see alone (a filter faster than the sample time, alpha outside its scheduled
+range, ...) is a :class:`~ulmlpv.errors.ConfigError` naming the keys.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ulmlpv.errors import ConfigError
+
+CONTROLLERS = ("lpv_ulm", "lpv_only", "lpv_ff", "ip")
+DESCRIPTIONS = {
+    "lpv_ulm": "LPV + error-based ULM (synthesised on the extended plant)",
+    "lpv_only": "LPV-only (same weights, no ULM: the paper's baseline)",
+    "lpv_ff": "LPV-only + nominal feedforward u_nomref",
+    "ip": "Fliess-Join iPI (no LPV part, no nominal model)",
+}
+
+
+# ----------------------------------------------------------------------------- vehicle
+def build_vehicle(sc, seed: int = 0):
+    """The truth plant of the scenario (built-in preset, or the user's ``module:Class``)."""
+    v = sc.vehicle
+    if v.plant:
+        from ulmlpv.vehicle.interface import load_plant_class
+
+        cls = load_plant_class(v.plant)
+        try:
+            return cls()
+        except Exception as exc:  # user code: report, do not crash
+            raise ConfigError(f"vehicle.plant: {v.plant}() failed: {type(exc).__name__}: {exc}") from None
+    from ulmlpv.vehicle import Vehicle, presets
+
+    if v.preset not in presets():
+        raise ConfigError(f"vehicle.preset: unknown preset {v.preset!r}", hint=f"known: {', '.join(presets())}")
+    s = v.sensors
+    return Vehicle.from_preset(
+        v.preset,
+        payload_kg=v.payload_kg,
+        speed_noise_std=s.speed_noise_std,
+        accel_noise_std=s.accel_noise_std,
+        speed_quantum=s.speed_quantum,
+        accel_quantum=s.accel_quantum,
+        delay_s=s.delay_s,
+        mu=v.road.mu,
+        grade_pct=v.road.grade_pct,
+        wind_mps=v.road.wind_mps,
+        seed=seed,
+    )
+
+
+def nominal_model(sc, vehicle=None):
+    """Identify the nominal model on the truth plant, or read it from ``nominal.file``."""
+    from ulmlpv.vehicle.nominal import NominalModel
+
+    n = sc.nominal
+    if n.source == "config":
+        p = Path(n.file)
+        if not p.is_file():
+            raise ConfigError(f"nominal.file: {p} not found")
+        nm = NominalModel.load(p)
+    else:
+        if sc.vehicle.plant:
+            raise ConfigError(
+                "nominal.source: identify needs the built-in vehicle; a user plant has no test bench",
+                hint="set nominal.source: config and nominal.file: a NominalModel JSON",
+            )
+        from ulmlpv.vehicle.identification import identify_nominal
+
+        nm = identify_nominal(vehicle or build_vehicle(sc), include_rolling=n.include_rolling_resistance,
+                              mass=n.mass_kg)
+    if n.actuator_T is not None:
+        nm.T = float(n.actuator_T)
+    if n.mass_kg is not None:
+        nm.mass = float(n.mass_kg)
+    return nm
+
+
+# ----------------------------------------------------------------------------- design
+def gain_box(sc, nm) -> tuple[float, float]:
+    """The box of b (N per % pedal): throttle and brake gains over the design speed range."""
+    lo_v, hi_v = sc.design.speed_range
+    r = nm.gain_ranges(lo_v, hi_v, sc.nominal.gain_kind, u_min=sc.nominal.gain_floor_pct)
+    lo = min(r["A_t"][0], r["A_b"][0])
+    hi = max(r["A_t"][1], r["A_b"][1])
+    # a slope characteristic can be flat (gain ~ 0): the plant would lose its input there
+    lo = max(lo, 0.05 * hi)
+    return float(lo), float(hi)
+
+
+def _check_timing(sc) -> None:
+    h = sc.simulation.controller_dt
+    if sc.design.input_filter_tau < 2 * h:
+        raise ConfigError(
+            f"design.input_filter_tau = {sc.design.input_filter_tau} s is below two controller samples "
+            f"(simulation.controller_dt = {h} s)",
+            hint="the input filter runs inside the controller at the sample time; use a few samples",
+        )
+    f = sc.ulm.filter
+    if f.kind == "lag" and f.tau < h:
+        raise ConfigError(f"ulm.filter.tau = {f.tau} s is below the controller sample time {h} s",
+                          hint="use kind: delay for a one-sample delay, or tau >= 5 h")
+    if sc.ulm.schedule_alpha:
+        lo, hi = sc.ulm.alpha_range
+        if not lo <= sc.ulm.alpha <= hi:
+            raise ConfigError(f"ulm.alpha = {sc.ulm.alpha} is outside ulm.alpha_range {list(sc.ulm.alpha_range)}")
+
+
+def design_specs(sc, nm) -> dict:
+    """DesignSpec of the LPV+ULM and the LPV-only designs (same weights, box, measurement)."""
+    from ulmlpv.design.generalised import UlmSetup, Weights
+    from ulmlpv.design.lpv import DesignSpec
+    from ulmlpv.ulm.extended import DesignModel
+
+    _check_timing(sc)
+    h = sc.simulation.controller_dt
+    k_drag = 0.5 * nm.rho_air * nm.c_d * nm.area
+    model = DesignModel(nm.mass, k_drag, nm.T)
+    weights = Weights.from_config(sc.design.weights)
+    u = sc.ulm
+    ulm = UlmSetup(u.alpha, u.form, u.filter.kind, u.filter.tau, h)
+    pr = sc.synthesis.pole_region
+    common = dict(
+        model=model, weights=weights, tau_in=sc.design.input_filter_tau, b_range=gain_box(sc, nm),
+        speed_range=tuple(sc.design.speed_range), h=h,
+        r_max=pr.max_modulus, alpha_min=pr.min_decay or None, zeta_min=pr.min_damping or None,
+        gamma_backoff=sc.synthesis.gamma_backoff, grid_points=sc.synthesis.grid_points,
+    )
+    return {
+        "lpv_ulm": DesignSpec(ulm=ulm, alpha_range=tuple(u.alpha_range) if u.schedule_alpha else None, **common),
+        "lpv_only": DesignSpec(ulm=None, **common),
+    }
+
+
+def synthesis_options(sc) -> dict:
+    t = sc.synthesis.tolerance
+    opts = {"tolerances": {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t}}
+    if sc.synthesis.lyapunov_bound is not None:
+        opts["lyap_bound"] = sc.synthesis.lyapunov_bound
+    return opts
+
+
+# ----------------------------------------------------------------------------- run time
+def gain_tables(nm, kind: str):
+    from ulmlpv.design.scheduled import GainTables
+
+    U, V = np.meshgrid(nm.u_t, nm.v, indexing="ij")
+    return GainTables(
+        pedal=nm.u_t.copy(), speed=nm.v.copy(), throttle=np.asarray(nm.throttle_gain(U, V, kind), float),
+        brake_pedal=nm.u_b.copy(), brake=np.asarray(nm.brake_gain(nm.u_b, kind), float),
+    )
+
+
+class _NomRef:
+    """u_nomref(profile) for the kernel controllers (picklable)."""
+
+    def __init__(self, nm):
+        self.nm = nm
+
+    def __call__(self, prof):
+        return self.nm.u_nomref(prof.v, prof.a, prof.jerk)
+
+
+def runtime_controllers(sc, designs: dict, nm, names=None) -> dict:
+    """The kernel controllers of the comparison, by name (see :data:`CONTROLLERS`)."""
+    from ulmlpv.design.scheduled import KernelController, pack_params
+    from ulmlpv.ulm.filters import lag_pole
+
+    names = list(names or CONTROLLERS)
+    h = sc.simulation.controller_dt
+    u = sc.ulm
+    phi = lag_pole(h, u.filter.kind, u.filter.tau)
+    tables = gain_tables(nm, sc.nominal.gain_kind)
+    band = sc.design.brake_hysteresis_pct
+    floor = sc.nominal.gain_floor_pct
+    nomref = _NomRef(nm)
+    out = {}
+    for name in names:
+        if name == "lpv_ulm":
+            d = designs["lpv_ulm"]
+            extra = 1.0 / u.alpha if u.schedule_alpha else None
+            p = pack_params(d.AK, d.BK, d.CK, d.DK, d.bounds, tables, h=h, use_ulm=True, form=u.form, phi=phi,
+                            alpha=u.alpha, band=band, u_floor=floor, rho_extra=extra)
+            out[name] = KernelController(name, h, p, nomref)
+        elif name in ("lpv_only", "lpv_ff"):
+            d = designs["lpv_only"]
+            p = pack_params(d.AK, d.BK, d.CK, d.DK, d.bounds, tables, h=h, use_ulm=False,
+                            add_ff=(name == "lpv_ff"), band=band, u_floor=floor)
+            out[name] = KernelController(name, h, p, nomref if name == "lpv_ff" else None)
+        elif name == "ip":
+            out[name] = ip_controller(sc, tables, phi)
+        else:
+            raise ConfigError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+    return out
+
+
+def ip_controller(sc, tables, phi: float):
+    """Fliess-Join iPI: u = G[u] + (a_ref - a_m + K_P e + K_I int e) / alpha, no nominal model.
+
+    The same kernel with the ULM on (form "disturbance", u_nomref = 0, so the law is
+    exactly the original iP one) and a one-state PI as the "LPV" part.
+    """
+    from ulmlpv.design.scheduled import KernelController, pack_params
+    from ulmlpv.ulm.law import alpha_pct
+
+    u = sc.ulm
+    ap = alpha_pct(u.alpha)
+    nv = 4
+    A = np.zeros((nv, 1, 1))
+    B = np.ones((nv, 1))
+    C = np.full((nv, 1), u.ip_ki / ap)
+    D = np.full(nv, u.ip_kp / ap)
+    bounds = np.array([[0.0, 1.0], [0.0, 1.0]])
+    p = pack_params(A, B, C, D, bounds, tables, h=sc.simulation.controller_dt, use_ulm=True, form="disturbance",
+                    phi=phi, alpha=u.alpha, band=sc.design.brake_hysteresis_pct)
+    return KernelController("ip", sc.simulation.controller_dt, p, None)
+
+
+# ----------------------------------------------------------------------------- profiles
+def profile_specs(sc, count: int | None = None) -> list[tuple]:
+    """What to run on: ("random", index, seed) for the seeded random profiles, ("file", path)."""
+    from ulmlpv.experiments.parallel import run_seeds
+
+    n = sc.simulation.random.count if count is None else count
+    seeds = run_seeds(sc.seed, n)
+    specs = [("random", i, s) for i, s in enumerate(seeds)]
+    specs += [("file", f) for f in sc.simulation.files]
+    if not specs:
+        raise ConfigError("no profiles: simulation.random.count is 0 and simulation.files is empty")
+    return specs
+
+
+def make_profile(sc, spec):
+    from ulmlpv.simulation.profiles import drive_cycle, random_profile
+
+    h = sc.simulation.controller_dt
+    if spec[0] == "random":
+        r = sc.simulation.random
+        return random_profile(spec[2], duration=r.duration_s, dt=h, v_min=r.v_min, v_max=r.v_max, a_max=r.a_max,
+                              jerk_max=r.jerk_max, hold_min=r.hold_min_s, hold_max=r.hold_max_s,
+                              name=f"random-{spec[1]}")
+    return drive_cycle(spec[1], dt=h)

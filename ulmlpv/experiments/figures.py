@@ -1,0 +1,170 @@
+"""Figures: the design plots (weights against achieved closed-loop maps) and the paper's Figs. 5-8.
+
+Every function takes plain arrays / result objects, writes one PNG and returns its path;
+matplotlib is imported here only (Agg backend, no display needed).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ulmlpv.design.weights import tf_eval
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def closed_loop(P, AK, BK, CK, DK):
+    """Closed loop of a generalised plant P with u = K y (D22 = 0). Returns (A, B, C, D, e_row)."""
+    A = np.block([[P.A + P.B2 @ DK @ P.C2, P.B2 @ CK], [BK @ P.C2, AK]])
+    B = np.vstack([P.B1 + P.B2 @ DK @ P.D21, BK @ P.D21])
+    C = np.hstack([P.C1 + P.D12 @ DK @ P.C2, P.D12 @ CK])
+    D = P.D11 + P.D12 @ DK @ P.D21
+    e = np.concatenate([P.e_row, np.zeros(AK.shape[0])])
+    uc = np.hstack([DK @ P.C2, CK])[0]
+    return A, B, C, D, e, uc
+
+
+def _freqresp(A, B, C, D, w):
+    n = A.shape[0]
+    out = np.empty((len(w), C.shape[0], B.shape[1]), complex)
+    for i, wi in enumerate(w):
+        out[i] = C @ np.linalg.solve(1j * wi * np.eye(n) - A, B) + D
+    return out
+
+
+def raw_controller(design, i):
+    """The synthesised vertex controller (without the input filter) from the run-time matrices."""
+    n = design.AK.shape[1] - 1
+    tau = design.tau_in
+    return (design.AK[i, :n, :n], design.BK[i, :n], design.AK[i, n:, :n] * tau, design.BK[i, n:] * tau)
+
+
+def design_plot(path: Path, designs: dict, weights_cfg) -> Path:
+    """Weights as Bode magnitude against the achieved closed-loop maps over a grid of rho.
+
+    Panels: |e / w_r| against gamma/|W_z1|; |u_LPV / w_r| against gamma/|W_z2|;
+    sigma_max(T_zw) against gamma. ``designs`` maps a name to (DesignResult, plant_at(rho), grid),
+    grid an (n, npar) array of frozen scheduling points.
+    """
+    from ulmlpv.design.scheduled import multilinear_weights
+
+    plt = _plt()
+    w = np.logspace(-3, 3, 160)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    W1 = np.abs(tf_eval(weights_cfg.W_z1.num, weights_cfg.W_z1.den, w))
+    W2 = np.abs(tf_eval(weights_cfg.W_z2.num, weights_cfg.W_z2.den, w))
+    colors = {"lpv_ulm": "tab:red", "lpv_only": "tab:blue"}
+    for name, (d, pa, grid) in designs.items():
+        c = colors.get(name, "k")
+        for k, rho in enumerate(grid):
+            lam = np.zeros(d.AK.shape[0])
+            multilinear_weights(np.asarray(rho, float), d.bounds, lam)
+            mats = [raw_controller(d, i) for i in range(d.AK.shape[0])]
+            AK, BK, CK, DK = (sum(l * m[j] for l, m in zip(lam, mats)) for j in range(4))
+            P = pa(rho)
+            A, B, C, D, e, uc = closed_loop(P, AK, BK, CK, DK)
+            G = _freqresp(A, B, C, D, w)
+            sv = np.linalg.svd(G, compute_uv=False)[:, 0]
+            ge = np.abs(_freqresp(A, B[:, :1], e[None, :], np.zeros((1, 1)), w)[:, 0, 0])
+            gu = np.abs(_freqresp(A, B[:, :1], uc[None, :], np.zeros((1, 1)), w)[:, 0, 0])
+            lab = name if k == 0 else None
+            axes[0].loglog(w, ge, c, alpha=0.35, label=lab)
+            axes[1].loglog(w, gu, c, alpha=0.35, label=lab)
+            axes[2].semilogx(w, sv, c, alpha=0.35, label=lab)
+        axes[0].loglog(w, d.gamma / W1, c, ls="--", lw=2, label=f"gamma/|W_z1| ({name})")
+        axes[1].loglog(w, d.gamma / W2, c, ls="--", lw=2, label=f"gamma/|W_z2| ({name})")
+        axes[2].axhline(d.gamma, color=c, ls="--", lw=2, label=f"gamma {d.gamma:.3g} ({name})")
+    axes[0].set_title("tracking error |e / w_r|")
+    axes[1].set_title("LPV output |u_LPV / w_r| (% pedal)")
+    axes[2].set_title("sigma_max T_zw over the grid")
+    for ax in axes:
+        ax.set_xlabel("rad/s")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def paper_figures(path: Path, runs: dict[str, dict], title: str = "") -> Path:
+    """Speed vs reference on top, then paper Figs. 5-8 for one profile.
+
+    ``runs`` maps a controller name to its logged arrays (t, v_ref, v, e, u, u_lpv, u_ulm, u_ff).
+    Fig. 5: throttle, LPV part vs ULM part; Fig. 6: brake, the same; Fig. 7: total inputs
+    normalised to 1; Fig. 8: tracking error of every controller.
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(5, 1, figsize=(11, 13), sharex=True)
+    main = runs.get("lpv_ulm") or next(iter(runs.values()))
+    t = main["t"]
+    axes[0].plot(t, main["v_ref"] * 3.6, "k--", lw=1, label="reference")
+    for name, r in runs.items():
+        axes[0].plot(r["t"], r["v"] * 3.6, lw=1, label=name)
+    axes[0].set_ylabel("speed (km/h)")
+    u = main["u"]
+    ulm = main.get("u_ulm", np.zeros_like(u)) + main.get("u_ff", np.zeros_like(u))
+    lpv = main.get("u_lpv", np.zeros_like(u))
+    thr = u > 0
+    brk = u < 0
+    axes[1].plot(t, np.where(thr, lpv, np.nan), "tab:blue", lw=1, label="LPV part")
+    axes[1].plot(t, np.where(thr, ulm, np.nan), "tab:red", lw=1, label="ULM part")
+    axes[1].set_ylabel("throttle parts (%)")
+    axes[1].set_title("Fig. 5: throttle position", fontsize=9)
+    axes[2].plot(t, np.where(brk, -lpv, np.nan), "tab:blue", lw=1, label="LPV part")
+    axes[2].plot(t, np.where(brk, -ulm, np.nan), "tab:red", lw=1, label="ULM part")
+    axes[2].set_ylabel("brake parts (%)")
+    axes[2].set_title("Fig. 6: brake position", fontsize=9)
+    axes[3].plot(t, np.clip(u, 0, 100) / 100, "tab:green", lw=1, label="throttle")
+    axes[3].plot(t, np.clip(-u, 0, 100) / 100, "tab:purple", lw=1, label="brake")
+    axes[3].set_ylabel("normalised input")
+    axes[3].set_title("Fig. 7: control inputs", fontsize=9)
+    for name, r in runs.items():
+        axes[4].plot(r["t"], r["e"], lw=1, label=name)
+    axes[4].set_ylabel("v_ref - v (m/s)")
+    axes[4].set_title("Fig. 8: tracking error", fontsize=9)
+    axes[4].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def alpha_curve(path: Path, alphas, mae, cost, chosen: float | None = None, oscillating=None) -> Path:
+    """Paper Fig. 2: tracking error and cost against alpha."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    order = np.argsort(alphas)
+    a = np.asarray(alphas)[order]
+    ax.semilogx(a, np.asarray(mae)[order], "o-", label="MAE (m/s)")
+    ax2 = ax.twinx()
+    ax2.semilogx(a, np.asarray(cost)[order], "s--", color="tab:orange", label="cost J (eq. 16)")
+    if oscillating is not None:
+        osc = np.asarray(oscillating)[order]
+        ax.semilogx(a[osc], np.asarray(mae)[order][osc], "x", color="r", ms=10, label="oscillating/diverged")
+    if chosen is not None:
+        ax.axvline(chosen, color="k", ls=":", label=f"chosen alpha {chosen:.3g}")
+    ax.set_xlabel("alpha (m/s^2 per full pedal)")
+    ax.set_ylabel("MAE (m/s)")
+    ax2.set_ylabel("J")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    ax2.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
