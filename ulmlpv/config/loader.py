@@ -145,9 +145,11 @@ class _GuardedSafeLoader(yaml.SafeLoader):
             ) from None
 
 
-def _yaml_error(exc: yaml.YAMLError, name: str) -> ConfigError:
+def _yaml_error(exc: yaml.YAMLError, name: str, text: str) -> ConfigError:
     mark = getattr(exc, "problem_mark", None)
     where = f"{name}:{mark.line + 1}" if mark is not None else name
+    if isinstance(exc, yaml.reader.ReaderError):  # a character offset instead of a mark
+        where = f"{name}:{text[: exc.position].count(chr(10)) + 1}"
     problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
     return ConfigError(f"{where}: not valid YAML ({problem})")
 
@@ -198,17 +200,19 @@ def parse_yaml(text: str, name: str) -> tuple[Any, dict[tuple, Source]]:
                 record(p, v.start_mark.line + 1, merged)
                 walk(v, p, merged)
 
-    loader = _GuardedSafeLoader(text)
+    loader = None
     try:
+        loader = _GuardedSafeLoader(text)  # the reader checks for unprintable characters here
         node = loader.get_single_node()
         if node is None:
             return None, lines
         walk(node, ())
         return loader.construct_document(node), lines
     except yaml.YAMLError as exc:
-        raise _yaml_error(exc, name) from None
+        raise _yaml_error(exc, name, text) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def _deep_merge(base: dict, top: dict) -> dict:
