@@ -304,6 +304,8 @@ def compare(
     from ulmlpv.experiments import stages
 
     overrides = _with_profiles(set_, profile)
+    if profile and runs is None:
+        overrides.append("compare.runs=0")  # --profile alone: only the given files
     if runs is not None:
         overrides.append(f"compare.runs={runs}")
     c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler)

@@ -235,7 +235,7 @@ class BootstrapConfig(_Strict):
 class CompareConfig(_Strict):
     """Monte Carlo comparison (DESIGN §7). Read by: compare."""
 
-    runs: int = Field(20, ge=1, le=100000)
+    runs: int = Field(20, ge=0, le=100000, description="seeded random profiles (0: only simulation.files)")
     baselines: list[Literal["lpv_only", "lpv_ff", "ip"]] = Field(
         default_factory=lambda: ["lpv_only", "lpv_ff", "ip"], min_length=1
     )

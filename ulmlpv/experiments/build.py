@@ -224,16 +224,28 @@ def ip_controller(sc, tables, phi: float):
 
 # ----------------------------------------------------------------------------- profiles
 def profile_specs(sc, count: int | None = None) -> list[tuple]:
-    """What to run on: ("random", index, seed) for the seeded random profiles, ("file", path)."""
+    """What to run on, with the seeds of each run.
+
+    ``("random", index, profile_seed, noise_seed)`` for the seeded random profiles and
+    ``("file", path, noise_seed)`` for drive cycles. Seeds come from the root seed by
+    position (:func:`~ulmlpv.experiments.parallel.run_seeds`); a run's noise seed is a child
+    of its own seed, so the profile and the noise are independent streams, and every
+    controller of a comparison sees the same profile and the same noise.
+    """
     from ulmlpv.experiments.parallel import run_seeds
 
     n = sc.simulation.random.count if count is None else count
-    seeds = run_seeds(sc.seed, n)
-    specs = [("random", i, s) for i, s in enumerate(seeds)]
-    specs += [("file", f) for f in sc.simulation.files]
+    files = list(sc.simulation.files)
+    seeds = run_seeds(sc.seed, n + len(files))
+    specs = [("random", i, s, run_seeds(s, 1)[0]) for i, s in enumerate(seeds[:n])]
+    specs += [("file", f, run_seeds(s, 1)[0]) for f, s in zip(files, seeds[n:])]
     if not specs:
-        raise ConfigError("no profiles: simulation.random.count is 0 and simulation.files is empty")
+        raise ConfigError("no profiles: no random profiles requested and simulation.files is empty")
     return specs
+
+
+def noise_seed(spec) -> int:
+    return int(spec[-1])
 
 
 def make_profile(sc, spec):

@@ -237,11 +237,10 @@ def simulate_stage(ctx: Context, loaded: LoadedScenario):
 
     def write(folder: Path) -> dict:
         specs = build.profile_specs(sc)
-        seeds = [s[2] if s[0] == "random" else sc.seed for s in specs]
         names = list(sc.simulation.controllers)
         sc_json = sc.model_dump(mode="json")
-        tasks = [(sc_json, str(ident.path / "nominal.json"), str(syn.path), n, sp, sd, True)
-                 for sp, sd in zip(specs, seeds) for n in names]
+        tasks = [(sc_json, str(ident.path / "nominal.json"), str(syn.path), n, sp, build.noise_seed(sp), True)
+                 for sp in specs for n in names]
         runs = run_tasks(simulate_task, tasks, backend=ctx.backend, jobs=ctx.jobs, scheduler=ctx.scheduler,
                          label="simulate", quiet=ctx.quiet)
         err = _divergence(runs)
