@@ -93,8 +93,6 @@ class UlmConfig(_Strict):
     )
     form: Literal["feedforward", "disturbance"] = "feedforward"
     filter: FilterConfig = FilterConfig()
-    derivative_T: PositiveTime = Field(0.05, description="T_i of G_f (eq. 18), s")
-    accel_source: Literal["measured", "filter"] = "measured"
     schedule_alpha: bool = False
     alpha_range: tuple[float, float] = (2.0, 20.0)
     ip_kp: float = Field(1.0, ge=0.0, le=100.0, description="iP/iPI baseline: K_P, 1/s")
@@ -286,6 +284,7 @@ class Scenario(_Strict):
 STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
     "identify": ("vehicle", "nominal"),
     "synth": ("vehicle", "nominal", "ulm", "design", "synthesis", "simulation.controller_dt"),
+    "synth-lpv_only": ("vehicle", "nominal", "design", "synthesis", "simulation.controller_dt"),
     "simulate": ("vehicle", "nominal", "ulm", "simulation", "seed"),
     "compare": ("vehicle", "nominal", "ulm", "simulation", "compare", "seed"),
     "tune-alpha": ("vehicle", "nominal", "ulm", "design", "synthesis", "simulation", "tune_alpha", "seed"),

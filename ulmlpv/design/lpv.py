@@ -171,7 +171,8 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
         rho_names=spec.rho_names,
         bounds=bounds,
         gamma=float(res.gamma),
-        alpha=float(spec.ulm.alpha) if spec.ulm is not None else float("nan"),
+        # a scheduled-alpha design holds for every alpha in its range: alpha is then a run-time input
+        alpha=float(spec.ulm.alpha) if spec.ulm is not None and spec.alpha_range is None else float("nan"),
         h=spec.h,
         tau_in=spec.tau_in,
         info=info,

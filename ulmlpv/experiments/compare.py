@@ -41,7 +41,7 @@ def compare(ctx: Context, loaded, fail_below: float | None = None) -> dict:
     def write(folder: Path) -> dict:
         specs = build.profile_specs(sc)
         sc_json = sc.model_dump(mode="json")
-        tasks = [(sc_json, str(ident.path / "nominal.json"), str(syn.path), n, sp, build.noise_seed(sp), k == 0)
+        tasks = [(sc_json, str(ident.path / "nominal.json"), syn.paths, n, sp, build.noise_seed(sp), k == 0)
                  for k, sp in enumerate(specs) for n in names]
         ctx.log(f"compare: {len(specs)} profiles x {len(names)} controllers = {len(tasks)} runs")
         runs = run_tasks(simulate_task, tasks, backend=ctx.backend, jobs=ctx.jobs, scheduler=ctx.scheduler,
@@ -67,7 +67,7 @@ def compare(ctx: Context, loaded, fail_below: float | None = None) -> dict:
         return result
 
     out = ctx.run_stage("compare", stage_config(loaded, "compare"), write,
-                        upstream={"identify": ident.key, "synth": syn.key})
+                        upstream={"identify": ident.key, **syn.keys})
     result = dict(out.summary)
     code = EXIT_OK
     red = result.get("reduction", {}).get("mae")

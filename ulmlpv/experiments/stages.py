@@ -71,6 +71,42 @@ def load_nominal(outcome: StageOutcome):
 
 
 # ----------------------------------------------------------------------------- synth
+SYNTH_STAGES = {"lpv_ulm": "synth", "lpv_only": "synth-lpv_only"}
+
+
+def synth_config(loaded: LoadedScenario, name: str) -> dict:
+    """Cache-key input of one design: the LPV-only design does not read the ULM section, and
+    with alpha scheduled the value of alpha is a run-time input, not a design input."""
+    cfg = stage_config(loaded, SYNTH_STAGES[name])
+    if "ulm" in cfg:
+        ulm = dict(cfg["ulm"])
+        for k in ("ip_kp", "ip_ki"):
+            ulm.pop(k, None)
+        if ulm.get("schedule_alpha"):
+            ulm.pop("alpha", None)
+        cfg["ulm"] = ulm
+    return cfg
+
+
+class SynthOutcome:
+    """The two synthesis entries (one per controller) of a scenario."""
+
+    def __init__(self, outcomes: dict[str, StageOutcome]):
+        self.outcomes = outcomes
+
+    @property
+    def summary(self) -> dict:
+        return {n: o.summary for n, o in self.outcomes.items()}
+
+    @property
+    def keys(self) -> dict:
+        return {f"synth_{n}": o.key for n, o in self.outcomes.items()}
+
+    @property
+    def paths(self) -> dict:
+        return {n: str(o.path) for n, o in self.outcomes.items()}
+
+
 def _design_task(task):
     """One controller synthesis (module-level: it may run in a worker process)."""
     from ulmlpv.design.lpv import design
@@ -79,66 +115,78 @@ def _design_task(task):
     return design(spec, name, extra_options=opts)
 
 
-def synth_stage(ctx: Context, loaded: LoadedScenario) -> tuple[StageOutcome, StageOutcome]:
-    """Synthesise and verify LPV+ULM and LPV-only; returns (identify, synth) outcomes."""
+def synth_stage(ctx: Context, loaded: LoadedScenario, names=("lpv_ulm", "lpv_only")):
+    """Synthesise and verify the designs (each its own cache entry); returns (identify, SynthOutcome).
+
+    The designs that are not cached yet are synthesised together (in parallel with
+    ``--jobs 2``), then each is published under its own key.
+    """
     from ulmlpv.experiments import build
+    from ulmlpv.experiments.cache import cache_key
     from ulmlpv.experiments.parallel import run_tasks
 
     sc = loaded.scenario
     ident = identify(ctx, loaded)
-
-    def write(folder: Path) -> dict:
-        from ulmlpv.design.lpv import export_mat, save_controller
-
+    upstream = {"identify": ident.key}
+    configs = {n: synth_config(loaded, n) for n in names}
+    cache = ctx.cache
+    missing = [n for n in names
+               if ctx.force or not ctx.use_cache
+               or cache.get(cache_key(SYNTH_STAGES[n], configs[n], upstream), warn=ctx.warn) is None]
+    computed = {}
+    if missing:
         nm = load_nominal(ident)
         specs = build.design_specs(sc, nm)
         opts = build.synthesis_options(sc)
-        tasks = [(name, spec, opts) for name, spec in specs.items()]
-        ctx.log(f"synth: {len(tasks)} designs, box b in [{specs['lpv_only'].b_range[0]:.4g}, "
-                f"{specs['lpv_only'].b_range[1]:.4g}] N/%, P_d in {list(sc.design.speed_range)} m/s")
-        results = run_tasks(_design_task, tasks, jobs=min(ctx.jobs, len(tasks)), label="synth", quiet=ctx.quiet)
-        summary, report = {}, {}
-        for r in results:
-            save_controller(folder / f"controller_{r.name}.npz", r)
-            export_mat(folder / f"controller_{r.name}.mat", r)
-            grid = r.info.get("grid") or {}
-            summary[r.name] = {
-                "gamma": r.gamma,
-                "vertices": int(r.AK.shape[0]),
-                "controller_order": int(r.AK.shape[1]),
-                "rho_names": r.rho_names,
-                "bounds": r.bounds.tolist(),
-                "verified": bool(r.info.get("verified", False)) and bool(grid.get("ok", False)),
-                "step": r.info.get("step"),
-                "grid_points": grid.get("points"),
-                "grid_worst_norm_ratio": (grid.get("worst") or {}).get("norm_ratio"),
-                "controller_pole_max_times_h": r.info.get("controller_pole_max_times_h"),
-                "seconds": r.info.get("seconds"),
-                "z2_weights": "u_LPV (the LPV controller output)",
-                "ulm_form": sc.ulm.form if r.name == "lpv_ulm" else None,
-            }
-            report[r.name] = r.info
-        write_json(folder / "verification.json", report)
-        write_json(folder / "summary.json", summary)
-        _design_figure(folder / "design.png", sc, specs, results)
-        return summary
+        spec0 = specs["lpv_only"]
+        ctx.log(f"synth: {', '.join(missing)}; box b in [{spec0.b_range[0]:.4g}, {spec0.b_range[1]:.4g}] N/%, "
+                f"P_d in {list(spec0.speed_range)} m/s")
+        results = run_tasks(_design_task, [(n, specs[n], opts) for n in missing],
+                            jobs=min(ctx.jobs, len(missing)), label="synth", quiet=ctx.quiet)
+        computed = {r.name: (r, specs[r.name]) for r in results}
+    outcomes = {}
+    for n in names:
+        def write(folder: Path, n=n) -> dict:
+            if n not in computed:  # the entry vanished or was corrupt since the check: compute it now
+                nm = load_nominal(ident)
+                spec = build.design_specs(sc, nm)[n]
+                computed[n] = (_design_task((n, spec, build.synthesis_options(sc))), spec)
+            return _write_design(folder, sc, *computed[n])
 
-    syn = ctx.run_stage("synth", stage_config(loaded, "synth"), write, upstream={"identify": ident.key})
-    return ident, syn
+        outcomes[n] = ctx.run_stage(SYNTH_STAGES[n], configs[n], write, upstream=upstream)
+    return ident, SynthOutcome(outcomes)
 
 
-def _design_figure(path, sc, specs, results) -> None:
-    """Weights against the achieved closed-loop maps on a 3 x 3 grid of (b, P_d) at the configured alpha."""
+def _write_design(folder: Path, sc, r, spec) -> dict:
+    from ulmlpv.design.lpv import export_mat, save_controller
     from ulmlpv.experiments.figures import design_plot
 
-    designs = {}
-    for r in results:
-        spec = specs[r.name]
-        rows = [[b, v] for b in np.linspace(*spec.b_range, 3) for v in np.linspace(*spec.speed_range, 3)]
-        if r.AK.shape[0] == 8:  # alpha scheduled: third coordinate 1/alpha
-            rows = [row + [1.0 / sc.ulm.alpha] for row in rows]
-        designs[r.name] = (r, spec.plant_at, np.array(rows))
-    design_plot(path, designs, sc.design.weights)
+    save_controller(folder / "controller.npz", r)
+    export_mat(folder / "controller.mat", r)
+    grid = r.info.get("grid") or {}
+    summary = {
+        "gamma": r.gamma,
+        "vertices": int(r.AK.shape[0]),
+        "controller_order": int(r.AK.shape[1]),
+        "rho_names": r.rho_names,
+        "bounds": r.bounds.tolist(),
+        "verified": bool(r.info.get("verified", False)) and bool(grid.get("ok", False)),
+        "step": r.info.get("step"),
+        "grid_points": grid.get("points"),
+        "grid_worst_norm_ratio": (grid.get("worst") or {}).get("norm_ratio"),
+        "controller_pole_max_times_h": r.info.get("controller_pole_max_times_h"),
+        "seconds": r.info.get("seconds"),
+        "z2_weights": "u_LPV (the LPV controller output)",
+        "ulm_form": sc.ulm.form if r.name == "lpv_ulm" else None,
+        "alpha_scheduled": bool(r.AK.shape[0] == 8),
+    }
+    write_json(folder / "verification.json", r.info)
+    write_json(folder / "summary.json", summary)
+    rows = [[b, v] for b in np.linspace(*spec.b_range, 3) for v in np.linspace(*spec.speed_range, 3)]
+    if r.AK.shape[0] == 8:  # alpha scheduled: plot at the configured alpha
+        rows = [row + [1.0 / sc.ulm.alpha] for row in rows]
+    design_plot(folder / "design.png", {r.name: (r, spec.plant_at, np.array(rows))}, sc.design.weights)
+    return summary
 
 
 def synth(ctx: Context, loaded: LoadedScenario) -> dict:
@@ -149,16 +197,11 @@ def synth(ctx: Context, loaded: LoadedScenario) -> dict:
         rows.append(f"{name:<10} {r['gamma']:>9.4g} {r['vertices']:>8} {str(r['verified']):>8}  {r.get('step')}")
     md = ["| controller | gamma | vertices | verified | step |", "|---|---|---|---|---|"]
     md += [f"| {n} | {r['gamma']:.4g} | {r['vertices']} | {r['verified']} | {r.get('step')} |" for n, r in s.items()]
-    return {"synth": s, "text": "\n".join(rows) + f"\nartefacts: {syn.path}", "markdown": "\n".join(md)}
+    paths = "\n".join(f"artefacts {n}: {p}" for n, p in syn.paths.items())
+    return {"synth": s, "text": "\n".join(rows) + "\n" + paths, "markdown": "\n".join(md)}
 
 
 # ----------------------------------------------------------------------------- simulate
-def load_designs(syn: StageOutcome) -> dict:
-    from ulmlpv.design.lpv import load_controller
-
-    return {n: load_controller(syn.path / f"controller_{n}.npz") for n in ("lpv_ulm", "lpv_only")}
-
-
 def simulate_task(task) -> dict:
     """One (controller, profile) run; module-level so that it can run in a worker process.
 
@@ -170,14 +213,14 @@ def simulate_task(task) -> dict:
     from ulmlpv.simulation.closed_loop import simulate
     from ulmlpv.vehicle.nominal import NominalModel
 
-    sc_json, nominal_path, synth_dir, name, spec, seed, keep = task
+    sc_json, nominal_path, synth_dirs, name, spec, seed, keep = task
     sc = Scenario.model_validate(sc_json)
     nm = NominalModel.load(nominal_path)
     designs = {}
     if name != "ip":
         from ulmlpv.design.lpv import load_controller
 
-        designs = {n: load_controller(Path(synth_dir) / f"controller_{n}.npz") for n in ("lpv_ulm", "lpv_only")}
+        designs = {n: load_controller(Path(p) / "controller.npz") for n, p in synth_dirs.items()}
     ctrl = build.runtime_controllers(sc, designs, nm, [name])[name]
     prof = build.make_profile(sc, spec)
     veh = build.build_vehicle(sc, seed=seed)
@@ -202,6 +245,7 @@ def summarise_run(res, prof, name: str, keep: bool) -> dict:
         "rms": rms(e) if e.size else float("nan"),
         "max": max_abs(e) if e.size else float("nan"),
         "pedal_activity": pedal_activity(d["u"][ok], float(prof.dt)),
+        "mean_abs_u": float(np.mean(np.abs(d["u"][ok]))) / 100.0 if ok.any() else float("nan"),
         "switches": pedal_switches(d["u"][ok]),
     }
     if prof.source is not None and not res.diverged:
@@ -239,7 +283,7 @@ def simulate_stage(ctx: Context, loaded: LoadedScenario):
         specs = build.profile_specs(sc)
         names = list(sc.simulation.controllers)
         sc_json = sc.model_dump(mode="json")
-        tasks = [(sc_json, str(ident.path / "nominal.json"), str(syn.path), n, sp, build.noise_seed(sp), True)
+        tasks = [(sc_json, str(ident.path / "nominal.json"), syn.paths, n, sp, build.noise_seed(sp), True)
                  for sp in specs for n in names]
         runs = run_tasks(simulate_task, tasks, backend=ctx.backend, jobs=ctx.jobs, scheduler=ctx.scheduler,
                          label="simulate", quiet=ctx.quiet)
@@ -260,7 +304,7 @@ def simulate_stage(ctx: Context, loaded: LoadedScenario):
         return {"runs": runs}
 
     sim = ctx.run_stage("simulate", stage_config(loaded, "simulate"), write,
-                        upstream={"identify": ident.key, "synth": syn.key})
+                        upstream={"identify": ident.key, **syn.keys})
     return ident, syn, sim
 
 
