@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ulmlpv.errors import DivergenceError, EXIT_GATE, EXIT_OK
+from ulmlpv.errors import EXIT_GATE, EXIT_OK
 from ulmlpv.experiments.runs import Context
 
 METRICS = ("mae", "rms", "max", "outside_band", "pedal_activity", "switches")
@@ -32,7 +32,7 @@ def _scenario_for_compare(sc):
 def compare(ctx: Context, loaded, fail_below: float | None = None) -> dict:
     from ulmlpv.experiments import build
     from ulmlpv.experiments.parallel import run_tasks
-    from ulmlpv.experiments.stages import simulate_task, stage_config, synth_stage, write_json
+    from ulmlpv.experiments.stages import _divergence, simulate_task, stage_config, synth_stage, write_json
 
     sc = _scenario_for_compare(loaded.scenario)
     ident, syn = synth_stage(ctx, loaded)
@@ -47,15 +47,9 @@ def compare(ctx: Context, loaded, fail_below: float | None = None) -> dict:
         runs = run_tasks(simulate_task, tasks, backend=ctx.backend, jobs=ctx.jobs, scheduler=ctx.scheduler,
                          label="compare", quiet=ctx.quiet)
         series = {r["controller"]: r.pop("series") for r in runs if "series" in r}
-        for must in ("lpv_ulm", "lpv_only"):
-            bad = [r for r in runs if r["controller"] == must and r["diverged"]]
-            if bad:
-                r = bad[0]
-                raise DivergenceError(
-                    f"{len(bad)} {must} runs diverged; first on {r['profile']!r} at t = {r['diverged_at']:.3f} s "
-                    f"({r['divergence_signal']})",
-                    hint="a too small ulm.alpha makes the ULM loop oscillate; tune it with ulmlpv tune-alpha",
-                )
+        err = _divergence(runs, ("lpv_ulm", "lpv_only"))
+        if err is not None:
+            raise err
         result = summarise(runs, names, sc.compare.bootstrap.resamples, sc.compare.bootstrap.confidence, sc.seed)
         _write_runs_table(folder, runs)
         from ulmlpv.experiments.figures import paper_figures
@@ -92,6 +86,7 @@ def summarise(runs: list[dict], names: list[str], resamples: int, confidence: fl
         ok = [r for r in rs if not r["diverged"]]
         per_controller[n] = {m: (float(np.mean([r[m] for r in ok])) if ok else None) for m in METRICS}
         per_controller[n]["diverged_runs"] = len(rs) - len(ok)
+        per_controller[n]["oscillating_runs"] = sum(r["oscillating"] for r in rs)
     out = {"profiles": profiles, "controllers": names, "metrics": per_controller,
            "confidence": confidence, "resamples": resamples, "n_runs": len(profiles)}
     ours = by["lpv_ulm"]
@@ -103,6 +98,7 @@ def summarise(runs: list[dict], names: list[str], resamples: int, confidence: fl
             out[key] = {"note": f"{base} diverged in {sum(r['diverged'] for r in theirs)} of {len(theirs)} runs; "
                                 "no reduction computed"}
             continue
+        n_osc = sum(r["oscillating"] for r in theirs)
         red = {}
         for m in ("mae", "rms", "max", "outside_band"):
             a = np.array([r[m] for r in ours], float)
@@ -111,10 +107,12 @@ def summarise(runs: list[dict], names: list[str], resamples: int, confidence: fl
                 red[m] = None
                 continue
             red.update(reduction(a, b, resamples=resamples, confidence=confidence, seed=seed).as_json(m))
+        if n_osc:
+            red["note"] = f"{base} oscillated in {n_osc} of {len(theirs)} runs"
         out[key] = red
     rows = []
     for r in runs:
-        rows.append({k: r[k] for k in ("controller", "profile", "diverged", *METRICS)})
+        rows.append({k: r[k] for k in ("controller", "profile", "diverged", "oscillating", *METRICS)})
     out["runs"] = rows
     return _finite(out)
 
@@ -132,7 +130,8 @@ def _finite(obj):
 def _write_runs_table(folder: Path, runs: list[dict]) -> None:
     import pandas as pd
 
-    df = pd.DataFrame([{k: r[k] for k in ("controller", "profile", "diverged", "diverged_at", *METRICS)}
+    df = pd.DataFrame([{k: r[k] for k in ("controller", "profile", "diverged", "diverged_at", "oscillating",
+                                          "switch_rate", "saturated_fraction", *METRICS)}
                        for r in runs])
     df.to_csv(folder / "runs.csv", index=False, float_format="%.6g")
     try:

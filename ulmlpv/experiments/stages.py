@@ -228,6 +228,13 @@ def simulate_task(task) -> dict:
     return summarise_run(res, prof, name, keep)
 
 
+#: A closed loop that switches between throttle and brake more than this often (per second, on
+#: average) or keeps the pedal saturated more than this fraction of the time is a limit cycle:
+#: the "too small alpha" oscillation of paper §2.3. Normal runs here: 0.1-0.25 switches/s.
+OSCILLATION_SWITCH_RATE = 1.0
+OSCILLATION_SATURATION = 0.3
+
+
 def summarise_run(res, prof, name: str, keep: bool) -> dict:
     from ulmlpv.experiments.statistics import pedal_activity, pedal_switches
     from ulmlpv.simulation.metrics import mae, max_abs, rms, time_outside_band
@@ -248,6 +255,11 @@ def summarise_run(res, prof, name: str, keep: bool) -> dict:
         "mean_abs_u": float(np.mean(np.abs(d["u"][ok]))) / 100.0 if ok.any() else float("nan"),
         "switches": pedal_switches(d["u"][ok]),
     }
+    duration = max(float(d["t"][ok][-1] - d["t"][0]), 1e-9) if ok.any() else 1e-9
+    out["switch_rate"] = out["switches"] / duration
+    out["saturated_fraction"] = float(np.mean(np.abs(d["u"][ok]) >= 99.9)) if ok.any() else 1.0
+    out["oscillating"] = bool(out["switch_rate"] > OSCILLATION_SWITCH_RATE
+                              or out["saturated_fraction"] > OSCILLATION_SATURATION)
     if prof.source is not None and not res.diverged:
         t_src, v_src = prof.source
         out["outside_band"] = time_outside_band(d["t"], d["v"], t_src, v_src)
@@ -259,17 +271,40 @@ def summarise_run(res, prof, name: str, keep: bool) -> dict:
     return out
 
 
-def _divergence(runs: list[dict]) -> DivergenceError | None:
-    bad = [r for r in runs if r["diverged"]]
+def describe_failure(r: dict) -> str:
+    if r["diverged"]:
+        return f"diverged at t = {r['diverged_at']:.3f} s ({r['divergence_signal']})"
+    return (f"oscillates: {r['switch_rate']:.2f} throttle/brake switches per second, pedal saturated "
+            f"{100 * r['saturated_fraction']:.0f} % of the time")
+
+
+def unstable_runs(runs: list[dict], controllers=None) -> list[dict]:
+    return [r for r in runs if (r["diverged"] or r["oscillating"])
+            and (controllers is None or r["controller"] in controllers)]
+
+
+def _divergence(runs: list[dict], controllers=None) -> DivergenceError | None:
+    bad = unstable_runs(runs, controllers)
     if not bad:
         return None
     r = bad[0]
     return DivergenceError(
-        f"{len(bad)} of {len(runs)} runs diverged; first: controller {r['controller']!r} on {r['profile']!r} "
-        f"at t = {r['diverged_at']:.3f} s ({r['divergence_signal']})",
+        f"{len(bad)} of {len(runs)} runs failed; first: controller {r['controller']!r} on {r['profile']!r} "
+        f"{describe_failure(r)}",
         hint="a too small ulm.alpha makes the ULM loop oscillate (paper §2.3); try a larger alpha",
-        details={"runs": [{k: b[k] for k in ("controller", "profile", "diverged_at", "divergence_signal")} for b in bad]},
+        details={"runs": [{"controller": b["controller"], "profile": b["profile"], "failure": describe_failure(b)}
+                          for b in bad]},
     )
+
+
+def designs_needed(controllers) -> tuple[str, ...]:
+    """Which syntheses the controllers use (iP needs none)."""
+    need = []
+    if "lpv_ulm" in controllers:
+        need.append("lpv_ulm")
+    if "lpv_only" in controllers or "lpv_ff" in controllers:
+        need.append("lpv_only")
+    return tuple(need)
 
 
 def simulate_stage(ctx: Context, loaded: LoadedScenario):
@@ -277,11 +312,11 @@ def simulate_stage(ctx: Context, loaded: LoadedScenario):
     from ulmlpv.experiments.parallel import run_tasks
 
     sc = loaded.scenario
-    ident, syn = synth_stage(ctx, loaded)
+    names = list(sc.simulation.controllers)
+    ident, syn = synth_stage(ctx, loaded, names=designs_needed(names))
 
     def write(folder: Path) -> dict:
         specs = build.profile_specs(sc)
-        names = list(sc.simulation.controllers)
         sc_json = sc.model_dump(mode="json")
         tasks = [(sc_json, str(ident.path / "nominal.json"), syn.paths, n, sp, build.noise_seed(sp), True)
                  for sp in specs for n in names]
@@ -335,7 +370,7 @@ def _save_failed_series(ctx: Context, runs: list[dict]) -> None:
     d = ctx.record.path.parent / "diverged"
     d.mkdir(parents=True, exist_ok=True)
     for r in runs:
-        if r["diverged"] and "series" in r:
+        if (r["diverged"] or r["oscillating"]) and "series" in r:
             _write_series(d / f"{r['controller']}__{r['profile']}", r["series"])
 
 
