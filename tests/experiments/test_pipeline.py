@@ -1,0 +1,169 @@
+"""End to end through the CLI: synth -> simulate -> compare -> tune-alpha on a small scenario.
+
+One synthesis (about 1.5 min on the CI machine) is shared by every test through the cache.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, run_cli
+
+FAST = ROOT / "tests" / "data" / "fast.yaml"
+UDDS = ROOT / "ulmlpv" / "data" / "drive-cycles" / "udds.csv"
+
+
+@pytest.fixture(scope="session")
+def results(tmp_path_factory):
+    return tmp_path_factory.mktemp("results")
+
+
+@pytest.fixture(scope="session")
+def synth_out(results):
+    res = run_cli("synth", FAST, "--results-dir", results, "--format", "json", "-j", "2", timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return json.loads(res.stdout)
+
+
+def _stage(out, name):
+    return next(s for s in out["stages"] if s["stage"] == name)
+
+
+def test_synth_writes_verified_controllers(synth_out):
+    assert synth_out["status"] == "ok"
+    for name, stage in (("lpv_ulm", "synth"), ("lpv_only", "synth-lpv_only")):
+        s = synth_out["synth"][name]
+        assert s["verified"] and s["vertices"] == 4 and s["gamma"] > 0
+        folder = Path(_stage(synth_out, stage)["path"])
+        z = np.load(folder / "controller.npz", allow_pickle=False)
+        for key in ("AK", "BK", "CK", "DK", "rho_vertices", "rho_names", "alpha", "gamma", "Ts"):
+            assert key in z.files
+        nv, nx, _ = z["AK"].shape
+        assert nv == 4 and z["BK"].shape == (4, nx, 1) and z["CK"].shape == (4, 1, nx)
+        assert list(z["rho_names"]) == ["b", "P_d"] and float(z["Ts"]) == 0.01
+        for f in ("controller.mat", "verification.json", "design.png"):
+            assert (folder / f).stat().st_size > 0
+        ver = json.loads((folder / "verification.json").read_text())
+        assert ver["grid"]["ok"] and ver["grid"]["points"] == 9
+    # the ULM design's LPV controller is its own synthesis, never the LPV-only one
+    a = np.load(Path(_stage(synth_out, "synth")["path"]) / "controller.npz")["AK"]
+    b = np.load(Path(_stage(synth_out, "synth-lpv_only")["path"]) / "controller.npz")["AK"]
+    assert a.shape != b.shape or not np.allclose(a, b)
+
+
+def test_second_synth_is_a_cache_hit(synth_out, results):
+    res = run_cli("synth", FAST, "--results-dir", results, "--format", "json")
+    out = json.loads(res.stdout)
+    assert res.returncode == 0 and all(s["cache_hit"] for s in out["stages"])
+    assert out["synth"] == synth_out["synth"]
+
+
+def test_loader_gives_statespace_at_rho(synth_out):
+    import control
+
+    from ulmlpv.design.lpv import controller_at, load_controller
+
+    d = load_controller(Path(_stage(synth_out, "synth")["path"]) / "controller.npz")
+    rho = d.bounds.mean(axis=1)
+    K = controller_at(d, rho)
+    Kd = controller_at(d, rho, discrete=True)
+    assert isinstance(K, control.StateSpace) and Kd.dt == 0.01
+    # implementable at the sample time: every pole well below the Nyquist rate pi/h
+    # (a controller pole may sit slightly right of 0: the near-integral W_z1; the closed loop is what is verified)
+    assert np.max(np.abs(np.linalg.eigvals(K.A))) * 0.01 < 1.0
+    # the corner value equals the vertex controller
+    K0 = controller_at(d, d.rho_vertices[0])
+    np.testing.assert_allclose(K0.A, d.AK[0])
+
+
+def test_simulate_reports_metrics_and_writes_series(synth_out, results):
+    res = run_cli("simulate", FAST, "--results-dir", results, "--format", "json", "-j", "2")
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout)
+    runs = out["runs"]
+    assert {r["controller"] for r in runs} == {"lpv_ulm", "lpv_only", "lpv_ff"} and len(runs) == 6
+    for r in runs:
+        assert not r["diverged"] and not r["oscillating"]
+        assert 0 < r["mae"] < 1.0 and r["max"] < 3.0
+    folder = Path(_stage(out, "simulate")["path"])
+    series = sorted(p.name for p in (folder / "timeseries").glob("*.csv"))
+    assert len(series) == 6
+    import pandas as pd
+
+    df = pd.read_csv(folder / "timeseries" / "lpv_ulm__random-0.csv")
+    for col in ("t", "v_ref", "v", "e", "u", "throttle", "brake", "gear", "u_lpv", "u_ulm", "rho_b", "rho_pd"):
+        assert col in df.columns
+    assert (folder / "figures_random-0.png").stat().st_size > 0
+
+
+def test_simulate_on_a_drive_cycle_file(synth_out, results):
+    res = run_cli("simulate", FAST, "--profile", UDDS, "--set", "simulation.controllers=[lpv_ulm, lpv_only]",
+                  "--results-dir", results, "--format", "json")
+    assert res.returncode == 0, res.stderr[-2000:]
+    runs = json.loads(res.stdout)["runs"]
+    assert [r["profile"] for r in runs] == ["udds", "udds"]
+    by = {r["controller"]: r for r in runs}
+    assert by["lpv_ulm"]["outside_band"] < 0.02  # within the +-2 mph / +-1 s band 98 % of the time
+    assert by["lpv_ulm"]["mae"] < by["lpv_only"]["mae"]
+
+
+def test_compare_machine_interface_and_gate(synth_out, results):
+    res = run_cli("compare", FAST, "--results-dir", results, "--format", "json", "-j", "2")
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout)
+    for key in ("reduction", "reduction_vs_feedforward"):
+        r = out[key]
+        assert r["mae_ci_low"] <= r["mae"] <= r["mae_ci_high"]
+    assert out["reduction"]["mae"] > out["reduction_vs_feedforward"]["mae"] > 0
+    assert set(out["metrics"]) == {"lpv_ulm", "lpv_only", "lpv_ff", "ip"}
+    assert len(out["runs"]) == 3 * 4
+    folder = Path(_stage(out, "compare")["path"])
+    for f in ("runs.csv", "report.md", "compare.json"):
+        assert (folder / f).stat().st_size > 0
+    gate = run_cli("compare", FAST, "--results-dir", results, "--fail-below", "99.9", "--format", "json")
+    assert gate.returncode == 1 and json.loads(gate.stdout)["status"] == "gate_failed"
+    ok = run_cli("compare", FAST, "--results-dir", results, "--fail-below", "1", "--format", "md")
+    assert ok.returncode == 0 and "| lpv_only |" in ok.stdout
+
+
+def test_backends_give_identical_metrics(synth_out, results):
+    """--jobs 1, --jobs 2 and a real dask LocalCluster: the same numbers, in the same order."""
+    from ulmlpv.config import load_scenario
+    from ulmlpv.experiments import build
+    from ulmlpv.experiments.parallel import run_tasks
+    from ulmlpv.experiments.stages import simulate_task
+
+    sc = load_scenario(FAST).scenario
+    ident = Path(_stage(synth_out, "identify")["path"]) / "nominal.json"
+    paths = {"lpv_ulm": _stage(synth_out, "synth")["path"], "lpv_only": _stage(synth_out, "synth-lpv_only")["path"]}
+    specs = build.profile_specs(sc)
+    tasks = [(sc.model_dump(mode="json"), str(ident), paths, n, sp, build.noise_seed(sp), False)
+             for sp in specs for n in ("lpv_ulm", "lpv_ff")]
+    one = run_tasks(simulate_task, tasks, jobs=1, quiet=True)
+    two = run_tasks(simulate_task, tasks, jobs=2, quiet=True)
+    pytest.importorskip("dask.distributed")
+    dask = run_tasks(simulate_task, tasks, backend="dask", jobs=2, quiet=True)
+    assert one == two == dask
+    assert len({r["mae"] for r in one}) == len(one)  # different runs really differ
+
+
+def test_destabilising_alpha_is_exit_3_with_a_failed_record(results):
+    res = run_cli("simulate", FAST, "--set", "simulation.controllers=[ip]", "--set", "ulm.alpha=0.5",
+                  "--results-dir", results, "--format", "json")
+    assert res.returncode == 3 and "Traceback" not in res.stderr
+    out = json.loads(res.stdout)
+    assert "oscillates" in out["error"]
+    rec = json.loads(Path(out["run_record"]).read_text())
+    assert rec["status"] == "failed" and "oscillates" in rec["reason"] and rec["exit_code"] == 3
+
+
+def test_tune_alpha_grid(synth_out, results):
+    res = run_cli("tune-alpha", FAST, "--grid", "--results-dir", results, "--format", "json", timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout)
+    assert [e["alpha"] for e in out["evaluations"]] == [5.0, 10.0]
+    assert out["chosen_alpha"] in (5.0, 10.0)
+    assert out["J_chosen"] == min(e["J"] for e in out["evaluations"])
+    assert (Path(out["artefacts"]) / "alpha_curve.png").stat().st_size > 0
