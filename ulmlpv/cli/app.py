@@ -96,12 +96,33 @@ class _Common:
 
 
 # ----------------------------------------------------------------------------- runner
-class _Terminated(Exception):
-    pass
+def _interrupt_handler(state: dict, fmt: "Format"):
+    """SIGINT/SIGTERM: record the interruption, stop the workers, exit 130/143.
 
+    The handler exits from wherever the main thread is (also from inside a compiled
+    library's callback, where a raised exception would be swallowed). Nothing is lost:
+    the cache publishes by atomic rename, so an entry being written is simply not there.
+    """
 
-def _on_sigterm(signum, frame):
-    raise _Terminated()
+    def handler(signum, frame):
+        import multiprocessing
+        import os
+
+        code = 130 if signum == signal.SIGINT else 143
+        record = state.get("record")
+        try:
+            if record is not None:
+                record.finish("interrupted", f"interrupted by {signal.Signals(signum).name}", exit_code=code)
+        except Exception:
+            pass
+        for child in multiprocessing.active_children():
+            child.terminate()
+        _emit_error(fmt, code, "interrupted; completed stages are cached, rerun to continue")
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+    return handler
 
 
 def _emit_error(fmt: Format, code: int, message: str, record_path: str | None = None) -> None:
@@ -126,9 +147,12 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
 
     results_dir = common.results_dir or default_results_dir()
     record = None
-    old = signal.signal(signal.SIGTERM, _on_sigterm)
+    state: dict = {}
+    handler = _interrupt_handler(state, common.fmt)
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         record = RunRecord(results_dir, command, sys.argv[1:])
+        state["record"] = record
         record.set(
             scenario=str(scenario),
             overrides=loaded.overrides,
@@ -150,10 +174,10 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
         record.finish("ok", exit_code=result.get("exit_code", EXIT_OK))
         _print_result(command, common.fmt, ctx, record, result)
         code = result.get("exit_code", EXIT_OK)
-    except (KeyboardInterrupt, _Terminated) as exc:
-        code = EXIT_INTERRUPTED if isinstance(exc, KeyboardInterrupt) else 143
+    except KeyboardInterrupt:  # raised by a library that installs its own SIGINT handling
+        code = EXIT_INTERRUPTED
         if record is not None:
-            record.finish("interrupted", "interrupted by signal", exit_code=code)
+            record.finish("interrupted", "interrupted by SIGINT", exit_code=code)
         _emit_error(common.fmt, code, "interrupted; completed stages are cached, rerun to continue")
     except UlmlpvError as exc:
         code = exc.exit_code
@@ -174,7 +198,8 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
             str(record.path) if record else None,
         )
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for sig, h in old.items():
+            signal.signal(sig, h)
     if code != EXIT_OK:
         raise typer.Exit(code)
 

@@ -175,6 +175,23 @@ def _run_batch_parallel(X, p, kernel, CS, cparams, dt, n_sub, NS, T, VREF, AREF,
 
 
 # ---------------------------------------------------------------------------- preparation
+def _call_compiled(fn, *args):
+    """Call a cached njit loop, healing numba's on-disk index if it holds a stale signature.
+
+    The loops take the controller kernel as a first-class function argument; numba's
+    cache index then stores signatures that refer to those kernels. If an index entry
+    refers to a kernel that does not exist in this process (one defined ad hoc by another
+    program sharing the cache, e.g. a test), numba fails while *saving* a new overload
+    with ReferenceError("underlying object has vanished"). The index is only a cache:
+    empty it and compile again.
+    """
+    try:
+        return fn(*args)
+    except ReferenceError:
+        fn._cache.flush()
+        return fn(*args)
+
+
 def _check_controller(ctrl, dt):
     for attr in ("name", "h", "kernel", "params", "out_names", "initial_state", "reference_extras"):
         if not hasattr(ctrl, attr):
@@ -287,7 +304,7 @@ def simulate(plant, controller, profile: Profile, seed: int = 0, dt: float = DEF
     if _is_builtin(plant) and not force_python:
         x, p = plant.kernel_data()
         K.plant_reset(x, p, s["v0"], float(s["grade"][0]))
-        nd, code, t_stop = _run_core(x, p, controller.kernel, s["cs"], s["cparams"], float(dt), s["n_sub"], n,
+        nd, code, t_stop = _call_compiled(_run_core, x, p, controller.kernel, s["cs"], s["cparams"], float(dt), s["n_sub"], n,
                                      prof.t, prof.v, prof.a, s["extras"], s["grade"], s["wind"], s["nz"],
                                      s["n_out"], v_lo, v_hi, log)
     else:
@@ -380,7 +397,7 @@ def simulate_batch(plant, controller, profiles, seeds=None, dt: float = DEFAULT_
     LOGS = np.full((nr, nmax, len(names)), np.nan)
     RES = np.zeros((nr, 3))
     t0 = time.perf_counter()
-    _run_batch_parallel(X, p, controller.kernel, CS, preps[0]["cparams"], float(dt), preps[0]["n_sub"], NS, T,
+    _call_compiled(_run_batch_parallel, X, p, controller.kernel, CS, preps[0]["cparams"], float(dt), preps[0]["n_sub"], NS, T,
                         VREF, AREF, EXTRAS, GRADE, WIND, NZ, preps[0]["n_out"], -1.0, vhi, LOGS, RES)
     wall = time.perf_counter() - t0
     out = []
