@@ -51,7 +51,8 @@ def raw_controller(design, i):
 def design_plot(path: Path, designs: dict, weights_cfg) -> Path:
     """Weights as Bode magnitude against the achieved closed-loop maps over a grid of rho.
 
-    Panels: |e / w_r| against gamma/|W_z1|; |u_LPV / w_r| against gamma/|W_z2|;
+    Panels: |e / w| (w the reference and the disturbance inputs) against gamma/|W_z1|;
+    |u_LPV / w| (noise, disturbance) against gamma/|W_z2|;
     sigma_max(T_zw) against gamma. ``designs`` maps a name to (DesignResult, plant_at(rho), grid),
     grid an (n, npar) array of frozen scheduling points.
     """
@@ -74,17 +75,20 @@ def design_plot(path: Path, designs: dict, weights_cfg) -> Path:
             A, B, C, D, e, uc = closed_loop(P, AK, BK, CK, DK)
             G = _freqresp(A, B, C, D, w)
             sv = np.linalg.svd(G, compute_uv=False)[:, 0]
-            ge = np.abs(_freqresp(A, B[:, :1], e[None, :], np.zeros((1, 1)), w)[:, 0, 0])
-            gu = np.abs(_freqresp(A, B[:, :1], uc[None, :], np.zeros((1, 1)), w)[:, 0, 0])
+            floor = 1e-8  # exact zeros (the ULM's feedforward inverts the reference exactly) drawn at the floor
             lab = name if k == 0 else None
-            axes[0].loglog(w, ge, c, alpha=0.35, label=lab)
-            axes[1].loglog(w, gu, c, alpha=0.35, label=lab)
+            for col, ls, what in ((0, "-", "w_r"), (2, ":", "w_d")):
+                ge = np.abs(_freqresp(A, B[:, col:col + 1], e[None, :], np.zeros((1, 1)), w)[:, 0, 0])
+                axes[0].loglog(w, np.maximum(ge, floor), c, ls=ls, alpha=0.35, label=f"{name} from {what}" if k == 0 else None)
+            for col, ls, what in ((1, "-", "w_n"), (2, ":", "w_d")):
+                gu = np.abs(_freqresp(A, B[:, col:col + 1], uc[None, :], np.zeros((1, 1)), w)[:, 0, 0])
+                axes[1].loglog(w, np.maximum(gu, floor), c, ls=ls, alpha=0.35, label=f"{name} from {what}" if k == 0 else None)
             axes[2].semilogx(w, sv, c, alpha=0.35, label=lab)
         axes[0].loglog(w, d.gamma / W1, c, ls="--", lw=2, label=f"gamma/|W_z1| ({name})")
         axes[1].loglog(w, d.gamma / W2, c, ls="--", lw=2, label=f"gamma/|W_z2| ({name})")
         axes[2].axhline(d.gamma, color=c, ls="--", lw=2, label=f"gamma {d.gamma:.3g} ({name})")
-    axes[0].set_title("tracking error |e / w_r|")
-    axes[1].set_title("LPV output |u_LPV / w_r| (% pedal)")
+    axes[0].set_title("tracking error |e / w| (reference, disturbance)")
+    axes[1].set_title("LPV output |u_LPV / w| (noise, disturbance)")
     axes[2].set_title("sigma_max T_zw over the grid")
     for ax in axes:
         ax.set_xlabel("rad/s")
