@@ -30,11 +30,12 @@ box exactly (tested).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ulmlpv.design.weights import SSBlock, relative_degree, tf_block
+from ulmlpv.synthesis.plant import Plant
 from ulmlpv.ulm.filters import equivalent_tau
 from ulmlpv.ulm.law import FORMS, alpha_pct
 from ulmlpv.ulm.extended import DesignModel
@@ -92,29 +93,12 @@ class UlmSetup:
     h: float = 0.01
 
 
-@dataclass
-class GeneralisedPlant:
-    """Matrices of P(rho) with inputs [w; u_c] and outputs [z; y]."""
+@dataclass(frozen=True)
+class GeneralisedPlant(Plant):
+    """P(rho) with inputs [w; u_c] and outputs [z; y], plus names for analysis."""
 
-    A: np.ndarray
-    B1: np.ndarray
-    B2: np.ndarray
-    C1: np.ndarray
-    C2: np.ndarray
-    D11: np.ndarray
-    D12: np.ndarray
-    D21: np.ndarray
-    D22: np.ndarray
-    state_names: list[str] = field(default_factory=list)
-    e_row: np.ndarray | None = None  # tracking error v_ref - v as a row over the state (for analysis)
-
-    def statespace(self):
-        import control
-
-        B = np.hstack([self.B1, self.B2])
-        C = np.vstack([self.C1, self.C2])
-        D = np.block([[self.D11, self.D12], [self.D21, self.D22]])
-        return control.ss(self.A, B, C, D)
+    state_names: tuple[str, ...] = ()
+    e_row: np.ndarray | None = None  # tracking error v_ref - v as a row over the state
 
 
 class _Builder:
@@ -254,4 +238,4 @@ def generalised_plant(
     D21 = np.zeros((1, nw))
     D21[0, WN] = -Wn.D[0, 0]
     D22 = np.zeros((1, 1))
-    return GeneralisedPlant(A, B1, B2, C1, C2, D11, D12, D21, D22, sb.names, e)
+    return GeneralisedPlant(A, B1, B2, C1, C2, D11, D12, D21, D22, tuple(sb.names), e)

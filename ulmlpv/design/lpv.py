@@ -132,13 +132,13 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
     t0 = time.perf_counter()
     bounds = spec.bounds
     verts = box_vertices(bounds)
-    plants = [spec.plant_at(r).statespace() for r in verts]
+    plants = [spec.plant_at(r).to_statespace() for r in verts]
     res = hinfsyn_polytopic(
         plants,
         nmeas=1,
         ncon=1,
         bounds=bounds,
-        plant_at=lambda rho: spec.plant_at(rho).statespace(),
+        plant_at=lambda rho: spec.plant_at(rho).to_statespace(),
         grid_points=spec.grid_points,
         r_max=spec.pole_bound,
         alpha_min=spec.alpha_min,
