@@ -53,3 +53,22 @@ def test_d22_nonzero_loop_transformation():
     n_right = hinfnorm(CL_right.A, CL_right.B, CL_right.C, CL_right.D)[0]
     assert n_right <= gamma * (1 + 1e-3)
     assert not np.allclose(CL_wrong(1j), CL_right(1j), rtol=1e-3)
+
+
+# Benchmarks on which the controller poles ran off (7.6e6-1.7e10 rad/s at 0.3 % back-off)
+# while the coupling margin was a fixed weight in the conditioning objective.
+@pytest.mark.parametrize("name", ["SGC97_Example7_Hinf", "SLICOT_SB10FD_example",
+                                  "SP_Example2_11"])
+@pytest.mark.parametrize("backoff", [None, BACKOFF])
+def test_controller_is_well_conditioned_near_the_optimum(name, backoff):
+    d = load(name)
+    P = to_ss(d)
+    nmeas, ncon = np.shape(d["C2"])[0], np.shape(d["B2"])[1]
+    kw = {} if backoff is None else {"gamma_backoff": backoff}
+    K, CL, gamma, info = hinfsyn(P, nmeas, ncon, **kw)
+    assert info["verified"] and info["step"] == "backoff"
+    assert info["verification"]["margin"]["c_req"] > 1.0
+    # measured 23 / 4.6e3 / 1.6e3 rad/s (0.3 %) and 23 / 7.0e3 / 4.5e2 (default 1 %)
+    assert np.max(np.abs(np.linalg.eigvals(K.A))) < 2e4
+    gains = max(np.max(np.abs(K.B)), np.max(np.abs(K.C)), np.max(np.abs(K.D)))
+    assert gains < 1e4

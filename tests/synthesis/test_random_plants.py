@@ -32,15 +32,15 @@ def random_plant(seed, n, nw=2, nz=2, nu=1, ny=1, spread=0.0):
 
 _KNOWN_GAP = pytest.mark.xfail(
     strict=True,
-    reason="measured gap: on some badly scaled random plants with gamma 1e2-1e4 the 0.3 % "
-           "back-off step fails and the chain falls back to a larger back-off or a bounded "
-           "Lyapunov pair (gamma 5-20 % high) or fails verification; see the report")
+    reason="seed 7: the gamma stage itself stalls (InsufficientProgress, then AlmostSolved "
+           "with a bound) 1.6 % above the Riccati optimum (gamma ~1.7e3, eig(XY) spread "
+           "~1e8), and no step of the chain builds a stable controller at 0.3 % back-off")
 
 CASES = [(1, 3, 0.0), (2, 4, 0.0), (3, 5, 0.0), (4, 6, 0.0),
          (5, 3, 3.0), (6, 4, 3.0), pytest.param(7, 5, 3.0, marks=_KNOWN_GAP), (8, 6, 2.0),
          (100, 3, 0.0), (101, 4, 3.0), (102, 5, 0.0), (103, 6, 3.0), (105, 3, 3.0),
-         (106, 4, 0.0), pytest.param(107, 5, 3.0, marks=_KNOWN_GAP),
-         pytest.param(108, 6, 0.0, marks=_KNOWN_GAP), (110, 3, 0.0), (111, 4, 3.0),
+         (106, 4, 0.0), (107, 5, 3.0),
+         (108, 6, 0.0), (110, 3, 0.0), (111, 4, 3.0),
          (112, 5, 0.0), (115, 3, 3.0), (117, 5, 3.0), (120, 3, 0.0)]
 
 

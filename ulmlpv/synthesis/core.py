@@ -15,7 +15,10 @@ Stages (timings and figures of each go to ``info``):
    whose LMIs check out at the returned point.
 4. **controller**, a fallback chain, first step that verifies wins (``info["step"]``):
    ``"backoff"``: full LMIs at ``gamma_backoff * gamma_opt`` minimising the conditioning
-   objective of :func:`.formulation.full_problem`;
+   objective of :func:`.formulation.full_problem`, with the scale-free coupling target
+   ``eig(X Y) >= c**2`` of :func:`_coupling_target` (half the margin that gamma allows;
+   ``info["verification"]["margin"]``). Without it the pair sat on ``eig(X Y) = 1`` at
+   0.3 % back-off and the controller poles reached 1e7-1e10 rad/s;
    ``"larger_backoff"``: the same at ``larger_backoff * gamma_opt``;
    ``"bounded_lyapunov"``: minimise gamma with ``X, Y <= lyap_bound I`` and bounded
    controller variables;
@@ -69,7 +72,15 @@ class SynthesisOptions:
         Weight of the controller-variable bound in the conditioning objective.
     margin_weight : float
         Weight of the coupling margin ``[[X, I], [I, Y]] >= d I`` in the conditioning
-        objective (see :func:`.formulation.full_problem`).
+        objective (see :func:`.formulation.full_problem`); used only when the scale-free
+        coupling target below cannot be computed.
+    margin_fraction : float
+        The conditioning solves require ``eig(X Y) >= c**2`` with
+        ``c = 1 + margin_fraction * (c_max - 1)``, ``c_max`` the largest level allowed at
+        that gamma with ``X, Y <= margin_bound * t_ref`` (``t_ref``: smallest bound on the
+        Lyapunov pair at that gamma); see :func:`._coupling_target`. 0 disables.
+    margin_bound : float
+        See ``margin_fraction``.
     tolerances : dict
         Clarabel settings (see :data:`.solve.DEFAULT_TOLERANCES`).
     backend : {"clarabel", "cvxpy"}
@@ -93,6 +104,8 @@ class SynthesisOptions:
     refine: int = 2
     ctrl_weight: float = 1e-3
     margin_weight: float = 1000.0
+    margin_fraction: float = 0.5
+    margin_bound: float = 10.0
     tolerances: dict = field(default_factory=dict)
     backend: str = "clarabel"
     verify_rtol: float = 1e-3
@@ -165,12 +178,29 @@ def _xy_balance(X, Y):
     return T, s
 
 
-def _lmis_ok(prob, x, tol) -> tuple[bool, dict]:
+#: LMIs of the certificate: H-inf at each vertex, coupling, pole region. The others
+#: (bounds, conditioning targets and margins) only shape which certificate is returned.
+def _is_certificate(name: str) -> bool:
+    return name == "coupling" or name.startswith(("hinf", "decay[", "disk[", "sector["))
+
+
+def _lmis_ok(prob, x, tol, eps: float = 0.0) -> tuple[bool, dict]:
+    """Check the certificate's LMIs at ``x`` from their own functions (not the solver's
+    slacks). When the problem carries a stronger coupling requirement in place of the
+    plain ``[[X, I], [I, Y]] > 0`` (margin ``d`` or target ``c``), the plain one is
+    evaluated here; bounds and conditioning constraints are reported, not required."""
     eigs = prob.lmi_eigs(x)
-    worst = min((e["rel_margin"] for e in eigs.values()), default=0.0)
-    return worst >= -tol, {"worst_rel_margin": worst,
-                           "worst_lmi": min(eigs, key=lambda k: eigs[k]["rel_margin"]),
-                           "lmis": eigs}
+    if "coupling" not in eigs and "X" in prob.variables:
+        v = prob.values(x)
+        n = v["X"].shape[0]
+        F = np.block([[v["X"], np.eye(n)], [np.eye(n), v["Y"]]]) - eps * np.eye(2 * n)
+        ev = np.linalg.eigvalsh(0.5 * (F + F.T))
+        eigs["coupling"] = {"min_eig": float(ev[0]),
+                            "rel_margin": float(ev[0] / max(1.0, float(np.max(np.abs(ev)))))}
+    cert = {k: e for k, e in eigs.items() if _is_certificate(k)}
+    worst_name = min(cert, key=lambda k: cert[k]["rel_margin"]) if cert else None
+    worst = cert[worst_name]["rel_margin"] if cert else 0.0
+    return worst >= -tol, {"worst_rel_margin": worst, "worst_lmi": worst_name, "lmis": eigs}
 
 
 def _timed_solve(prob, opts, timings, key):
@@ -293,7 +323,7 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
         if r2.x is None:
             break
         g2 = p2.values(r2.x)["g"]
-        ok2, _ = _lmis_ok(p2, r2.x, opts.lmi_tol)
+        ok2, _ = _lmis_ok(p2, r2.x, opts.lmi_tol, opts.eps)
         if not (ok2 and g2 < g_opt * (1 - 1e-6)):
             break
         g_opt = g2
@@ -311,22 +341,35 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
     for name, kw in steps:
         att = {"step": name}
         attempts.append(att)
-        t0 = time.perf_counter()
-        prob = full_problem(Ps, eps=opts.eps, region=region, ctrl_weight=opts.ctrl_weight,
-                            margin_weight=(opts.margin_weight if kw["objective"] == "conditioning"
-                                           else 0.0), **kw)
-        timings["build"] += time.perf_counter() - t0
-        r = _timed_solve(prob, opts, timings, "controller")
-        att.update(status=r.status, iterations=r.iterations)
-        info["solves"].append({"stage": f"controller:{name}", "status": r.status,
-                               "iterations": r.iterations})
+        extra = {}
+        if kw["objective"] == "conditioning" and opts.margin_fraction > 0:
+            c_req, att["margin"] = _coupling_target(Ps, kw["gamma_fixed"], opts, region,
+                                                    timings, info)
+            if c_req is not None:
+                extra["coupling_min"] = c_req
+        for extra_kw in ([extra, {}] if extra else [{}]):
+            # with the coupling target first; if that solve fails, the weighted margin
+            t0 = time.perf_counter()
+            prob = full_problem(Ps, eps=opts.eps, region=region, ctrl_weight=opts.ctrl_weight,
+                                margin_weight=(opts.margin_weight
+                                               if kw["objective"] == "conditioning" else 0.0),
+                                **kw, **extra_kw)
+            timings["build"] += time.perf_counter() - t0
+            r = _timed_solve(prob, opts, timings, "controller")
+            att.update(status=r.status, iterations=r.iterations,
+                       coupling_target_used=bool(extra_kw))
+            info["solves"].append({"stage": f"controller:{name}", "status": r.status,
+                                   "iterations": r.iterations,
+                                   "coupling_min": extra_kw.get("coupling_min")})
+            if r.x is not None:
+                break
         if r.x is None:
             att["failed"] = f"solver status {r.status}"
             continue
         t0 = time.perf_counter()
         vals = prob.values(r.x)
         g_s = kw.get("gamma_fixed", vals.get("g"))
-        lmi_ok, lmi_info = _lmis_ok(prob, r.x, opts.lmi_tol)
+        lmi_ok, lmi_info = _lmis_ok(prob, r.x, opts.lmi_tol, opts.eps)
         att["lmi"] = {k: lmi_info[k] for k in ("worst_rel_margin", "worst_lmi")}
         try:
             M, N, cinfo = split_mn(vals["X"], vals["Y"])
@@ -377,6 +420,49 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
                 verification=result["attempt"])
     result["info"] = info
     return result
+
+
+def _coupling_target(Ps, g, opts, region, timings, info):
+    """Coupling level ``c`` to impose on the conditioning solve at gamma ``g``.
+
+    Two small solves on the projected LMIs (no controller variables): the smallest
+    ``t`` with ``X, Y <= t I`` at ``g``, then the largest ``c`` with
+    ``[[X, c I], [c I, Y]] >= 0`` (``eig(X Y) >= c**2``) and ``X, Y <= margin_bound * t I``.
+    ``c`` is invariant under every scaling the pipeline applies (state, u, y, z), so
+    "a fraction of the margin this gamma allows" is a scale-free requirement, where a
+    fixed weight on an additive margin was not (it traded against ``tr``-like terms whose
+    size changes with the z scaling and stopped acting at small back-off). Returns
+    ``(c_req, report)``; ``c_req`` is None when either solve fails or ``c_max <= 1``
+    (then the weighted margin of :func:`.formulation.full_problem` is used instead).
+    """
+    rep: dict = {}
+    # projected LMIs even with a pole region: the H-inf part sets the margin, they are 4-10x
+    # cheaper than the full ones, and if the region makes c_req infeasible the caller falls
+    # back to the weighted margin
+    pt = projected_problem(Ps, eps=opts.eps, gamma_fixed=g)
+    rt = _timed_solve(pt, opts, timings, "margin")
+    rep["ref_status"] = rt.status
+    info["solves"].append({"stage": "margin_ref", "status": rt.status,
+                           "iterations": rt.iterations})
+    if rt.x is None:
+        return None, rep
+    v = pt.values(rt.x)
+    t_ref = float(v["t"])
+    L = opts.margin_bound * t_ref
+    pm = projected_problem(Ps, eps=opts.eps, gamma_fixed=g, objective="margin", lyap_bound=L)
+    rm = _timed_solve(pm, opts, timings, "margin")
+    info["solves"].append({"stage": "margin", "status": rm.status,
+                           "iterations": rm.iterations})
+    rep.update(status=rm.status, t_ref=t_ref)
+    if rm.x is None:
+        return None, rep
+    c_max = float(pm.values(rm.x)["c"])
+    rep["c_max"] = c_max
+    if not c_max > 1.0:
+        return None, rep
+    c_req = 1.0 + opts.margin_fraction * (c_max - 1.0)
+    rep["c_req"] = c_req
+    return c_req, rep
 
 
 def _diagnose(att: dict) -> str:

@@ -105,7 +105,8 @@ def null_basis(M: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------------
 def projected_problem(plants: list[Plant], eps: float = 1e-8, lyap_bound: float | None = None,
-                      gamma_fixed: float | None = None) -> LMIProblem:
+                      gamma_fixed: float | None = None, objective: str | None = None
+                      ) -> LMIProblem:
     """min gamma s.t. projected H-inf LMIs at every vertex, common X, Y.
 
     Parameters
@@ -119,7 +120,15 @@ def projected_problem(plants: list[Plant], eps: float = 1e-8, lyap_bound: float 
     gamma_fixed : float, optional
         Solve a feasibility problem at this gamma (objective ``t`` with ``X, Y <= t I``:
         the smallest Lyapunov pair, bounded so the problem has a solution) instead.
+    objective : {None, "margin"}
+        ``"margin"`` (needs ``gamma_fixed`` and ``lyap_bound``): maximise the coupling
+        margin ``c`` in ``[[X, c I], [c I, Y]] >= 0``, i.e. ``eig(X Y) >= c**2``, with
+        ``X, Y <= lyap_bound I``. ``c`` is invariant under state, input/output and z
+        scalings (``X Y`` is), so it measures how far the pair is from the coupling
+        boundary ``eig(X Y) = 1`` where ``I - X Y`` (and the controller) is singular.
     """
+    if objective == "margin" and (gamma_fixed is None or lyap_bound is None):
+        raise ValueError("objective 'margin' needs gamma_fixed and lyap_bound")
     n, nw, nu, nz, ny = plants[0].dims
     p0 = plants[0]
     NR = null_basis(np.hstack([p0.B2.T, p0.D12.T]))  # (n + nz, kr)
@@ -129,8 +138,11 @@ def projected_problem(plants: list[Plant], eps: float = 1e-8, lyap_bound: float 
     prob = LMIProblem()
     prob.sym("X", n)
     prob.sym("Y", n)
+    margin = objective == "margin"
     if gamma_fixed is None:
         prob.scalar("g")
+    elif margin:
+        prob.scalar("c")
     else:
         prob.scalar("t")
     In = np.eye(n)
@@ -154,19 +166,29 @@ def projected_problem(plants: list[Plant], eps: float = 1e-8, lyap_bound: float 
                          -_eye_like(gg, nz)]])
             return -(TS.T @ M @ TS) - eps * np.eye(TS.shape[1])
 
-        sv = "g" if gamma_fixed is None else "t"
+        if gamma_fixed is None:
+            xr, ys = ["X", "g"], ["Y", "g"]
+        else:
+            xr, ys = ["X"], ["Y"]
         if TR.shape[1]:
-            prob.add_lmi(f"hinf_R[{i}]", lmi_r, ["X", sv])
+            prob.add_lmi(f"hinf_R[{i}]", lambda X, g=None, f=lmi_r: f(X, g), xr)
         if TS.shape[1]:
-            prob.add_lmi(f"hinf_S[{i}]", lmi_s, ["Y", sv])
+            prob.add_lmi(f"hinf_S[{i}]", lambda Y, g=None, f=lmi_s: f(Y, g), ys)
 
-    prob.add_lmi("coupling", lambda X, Y: bblock([[X, In], [In, Y]])
-                 - eps * np.eye(2 * n), ["X", "Y"])
+    if margin:
+        prob.add_lmi("coupling_target", lambda X, Y, c: bblock([[X, _eye_like(c, n)],
+                                                         [_eye_like(c, n), Y]])
+                     - eps * np.eye(2 * n), ["X", "Y", "c"])
+    else:
+        prob.add_lmi("coupling", lambda X, Y: bblock([[X, In], [In, Y]])
+                     - eps * np.eye(2 * n), ["X", "Y"])
     if lyap_bound is not None:
         prob.add_lmi("X_bound", lambda X: lyap_bound * In - X, ["X"])
         prob.add_lmi("Y_bound", lambda Y: lyap_bound * In - Y, ["Y"])
     if gamma_fixed is None:
         prob.minimise(prob.selector("g"))
+    elif margin:
+        prob.minimise(-prob.selector("c"))
     else:
         prob.add_lmi("X_t", lambda X, t: _eye_like(t, n) - X, ["X", "t"])
         prob.add_lmi("Y_t", lambda Y, t: _eye_like(t, n) - Y, ["Y", "t"])
@@ -178,7 +200,8 @@ def projected_problem(plants: list[Plant], eps: float = 1e-8, lyap_bound: float 
 def full_problem(plants: list[Plant], eps: float = 1e-8, gamma_fixed: float | None = None,
                  region: PoleRegion | None = None, objective: str = "gamma",
                  lyap_bound: float | None = None, ctrl_bound: float | None = None,
-                 ctrl_weight: float = 1e-3, margin_weight: float = 0.0) -> LMIProblem:
+                 ctrl_weight: float = 1e-3, margin_weight: float = 0.0,
+                 coupling_min: float | None = None) -> LMIProblem:
     """SGC97 change-of-variables LMIs at every vertex with common X, Y.
 
     Parameters
@@ -201,11 +224,19 @@ def full_problem(plants: list[Plant], eps: float = 1e-8, gamma_fixed: float | No
         margin ``[[X, I], [I, Y]] >= d I``, ``d >= 0``, which keeps ``I - XY`` away from
         singular: without it ``cond(I - XY)`` reached 1e11-1e13 and the controllers had
         poles at 1e9-1e11 rad/s on the benchmark plants; with 1000 (in the balanced
-        coordinates) they stay below ~1e4 rad/s at 0.3-1 % back-off. (A trace objective
-        ``tr X + tr Y`` was measured too and was worse.)
+        coordinates) they stayed below ~1e4 rad/s at 0.3-1 % back-off until z was
+        normalised so that gamma ~ 1; the fixed weight then stopped acting at small
+        back-off (``d = 0``, poles 1e7-1e10 rad/s). The pipeline now imposes the
+        scale-free ``coupling_min`` instead and keeps this as its fallback. (A trace
+        objective ``tr X + tr Y`` was measured too and was worse.)
     lyap_bound, ctrl_bound : float, optional
         Fixed bounds ``X, Y <= lyap_bound I`` and ``||Theta_i||_2 <= ctrl_bound``.
+    coupling_min : float, optional
+        Require ``[[X, c I], [c I, Y]] >= 0`` with this ``c >= 1`` (``eig(X Y) >= c**2``)
+        in place of the plain coupling LMI; replaces the ``d`` margin.
     """
+    if coupling_min is not None:
+        margin_weight = 0.0
     n, nw, nu, nz, ny = plants[0].dims
     nv_ = len(plants)
     prob = LMIProblem()
@@ -218,6 +249,10 @@ def full_problem(plants: list[Plant], eps: float = 1e-8, gamma_fixed: float | No
         prob.full(f"Dh{i}", nu, ny)
     if gamma_fixed is None:
         prob.scalar("g")
+    if objective == "margin":
+        if gamma_fixed is None or lyap_bound is None:
+            raise ValueError("objective 'margin' needs gamma_fixed and lyap_bound")
+        prob.scalar("c")
     if objective == "conditioning":
         prob.scalar("tX")
         prob.scalar("tY")
@@ -306,9 +341,19 @@ def full_problem(plants: list[Plant], eps: float = 1e-8, gamma_fixed: float | No
             else:
                 prob.add_lmi(f"ctrl_bound[{i}]", theta_lmi, theta_names)
 
-    if objective == "conditioning" and margin_weight > 0:
+    if objective == "margin":
+        prob.add_lmi("coupling_target", lambda X, Y, c: bblock([[X, _eye_like(c, n)],
+                                                                [_eye_like(c, n), Y]])
+                     - eps * np.eye(2 * n), ["X", "Y", "c"])
+    elif coupling_min is not None:
+        # a conditioning requirement, stronger than the certificate's coupling LMI (which
+        # it implies for c >= 1); named apart so the a-posteriori check can tell them apart
+        cm = float(coupling_min)
+        prob.add_lmi("coupling_target", lambda X, Y: bblock([[X, cm * In], [cm * In, Y]])
+                     - eps * np.eye(2 * n), ["X", "Y"])
+    elif objective == "conditioning" and margin_weight > 0:
         # [[X, I], [I, Y]] >= d I: keeps I - XY away from singular (cond of M, N)
-        prob.add_lmi("coupling", lambda X, Y, d: bblock([[X, In], [In, Y]])
+        prob.add_lmi("coupling_margin", lambda X, Y, d: bblock([[X, In], [In, Y]])
                      - _eye_like(d, 2 * n) - eps * np.eye(2 * n), ["X", "Y", "d"])
         prob.add_linear("d_nonneg", prob.selector("d")[None, :], np.zeros(1))
     else:
@@ -324,6 +369,8 @@ def full_problem(plants: list[Plant], eps: float = 1e-8, gamma_fixed: float | No
         if margin_weight > 0:
             c = c - margin_weight * prob.selector("d")
         prob.minimise(c)
+    elif objective == "margin":
+        prob.minimise(-prob.selector("c"))
     elif objective == "gamma":
         if gamma_fixed is not None:
             raise ValueError("objective 'gamma' needs a gamma variable")
