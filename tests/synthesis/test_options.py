@@ -60,3 +60,36 @@ def test_import_is_lazy():
             "m.split('.')[0] in ('cvxpy', 'control', 'clarabel')); "
             "assert callable(s.hinfsyn)")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def _fail_conditioning_solves(monkeypatch):
+    """Make every back-off (conditioning) solve fail, so the chain reaches its fallbacks."""
+    import ulmlpv.synthesis.core as core
+    from ulmlpv.synthesis.solve import SolveResult
+
+    orig = core._timed_solve
+
+    def fake(prob, opts, timings, key):
+        if key == "controller" and "tX" in prob.variables:
+            return SolveResult(None, "NumericalError", 0, 0.0, 0.0, np.nan, "test")
+        return orig(prob, opts, timings, key)
+
+    monkeypatch.setattr(core, "_timed_solve", fake)
+
+
+def test_a_fallback_far_above_the_optimum_is_not_silent(monkeypatch):
+    from ulmlpv.synthesis.core import GammaExcessWarning
+
+    _fail_conditioning_solves(monkeypatch)
+    P = to_ss(load("SP_Example2_11"))
+    # measured: the bounded Lyapunov step certifies 1.20 x gamma_opt on this plant
+    with pytest.warns(GammaExcessWarning, match="bounded_lyapunov"):
+        K, CL, g, info = hinfsyn(P, 1, 1)
+    assert info["step"] == "bounded_lyapunov" and info["verified"]
+    assert info["gamma_ratio"] == pytest.approx(g / info["gamma_opt"])
+    assert info["gamma_ratio"] > 1.1 and "gamma_excess" in info
+    # beyond max_gamma_ratio the step is refused, and the refusal says why
+    K, CL, g, info = hinfsyn(P, 1, 1, max_gamma_ratio=1.1, raise_on_failure=False)
+    bounded = next(a for a in info["attempts"] if a["step"] == "bounded_lyapunov")
+    assert "max_gamma_ratio" in bounded["failed"]
+    assert info["step"] != "bounded_lyapunov"

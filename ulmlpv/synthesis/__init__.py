@@ -7,7 +7,7 @@ or clarabel):
 * :func:`hinfsyn_polytopic` -> :class:`PolytopicResult` -- box-polytopic LPV;
 * :func:`box_vertices`, :func:`multilinear_weights`, :func:`add_input_filter`;
 * :func:`hinfnorm` -- independent H-infinity norm (Hamiltonian level sets);
-* :class:`PoleRegion`, :class:`SynthesisOptions`.
+* :class:`PoleRegion`, :class:`SynthesisOptions`, :class:`GammaExcessWarning`.
 """
 
 from importlib import import_module
@@ -23,6 +23,7 @@ _EXPORTS = {
     "hinfnorm": ".norms",
     "PoleRegion": ".formulation",
     "SynthesisOptions": ".core",
+    "GammaExcessWarning": ".core",
 }
 
 __all__ = sorted(_EXPORTS)

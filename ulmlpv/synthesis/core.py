@@ -30,6 +30,7 @@ Stages (timings and figures of each go to ``info``):
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,7 +43,11 @@ from .scaling import Scaling, compute_scaling, identity_scaling
 from .solve import solve
 from .verify import check_closed_loop
 
-__all__ = ["SynthesisOptions", "synthesise", "check_common"]
+__all__ = ["SynthesisOptions", "synthesise", "check_common", "GammaExcessWarning"]
+
+
+class GammaExcessWarning(UserWarning):
+    """The controller that verified certifies a gamma well above the LMI optimum."""
 
 
 @dataclass
@@ -91,6 +96,11 @@ class SynthesisOptions:
     raise_on_failure : bool
         Raise :class:`VerificationError` when no step of the chain verifies (else return
         the last attempt with ``info["verified"] = False``).
+    max_gamma_ratio : float
+        A step whose certified gamma exceeds ``max_gamma_ratio * gamma_opt`` is not
+        accepted (the chain goes on; a bounded Lyapunov pair once "verified" a gamma 1735x
+        the optimum). A winning gamma above ``larger_backoff * gamma_opt`` (by 1 %) is
+        accepted with a :class:`GammaExcessWarning` and ``info["gamma_excess"]``.
     """
 
     gamma_backoff: float = 1.01
@@ -111,6 +121,7 @@ class SynthesisOptions:
     verify_rtol: float = 1e-3
     lmi_tol: float = 1e-7
     raise_on_failure: bool = True
+    max_gamma_ratio: float = 2.0
 
     @classmethod
     def from_kwargs(cls, kw: dict) -> "SynthesisOptions":
@@ -396,6 +407,13 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
             att["grid"] = gres
             ok = gres["ok"]
         timings["verify"] = timings.get("verify", 0.0) + time.perf_counter() - t0
+        g_ref = sc.unscale_gamma(g_opt)
+        att["gamma_ratio"] = gamma / g_ref if g_ref > 0 else np.inf
+        if ok and not att["gamma_ratio"] <= opts.max_gamma_ratio:
+            ok = False
+            att["rejected"] = (f"certified gamma {gamma:.6g} is {att['gamma_ratio']:.3g} x "
+                               f"gamma_opt {g_ref:.6g} (> max_gamma_ratio "
+                               f"{opts.max_gamma_ratio:g})")
         att["verified"] = bool(ok)
         att["gamma"] = gamma
         att["controller_poles_max_modulus"] = float(max(
@@ -404,7 +422,7 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
                   "verified": bool(ok), "attempt": att}
         if ok:
             break
-        att["failed"] = _diagnose(att)
+        att["failed"] = att.get("rejected") or _diagnose(att)
 
     timings["total"] = time.perf_counter() - t_start
     solver_total = sum(v for k, v in timings.items() if k.endswith("_solver"))
@@ -416,6 +434,14 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
         if result is None or opts.raise_on_failure:
             raise VerificationError(f"no step of the controller chain passed verification "
                                     f"({diag})", details={"info": info})
+    ratio = result["attempt"].get("gamma_ratio", np.nan)
+    info["gamma_ratio"] = ratio
+    if result["verified"] and ratio > opts.larger_backoff * 1.01:
+        info["gamma_excess"] = (f"step {result['step']!r} certifies gamma "
+                                f"{result['gamma']:.6g} = {ratio:.3g} x gamma_opt "
+                                f"{info['gamma_opt']:.6g}; the back-off steps failed "
+                                f"({'; '.join(a.get('failed', '') for a in attempts[:-1])})")
+        warnings.warn(info["gamma_excess"], GammaExcessWarning, stacklevel=3)
     info.update(step=result["step"], verified=result["verified"], gamma=result["gamma"],
                 verification=result["attempt"])
     result["info"] = info
