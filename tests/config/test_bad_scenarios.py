@@ -89,3 +89,19 @@ def test_every_shipped_scenario_is_valid():
     assert files
     for f in files:
         load_scenario(f)
+
+
+@pytest.mark.parametrize(
+    "content, fragment",
+    [
+        (GOOD_HEAD + "design:\n  input_filter_tau: 0.015\n", "below two controller samples"),
+        (GOOD_HEAD + "ulm:\n  filter:\n    tau: 0.005\n", "below the controller sample time"),
+        (GOOD_HEAD + "ulm:\n  alpha: 30\n  schedule_alpha: true\n  alpha_range: [2, 20]\n", "outside ulm.alpha_range"),
+    ],
+)
+def test_cross_section_checks_write_nothing(cli, tmp_path, content, fragment):
+    f = tmp_path / "x.yaml"
+    f.write_text(content)
+    results = tmp_path / "results"
+    res = cli("simulate", f, "--results-dir", results)
+    _assert_clean_failure(res, results, [fragment], f.name)

@@ -279,6 +279,26 @@ class Scenario(_Strict):
     compare: CompareConfig = CompareConfig()
     tune_alpha: TuneAlphaConfig = TuneAlphaConfig()
 
+    @model_validator(mode="after")
+    def _timing(self):
+        """Checks across sections: filters that run inside the controller need a few samples."""
+        h = self.simulation.controller_dt
+        if self.design.input_filter_tau < 2 * h:
+            raise ValueError(
+                f"design.input_filter_tau = {self.design.input_filter_tau} s is below two controller samples "
+                f"(simulation.controller_dt = {h} s); the input filter runs inside the controller"
+            )
+        if self.ulm.filter.kind == "lag" and self.ulm.filter.tau < h:
+            raise ValueError(
+                f"ulm.filter.tau = {self.ulm.filter.tau} s is below the controller sample time {h} s "
+                "(use kind: delay for a one-sample delay, or tau >= 5 h)"
+            )
+        if self.ulm.schedule_alpha:
+            lo, hi = self.ulm.alpha_range
+            if not lo <= self.ulm.alpha <= hi:
+                raise ValueError(f"ulm.alpha = {self.ulm.alpha} is outside ulm.alpha_range {[lo, hi]}")
+        return self
+
 
 #: Which scenario sections each stage reads (and is cache-keyed on).
 STAGE_SECTIONS: dict[str, tuple[str, ...]] = {

@@ -94,31 +94,12 @@ def gain_box(sc, nm) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def _check_timing(sc) -> None:
-    h = sc.simulation.controller_dt
-    if sc.design.input_filter_tau < 2 * h:
-        raise ConfigError(
-            f"design.input_filter_tau = {sc.design.input_filter_tau} s is below two controller samples "
-            f"(simulation.controller_dt = {h} s)",
-            hint="the input filter runs inside the controller at the sample time; use a few samples",
-        )
-    f = sc.ulm.filter
-    if f.kind == "lag" and f.tau < h:
-        raise ConfigError(f"ulm.filter.tau = {f.tau} s is below the controller sample time {h} s",
-                          hint="use kind: delay for a one-sample delay, or tau >= 5 h")
-    if sc.ulm.schedule_alpha:
-        lo, hi = sc.ulm.alpha_range
-        if not lo <= sc.ulm.alpha <= hi:
-            raise ConfigError(f"ulm.alpha = {sc.ulm.alpha} is outside ulm.alpha_range {list(sc.ulm.alpha_range)}")
-
-
 def design_specs(sc, nm) -> dict:
     """DesignSpec of the LPV+ULM and the LPV-only designs (same weights, box, measurement)."""
     from ulmlpv.design.generalised import UlmSetup, Weights
     from ulmlpv.design.lpv import DesignSpec
     from ulmlpv.ulm.extended import DesignModel
 
-    _check_timing(sc)
     h = sc.simulation.controller_dt
     k_drag = 0.5 * nm.rho_air * nm.c_d * nm.area
     model = DesignModel(nm.mass, k_drag, nm.T)
