@@ -294,8 +294,9 @@ def _check(m: Mutation) -> None:
         if m.kind in KEY_KINDS and msg.startswith("invalid scenario"):
             # deleting a list item shifts the later ones: the problem is then the list's
             where = m.path[:-1] if m.kind == "delete" and isinstance(m.path[-1], int) else m.path
-            for _src, dotted, _ in _rows(msg):
-                assert _related(dotted, _dotted(where)), (dotted, m.path, msg)
+            for _src, dotted, row in _rows(msg):
+                # a check across sections names every key it involves in its message
+                assert _related(dotted, _dotted(where)) or _dotted(where) in row, (dotted, m.path, msg)
         if m.kind in KEY_KINDS and m.path[:1] == ("extends",) and not msg.startswith("invalid scenario"):
             assert "extends" in msg or "not valid YAML" in msg, msg
 

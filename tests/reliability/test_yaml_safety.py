@@ -396,3 +396,15 @@ def test_regressions_found_by_fuzzing(tmp_path, text, fragments):
 def test_set_override_with_a_4300_digit_integer_is_a_config_error():
     with pytest.raises(ConfigError, match="--set"):
         parse_override("seed=" + "1" * 5000)
+
+
+@pytest.mark.parametrize("text, line", [("vehicle: !!bool maybe\n", 1), ("name: x\nseed: !!timestamp nope\n", 2),
+                                        ("seed: !!int twelve\n", 1), ("seed: !!float x1\n", 1)])
+def test_explicitly_tagged_junk_is_a_config_error(tmp_path, text, line):
+    from ulmlpv.config import load_scenario
+    from ulmlpv.errors import ConfigError
+
+    f = tmp_path / "t.yaml"
+    f.write_text(text)
+    with pytest.raises(ConfigError, match=rf"{f.name}:{line}: not valid YAML"):
+        load_scenario(f)

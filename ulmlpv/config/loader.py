@@ -207,12 +207,45 @@ def parse_yaml(text: str, name: str) -> tuple[Any, dict[tuple, Source]]:
         if node is None:
             return None, lines
         walk(node, ())
-        return loader.construct_document(node), lines
+        try:
+            return loader.construct_document(node), lines
+        except (ValueError, KeyError, AttributeError, TypeError, OverflowError) as exc:
+            # PyYAML's constructors fail with plain exceptions on explicitly tagged junk
+            # ("!!bool maybe", "!!timestamp nope"); find the node and report its line
+            bad = _bad_scalar(node)
+            if bad is None:
+                raise ConfigError(f"{name}: not valid YAML (a value cannot be read)") from None
+            line, tag, value = bad
+            raise ConfigError(
+                f"{name}:{line}: not valid YAML ({value[:40]!r} is not a valid {tag.rsplit(':', 1)[-1]})"
+            ) from None
     except yaml.YAMLError as exc:
         raise _yaml_error(exc, name, text) from None
     finally:
         if loader is not None:
             loader.dispose()
+
+
+def _bad_scalar(node) -> tuple[int, str, str] | None:
+    """(line, tag, text) of the first scalar that the safe constructor cannot build on its own."""
+    probe = yaml.SafeLoader("")
+    try:
+        stack = [node]
+        while stack:
+            n = stack.pop()
+            if isinstance(n, yaml.ScalarNode):
+                try:
+                    probe.construct_object(n, deep=True)
+                except Exception:
+                    return n.start_mark.line + 1, n.tag, n.value
+            elif isinstance(n, yaml.MappingNode):
+                for k, v in reversed(n.value):
+                    stack.extend([v, k])
+            elif isinstance(n, yaml.SequenceNode):
+                stack.extend(reversed(n.value))
+    finally:
+        probe.dispose()
+    return None
 
 
 def _deep_merge(base: dict, top: dict) -> dict:
@@ -335,6 +368,12 @@ def _format_validation(exc, path: Path, sources: dict[tuple, Source], overrides:
     rows = []
     for err in exc.errors():
         loc = tuple(err["loc"])
+        if not loc:
+            # a check across sections names its key first ("design.input_filter_tau = ..."): point there
+            head = err["msg"].removeprefix("Value error, ").split(" ", 1)[0]
+            parts = tuple(head.split("."))
+            if len(parts) > 1 and parts in sources or parts in overrides:
+                loc = parts
         # pydantic adds the model name for validator errors at a model; drop non-key parts
         dotted = ".".join(str(p) for p in loc) or "(top level)"
         src = None

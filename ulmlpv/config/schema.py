@@ -290,13 +290,15 @@ class Scenario(_Strict):
             )
         if self.ulm.filter.kind == "lag" and self.ulm.filter.tau < h:
             raise ValueError(
-                f"ulm.filter.tau = {self.ulm.filter.tau} s is below the controller sample time {h} s "
-                "(use kind: delay for a one-sample delay, or tau >= 5 h)"
+                f"ulm.filter.tau = {self.ulm.filter.tau} s is below the controller sample time "
+                f"(simulation.controller_dt = {h} s); use ulm.filter.kind: delay for a one-sample delay, or tau >= 5 h"
             )
         if self.ulm.schedule_alpha:
             lo, hi = self.ulm.alpha_range
             if not lo <= self.ulm.alpha <= hi:
-                raise ValueError(f"ulm.alpha = {self.ulm.alpha} is outside ulm.alpha_range {[lo, hi]}")
+                raise ValueError(
+                    f"ulm.alpha = {self.ulm.alpha} is outside ulm.alpha_range {[lo, hi]} (ulm.schedule_alpha is on)"
+                )
         return self
 
 
