@@ -160,6 +160,9 @@ def alpha_curve(path: Path, alphas, mae, cost, chosen: float | None = None, osci
     if oscillating is not None:
         osc = np.asarray(oscillating)[order]
         ax.semilogx(a[osc], np.asarray(mae)[order][osc], "x", color="r", ms=10, label="oscillating/diverged")
+    failed = a[~np.isfinite(np.asarray(mae, float)[order])]
+    for i, af in enumerate(failed):
+        ax.axvline(af, color="0.6", ls="--", label="no verified controller / diverged" if i == 0 else None)
     if chosen is not None:
         ax.axvline(chosen, color="k", ls=":", label=f"chosen alpha {chosen:.3g}")
     ax.set_xlabel("alpha (m/s^2 per full pedal)")
