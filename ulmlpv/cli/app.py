@@ -420,11 +420,13 @@ def cache_verify(
                     "ok": len(rep.ok),
                     "corrupt": [{"key": k, "reason": r} for k, r in rep.corrupt],
                     "incomplete": rep.incomplete,
+                    "leftovers": rep.leftovers,
                 }
             )
         )
     else:
-        print(f"{len(rep.ok)} ok, {len(rep.corrupt)} corrupt, {len(rep.incomplete)} incomplete")
+        print(f"{len(rep.ok)} ok, {len(rep.corrupt)} corrupt, {len(rep.incomplete)} incomplete, "
+              f"{rep.leftovers} leftover temporary folders of interrupted writers (never loaded)")
         for k, r in rep.corrupt:
             print(f"corrupt {k[:12]}: {r}")
         for k in rep.incomplete:

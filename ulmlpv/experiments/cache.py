@@ -112,6 +112,7 @@ class VerifyReport:
     ok: list[str]
     corrupt: list[tuple[str, str]]  # (key, reason)
     incomplete: list[str]
+    leftovers: int = 0  # folders in .tmp/ left by killed writers (never loaded; `cache clear` removes them)
 
 
 class Cache:
@@ -283,6 +284,8 @@ class Cache:
         rep = VerifyReport([], [], [])
         if not self.root.is_dir():
             return rep
+        tmp = self.root / ".tmp"
+        rep.leftovers = sum(1 for _ in tmp.iterdir()) if tmp.is_dir() else 0
         for d in sorted(self.root.iterdir()):
             if d.name.startswith("."):
                 continue
