@@ -151,11 +151,13 @@ class Context:
         write: Callable[[Path], dict | None],
         *,
         upstream: dict[str, str] | None = None,
+        prior_seconds: float = 0.0,
     ) -> StageOutcome:
         """Run (or reuse) one stage. ``write(folder)`` fills the folder and returns a summary.
 
         With ``use_cache=False`` nothing is read from or written to the cache;
-        the artefacts go to the run folder instead.
+        the artefacts go to the run folder instead. ``prior_seconds`` is work done for
+        this stage before the call (the syntheses run together, then publish one by one).
         """
         key = cache_key(stage, config, upstream)
         t0 = time.perf_counter()
@@ -176,7 +178,7 @@ class Context:
             path.mkdir(parents=True, exist_ok=True)
             _write(path)
             hit, summary = False, summary_box
-        out = StageOutcome(stage, key, path, hit, time.perf_counter() - t0, summary)
+        out = StageOutcome(stage, key, path, hit, time.perf_counter() - t0 + (0.0 if hit else prior_seconds), summary)
         self.log(f"{stage}: {'cache hit' if hit else 'computed'} {key[:12]} ({out.seconds:.2f} s) -> {path}")
         self.outcomes.append(out)
         if self.record is not None:

@@ -153,7 +153,8 @@ def synth_stage(ctx: Context, loaded: LoadedScenario, names=("lpv_ulm", "lpv_onl
                 computed[n] = (_design_task((n, spec, build.synthesis_options(sc))), spec)
             return _write_design(folder, sc, *computed[n])
 
-        outcomes[n] = ctx.run_stage(SYNTH_STAGES[n], configs[n], write, upstream=upstream)
+        prior = float(computed[n][0].info.get("seconds", 0.0)) if n in computed else 0.0
+        outcomes[n] = ctx.run_stage(SYNTH_STAGES[n], configs[n], write, upstream=upstream, prior_seconds=prior)
     return ident, SynthOutcome(outcomes)
 
 
