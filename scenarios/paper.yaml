@@ -6,6 +6,9 @@ name: paper
 description: LPV+ULM against LPV-only on seeded random speed profiles (paper §4)
 seed: 20250101
 ulm:
+  # alpha in the paper's units as far as they can be inferred: m/s^2 per *full* pedal (the paper
+  # plots the pedal normalised to 1, Fig. 7); inside the law this is 0.05 (m/s^2) per % pedal.
+  # Assumption: the paper's alpha = 5 refers to that normalised pedal.
   alpha: 5.0
   form: feedforward
   filter:
