@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+from .._lazy import lazy_getattr
 from .metrics import mae, max_abs, rms, time_outside_band
 from .profiles import Profile, constant_profile, cycle_names, drive_cycle, load_cycle_csv, random_profile, step_profile
 
@@ -23,12 +24,4 @@ __all__ = ["Profile", "constant_profile", "cycle_names", "drive_cycle", "load_cy
            "step_profile", "mae", "max_abs", "rms", "time_outside_band", *_LAZY]
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        mod, attr = _LAZY[name]
-        value = getattr(importlib.import_module(f".{mod}", __name__), attr)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)

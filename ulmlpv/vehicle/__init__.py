@@ -12,6 +12,7 @@ Public API (imported lazily, so ``import ulmlpv.vehicle`` does not load numba):
 
 from __future__ import annotations
 
+from .._lazy import lazy_getattr
 from .presets import load_preset, presets
 
 _LAZY = {
@@ -27,12 +28,4 @@ _LAZY = {
 __all__ = ["presets", "load_preset", *_LAZY]
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-
-        mod, attr = _LAZY[name]
-        value = getattr(importlib.import_module(f".{mod}", __name__), attr)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)
