@@ -43,3 +43,14 @@ def test_pedal_metrics():
     u = np.array([0, 10, 10, -10, -10, 0.5, 10])
     assert pedal_switches(u) == 2
     assert pedal_activity(np.array([0.0, 1.0, 3.0]), 0.5) == pytest.approx(3.0)
+
+
+def test_rare_event_metric_has_no_interval_instead_of_a_warning():
+    import warnings
+
+    base = np.zeros(20)
+    base[3] = 0.01  # one run outside the band
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = reduction(np.zeros(20), base, seed=1)
+    assert r.value == 100.0 and np.isnan(r.ci_low) and np.isnan(r.ci_high)

@@ -145,7 +145,9 @@ def _write_runs_table(folder: Path, runs: list[dict]) -> None:
 def _fmt_red(red: dict | None, m: str) -> str:
     if not red or red.get(m) is None:
         return (red or {}).get("note", "n/a") if m == "mae" else "n/a"
-    return f"{red[m]:+.1f} % [{red[m + '_ci_low']:+.1f}, {red[m + '_ci_high']:+.1f}]"
+    lo, hi = red.get(m + "_ci_low"), red.get(m + "_ci_high")
+    ci = f"[{lo:+.1f}, {hi:+.1f}]" if lo is not None and hi is not None else "[CI undefined: too few events]"
+    return f"{red[m]:+.1f} % {ci}"
 
 
 def table_text(res: dict) -> str:

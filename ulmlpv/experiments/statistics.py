@@ -50,8 +50,14 @@ def reduction(ours: np.ndarray, base: np.ndarray, *, resamples: int = 2000, conf
         return Reduction(point, point, point, 1)
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, n, size=(resamples, n))
-    r = 100.0 * (1.0 - ours[idx].mean(axis=1) / base[idx].mean(axis=1))
+    bm = base[idx].mean(axis=1)
+    # a resample whose baseline is all zero (a rare event metric, e.g. time outside the band)
+    # has no reduction; the interval is taken over the others and widened to "unknown" if they are few
+    ok = bm > 0
+    r = 100.0 * (1.0 - ours[idx][ok].mean(axis=1) / bm[ok])
     a = (1.0 - confidence) / 2.0
+    if ok.mean() < 1.0 - a:
+        return Reduction(float(point), float("nan"), float("nan"), n)
     lo, hi = np.quantile(r, [a, 1.0 - a])
     return Reduction(float(point), float(lo), float(hi), n)
 
