@@ -158,3 +158,23 @@ def test_failed_writer_leaves_nothing(tmp_path):
 def test_no_pickle_in_npz(tmp_path):
     with pytest.raises(CacheError):
         save_npz(tmp_path / "o.npz", x=np.array([{"a": 1}], dtype=object))
+
+
+def test_synthesis_keys_depend_only_on_what_each_design_reads(paper_yaml):
+    from ulmlpv.config import load_scenario
+    from ulmlpv.experiments.stages import synth_config
+
+    def keys(*overrides):
+        ld = load_scenario(paper_yaml, list(overrides))
+        return {n: cache_key("synth", synth_config(ld, n)) for n in ("lpv_ulm", "lpv_only")}
+
+    base = keys()
+    other_alpha = keys("ulm.alpha=8")
+    assert other_alpha["lpv_only"] == base["lpv_only"]  # the LPV-only design does not read the ULM
+    assert other_alpha["lpv_ulm"] != base["lpv_ulm"]
+    assert keys("ulm.ip_kp=2")["lpv_ulm"] == base["lpv_ulm"]  # baseline gains are not design inputs
+    # with alpha scheduled, one synthesis serves every alpha in the range: tuning needs no re-synthesis
+    s5 = keys("ulm.schedule_alpha=true", "ulm.alpha=5")
+    s8 = keys("ulm.schedule_alpha=true", "ulm.alpha=8")
+    assert s5["lpv_ulm"] == s8["lpv_ulm"] != base["lpv_ulm"]
+    assert keys("design.speed_range=[2, 40]")["lpv_only"] != base["lpv_only"]
