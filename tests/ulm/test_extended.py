@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from ulmlpv.design.scheduled import GainTables, KernelController, pack_params
 from ulmlpv.ulm.extended import DesignModel, extended_continuous, extended_discrete, zoh

@@ -209,7 +209,7 @@ def parse_yaml(text: str, name: str) -> tuple[Any, dict[tuple, Source]]:
         walk(node, ())
         try:
             return loader.construct_document(node), lines
-        except (ValueError, KeyError, AttributeError, TypeError, OverflowError) as exc:
+        except (ValueError, KeyError, AttributeError, TypeError, OverflowError):
             # PyYAML's constructors fail with plain exceptions on explicitly tagged junk
             # ("!!bool maybe", "!!timestamp nope"); find the node and report its line
             bad = _bad_scalar(node)

@@ -37,7 +37,7 @@ import numpy as np
 
 from ..errors import InfeasibleError, NumericalError, UsageError, VerificationError
 from .formulation import PoleRegion, full_problem, projected_problem
-from .plant import Controller, Plant
+from .plant import Plant
 from .reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
 from .scaling import Scaling, compute_scaling, identity_scaling
 from .solve import solve

@@ -22,7 +22,7 @@ def closed_loop(P: Plant, K: Controller):
 
     Returns ``(A, B, C, D)`` with state ``[x; xk]``, input w, output z.
     """
-    nu, ny = P.D22.shape[1], P.D22.shape[0]
+    ny = P.D22.shape[0]
     E = np.eye(ny) - P.D22 @ K.D  # y = E^-1 (C2 x + D22 Ck xk + D21 w)
     Ei = np.linalg.inv(E)
     Cy_x = Ei @ P.C2

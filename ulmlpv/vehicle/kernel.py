@@ -35,7 +35,7 @@ from ._numerics import clip, delay_steps, lag_factor, ring_read, solve4
 from .brakes import abs_limit, axle_torques, friction_torque as brake_friction, pedal_to_pressure
 from .driveline import efficiency_factor, input_inertia, mass_matrix, spin_loss
 from .engine import RPM_PER_RADS, friction_torque, full_load_torque, idle_governor, limiter_factor, pedal_fraction
-from .gearbox import RADS_PER_RPM, desired_gear, schedule_tables, shift_torque_factor
+from .gearbox import desired_gear, schedule_tables, shift_torque_factor
 from .resistance import aero_force, grade_force, rolling_force
 from .torque_converter import fluid_torques, lockup_torque
 from .tyre import magic_formula, normal_loads, slip_ratio
