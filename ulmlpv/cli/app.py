@@ -213,13 +213,32 @@ def _print_result(command: str, fmt: Format, ctx, record, result: dict) -> None:
             "run_record": str(record.path),
             "stages": stages,
         }
-        out.update({k: v for k, v in result.items() if k not in ("text", "markdown", "exit_code")})
+        out.update({k: v for k, v in result.items() if k not in ("text", "markdown", "exit_code", "table")})
         print(json.dumps(out, allow_nan=False, default=str))
         return
     if fmt is Format.md:
         print(result.get("markdown") or _stages_markdown(stages))
         return
+    if result.get("table") and sys.stdout.isatty():
+        _print_rich(result["table"])
+        return
     print(result.get("text") or _stages_table(stages))
+
+
+def _print_rich(table: dict) -> None:
+    """A rich table on a terminal; ``table`` = {title, columns, rows, footer}."""
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=table.get("title"))
+    for i, c in enumerate(table["columns"]):
+        t.add_column(c, justify="left" if i == 0 else "right")
+    for row in table["rows"]:
+        t.add_row(*[str(x) for x in row])
+    console = Console()
+    console.print(t)
+    for line in table.get("footer", []):
+        console.print(line)
 
 
 def _stages_table(stages: list[dict]) -> str:

@@ -71,6 +71,7 @@ def compare(ctx: Context, loaded, fail_below: float | None = None) -> dict:
     result["exit_code"] = code
     result["artefacts"] = str(out.path)
     result["text"] = table_text(result)
+    result["table"] = rich_table(result)
     result["markdown"] = (out.path / "report.md").read_text()
     return result
 
@@ -148,6 +149,21 @@ def _fmt_red(red: dict | None, m: str) -> str:
     lo, hi = red.get(m + "_ci_low"), red.get(m + "_ci_high")
     ci = f"[{lo:+.1f}, {hi:+.1f}]" if lo is not None and hi is not None else "[CI undefined: too few events]"
     return f"{red[m]:+.1f} % {ci}"
+
+
+def rich_table(res: dict) -> dict:
+    """The metrics table as data for a rich table on a terminal (the CLI renders it)."""
+    names = res["controllers"]
+    rows = []
+    for m in METRICS:
+        row = [LABELS[m]]
+        for n in names:
+            v = res["metrics"][n][m]
+            row.append("diverged" if v is None else f"{(100 * v if m == 'outside_band' else v):.4g}")
+        rows.append(row)
+    footer = [f"vs {base}: MAE {_fmt_red(res[key], 'mae')}" for base, key in REDUCTION_KEYS.items() if key in res]
+    return {"title": f"{res['n_runs']} runs, {100 * res['confidence']:.0f} % paired bootstrap CI",
+            "columns": ["metric", *names], "rows": rows, "footer": footer}
 
 
 def table_text(res: dict) -> str:
