@@ -113,30 +113,38 @@ def _outputs(Ca, Da, Gx, Gw):
     return C, D, Du
 
 
+def _assemble(Ap, Bu, Bd, Gx, Gw, a_self: float, k: float):
+    """Substitute u = Gx X + Gw w + u_LPV into the plant rows (Ap, Bu, Bd) and the filter rows.
+
+    The G_u rows read ``g_next = a_self g + k u`` (``g_nom`` the same with u_nomref): for the
+    continuous model a_self = -1/tau_eq, k = 1/tau_eq (derivatives); for the discrete one
+    a_self = phi, k = 1 - phi (next samples).
+    """
+    n = 4
+    Ae = np.zeros((n, n))
+    Be = np.zeros((n, 3))
+    Beu = np.zeros((n, 1))
+    Ae[:2, :2] = Ap
+    Ae[:2] += Bu @ Gx
+    Be[:2] = Bu @ Gw
+    Be[:2, 2:3] += Bd
+    Beu[:2] = Bu
+    Ae[2] = k * Gx[0]
+    Ae[2, 2] += a_self
+    Be[2] = k * Gw[0]
+    Beu[2, 0] = k
+    Ae[3, 3] = a_self
+    Be[3, 1] = k
+    return Ae, Be, Beu
+
+
 def extended_continuous(
     model: DesignModel, b: float, P_d: float, alpha: float, form: str, h: float, kind: str, tau: float
 ) -> LinearModel:
     """The continuous extended model used for synthesis (original coordinates)."""
     A, Bu, Bd, Ca, Da, Gx, Gw = _law(model, b, P_d, alpha, form)
     te = equivalent_tau(h, kind, tau)
-    n = 4
-    Ae = np.zeros((n, n))
-    Be = np.zeros((n, 3))
-    Beu = np.zeros((n, 1))
-    # plant rows: x_p' = A x_p + Bu u + Bd d, u = Gx X + Gw w + u_LPV
-    Ae[:2, :2] = A
-    Ae[:2] += Bu @ Gx
-    Be[:2] = Bu @ Gw
-    Be[:2, 2:3] += Bd
-    Beu[:2] = Bu
-    # g_u' = (u - g_u) / tau_eq
-    Ae[2] = Gx[0] / te
-    Ae[2, 2] -= 1.0 / te
-    Be[2] = Gw[0] / te
-    Beu[2, 0] = 1.0 / te
-    # g_nom' = (u_nomref - g_nom) / tau_eq
-    Ae[3, 3] = -1.0 / te
-    Be[3, 1] = 1.0 / te
+    Ae, Be, Beu = _assemble(A, Bu, Bd, Gx, Gw, -1.0 / te, 1.0 / te)
     C, D, Du = _outputs(Ca, Da, Gx, Gw)
     return LinearModel(Ae, Be, Beu, C, D, Du, None, _STATES, _INPUTS, _OUTPUTS)
 
@@ -152,22 +160,7 @@ def extended_discrete(
     A, Bu, Bd, Ca, Da, Gx, Gw = _law(model, b, P_d, alpha, form)
     phi = lag_pole(h, kind, tau)
     Ad, Bud_d = zoh(A, np.hstack([Bu, Bd]), h)
-    Bud, Bdd = Bud_d[:, :1], Bud_d[:, 1:]
-    n = 4
-    Ae = np.zeros((n, n))
-    Be = np.zeros((n, 3))
-    Beu = np.zeros((n, 1))
-    Ae[:2, :2] = Ad
-    Ae[:2] += Bud @ Gx
-    Be[:2] = Bud @ Gw
-    Be[:2, 2:3] += Bdd
-    Beu[:2] = Bud
-    Ae[2] = (1.0 - phi) * Gx[0]
-    Ae[2, 2] += phi
-    Be[2] = (1.0 - phi) * Gw[0]
-    Beu[2, 0] = 1.0 - phi
-    Ae[3, 3] = phi
-    Be[3, 1] = 1.0 - phi
+    Ae, Be, Beu = _assemble(Ad, Bud_d[:, :1], Bud_d[:, 1:], Gx, Gw, phi, 1.0 - phi)
     C, D, Du = _outputs(Ca, Da, Gx, Gw)
     return LinearModel(Ae, Be, Beu, C, D, Du, h, _STATES, _INPUTS, _OUTPUTS)
 
