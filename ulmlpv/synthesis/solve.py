@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .lmi import LMIProblem
+from .lmi import LMIProblem, svec_index
 
 __all__ = ["SolveResult", "solve", "DEFAULT_TOLERANCES"]
 
@@ -136,14 +136,8 @@ def _solve_cvxpy(prob, tol, verbose):
         C = lmi.coeff if lmi.coeff.shape[1] == nv else _pad(lmi.coeff, nv)
         m = lmi.size
         # undo the svec weights and fill both triangles
-        ri, ci = [], []
-        for j in range(m):
-            for i in range(j + 1):
-                ri.append(i)
-                ci.append(j)
-        ri = np.asarray(ri)
-        ci = np.asarray(ci)
-        w = np.where(ri == ci, 1.0, 1.0 / np.sqrt(2.0))
+        ri, ci, w_svec = svec_index(m)
+        w = 1.0 / w_svec
         rows_up = ri * m + ci
         rows_lo = ci * m + ri
         Wd = sp.diags(w)
