@@ -24,6 +24,17 @@ def _segment(xs, n, x):
 
 
 @njit(cache=True)
+def _bracket(xs, n, x):
+    """Segment index and fraction of x in xs[:n], clamped to the table."""
+    if x <= xs[0]:
+        return 0, 0.0
+    if x >= xs[n - 1]:
+        return n - 2, 1.0
+    i = _segment(xs, n, x)
+    return i, (x - xs[i]) / (xs[i + 1] - xs[i])
+
+
+@njit(cache=True)
 def interp1(xs, ys, n, x):
     """Linear interpolation of (xs[:n], ys[:n]) at x, clamped at both ends.
 
@@ -50,27 +61,27 @@ def interp2(xs, nx, ys, ny, z, x, y):
 
     Clamped at the edges. Returns the value only.
     """
-    if x <= xs[0]:
-        i, fx = 0, 0.0
-    elif x >= xs[nx - 1]:
-        i, fx = nx - 2, 1.0
-    else:
-        i = _segment(xs, nx, x)
-        fx = (x - xs[i]) / (xs[i + 1] - xs[i])
+    i, fx = _bracket(xs, nx, x)
     if ny == 1:
         return (1.0 - fx) * z[i] + fx * z[i + 1]
-    if y <= ys[0]:
-        j, fy = 0, 0.0
-    elif y >= ys[ny - 1]:
-        j, fy = ny - 2, 1.0
-    else:
-        j = _segment(ys, ny, y)
-        fy = (y - ys[j]) / (ys[j + 1] - ys[j])
+    j, fy = _bracket(ys, ny, y)
     z00 = z[i * ny + j]
     z01 = z[i * ny + j + 1]
     z10 = z[(i + 1) * ny + j]
     z11 = z[(i + 1) * ny + j + 1]
     return (1.0 - fx) * ((1.0 - fy) * z00 + fy * z01) + fx * ((1.0 - fy) * z10 + fy * z11)
+
+
+@njit(cache=True)
+def smooth_coulomb(t_max, x, x_eps):
+    """Friction torque t_max * tanh(x / x_eps) opposing a slip x, and its slope d/dx.
+
+    Smooth through zero so the implicit plant step stays well posed at standstill and lock-up.
+    """
+    if t_max <= 0.0:
+        return 0.0, 0.0
+    th = math.tanh(x / x_eps)
+    return t_max * th, t_max / x_eps * (1.0 - th * th)
 
 
 @njit(cache=True)

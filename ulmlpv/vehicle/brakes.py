@@ -13,11 +13,10 @@ modern car reaches ~1 g on dry asphalt without locking wheels.
 
 from __future__ import annotations
 
-import math
 
 from numba import njit
 
-from ._numerics import interp1
+from ._numerics import interp1, smooth_coulomb
 
 
 @njit(cache=True)
@@ -44,7 +43,4 @@ def abs_limit(t_brake, mu, fz, radius, margin):
 @njit(cache=True)
 def friction_torque(t_brake, w, w_eps):
     """Brake torque opposing wheel speed w and its slope d/dw (N·m, N·m·s)."""
-    if t_brake <= 0.0:
-        return 0.0, 0.0
-    th = math.tanh(w / w_eps)
-    return t_brake * th, t_brake / w_eps * (1.0 - th * th)
+    return smooth_coulomb(t_brake, w, w_eps)

@@ -17,11 +17,10 @@ the linearly implicit integrator.
 
 from __future__ import annotations
 
-import math
 
 from numba import njit
 
-from ._numerics import interp1
+from ._numerics import interp1, smooth_coulomb
 
 _W_MIN = 1.0  # rad/s: below this the pump carries no torque (engine stopped)
 
@@ -70,7 +69,4 @@ def fluid_torques(w_e, w_t, sr_tab, tr_tab, cap_tab, n, c_over):
 @njit(cache=True)
 def lockup_torque(slip, capacity, w_slip):
     """Lock-up clutch torque (engine -> turbine) for slip w_e - w_t, and d/dslip."""
-    if capacity <= 0.0:
-        return 0.0, 0.0
-    th = math.tanh(slip / w_slip)
-    return capacity * th, capacity / w_slip * (1.0 - th * th)
+    return smooth_coulomb(capacity, slip, w_slip)
