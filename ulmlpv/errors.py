@@ -11,6 +11,10 @@ Exit codes (documented in the README):
 4     internal error (a bug: please report it with the run record)
 130   interrupted (SIGINT)
 ====  =====================================================================
+
+Every class also derives from the built-in exception a caller would catch for the same
+kind of failure (as python-control's ``ControlDimension`` is a ``ValueError``): a bad
+scenario is a ``ValueError``, a numerical failure a ``RuntimeError``.
 """
 
 from __future__ import annotations
@@ -35,31 +39,26 @@ class UlmlpvError(Exception):
         self.details = details or {}
 
     def render(self) -> str:
+        """The message, with the hint on its own line when there is one."""
         text = self.message
         if self.hint:
             text += f"\n  hint: {self.hint}"
         return text
 
 
-class ConfigError(UlmlpvError):
+class ConfigError(UlmlpvError, ValueError):
     """A scenario or override is invalid. Raised before anything is written."""
 
     exit_code = EXIT_USAGE
 
 
-class UsageError(UlmlpvError):
+class UsageError(UlmlpvError, ValueError):
     """A command line that cannot be carried out as given."""
 
     exit_code = EXIT_USAGE
 
 
-class NotAvailableError(UlmlpvError):
-    """A stage whose library part has not been built yet."""
-
-    exit_code = EXIT_USAGE
-
-
-class NumericalError(UlmlpvError):
+class NumericalError(UlmlpvError, RuntimeError):
     """Synthesis, verification or simulation failed for numerical reasons."""
 
     exit_code = EXIT_NUMERICAL
@@ -88,20 +87,20 @@ class PlantFault(NumericalError):
     """
 
 
-class GateFailed(UlmlpvError):
-    """A user-requested threshold (``--fail-below``) was not met."""
-
-    exit_code = EXIT_GATE
-
-
-class CacheError(UlmlpvError):
+class CacheError(UlmlpvError, RuntimeError):
     """A cache entry is corrupt or cannot be written."""
 
     exit_code = EXIT_INTERNAL
 
 
 def exit_code_for(exc: BaseException) -> int:
-    """Map any exception to the documented exit code."""
+    """Map any exception to the documented exit code.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The exception that ended a command.
+    """
     if isinstance(exc, KeyboardInterrupt):
         return EXIT_INTERRUPTED
     if isinstance(exc, UlmlpvError):

@@ -48,7 +48,8 @@ def test_results_dir_env_var(cli, tmp_path, paper_yaml):
 def test_cache_verify_cli_reports_truncated_entry(cli, tmp_path):
     import numpy as np
 
-    from ulmlpv.experiments.cache import Cache, save_npz
+    from ulmlpv.experiments.cache import Cache
+    from ulmlpv.io import save_npz
 
     e = Cache(tmp_path / "cache").publish("d" * 64, "synth", lambda d: save_npz(d / "x.npz", x=np.ones(999)))
     (e.path / "x.npz").write_bytes(b"PK")

@@ -5,7 +5,8 @@ import time
 import numpy as np
 import pytest
 
-from ulmlpv.experiments.cache import Cache, cache_key, load_npz, save_npz
+from ulmlpv.experiments.cache import Cache, cache_key
+from ulmlpv.io import load_npz, save_npz
 from ulmlpv.errors import CacheError
 
 

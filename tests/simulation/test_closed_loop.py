@@ -6,7 +6,7 @@ from numba import njit
 
 from ulmlpv.errors import ConfigError, DivergenceError
 from ulmlpv.simulation import PIDriver, SimResult, constant_profile, random_profile, simulate, simulate_batch
-from ulmlpv.simulation.closed_loop import M_EXTRA, M_UPREV, M_VM
+from ulmlpv.boundary import M_EXTRA, M_UPREV, M_VM
 from ulmlpv.vehicle import Vehicle
 
 

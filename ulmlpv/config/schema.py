@@ -94,7 +94,7 @@ class FilterConfig(_Strict):
 
 
 class UlmConfig(_Strict):
-    """Error-based ultra-local model (paper §2, DESIGN §3). Read by: synth, simulate."""
+    """Error-based ultra-local model (paper §2, docs/design.md §3). Read by: synth, simulate."""
 
     alpha: float = Field(
         5.0, gt=0.0, le=1.0e4, description="m/s^2 per full pedal (pedal normalised to [-1, 1], as the paper's Fig. 7)"
@@ -156,7 +156,7 @@ def _strip(c: list[float]) -> list[float]:
 
 
 class WeightsConfig(_Strict):
-    """Weights of Fig. 3 (DESIGN §5). A weight with ``num: [0]`` switches its input off.
+    """Weights of Fig. 3 (docs/design.md §5). A weight with ``num: [0]`` switches its input off.
 
     W_ref   reference model: unit input -> v_ref (m/s); relative degree >= 3 so that
             a_ref and jerk exist inside the generalised plant.
@@ -206,7 +206,7 @@ class PoleRegionConfig(_Strict):
 
 
 class SynthesisConfig(_Strict):
-    """LMI synthesis options (DESIGN §6). Read by: synth."""
+    """LMI synthesis options (docs/design.md §6). Read by: synth."""
 
     gamma_backoff: float = Field(1.02, ge=1.0, le=10.0)
     lyapunov_bound: float | None = Field(None, gt=0.0, le=1.0e12)
@@ -285,7 +285,7 @@ class BootstrapConfig(_Strict):
 
 
 class CompareConfig(_Strict):
-    """Monte Carlo comparison (DESIGN §7). Read by: compare."""
+    """Monte Carlo comparison (docs/design.md §7). Read by: compare."""
 
     runs: int = Field(20, ge=0, le=100000, description="seeded random profiles (0: only simulation.files)")
     baselines: list[Literal["lpv_only", "lpv_ff", "lpv_2dof", "ip", "lpv_only_untuned"]] = Field(
@@ -330,7 +330,7 @@ class TuneBaselineConfig(_Strict):
 
 
 class TuneAlphaConfig(_Strict):
-    """alpha tuning (paper Algorithm 1, DESIGN §8). Read by: tune-alpha."""
+    """alpha tuning (paper Algorithm 1, docs/design.md §8). Read by: tune-alpha."""
 
     method: Literal["algorithm1", "bounded", "grid"] = "algorithm1"
     alpha0: float = Field(5.0, gt=0.0, le=1.0e4)

@@ -339,7 +339,7 @@ def _result(spec: DesignSpec, name: str, res, verts, t0: float, log, extra: dict
 
 def save_controller(path, r: DesignResult) -> None:
     """``controller.npz``: AK, BK, CK, DK stacked over vertices, rho_vertices, rho_names, alpha, gamma, Ts."""
-    from ulmlpv.experiments.cache import save_npz
+    from ulmlpv.io import save_npz
 
     save_npz(
         path,
@@ -356,7 +356,7 @@ def save_controller(path, r: DesignResult) -> None:
 
 
 def load_controller(path) -> DesignResult:
-    from ulmlpv.experiments.cache import load_npz
+    from ulmlpv.io import load_npz
 
     z = load_npz(path)
     return DesignResult(

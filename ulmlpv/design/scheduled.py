@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_UPREV, M_VM, M_VREF
 from ulmlpv.ulm.law import FORMS, alpha_following_gain, alpha_pct, delta_hat, held_estimate
 
 # header slots of cparams
@@ -56,8 +57,6 @@ HEADER = 32
 #                 z_u[1], z_n[1], z_a[0], z_a[1], z_r[0], z_r[1], s_a_prev, a_ref_prev]
 N_CSTATE_EXTRA = 15
 OUT_NAMES = ("u_lpv", "u_ulm", "u_ff", "rho_b", "rho_pd", "delta_hat", "ulm_hold")
-# meas slots this kernel reads (the simulator's layout, ulmlpv.simulation.closed_loop.M_*)
-M_VREF, M_AREF, M_VM, M_AM, M_GEAR, M_UPREV, M_SHIFT, M_EXTRA = 1, 2, 3, 4, 5, 7, 8, 9
 
 
 @njit(cache=True)

@@ -1,6 +1,6 @@
 """``ulmlpv tune-baseline``: each LPV baseline's own weights, by a stated procedure (issue #11).
 
-"Same weights" is not a fair baseline: the ULM loop changes the H-infinity problem (DESIGN §7).
+"Same weights" is not a fair baseline: the ULM loop changes the H-infinity problem (docs/design.md §7).
 Procedure, for every baseline b in ``tune_baseline.controllers``::
 
     grid   W_z1 = (0.5 s + k)/(s + k/100),  k in z1_corner  (1/s; the default weights: k = 0.5)
@@ -176,7 +176,8 @@ def presynthesise(ctx: Context, jobs: list[tuple]) -> Context:
 def tune_baseline_stage(ctx: Context, loaded):
     """Run (or reuse) the tuning; returns (identify outcome, stage outcome)."""
     from ulmlpv.experiments import build
-    from ulmlpv.experiments.stages import identify, synth_stage, write_json
+    from ulmlpv.experiments.stages import identify, synth_stage
+    from ulmlpv.io import to_jsonable, write_json
 
     sc = loaded.scenario
     t = sc.tune_baseline
@@ -251,9 +252,8 @@ def tune_baseline_stage(ctx: Context, loaded):
                    "pedal_cap_source": "tune_baseline.pedal_cap" if t.pedal_cap is not None
                    else f"LPV+ULM's pedal activity at alpha = {sc.ulm.alpha:g} on the tuning runs",
                    "points": table, "lpv_ulm": ulm_curve, "chosen": chosen}
-        from ulmlpv.experiments.compare import _finite
 
-        summary = _finite(summary)
+        summary = to_jsonable(summary)
         write_json(folder / "tune_baseline.json", summary)
         from ulmlpv.experiments.figures import pareto_figure
 
@@ -325,7 +325,3 @@ def tune_baseline(ctx: Context, loaded) -> dict:
     s["markdown"] = "\n".join(md) + "\n\n" + "\n".join(rows[-len(s["chosen"]) - 1:])
     s["artefacts"] = str(out.path)
     return s
-
-
-def finite_or_none(x):
-    return x if isinstance(x, (int, float)) and math.isfinite(x) else None

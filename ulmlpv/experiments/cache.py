@@ -38,31 +38,13 @@ from typing import Any, Callable, Iterator
 
 from ulmlpv import __version__
 from ulmlpv.errors import CacheError
+from ulmlpv.io import canonical_json, write_json
 
 META = "meta.json"
 _SOURCE_HASH: str | None = None
 #: Open ``.use`` lock files of this process, by path: a shared lock stays held until exit.
 _IN_USE: dict[str, Any] = {}
 _RENAME_EXCHANGE = 2  # linux/fs.h
-
-
-def canonical_json(obj: Any) -> str:
-    """JSON with sorted keys and no whitespace; floats in repr form (round-trip exact)."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, default=_json_default)
-
-
-def _json_default(o: Any):
-    import numpy as np
-
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    if isinstance(o, tuple):
-        return list(o)
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
 
 
 def package_source_hash() -> str:
@@ -270,7 +252,7 @@ class Cache:
                 "files": files,
                 **extra,
             }
-            _write_json_fsync(tmp / META, meta)
+            write_json(tmp / META, meta)
             _fsync_dir(tmp)
             dest = self._dir(key)
             if replace and dest.exists():
@@ -455,13 +437,6 @@ def _exchange(a: Path, b: Path) -> None:
     os.rename(aside, a)
 
 
-def _write_json_fsync(path: Path, obj: Any) -> None:
-    with open(path, "w") as f:
-        f.write(json.dumps(obj, indent=1, sort_keys=True, allow_nan=False, default=_json_default))
-        f.flush()
-        os.fsync(f.fileno())
-
-
 def _fsync_dir(path: Path) -> None:
     with contextlib.suppress(OSError):
         fd = os.open(path, os.O_RDONLY)
@@ -469,37 +444,3 @@ def _fsync_dir(path: Path) -> None:
             os.fsync(fd)
         finally:
             os.close(fd)
-
-
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON to ``path`` via a temporary file and rename (readers never see half a file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        _write_json_fsync(tmp, obj)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-
-
-def save_npz(path: Path, **arrays) -> None:
-    """np.savez of plain numeric/string arrays (object arrays refused: no pickle)."""
-    import numpy as np
-
-    clean = {}
-    for k, v in arrays.items():
-        a = np.asarray(v)
-        if a.dtype == object:
-            raise CacheError(f"array {k!r} has dtype object; only numeric/string arrays are stored")
-        clean[k] = a
-    with open(path, "wb") as f:
-        np.savez(f, **clean)
-
-
-def load_npz(path: Path) -> dict:
-    import numpy as np
-
-    with np.load(path, allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}

@@ -1,4 +1,4 @@
-"""``ulmlpv compare``: LPV+ULM against its baselines on the same profiles and noise (DESIGN §7).
+"""``ulmlpv compare``: LPV+ULM against its baselines on the same profiles and noise (docs/design.md §7).
 
 Baselines: LPV-only (the paper's 38 % is measured against it), LPV + nominal feedforward
 (the honest measure of what the ULM itself adds), the 2-DOF LPV design that measures the
@@ -22,6 +22,7 @@ import numpy as np
 
 from ulmlpv.errors import EXIT_GATE, EXIT_OK
 from ulmlpv.experiments.runs import Context
+from ulmlpv.io import to_jsonable, write_json
 
 METRICS = ("mae", "rms", "max", "outside_band", "pedal_activity", "switches")
 #: Earlier names of three reduction blocks, kept beside ``reduction_vs_<name>``.
@@ -82,7 +83,7 @@ def compare_designs(ctx: Context, loaded, names: list[str]):
 def compare(ctx: Context, loaded, fail_below: float | None = None, robustness: bool = False) -> dict:
     from ulmlpv.experiments import build
     from ulmlpv.experiments.batch import run_simulations
-    from ulmlpv.experiments.stages import _divergence, keep_failed_runs, stage_config, write_json
+    from ulmlpv.experiments.stages import _divergence, keep_failed_runs, stage_config
 
     sc = _scenario_for_compare(loaded.scenario)
     names = ["lpv_ulm", *[b for b in sc.compare.baselines if b != "lpv_ulm"]]
@@ -195,7 +196,7 @@ def summarise(runs: list[dict], names: list[str], resamples: int, confidence: fl
     if cycles and (random or len(cycles) > 1):
         out["cycles"] = cycles
     out["runs"] = [{k: r[k] for k in ("controller", "profile", "diverged", "oscillating", *METRICS)} for r in runs]
-    return _finite(out)
+    return to_jsonable(out)
 
 
 def _group(runs: list[dict], names: list[str], resamples: int, confidence: float, seed: int) -> dict:
@@ -246,16 +247,6 @@ def _reductions(ours: list[dict], theirs: list[dict], resamples: int, confidence
         b = float(np.mean([r[m] for r in theirs]))
         red[f"{m}_ratio"] = a / b if b > 0 else None
     return red
-
-
-def _finite(obj):
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _write_runs_table(folder: Path, runs: list[dict]) -> None:

@@ -76,7 +76,7 @@ def check_timing(sc) -> None:
 
 
 def check_weights(sc) -> None:
-    """The checks of ``Weights.from_config`` (DESIGN §5) on the numpy-only primitives of
+    """The checks of ``Weights.from_config`` (docs/design.md §5) on the numpy-only primitives of
     :mod:`ulmlpv.design.weights` (the generalised-plant module loads numba and scipy: seconds)."""
     from ulmlpv.design.weights import relative_degree, tf_block
 

@@ -97,9 +97,10 @@ def robustness_stage(ctx: Context, loaded, ident, paths: dict, names: list[str],
     from ulmlpv.config.schema import RobustnessCase
     from ulmlpv.errors import ConfigError
     from ulmlpv.experiments import build
-    from ulmlpv.experiments.compare import _finite, _group
+    from ulmlpv.experiments.compare import _group
+    from ulmlpv.io import to_jsonable, write_json
     from ulmlpv.experiments.parallel import run_tasks
-    from ulmlpv.experiments.stages import simulate_task, stage_config, write_json
+    from ulmlpv.experiments.stages import simulate_task, stage_config
 
     sc0 = loaded.scenario
     rb = sc0.robustness
@@ -133,7 +134,7 @@ def robustness_stage(ctx: Context, loaded, ident, paths: dict, names: list[str],
             rs = [r for r, c in zip(runs, index) if c == cname]
             g = _group(rs, names, bs.resamples, bs.confidence, sc.seed)
             res["cases"][cname] = {"what": describe(case), **g}
-        res = _finite(res)
+        res = to_jsonable(res)
         write_json(folder / "robustness.json", res)
         (folder / "robustness.md").write_text(robustness_markdown(res))
         return res

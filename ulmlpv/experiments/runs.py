@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ulmlpv import __version__
-from ulmlpv.experiments.cache import Cache, cache_key, write_json_atomic
+from ulmlpv.experiments.cache import Cache, cache_key
+from ulmlpv.io import write_json
 
 RESULTS_ENV = "ULMLPV_RESULTS_DIR"
 
@@ -115,7 +116,7 @@ class RunRecord:
         self.save()
 
     def save(self) -> None:
-        write_json_atomic(self.path, self.data)
+        write_json(self.path, self.data)
 
 
 @dataclass

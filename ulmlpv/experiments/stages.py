@@ -19,6 +19,7 @@ from ulmlpv.config.loader import LoadedScenario, section
 from ulmlpv.config.schema import STAGE_SECTIONS
 from ulmlpv.errors import DivergenceError, NumericalError
 from ulmlpv.experiments.runs import Context, StageOutcome
+from ulmlpv.io import to_jsonable, write_json
 
 
 def stage_config(loaded: LoadedScenario, stage: str) -> dict:
@@ -27,28 +28,6 @@ def stage_config(loaded: LoadedScenario, stage: str) -> dict:
     from ulmlpv.experiments.inputs import keyed
 
     return keyed(loaded, {name: section(loaded.scenario, name) for name in STAGE_SECTIONS[stage]})
-
-
-def _jsonable(obj):
-    """Strip an info dict down to JSON (numpy -> lists, non-finite -> strings)."""
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if np.isfinite(f) else str(f)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (str, int, bool)) or obj is None:
-        return obj
-    return str(obj)
-
-
-def write_json(path: Path, obj) -> None:
-    path.write_text(json.dumps(_jsonable(obj), indent=1, sort_keys=True))
 
 
 # ----------------------------------------------------------------------------- identify
@@ -62,7 +41,7 @@ def identify(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
         nm = build.nominal_model(sc, progress=_bench_progress(ctx))
         nm.save(folder / "nominal.json")
         lo, hi = build.gain_box(sc, nm)
-        return {"mass_kg": nm.mass, "T_s": nm.T, "b_range": [lo, hi], "meta": _jsonable(nm.meta)}
+        return {"mass_kg": nm.mass, "T_s": nm.T, "b_range": [lo, hi], "meta": to_jsonable(nm.meta)}
 
     return ctx.run_stage("identify", stage_config(loaded, "identify"), write)
 

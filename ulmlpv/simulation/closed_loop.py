@@ -1,35 +1,7 @@
 """Closed-loop simulation of a controller on a truth plant.
 
-Controller protocol
--------------------
-Controllers are objects with::
-
-    class Controller(Protocol):
-        name: str
-        h: float                      # controller sample time, s (1e-3 .. 1e-2, a whole multiple of the plant step)
-        kernel: "numba dispatcher"    # kernel(cstate: f8[:], cparams: f8[:], meas: f8[:], out: f8[:]) -> None
-        params: np.ndarray            # f8[:], passed as cparams
-        out_names: tuple[str, ...]    # names of out[1:], logged per controller sample
-        def initial_state(self, v0: float) -> np.ndarray: ...   # f8[:]
-        def reference_extras(self, profile) -> np.ndarray: ...   # (n_ctrl_samples, k), may be k = 0
-
-``kernel`` is an ``numba.njit`` function; it updates ``cstate`` in place and writes ``out``
-(length ``1 + len(out_names)``): ``out[0]`` is the pedal command (%), the rest is logged.
-``reference_extras`` receives the profile already resampled at ``h`` (one row per
-controller sample) and returns extra reference channels, for example u_nomref.
-
-``meas`` layout (module constants)::
-
-    meas[M_T]      = 0   time t_k, s
-    meas[M_VREF]   = 1   v_ref(t_k), m/s
-    meas[M_AREF]   = 2   a_ref(t_k), m/s^2
-    meas[M_VM]     = 3   measured speed v_m, m/s (CAN: delayed, noisy, quantised)
-    meas[M_AM]     = 4   measured acceleration a_m, m/s^2 (accelerometer: includes g sin(grade))
-    meas[M_GEAR]   = 5   gear
-    meas[M_WE]     = 6   engine speed, rad/s
-    meas[M_UPREV]  = 7   pedal applied over the previous sample (after saturation and the actuation layer), %
-    meas[M_SHIFT]  = 8   1 while the gearbox shifts (TCU CAN flag), else 0
-    meas[M_EXTRA:] = 9.. this sample's row of reference_extras
+Controllers follow :class:`ulmlpv.boundary.Controller`; the measurement vector a kernel
+reads is laid out as :mod:`ulmlpv.boundary` defines (``M_*``).
 
 Timing: at t_k = k h the controller sees the measurements, its command is saturated to
 [-100, 100], passed through the actuation layer (:mod:`ulmlpv.simulation.actuation`: command
@@ -59,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit, prange
 
+from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_T, M_UPREV, M_VM, M_VREF, M_WE, PEDAL_LIMIT_PCT
 from ..errors import ConfigError, DivergenceError
 from ..vehicle import kernel as K
 from ..vehicle.sensors import measure
@@ -66,7 +39,6 @@ from .actuation import actuation_params, actuation_step
 from .actuation import initial_state as actuation_state
 from .profiles import Profile
 
-M_T, M_VREF, M_AREF, M_VM, M_AM, M_GEAR, M_WE, M_UPREV, M_SHIFT, M_EXTRA = range(10)
 BASE_COLUMNS = ("t", "v_ref", "v", "v_m", "e", "a_m", "u", "throttle", "brake", "gear", "engine_speed", "a",
                 "u_cmd", "shift")
 (C_T, C_VREF, C_V, C_VM, C_E, C_AM, C_U, C_THR, C_BRK, C_GEAR, C_WE, C_A, C_UCMD, C_SHIFT) = range(len(BASE_COLUMNS))
@@ -158,7 +130,7 @@ def _run_core(x, p, kernel, cstate, cparams, dt, n_sub, n, t, vref, aref, extras
         log[k, C_GEAR] = po[K.O_GEAR]
         log[k, C_WE] = po[K.O_WE]
         log[k, C_A] = po[K.O_A]
-        log[k, C_UCMD] = min(max(uc, -100.0), 100.0)
+        log[k, C_UCMD] = min(max(uc, -PEDAL_LIMIT_PCT), PEDAL_LIMIT_PCT)
         log[k, C_SHIFT] = po[K.O_SHIFT]
         for j in range(1, n_out):
             log[k, NB + j - 1] = out[j]
@@ -355,7 +327,7 @@ def _run_python(plant, ctrl, s, dt, v_lo, v_hi, log, aparams):
             return k, 3, t_plant
         u = float(actuation_step(ast, aparams, float(out[0]), ctrl.h))
         log[k, :NB] = (prof.t[k], prof.v[k], v_true, v_m, prof.v[k] - v_true, a_m, u, max(u, 0.0), max(-u, 0.0),
-                       gear, we, a_true, min(max(float(out[0]), -100.0), 100.0), shift)
+                       gear, we, a_true, min(max(float(out[0]), -PEDAL_LIMIT_PCT), PEDAL_LIMIT_PCT), shift)
         log[k, NB:] = out[1:]
         if hasattr(plant, "grade"):
             plant.grade = float(s["grade"][k])

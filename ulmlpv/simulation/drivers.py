@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .closed_loop import M_AREF, M_EXTRA, M_UPREV, M_VM, M_VREF
+from ulmlpv.boundary import M_AREF, M_EXTRA, M_UPREV, M_VM, M_VREF
 
 # cparams layout
 _KP, _KI, _KAW, _KFF_ACC, _KFF_DEC, _KFF_V2, _USE_EXTRA, _H = range(8)

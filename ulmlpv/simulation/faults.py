@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from ulmlpv.design.scheduled import controller_kernel
-from ulmlpv.simulation.closed_loop import M_AM
+from ulmlpv.boundary import M_AM
 
 
 @njit(cache=True)

@@ -1,0 +1,105 @@
+"""One style, enforced: ruff, mypy on the numerical core, documented parameters, real package
+docstrings, and design-note citations that resolve."""
+
+from __future__ import annotations
+
+import ast
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+PACKAGE = ROOT / "ulmlpv"
+DESIGN = ROOT / "docs" / "design.md"
+
+
+def _tool(name: str) -> list[str]:
+    exe = shutil.which(name, path=str(Path(sys.executable).parent)) or shutil.which(name)
+    assert exe, f"{name} is not installed: install the test extra (pip install -e '.[test]')"
+    return [exe]
+
+
+def test_ruff_finds_nothing():
+    r = subprocess.run([*_tool("ruff"), "check", "--no-cache", "ulmlpv", "tests", "benchmarks", "bootstrap.py"],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+@pytest.mark.slow
+def test_mypy_passes_on_synthesis_and_ulm():
+    r = subprocess.run([*_tool("mypy"), "--cache-dir", str(ROOT / ".mypy_cache")], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def _public_functions():
+    """(file, qualified name, node) of every public function and public method of a public class."""
+    for path in sorted(PACKAGE.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in tree.body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and not node.name.startswith("_"):
+                yield path, node.name, node
+            if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
+                for m in node.body:
+                    if isinstance(m, (ast.FunctionDef, ast.AsyncFunctionDef)) and not m.name.startswith("_"):
+                        yield path, f"{node.name}.{m.name}", m
+
+
+def _parameters(fn: ast.FunctionDef) -> list[str]:
+    a = fn.args
+    names = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs if x.arg not in ("self", "cls")]
+    names += [x.arg for x in (a.vararg, a.kwarg) if x is not None]
+    return names
+
+
+def undocumented_parameters() -> list[str]:
+    """``file:line name: missing`` for every public function whose docstring does not name
+    each of its parameters (a missing docstring misses them all)."""
+    out = []
+    for path, name, fn in _public_functions():
+        doc = ast.get_docstring(fn) or ""
+        decorators = {ast.unparse(d).split("(")[0] for d in fn.decorator_list}
+        if decorators & {"property", "overload", "typing.overload"} or name.endswith(".__init__"):
+            continue
+        missing = [p for p in _parameters(fn) if not re.search(rf"\b{re.escape(p)}\b", doc)]
+        if not doc or missing:
+            out.append(f"{path.relative_to(ROOT)}:{fn.lineno} {name}: "
+                       + ("no docstring" if not doc else "does not document " + ", ".join(missing)))
+    return out
+
+
+def test_every_public_function_documents_its_parameters():
+    bad = undocumented_parameters()
+    assert not bad, f"{len(bad)} public functions:\n" + "\n".join(bad)
+
+
+def test_package_docstrings_say_what_is_inside():
+    short = []
+    for init in sorted(PACKAGE.rglob("__init__.py")):
+        doc = ast.get_docstring(ast.parse(init.read_text())) or ""
+        if len(doc.split()) < 8:
+            short.append(f"{init.relative_to(ROOT)}: {doc!r}")
+    assert not short, "package docstrings of fewer than 8 words:\n" + "\n".join(short)
+
+
+def test_design_note_citations_resolve():
+    sections = set(re.findall(r"^## (\d+)\.", DESIGN.read_text(), re.M))
+    bad = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        text = path.read_text()
+        for m in re.finditer(r"DESIGN(?:\.md)?\s*§\s*([\d.]+)", text):
+            bad.append(f"{path.relative_to(ROOT)}: '{m.group(0)}' (cite docs/design.md §n)")
+        for m in re.finditer(r"docs/design\.md\s*§\s*(\d+)", text):
+            if m.group(1) not in sections:
+                bad.append(f"{path.relative_to(ROOT)}: {m.group(0)} is not a section of docs/design.md")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_docstring_check_sees_a_missing_parameter(tmp_path):
+    fn = ast.parse('def f(a, b):\n    """Uses a."""\n').body[0]
+    doc = ast.get_docstring(fn)
+    assert [p for p in _parameters(fn) if not re.search(rf"\b{re.escape(p)}\b", doc)] == ["b"]

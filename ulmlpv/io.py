@@ -1,0 +1,160 @@
+"""Files on disk: JSON (plain, canonical, atomic) and numeric archives (npz).
+
+The ground floor of the package: every layer that writes or reads an artefact uses these,
+so that one rule holds everywhere:
+
+* **non-finite floats become ``null``** in every JSON file ulmlpv writes (:func:`to_jsonable`);
+  a reader gets ``None`` where a value does not exist (an infinite gamma, an empty metric),
+  never a string that looks like a number. Canonical JSON (cache keys) refuses them instead:
+  a key must not depend on a value that has no exact spelling.
+* writes are **atomic**: a temporary file in the same folder, fsync, rename; a reader never
+  sees half a file.
+* npz archives hold numeric and string arrays only (no pickle, in either direction).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import uuid
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ulmlpv.errors import CacheError
+
+__all__ = ["to_jsonable", "canonical_json", "dumps", "write_json", "save_npz", "load_npz"]
+
+
+def to_jsonable(obj: Any) -> Any:
+    """``obj`` as plain JSON data: numpy arrays and scalars as lists and numbers, tuples as
+    lists, keys as strings, non-finite floats as ``None``, anything else as its ``str``.
+
+    Parameters
+    ----------
+    obj : Any
+        Nested dicts, lists, tuples, numpy arrays and scalars, strings, numbers, None.
+
+    Returns
+    -------
+    Any
+        The same structure built from dict, list, str, int, float (finite), bool and None.
+    """
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, str) or obj is None:
+        return obj
+    return str(obj)
+
+
+def _strict_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def canonical_json(obj: Any) -> str:
+    """JSON with sorted keys and no whitespace, floats in repr form (round-trip exact).
+
+    Parameters
+    ----------
+    obj : Any
+        JSON data; numpy arrays and scalars and paths are converted.
+
+    Raises
+    ------
+    ValueError
+        If ``obj`` holds a NaN or an infinity (a cache key must have one exact spelling).
+    """
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, default=_strict_default)
+
+
+def dumps(obj: Any) -> str:
+    """The text :func:`write_json` writes: :func:`to_jsonable`, sorted keys, one-space indent.
+
+    Parameters
+    ----------
+    obj : Any
+        Anything :func:`to_jsonable` accepts.
+    """
+    return json.dumps(to_jsonable(obj), indent=1, sort_keys=True, allow_nan=False)
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write ``obj`` as JSON to ``path`` atomically (temporary file, fsync, rename).
+
+    Parameters
+    ----------
+    path : Path
+        Destination; its folder is created if missing.
+    obj : Any
+        Anything :func:`to_jsonable` accepts; non-finite floats are written as ``null``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        with open(tmp, "w") as f:
+            f.write(dumps(obj))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def save_npz(path: Path, **arrays: Any) -> None:
+    """``np.savez`` of numeric and string arrays (object arrays refused: no pickle).
+
+    Parameters
+    ----------
+    path : Path
+        Destination file.
+    **arrays : array_like
+        Named arrays; each must convert to a non-object numpy array.
+
+    Raises
+    ------
+    CacheError
+        If an array has dtype object.
+    """
+    clean = {}
+    for k, v in arrays.items():
+        a = np.asarray(v)
+        if a.dtype == object:
+            raise CacheError(f"array {k!r} has dtype object; only numeric/string arrays are stored")
+        clean[k] = a
+    with open(path, "wb") as f:
+        np.savez(f, **clean)
+
+
+def load_npz(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of an npz archive, by name (pickled objects refused).
+
+    Parameters
+    ----------
+    path : Path
+        An archive written by :func:`save_npz`.
+    """
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
