@@ -67,7 +67,9 @@ def naive_cvxpy(vertices, nmeas, ncon, r_max=None):
     V0 = vertices[0]
     n = V0.nstates
     nw, nz = V0.ninputs - ncon, V0.noutputs - nmeas
-    B = np.asarray(V0.B); C = np.asarray(V0.C); D = np.asarray(V0.D)
+    B = np.asarray(V0.B)
+    C = np.asarray(V0.C)
+    D = np.asarray(V0.D)
     B2, C2 = B[:, nw:], C[nz:]
     D12, D21 = D[:nz, nw:], D[nz:, :nw]
     X = cp.Variable((n, n), symmetric=True)
@@ -75,10 +77,14 @@ def naive_cvxpy(vertices, nmeas, ncon, r_max=None):
     g = cp.Variable()
     cons = [cp.bmat([[X, np.eye(n)], [np.eye(n), Y]]) >> 1e-8 * np.eye(2 * n)]
     for V in vertices:
-        A = np.asarray(V.A); B1 = np.asarray(V.B)[:, :nw]
-        C1 = np.asarray(V.C)[:nz]; D11 = np.asarray(V.D)[:nz, :nw]
-        Ah = cp.Variable((n, n)); Bh = cp.Variable((n, nmeas))
-        Ch = cp.Variable((ncon, n)); Dh = cp.Variable((ncon, nmeas))
+        A = np.asarray(V.A)
+        B1 = np.asarray(V.B)[:, :nw]
+        C1 = np.asarray(V.C)[:nz]
+        D11 = np.asarray(V.D)[:nz, :nw]
+        Ah = cp.Variable((n, n))
+        Bh = cp.Variable((n, nmeas))
+        Ch = cp.Variable((ncon, n))
+        Dh = cp.Variable((ncon, nmeas))
         p11 = A @ X + X @ A.T + B2 @ Ch + (B2 @ Ch).T
         p21 = Ah + (A + B2 @ Dh @ C2).T
         p22 = A.T @ Y + Y @ A + Bh @ C2 + (Bh @ C2).T
@@ -165,7 +171,7 @@ def vehicle_designs():
         info = r.info
         first = next(s["seconds"] for s in info["solves"] if s["stage"] == "gamma_region")
         verts = [spec.plant_at(rho).to_statespace() for rho in box_vertices(spec.bounds)]
-        nv = _guard(lambda V, a, b: naive_cvxpy(V, a, b, r_max=spec.pole_bound), verts)
+        nv = _guard(lambda V, a, b, r=spec.pole_bound: naive_cvxpy(V, a, b, r_max=r), verts)
         print(f"{name:9s} {info['dims']['n']:3d} {info['gamma_opt']:10.5g} {r.gamma:9.5g} "
               f"{len(info['solves']):6d} {first:9.2f} {total:7.2f} {total / first:9.2f} "
               f"{nv['total']:7.2f} {nv['gamma']:11.5g} {total / nv['total']:11.2f}")

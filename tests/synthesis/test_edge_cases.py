@@ -4,8 +4,8 @@ import warnings
 
 import numpy as np
 import pytest
-
 from conftest import load, to_ss
+
 from ulmlpv.errors import UsageError
 from ulmlpv.synthesis import SynthesisOptions, hinfsyn
 from ulmlpv.synthesis.norms import hinfnorm
@@ -49,6 +49,7 @@ def test_order_zero_plant_is_a_static_problem():
 @pytest.mark.parametrize("value", [np.nan, np.inf])
 def test_non_finite_plant_is_refused_before_any_solve(value, monkeypatch):
     import control
+
     import ulmlpv.synthesis.core as core
 
     def no_solve(*a, **k):

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import load, to_ss
+
 from ulmlpv.errors import InfeasibleError, UsageError
 from ulmlpv.synthesis import hinfsyn_grid
 from ulmlpv.synthesis.grid import tensor_axes

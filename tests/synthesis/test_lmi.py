@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ulmlpv.synthesis.lmi import LMIProblem, bblock
-from ulmlpv.synthesis.solve import solve, _cone_data
+from ulmlpv.synthesis.solve import _cone_data, solve
 
 
 def _problem(rng):

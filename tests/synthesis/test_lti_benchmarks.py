@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import bench_dir, load, lti_names, to_ss
+
 from ulmlpv.synthesis import hinfsyn
 from ulmlpv.synthesis.norms import hinfnorm
 

@@ -5,8 +5,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import load, to_ss
+
 from ulmlpv.errors import UsageError
 from ulmlpv.synthesis import hinfsyn
 

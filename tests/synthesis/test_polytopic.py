@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
 from conftest import load, to_ss
+
 from ulmlpv.errors import UsageError
-from ulmlpv.synthesis import (add_input_filter, box_vertices, hinfsyn, hinfsyn_polytopic,
-                              multilinear_weights)
+from ulmlpv.synthesis import add_input_filter, box_vertices, hinfsyn, hinfsyn_polytopic, multilinear_weights
 from ulmlpv.synthesis.norms import hinfnorm
 
 
@@ -42,15 +41,25 @@ def _vehicle_like(n_extra, rho, seed=0):
     n = 3 + n_extra
     A0 = -np.diag(np.concatenate([[0.05, 2.0, 5.0], rng.uniform(0.3, 3.0, n_extra)]))
     A0 += 0.3 * np.triu(rng.standard_normal((n, n)), 1)
-    A1 = np.zeros((n, n)); A1[0, 0] = -0.1; A1[0, 1] = 1.0
-    A2 = np.zeros((n, n)); A2[1, 2] = 1.5
-    A3 = np.zeros((n, n)); A3[0, 2] = 0.5
+    A1 = np.zeros((n, n))
+    A1[0, 0] = -0.1
+    A1[0, 1] = 1.0
+    A2 = np.zeros((n, n))
+    A2[1, 2] = 1.5
+    A3 = np.zeros((n, n))
+    A3[0, 2] = 0.5
     A = A0 + rho[0] * A1 + rho[1] * A2 + rho[2] * A3
-    B1 = np.zeros((n, 2)); B1[0, 0] = 1.0; B1[3:, 0] = 0.2
-    B2 = np.zeros((n, 1)); B2[2, 0] = 5.0
-    C1 = np.zeros((2, n)); C1[0, 0] = 1.0; C1[0, 3:] = 0.1
+    B1 = np.zeros((n, 2))
+    B1[0, 0] = 1.0
+    B1[3:, 0] = 0.2
+    B2 = np.zeros((n, 1))
+    B2[2, 0] = 5.0
+    C1 = np.zeros((2, n))
+    C1[0, 0] = 1.0
+    C1[0, 3:] = 0.1
     D12 = np.array([[0.0], [0.3]])
-    C2 = np.zeros((1, n)); C2[0, 0] = 1.0
+    C2 = np.zeros((1, n))
+    C2[0, 0] = 1.0
     D21 = np.array([[0.0, 0.05]])
     return control.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]),
                       np.block([[np.zeros((2, 2)), D12], [D21, np.zeros((1, 1))]]))

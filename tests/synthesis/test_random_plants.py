@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import slycot_gamma
+
 from ulmlpv.synthesis import hinfsyn
 from ulmlpv.synthesis.norms import hinfnorm
 

@@ -5,8 +5,8 @@ the Riccati optimum."""
 
 import numpy as np
 import pytest
-
 from conftest import load, lti_names, to_ss
+
 from ulmlpv.synthesis import hinfsyn
 
 TRANSFORMS = 5

@@ -66,7 +66,9 @@ def test_runtime_code_equals_discrete_extended_model(form, kind, tau, T, acceler
         meas = np.array([t[k], v_ref[k], a_ref[k], x[0], a_m, 3, 200.0, u_prev, 0.0, u_nom[k]])
         ctrl.kernel(cs, ctrl.params, meas, out)
         u = out[0]
-        V.append(x[0]); U.append(u); ULPV.append(out[1])
+        V.append(x[0])
+        U.append(u)
+        ULPV.append(out[1])
         x = Ad @ x + Bud_d[:, 0] * u + Bud_d[:, 1] * d[k]
         u_prev = u
     assert np.max(np.abs(U)) < 100  # no saturation in this check
@@ -142,8 +144,9 @@ def test_paper_filter_continuous_model_matches_runtime_within_tolerance(T, accel
     filter matched, T_eq = T + h/4) against the run-time discrete model, alpha = 5, h = 10 ms.
 
     Stated tolerance: speed responses to a disturbance step and to an LPV increment step within
-    6 % of their peak (measured 1.9 / 3.5 / 1.6 % for the three cases: the remaining error is the sampling of a_m and of the
-    filter's inner dynamics, which no continuous filter of the same order captures)."""
+    6 % of their peak (measured 1.9 / 3.5 / 1.6 % for the three cases: the remaining error is the
+    sampling of a_m and of the filter's inner dynamics, which no continuous filter of the same
+    order captures)."""
     from ulmlpv.ulm.extended import LinearModel
 
     b, P_d, alpha, N = 30.0, 12.0, 5.0, 800

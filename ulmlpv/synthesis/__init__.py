@@ -16,20 +16,20 @@ or clarabel):
 from importlib import import_module
 
 _EXPORTS = {
-    "hinfsyn": ".hinf",
-    "hinfsyn_polytopic": ".polytope",
-    "PolytopicResult": ".polytope",
-    "hinfsyn_grid": ".grid",
-    "GridResult": ".grid",
-    "box_vertices": ".polytope",
-    "multilinear_weights": ".polytope",
-    "add_input_filter": ".polytope",
-    "interpolate_plants": ".polytope",
-    "hinfnorm": ".norms",
-    "PoleRegion": ".formulation",
-    "SynthesisOptions": ".core",
-    "GammaExcessWarning": ".core",
-    "GammaGapWarning": ".core",
+    "hinfsyn": "ulmlpv.synthesis.hinf",
+    "hinfsyn_polytopic": "ulmlpv.synthesis.polytope",
+    "PolytopicResult": "ulmlpv.synthesis.polytope",
+    "hinfsyn_grid": "ulmlpv.synthesis.grid",
+    "GridResult": "ulmlpv.synthesis.grid",
+    "box_vertices": "ulmlpv.synthesis.polytope",
+    "multilinear_weights": "ulmlpv.synthesis.polytope",
+    "add_input_filter": "ulmlpv.synthesis.polytope",
+    "interpolate_plants": "ulmlpv.synthesis.polytope",
+    "hinfnorm": "ulmlpv.synthesis.norms",
+    "PoleRegion": "ulmlpv.synthesis.formulation",
+    "SynthesisOptions": "ulmlpv.synthesis.core",
+    "GammaExcessWarning": "ulmlpv.synthesis.core",
+    "GammaGapWarning": "ulmlpv.synthesis.core",
 }
 
 __all__ = sorted(_EXPORTS)
@@ -37,7 +37,7 @@ __all__ = sorted(_EXPORTS)
 
 def __getattr__(name):
     if name in _EXPORTS:
-        return getattr(import_module(_EXPORTS[name], __name__), name)
+        return getattr(import_module(_EXPORTS[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 

@@ -53,14 +53,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InfeasibleError, NumericalError, UsageError, VerificationError
-from .formulation import PoleRegion, full_problem, projected_problem
-from . import riccati
-from .plant import Plant
-from .reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
-from .scaling import Scaling, compute_scaling, identity_scaling
-from .solve import solve
-from .verify import check_closed_loop
+from ulmlpv.errors import InfeasibleError, NumericalError, UsageError, VerificationError
+from ulmlpv.synthesis import riccati
+from ulmlpv.synthesis.formulation import PoleRegion, full_problem, projected_problem
+from ulmlpv.synthesis.plant import Plant
+from ulmlpv.synthesis.reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
+from ulmlpv.synthesis.scaling import Scaling, compute_scaling, identity_scaling
+from ulmlpv.synthesis.solve import solve
+from ulmlpv.synthesis.verify import check_closed_loop
 
 __all__ = ["SynthesisOptions", "synthesise", "check_common", "check_finite",
            "GammaExcessWarning", "GammaGapWarning"]
@@ -173,7 +173,7 @@ class SynthesisOptions:
     gap_rtol: float = 0.01
 
     @classmethod
-    def from_kwargs(cls, kw: dict) -> "SynthesisOptions":
+    def from_kwargs(cls, kw: dict) -> SynthesisOptions:
         known = set(cls.__dataclass_fields__)
         bad = sorted(set(kw) - known)
         if bad:

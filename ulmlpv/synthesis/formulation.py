@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from .lmi import LMIProblem, bblock
-from .plant import Plant
+from ulmlpv.synthesis.lmi import LMIProblem, bblock
+from ulmlpv.synthesis.plant import Plant
 
 __all__ = ["PoleRegion", "projected_problem", "full_problem", "null_basis"]
 

@@ -47,15 +47,21 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
 from ulmlpv.errors import InfeasibleError, NumericalError, UsageError, VerificationError
 from ulmlpv.synthesis.core import GammaExcessWarning, SynthesisOptions, _similarity, _xy_balance
-from ulmlpv.synthesis.grid_lmi import (GridLyapunov, combine, full_grid_problem,
-                                       projected_grid_problem, rate_vertices, theta_names)
+from ulmlpv.synthesis.grid_lmi import (
+    GridLyapunov,
+    combine,
+    full_grid_problem,
+    projected_grid_problem,
+    rate_vertices,
+    theta_names,
+)
 from ulmlpv.synthesis.lmi import bblock
 from ulmlpv.synthesis.plant import Controller, Plant, partition
 from ulmlpv.synthesis.polytope import multilinear_weights
@@ -95,7 +101,7 @@ class GridOptions:
     gamma_only: bool = False
 
     @classmethod
-    def split(cls, kw: dict) -> tuple["GridOptions", dict]:
+    def split(cls, kw: dict) -> tuple[GridOptions, dict]:
         mine = {k: kw.pop(k) for k in list(kw) if k in cls.__dataclass_fields__}
         o = cls(**mine)
         if o.constant not in (None, "X", "Y", "XY"):
@@ -412,7 +418,7 @@ def hinfsyn_grid(plant_at: Callable, grid, basis, basis_derivatives, rate_bounds
     except UsageError:
         raise
     except Exception as exc:  # a user callable failed
-        raise UsageError(f"a basis function or derivative failed at a grid point: {exc}")
+        raise UsageError(f"a basis function or derivative failed at a grid point: {exc}") from exc
     if not (np.all(np.isfinite(fx)) and np.all(np.isfinite(dfx))):
         raise UsageError("a basis function or derivative is not finite on the grid")
     lyap = GridLyapunov(fx, dfx, fy, dfy)
@@ -653,8 +659,8 @@ def _verify(st, G, R, dense, plant_raw, gamma, g_s, opts, gopts, region):
                        "max_real_pole": c["max_real_pole"]}
         if not c["ok"] and ok_f:
             ok_f = False
-            what = ("unstable (max Re pole %.3g)" % c["max_real_pole"] if not c["stable"]
-                    else "norm %.6g > gamma %.6g" % (c["norm"], gamma) if not c["norm_ok"]
+            what = (f"unstable (max Re pole {c['max_real_pole']:.3g})" if not c["stable"]
+                    else f"norm {c['norm']:.6g} > gamma {gamma:.6g}" if not c["norm_ok"]
                     else f"pole region violated {c.get('region')}")
             diagnosis = f"dense grid point rho={rho.tolist()}: frozen closed loop {what}"
         for v in range(R.shape[0]):

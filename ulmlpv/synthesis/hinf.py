@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import control
 import numpy as np
 
-from .core import SynthesisOptions, synthesise
-from .plant import partition
-from .verify import closed_loop
+from ulmlpv.synthesis.core import SynthesisOptions, synthesise
+from ulmlpv.synthesis.plant import partition
+from ulmlpv.synthesis.verify import closed_loop
 
 __all__ = ["hinfsyn", "HinfInfo"]
 
@@ -67,8 +68,6 @@ def hinfsyn(P, nmeas: int, ncon: int, **options):
     VerificationError
         No controller of the fallback chain passed the a-posteriori checks.
     """
-    import control
-
     opts = SynthesisOptions.from_kwargs(options)
     plant = partition(P, nmeas, ncon)
     res = synthesise([plant], opts)

@@ -17,8 +17,8 @@ object. Nothing in this module talks to a solver (see :mod:`ulmlpv.synthesis.sol
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp

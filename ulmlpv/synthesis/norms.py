@@ -13,6 +13,7 @@ This module is the independent check of the LMI synthesis; it shares no code wit
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg as sla
 
 __all__ = ["hinfnorm", "sigma_max", "is_stable"]
 
@@ -27,8 +28,6 @@ def sigma_max(A, B, C, D, w) -> np.ndarray:
         out[:] = np.linalg.norm(D, 2) if np.size(D) else 0.0
         return out
     # Hessenberg form makes each solve cheaper and is exactly a similarity
-    import scipy.linalg as sla
-
     Hh, Q = sla.hessenberg(A, calc_q=True)
     Bq = Q.T @ B
     Cq = C @ Q

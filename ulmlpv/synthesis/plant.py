@@ -11,9 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import control
 import numpy as np
 
-from ..errors import UsageError
+from ulmlpv.errors import UsageError
 
 __all__ = ["Plant", "Controller", "partition", "from_matrices"]
 
@@ -40,12 +41,10 @@ class Plant:
         return (self.A.shape[0], self.B1.shape[1], self.B2.shape[1], self.C1.shape[0],
                 self.C2.shape[0])
 
-    def replace(self, **kw) -> "Plant":
+    def replace(self, **kw) -> Plant:
         return replace(self, **kw)
 
     def to_statespace(self):
-        import control
-
         B = np.hstack([self.B1, self.B2])
         C = np.vstack([self.C1, self.C2])
         D = np.block([[self.D11, self.D12], [self.D21, self.D22]])
@@ -62,12 +61,10 @@ class Controller:
     D: np.ndarray
 
     def to_statespace(self):
-        import control
-
         return control.ss(self.A, self.B, self.C, self.D)
 
     @staticmethod
-    def combine(controllers, weights) -> "Controller":
+    def combine(controllers, weights) -> Controller:
         """Convex combination of controller matrices (same realisation basis)."""
         w = np.asarray(weights, dtype=float)
         return Controller(*(sum(wi * getattr(k, f) for wi, k in zip(w, controllers))

@@ -22,16 +22,17 @@ controller designed for D22 = 0, and the loop transformation is applied afterwar
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
+import control
 import numpy as np
 
-from ..errors import UsageError
-from .core import SynthesisOptions, synthesise
-from .plant import Controller, Plant, partition
-from .reconstruct import d22_transform
-from .verify import check_closed_loop
+from ulmlpv.errors import UsageError
+from ulmlpv.synthesis.core import SynthesisOptions, synthesise
+from ulmlpv.synthesis.plant import Controller, Plant, partition
+from ulmlpv.synthesis.reconstruct import d22_transform
+from ulmlpv.synthesis.verify import check_closed_loop
 
 __all__ = ["box_vertices", "multilinear_weights", "add_input_filter", "hinfsyn_polytopic",
            "PolytopicResult", "interpolate_plants"]
@@ -98,8 +99,6 @@ def add_input_filter(vertices, tau: float, ncon: int, nmeas: int, u_weight=None)
         Augmented vertex plants; ``ncon`` and ``nmeas`` unchanged, ``nz`` grows by the
         rows of ``u_weight``.
     """
-    import control
-
     if not tau > 0:
         raise UsageError("tau must be positive (s)")
     out = []
@@ -195,8 +194,8 @@ def _grid_checker(plants, bounds, plant_at, grid_points, opts, region):
                          "max_real_pole": c["max_real_pole"]}
             if not c["ok"] and ok:
                 ok = False
-                what = ("unstable (max Re pole %.3g)" % c["max_real_pole"] if not c["stable"]
-                        else "norm %.6g > gamma %.6g" % (c["norm"], gamma) if not c["norm_ok"]
+                what = (f"unstable (max Re pole {c['max_real_pole']:.3g})" if not c["stable"]
+                        else f"norm {c['norm']:.6g} > gamma {gamma:.6g}" if not c["norm_ok"]
                         else f"pole region violated {c.get('region')}")
                 diagnosis = f"grid point rho={rho.tolist()}: closed loop {what}"
         return {"ok": ok, "points": count, "worst": worst, "diagnosis": diagnosis,

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import cvxpy as cp
 import numpy as np
 
 #: relative PBH margin below which a mode counts as uncontrollable / unobservable
@@ -157,8 +158,6 @@ def region_placeable(As, Bs, max_modulus: float | None = None, min_decay: float 
     Returns ``"feasible"``, ``"infeasible"`` or ``"unknown"`` (numerically undecided: do
     not refuse).
     """
-    import cvxpy as cp
-
     verdict = _placement_feasibility(As, Bs, max_modulus, min_decay, min_damping, eps)
     if verdict != "infeasible":
         return verdict
@@ -170,7 +169,7 @@ def region_placeable(As, Bs, max_modulus: float | None = None, min_decay: float 
     return "infeasible" if t is not None and t <= 0.0 else "unknown"
 
 
-def _region_lmis(cp, As, Bs, R, t, max_modulus, min_decay, min_damping) -> list:
+def _region_lmis(As, Bs, R, t, max_modulus, min_decay, min_damping) -> list:
     """The region LMIs of :func:`region_placeable` with margin t (each <= -t I), one W per vertex."""
     n = R.shape[0]
     a = float(min_decay or 0.0)
@@ -193,11 +192,9 @@ def _region_lmis(cp, As, Bs, R, t, max_modulus, min_decay, min_damping) -> list:
 
 
 def _placement_feasibility(As, Bs, max_modulus, min_decay, min_damping, eps) -> str:
-    import cvxpy as cp
-
     n = As[0].shape[0]
     R = cp.Variable((n, n), symmetric=True)
-    cons = [R >> np.eye(n)] + _region_lmis(cp, As, Bs, R, eps, max_modulus, min_decay, min_damping)
+    cons = [R >> np.eye(n)] + _region_lmis(As, Bs, R, eps, max_modulus, min_decay, min_damping)
     prob = cp.Problem(cp.Minimize(0), cons)
     try:
         prob.solve(solver=cp.CLARABEL)
@@ -212,13 +209,11 @@ def _placement_feasibility(As, Bs, max_modulus, min_decay, min_damping, eps) -> 
 
 def _placement_margin(As, Bs, max_modulus, min_decay, min_damping) -> float | None:
     """max t such that every region LMI is <= -t I with R >= t I and trace(R) = 1 (None: not solved)."""
-    import cvxpy as cp
-
     n = As[0].shape[0]
     R = cp.Variable((n, n), symmetric=True)
     t = cp.Variable()
     cons = [R >> t * np.eye(n), cp.trace(R) == 1, t <= 1.0]
-    cons += _region_lmis(cp, As, Bs, R, t, max_modulus, min_decay, min_damping)
+    cons += _region_lmis(As, Bs, R, t, max_modulus, min_decay, min_damping)
     prob = cp.Problem(cp.Maximize(t), cons)
     prob.solve(solver=cp.CLARABEL)
     return float(t.value) if prob.status == cp.OPTIMAL and t.value is not None else None

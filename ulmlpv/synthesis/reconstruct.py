@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import NumericalError
-from .plant import Controller, Plant
+from ulmlpv.errors import NumericalError
+from ulmlpv.synthesis.plant import Controller, Plant
 
 __all__ = ["split_mn", "reconstruct", "d22_transform", "balance_controllers"]
 

@@ -21,10 +21,11 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from importlib.util import find_spec
 
 import numpy as np
 
-from .plant import Plant
+from ulmlpv.synthesis.plant import Plant
 
 __all__ = ["RiccatiJob", "start", "collect", "cancel", "slycot_available"]
 
@@ -49,8 +50,6 @@ print(json.dumps(out))
 
 def slycot_available() -> bool:
     """True when slycot can be imported (without importing it here)."""
-    from importlib.util import find_spec
-
     return find_spec("slycot") is not None
 
 

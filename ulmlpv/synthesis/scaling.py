@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .plant import Controller, Plant
+from ulmlpv.synthesis.plant import Controller, Plant
 
 __all__ = ["Scaling", "compute_scaling", "identity_scaling"]
 

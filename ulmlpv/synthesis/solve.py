@@ -15,10 +15,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import clarabel
+import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .lmi import LMIProblem, svec_index
+from ulmlpv.synthesis.lmi import LMIProblem, svec_index
 
 __all__ = ["SolveResult", "solve", "DEFAULT_TOLERANCES"]
 
@@ -97,8 +99,6 @@ def solve(prob: LMIProblem, backend: str = "clarabel", tolerances: dict | None =
 
 
 def _solve_clarabel(prob, tol, verbose):
-    import clarabel
-
     t0 = time.perf_counter()
     A, b, cones = _cone_data(prob)
     cl_cones = [clarabel.NonnegativeConeT(k) if kind == "nonneg" else clarabel.PSDTriangleConeT(k)
@@ -123,8 +123,6 @@ def _solve_clarabel(prob, tol, verbose):
 
 
 def _solve_cvxpy(prob, tol, verbose):
-    import cvxpy as cp
-
     t0 = time.perf_counter()
     nv = prob.nv
     x = cp.Variable(nv)

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .norms import hinfnorm
-from .plant import Controller, Plant
+from ulmlpv.synthesis.norms import hinfnorm
+from ulmlpv.synthesis.plant import Controller, Plant
 
 __all__ = ["closed_loop", "check_closed_loop"]
 

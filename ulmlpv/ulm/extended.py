@@ -29,9 +29,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
-from ulmlpv.ulm.filters import UlmFilter
+from ulmlpv.ulm.filters import UlmFilter, zoh
 from ulmlpv.ulm.law import alpha_pct, ulm_law_rows
 
 
@@ -78,16 +77,6 @@ class LinearModel:
     state_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
     output_names: tuple[str, ...] = ()
-
-
-def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation of x' = A x + B u over h seconds."""
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A
-    M[:n, n:] = B
-    E = expm(M * h)
-    return E[:n, :n], E[:n, n:]
 
 
 _INPUTS = ("a_ref", "u_nomref", "d")

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import expm
 
 
 def lag_pole(h: float, kind: str, tau: float) -> float:
@@ -45,30 +46,31 @@ def equivalent_tau(h: float, kind: str, tau: float) -> float:
     return h / (1.0 - lag_pole(h, kind, tau))
 
 
-def derivative_filter(T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """State-space (A, B, C) of G_f(s) = s / (T^2 s^2 + 2 T s + 1) (paper eq. 19).
-
-    Returns the realisation of eq. 19: the first state is the derivative
-    estimate (C = [1, 0]); the second state times -T^2 is a low-passed copy
-    of the input.
-    """
-    if T <= 0:
-        raise ValueError("T must be positive")
-    A = np.array([[-2.0 / T, 1.0], [-1.0 / T**2, 0.0]])
-    B = np.array([[1.0 / T**2], [0.0]])
-    C = np.array([[1.0, 0.0]])
-    return A, B, C
-
-
 # ------------------------------------------------------------------ the filter family G (order <= 2)
 KINDS = ("delay", "lag", "paper")
 
 
-def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.linalg import expm
+def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation of ``x' = A x + B u`` over one sample.
 
-    n = A.shape[0]
-    M = np.zeros((n + 1, n + 1))
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        Continuous state matrix, 1/s.
+    B : ndarray, shape (n, m)
+        Continuous input matrix (units of the state per unit input per second).
+    h : float
+        Sample time, s.
+
+    Returns
+    -------
+    A_d : ndarray, shape (n, n)
+        ``exp(A h)``.
+    B_d : ndarray, shape (n, m)
+        ``int_0^h exp(A s) ds B``.
+    """
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
     M[:n, :n] = A
     M[:n, n:] = B
     E = expm(M * h)
@@ -81,8 +83,12 @@ def paper_filter(T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
     C_der x = G_f[s] with G_f(s) = s / (T^2 s^2 + 2 T s + 1) (eq. 18, the derivative estimate),
     C_lp x = the input's low-passed copy 1 / (T s + 1)^2 (-T^2 times the second state).
     """
-    A, B, C = derivative_filter(T)
-    return A, B, np.array([0.0, -T * T]), C[0].copy()
+    if T <= 0:
+        raise ValueError("T must be positive")
+    # eq. 19: the first state is the derivative estimate, the second times -T^2 the low-pass
+    A = np.array([[-2.0 / T, 1.0], [-1.0 / T**2, 0.0]])
+    B = np.array([[1.0 / T**2], [0.0]])
+    return A, B, np.array([0.0, -T * T]), np.array([1.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -128,7 +134,7 @@ class UlmFilter:
         """(A_d (q, q), B_d (q,), C_lp (q,), C_der (q,)) at sample time h."""
         if self.kind == "paper":
             A, B, Clp, Cder = paper_filter(self.T)
-            Ad, Bd = _zoh(A, B, self.h)
+            Ad, Bd = zoh(A, B, self.h)
             return Ad, Bd[:, 0], Clp, Cder
         phi = lag_pole(self.h, self.kind, self.tau)
         return np.array([[phi]]), np.array([1.0 - phi]), np.array([1.0]), np.array([0.0])

@@ -38,13 +38,7 @@ makes that impossible by construction and the tests check it.
 from __future__ import annotations
 
 import numpy as np
-
-try:  # the scalar law is compiled into the closed-loop kernel
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a hard dependency; keep the maths importable
-    def njit(*a, **k):
-        return a[0] if a and callable(a[0]) else (lambda f: f)
-
+from numba import njit  # the scalar law is compiled into the closed-loop kernel
 
 FORMS = {"feedforward": 1.0, "disturbance": 0.0}
 
@@ -67,7 +61,8 @@ def delta_hat(a_m: float, a_ref: float, g_u: float, g_nom: float, alpha_pct: flo
 
 
 @njit(cache=True)
-def ulm_control(a_m: float, a_ref: float, u_nomref: float, g_u: float, g_nom: float, alpha_pct: float, c_ff: float) -> float:
+def ulm_control(a_m: float, a_ref: float, u_nomref: float, g_u: float, g_nom: float, alpha_pct: float,
+                c_ff: float) -> float:
     """u_ULM (% pedal) of the law above."""
     return c_ff * u_nomref - delta_hat(a_m, a_ref, g_u, g_nom, alpha_pct) / alpha_pct
 
