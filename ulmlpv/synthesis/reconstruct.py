@@ -19,6 +19,7 @@ import numpy as np
 
 from ulmlpv.errors import NumericalError
 from ulmlpv.synthesis.plant import Controller, Plant
+from ulmlpv.synthesis.scaling import balance_diagonal
 
 __all__ = ["split_mn", "reconstruct", "d22_transform", "balance_controllers"]
 
@@ -87,25 +88,9 @@ def balance_controllers(Ks: list[Controller]) -> list[Controller]:
     n = Ks[0].A.shape[0]
     if n == 0:
         return Ks
-    Aabs = np.max([np.abs(k.A) for k in Ks], axis=0)
-    Babs = np.max([np.abs(k.B) for k in Ks], axis=0)
-    Cabs = np.max([np.abs(k.C) for k in Ks], axis=0)
-    t = np.ones(n)
-    Ao = Aabs.copy()
-    np.fill_diagonal(Ao, 0.0)
-    for _ in range(30):
-        changed = False
-        for i in range(n):
-            col = np.hypot(np.linalg.norm(Ao[:, i] * t[i] / t), np.linalg.norm(Cabs[:, i]) * t[i])
-            row = np.hypot(np.linalg.norm(Ao[i, :] * t / t[i]), np.linalg.norm(Babs[i, :]) / t[i])
-            if col == 0.0 or row == 0.0:
-                continue
-            f = 2.0 ** np.round(np.log2(np.sqrt(row / col)))
-            if f != 1.0 and col * f + row / f < 0.95 * (col + row):
-                t[i] *= f
-                changed = True
-        if not changed:
-            break
+    t = balance_diagonal(np.max([np.abs(k.A) for k in Ks], axis=0),
+                         np.max([np.abs(k.B) for k in Ks], axis=0),
+                         np.max([np.abs(k.C) for k in Ks], axis=0))
     ti = 1.0 / t
     return [Controller(ti[:, None] * k.A * t[None, :], ti[:, None] * k.B, k.C * t[None, :], k.D)
             for k in Ks]

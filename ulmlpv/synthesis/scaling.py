@@ -20,10 +20,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ulmlpv.synthesis.plant import Controller, Plant
 
-__all__ = ["Scaling", "compute_scaling", "identity_scaling"]
+__all__ = ["Scaling", "compute_scaling", "identity_scaling", "balance_diagonal", "BALANCE_SWEEPS",
+           "BALANCE_GAIN"]
+
+FloatArray = NDArray[np.float64]
+
+#: Sweeps of :func:`balance_diagonal` at most; each visits every state once (it stops at the
+#: first sweep that changes nothing, usually after 2-4).
+BALANCE_SWEEPS = 30
+#: A rescale of one state is kept only if it cuts its row + column norm to this fraction or
+#: less: the margin keeps the sweeps from cycling between near-equal scalings.
+BALANCE_GAIN = 0.95
 
 
 @dataclass(frozen=True)
@@ -67,11 +78,58 @@ def identity_scaling(P: Plant) -> Scaling:
 
 
 def _pow2(v):
+    """The power of two nearest ``v`` on a log scale (elementwise)."""
     return 2.0 ** np.round(np.log2(v))
 
 
+def balance_diagonal(A_abs: FloatArray, B_abs: FloatArray, C_abs: FloatArray,
+                     max_sweeps: int = BALANCE_SWEEPS) -> FloatArray:
+    """Powers of two ``t`` that balance ``T^-1 A T``, ``T^-1 B``, ``C T`` (``T = diag(t)``).
+
+    Row ``i`` of the scaled ``[A_off, B]`` shrinks by ``t_i`` and column ``i`` of
+    ``[A_off; C]`` grows by it (``A_off``: A without its diagonal, which a diagonal
+    similarity does not change); each sweep moves every ``t_i`` by the power of two
+    nearest ``sqrt(row / col)`` when that cuts ``row + col`` by the margin of
+    :data:`BALANCE_GAIN` (Parlett-Reinsch rule, as SLICOT TB01ID).
+
+    Parameters
+    ----------
+    A_abs : ndarray, shape (n, n)
+        Entrywise magnitudes of the state matrix (a maximum over vertices, or one plant's).
+    B_abs : ndarray, shape (n, m)
+        Entrywise magnitudes of all input columns.
+    C_abs : ndarray, shape (p, n)
+        Entrywise magnitudes of all output rows.
+    max_sweeps : int
+        Sweeps over the states at most (it stops earlier when a sweep changes nothing).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The diagonal of T (exact powers of two, so the similarity is exact in floating point).
+    """
+    n = A_abs.shape[0]
+    t = np.ones(n)
+    Ao = A_abs.copy()
+    np.fill_diagonal(Ao, 0.0)
+    for _ in range(max_sweeps):
+        changed = False
+        for i in range(n):
+            col = np.hypot(np.linalg.norm(Ao[:, i] * t[i] / t), np.linalg.norm(C_abs[:, i]) * t[i])
+            row = np.hypot(np.linalg.norm(Ao[i, :] * t / t[i]), np.linalg.norm(B_abs[i, :]) / t[i])
+            if col == 0.0 or row == 0.0:
+                continue
+            f = _pow2(np.sqrt(row / col))
+            if f != 1.0 and col * f + row / f < BALANCE_GAIN * (col + row):
+                t[i] *= f
+                changed = True
+        if not changed:
+            break
+    return t
+
+
 def compute_scaling(plants: list[Plant], balance_states: bool = True, scale_io: bool = True,
-                    max_sweeps: int = 30) -> Scaling:
+                    max_sweeps: int = BALANCE_SWEEPS) -> Scaling:
     """Common scaling for one plant or all vertices of a polytope.
 
     The elementwise maximum of |.| over the vertices is balanced, so one vertex with large
@@ -82,26 +140,8 @@ def compute_scaling(plants: list[Plant], balance_states: bool = True, scale_io: 
     n = absmax["A"].shape[0]
     t = np.ones(n)
     if balance_states and n > 0:
-        A = absmax["A"].copy()
-        np.fill_diagonal(A, 0.0)
-        B = np.hstack([absmax["B1"], absmax["B2"]])
-        C = np.vstack([absmax["C1"], absmax["C2"]])
-        for _ in range(max_sweeps):
-            changed = False
-            for i in range(n):
-                # scaled A_s = T^-1 A T: column i grows by t_i, row i shrinks by t_i
-                col = np.hypot(np.linalg.norm(A[:, i] * t[i] / t), np.linalg.norm(C[:, i]) * t[i])
-                row = np.hypot(np.linalg.norm(A[i, :] * t / t[i]), np.linalg.norm(B[i, :]) / t[i])
-                if col == 0.0 or row == 0.0:
-                    continue
-                f = _pow2(np.sqrt(row / col))
-                if f != 1.0 and (f > 1.0 + 1e-12 or f < 1.0 - 1e-12):
-                    # accept only if it lowers the sum (Parlett-Reinsch rule)
-                    if (col * f + row / f) < 0.95 * (col + row):
-                        t[i] *= f
-                        changed = True
-            if not changed:
-                break
+        t = balance_diagonal(absmax["A"], np.hstack([absmax["B1"], absmax["B2"]]),
+                             np.vstack([absmax["C1"], absmax["C2"]]), max_sweeps)
         # keep the overall size of the state unchanged in geometric mean
         t = t / _pow2(np.exp(np.mean(np.log(t))))
     su = np.ones(absmax["B2"].shape[1])
