@@ -50,12 +50,12 @@ def test_order_zero_plant_is_a_static_problem():
 def test_non_finite_plant_is_refused_before_any_solve(value, monkeypatch):
     import control
 
-    import ulmlpv.synthesis.core as core
+    import ulmlpv.synthesis.chain as chain
 
     def no_solve(*a, **k):
         raise AssertionError("a solver was called")
 
-    monkeypatch.setattr(core, "_timed_solve", no_solve)
+    monkeypatch.setattr(chain, "timed_solve", no_solve)
     P = _pc_plant()
     B = np.asarray(P.B, dtype=float).copy()
     B[0, 1] = value
@@ -115,7 +115,7 @@ def test_cross_check_can_be_switched_off_and_reports_why_not():
 
 def test_failure_carries_the_riccati_optimum_and_leaves_no_subprocess(monkeypatch):
     pytest.importorskip("slycot")
-    import ulmlpv.synthesis.core as core
+    import ulmlpv.synthesis.chain as chain
     import ulmlpv.synthesis.riccati as ric
     from ulmlpv.errors import InfeasibleError
     from ulmlpv.synthesis.solve import SolveResult
@@ -128,7 +128,7 @@ def test_failure_carries_the_riccati_optimum_and_leaves_no_subprocess(monkeypatc
         return jobs[-1]
 
     monkeypatch.setattr(ric, "start", start)
-    monkeypatch.setattr(core, "_timed_solve", lambda *a, **k: SolveResult(
+    monkeypatch.setattr(chain, "timed_solve", lambda *a, **k: SolveResult(
         None, "NumericalError", 0, 0.0, 0.0, np.nan, "test"))
     d = load("SP_Example2_11")
     with pytest.raises(InfeasibleError) as err:

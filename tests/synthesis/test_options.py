@@ -64,21 +64,21 @@ def test_import_is_lazy():
 
 def _fail_conditioning_solves(monkeypatch):
     """Make every back-off (conditioning) solve fail, so the chain reaches its fallbacks."""
-    import ulmlpv.synthesis.core as core
+    import ulmlpv.synthesis.chain as chain
     from ulmlpv.synthesis.solve import SolveResult
 
-    orig = core._timed_solve
+    orig = chain.timed_solve
 
-    def fake(prob, opts, timings, key):
+    def fake(prob, opts, timings, key, *rest):
         if key == "controller" and "tX" in prob.variables:
             return SolveResult(None, "NumericalError", 0, 0.0, 0.0, np.nan, "test")
-        return orig(prob, opts, timings, key)
+        return orig(prob, opts, timings, key, *rest)
 
-    monkeypatch.setattr(core, "_timed_solve", fake)
+    monkeypatch.setattr(chain, "timed_solve", fake)
 
 
 def test_a_fallback_far_above_the_optimum_is_not_silent(monkeypatch):
-    from ulmlpv.synthesis.core import GammaExcessWarning
+    from ulmlpv.synthesis import GammaExcessWarning
 
     _fail_conditioning_solves(monkeypatch)
     P = to_ss(load("SP_Example2_11"))

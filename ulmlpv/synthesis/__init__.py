@@ -28,7 +28,7 @@ _EXPORTS = {
     "hinfnorm": "ulmlpv.synthesis.norms",
     "PoleRegion": "ulmlpv.synthesis.formulation",
     "SynthesisOptions": "ulmlpv.synthesis.core",
-    "GammaExcessWarning": "ulmlpv.synthesis.core",
+    "GammaExcessWarning": "ulmlpv.synthesis.chain",
     "GammaGapWarning": "ulmlpv.synthesis.core",
 }
 

@@ -21,8 +21,8 @@ Stages (timings and figures of each go to ``info``):
 4. **controller**, a fallback chain, first step that verifies wins (``info["step"]``):
    ``"backoff"``: full LMIs at ``gamma_backoff * gamma_opt`` minimising the conditioning
    objective of :func:`.formulation.full_problem`, with the scale-free coupling target
-   ``eig(X Y) >= c**2`` of :func:`_coupling_target` (half the margin that gamma allows;
-   ``info["verification"]["margin"]``). Without it the pair sat on ``eig(X Y) = 1`` at
+   ``eig(X Y) >= c**2`` of :func:`ulmlpv.synthesis.chain.coupling_target` (half the
+   margin that gamma allows; ``info["verification"]["margin"]``). Without it the pair sat on ``eig(X Y) = 1`` at
    0.3 % back-off and the controller poles reached 1e7-1e10 rad/s;
    ``"widened_backoff"``: the same at ``widened_backoff * gamma_opt`` (only when that
    lies between the two back-offs: the default starts at 0.3 % and widens on failure);
@@ -49,25 +49,56 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ulmlpv.errors import InfeasibleError, NumericalError, UsageError, VerificationError
 from ulmlpv.synthesis import riccati
+from ulmlpv.synthesis.chain import (
+    REFINE_MIN_DECREASE,
+    add_time,
+    certificate_ok,
+    conclude_chain,
+    coupling_target,
+    fallback_steps,
+    lyapunov_balance,
+    run_chain,
+    scale_plants,
+    scale_z,
+    similarity,
+    solve_gamma,
+    solve_recorded,
+    solve_step,
+)
 from ulmlpv.synthesis.formulation import PoleRegion, full_problem, projected_problem
-from ulmlpv.synthesis.plant import Plant
+from ulmlpv.synthesis.lmi import LMIProblem
+from ulmlpv.synthesis.plant import Controller, Plant
 from ulmlpv.synthesis.reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
-from ulmlpv.synthesis.scaling import Scaling, compute_scaling, identity_scaling
-from ulmlpv.synthesis.solve import solve
+from ulmlpv.synthesis.scaling import Scaling
+from ulmlpv.synthesis.solve import SolveResult
 from ulmlpv.synthesis.verify import check_closed_loop
 
-__all__ = ["SynthesisOptions", "synthesise", "check_common", "check_finite",
-           "GammaExcessWarning", "GammaGapWarning"]
+__all__ = ["SynthesisOptions", "synthesise", "check_common", "check_finite", "GammaGapWarning",
+           "GridCheck", "REFINE_GAMMA_FACTOR", "REFINE_MIN_GAIN", "COMMON_RTOL"]
 
+FloatArray = NDArray[np.float64]
+#: ``grid(controllers0, controller_transform, gamma) -> report`` (report has ``ok``): the
+#: extra verification of :func:`synthesise` (the polytopic interior grid check).
+GridCheck = Callable[[list[Controller], Callable[[Controller], Controller], float],
+                     dict[str, Any]]
 
-class GammaExcessWarning(UserWarning):
-    """The controller that verified certifies a gamma well above the LMI optimum."""
+#: Stage 3 solves the bounded problem at this multiple of the current gamma estimate:
+#: close enough that the pair is the near-optimal one, far enough that it is bounded.
+REFINE_GAMMA_FACTOR = 1.02
+#: Stage 3 stops when a pass lowers gamma by less than this fraction (below any back-off,
+#: so it cannot change the certified result).
+REFINE_MIN_GAIN = 1e-5
+#: Relative tolerance of :func:`check_common` on the blocks that must be vertex-independent.
+COMMON_RTOL = 1e-10
 
 
 class GammaGapWarning(UserWarning):
@@ -111,7 +142,8 @@ class SynthesisOptions:
         The conditioning solves require ``eig(X Y) >= c**2`` with
         ``c = 1 + margin_fraction * (c_max - 1)``, ``c_max`` the largest level allowed at
         that gamma with ``X, Y <= margin_bound * t_ref`` (``t_ref``: smallest bound on the
-        Lyapunov pair at that gamma); see :func:`._coupling_target`. 0 disables.
+        Lyapunov pair at that gamma); see :func:`ulmlpv.synthesis.chain.coupling_target`.
+        0 disables.
     margin_bound : float
         See ``margin_fraction``.
     tolerances : dict
@@ -199,7 +231,7 @@ _FILTER_HINT = {
 }
 
 
-def check_common(plants: list[Plant], rtol: float = 1e-10) -> None:
+def check_common(plants: list[Plant], rtol: float = COMMON_RTOL) -> None:
     """Refuse vertices that differ in B2, C2, D12, D21 or D22 (UsageError)."""
     dims = plants[0].dims
     for i, p in enumerate(plants):
@@ -244,68 +276,6 @@ def check_finite(plants: list[Plant]) -> None:
                          "H2 design")
 
 
-def _similarity(P: Plant, T: np.ndarray) -> Plant:
-    Ti = np.linalg.inv(T)
-    return P.replace(A=Ti @ P.A @ T, B1=Ti @ P.B1, B2=Ti @ P.B2, C1=P.C1 @ T, C2=P.C2 @ T)
-
-
-def _xy_balance(X, Y):
-    """T with ``T^-1 X T^-T = T^T Y T = diag(sigma)``; None if X or Y is not PD."""
-    try:
-        Lx = np.linalg.cholesky(0.5 * (X + X.T))
-        Ly = np.linalg.cholesky(0.5 * (Y + Y.T))
-    except np.linalg.LinAlgError:
-        return None, None
-    U, s, Vt = np.linalg.svd(Ly.T @ Lx)
-    T = (Lx @ Vt.T) / np.sqrt(s)[None, :]
-    if not np.all(np.isfinite(T)) or np.linalg.cond(T) > 1e12:
-        return None, None
-    return T, s
-
-
-#: LMIs of the certificate: H-inf at each vertex, coupling, pole region. The others
-#: (bounds, conditioning targets and margins) only shape which certificate is returned.
-def _is_certificate(name: str) -> bool:
-    return name == "coupling" or name.startswith(("hinf", "decay[", "disk[", "sector["))
-
-
-def _lmis_ok(prob, x, tol, eps: float = 0.0) -> tuple[bool, dict]:
-    """Check the certificate's LMIs at ``x`` from their own functions (not the solver's
-    slacks). When the problem carries a stronger coupling requirement in place of the
-    plain ``[[X, I], [I, Y]] > 0`` (margin ``d`` or target ``c``), the plain one is
-    evaluated here; bounds and conditioning constraints are reported, not required."""
-    eigs = prob.lmi_eigs(x)
-    if "coupling" not in eigs and "X" in prob.variables and prob.variables["X"].shape[0] > 0:
-        v = prob.values(x)
-        n = v["X"].shape[0]
-        F = np.block([[v["X"], np.eye(n)], [np.eye(n), v["Y"]]]) - eps * np.eye(2 * n)
-        ev = np.linalg.eigvalsh(0.5 * (F + F.T))
-        eigs["coupling"] = {"min_eig": float(ev[0]),
-                            "rel_margin": float(ev[0] / max(1.0, float(np.max(np.abs(ev)))))}
-    cert = {k: e for k, e in eigs.items() if _is_certificate(k)}
-    worst_name = min(cert, key=lambda k: cert[k]["rel_margin"]) if cert else None
-    worst = cert[worst_name]["rel_margin"] if cert else 0.0
-    return worst >= -tol, {"worst_rel_margin": worst, "worst_lmi": worst_name, "lmis": eigs}
-
-
-def _timed_solve(prob, opts, timings, key):
-    r = solve(prob, backend=opts.backend, tolerances=opts.tolerances)
-    if r.x is None and r.status in ("NumericalError", "InsufficientProgress"):
-        # one retry with stronger static regularisation of the KKT system
-        tol = dict(opts.tolerances)
-        tol.setdefault("static_regularization_constant", 1e-7)
-        r2 = solve(prob, backend=opts.backend, tolerances=tol)
-        r2.solve_time += r.solve_time
-        r2.setup_time += r.setup_time
-        r2.extra["retried_after"] = r.status
-        r = r2
-    timings.setdefault(key + "_solver", 0.0)
-    timings[key + "_solver"] += r.solve_time
-    timings.setdefault(key + "_setup", 0.0)
-    timings[key + "_setup"] += r.setup_time
-    return r
-
-
 def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
     """Run the pipeline on vertex plants (unscaled, possibly D22 != 0).
 
@@ -339,290 +309,203 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
         riccati.cancel(job)  # never leave the subprocess behind
 
 
-def _synthesise(plants, opts, grid, ric_job) -> dict:
-    """:func:`synthesise` after the input checks, with the SB10AD job running."""
-    t_start = time.perf_counter()
-    timings: dict = {}
-    D22 = plants[0].D22.copy()
-    P0 = [p.replace(D22=np.zeros_like(p.D22)) for p in plants]
-    region = opts.region
-    t0 = time.perf_counter()
-    sc = compute_scaling(P0) if opts.scale else identity_scaling(P0[0])
-    Ps = [sc.apply(p) for p in P0]
-    timings["scaling"] = time.perf_counter() - t0
-    info: dict = {"n_vertices": len(plants), "dims": dict(zip(("n", "nw", "nu", "nz", "ny"),
-                                                              plants[0].dims)),
-                  "scaling": {"state": sc.T.tolist(), "u": sc.Su.tolist(), "y": sc.Sy.tolist()},
-                  "solves": []}
+@dataclass
+class _Run:
+    """What every stage of one synthesis reads and writes."""
 
-    # -- stage 2: gamma on the projected LMIs (no controller variables) -------------------
-    r1 = None
-    for bound in (None, 1e4, 1e6):
-        # a bound makes the problem compact when the unbounded one stalls (singular plants)
-        t0 = time.perf_counter()
-        prob1 = projected_problem(Ps, eps=opts.eps, lyap_bound=bound)
-        timings["build"] = timings.get("build", 0.0) + time.perf_counter() - t0
-        r1 = _timed_solve(prob1, opts, timings, "gamma")
-        info["solves"].append({"stage": "gamma", "form": "projected", "lyap_bound": bound,
-                               "status": r1.status,
-                               "iterations": r1.iterations, "seconds": r1.solve_time})
-        if r1.x is not None:
-            break
+    plants: list[Plant]
+    opts: SynthesisOptions
+    timings: dict[str, float] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def region(self) -> PoleRegion:
+        """The closed-loop pole region of the options."""
+        return self.opts.region
+
+
+def _synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | None,
+                ric_job: riccati.RiccatiJob | None) -> dict[str, Any]:
+    """:func:`synthesise` after the input checks, with the SB10AD job running (stages 1-6)."""
+    t_start = time.perf_counter()
+    run = _Run(plants, opts)
+    D22 = plants[0].D22.copy()
+    P0, sc, Ps = scale_plants(plants, opts, run.timings)
+    run.info.update({"n_vertices": len(plants),
+                     "dims": dict(zip(("n", "nw", "nu", "nz", "ny"), plants[0].dims)),
+                     "scaling": {"state": sc.T.tolist(), "u": sc.Su.tolist(),
+                                 "y": sc.Sy.tolist()},
+                     "solves": []})
+    sc, Ps, g_opt = _gamma_stage(run, P0, sc, Ps)
+    Ps, Tcoord, g_proj = _refine(run, Ps, g_opt)
+    run.info["gamma_projected"] = sc.unscale_gamma(g_proj)
+    g_opt = _gamma_region_stage(run, Ps, g_proj)
+    run.info["gamma_opt"] = sc.unscale_gamma(g_opt)
+    result, attempts = _controller_stage(run, Ps, sc, D22, g_opt, g_proj, grid)
+    run.info["coordinates_cond"] = float(np.linalg.cond(Tcoord)) if Tcoord.size else 1.0
+    result = conclude_chain(result, attempts, run.info, run.timings, t_start, opts,
+                            "controller chain", stacklevel=3)
+    if ric_job is not None:
+        _cross_check(riccati.collect(ric_job), run.info, opts, run.region)
+    result["info"] = run.info
+    return result
+
+
+def _gamma_stage(run: _Run, P0: list[Plant], sc: Scaling, Ps: list[Plant]
+                 ) -> tuple[Scaling, list[Plant], float]:
+    """Stage 2: minimise gamma on the projected LMIs (X, Y, gamma), then scale z (gamma ~ 1).
+
+    Returns the scaling with its z factor, the plants in it and gamma in its units.
+    """
+    opts = run.opts
+    prob1, r1 = solve_gamma(lambda bound: projected_problem(Ps, eps=opts.eps, lyap_bound=bound),
+                            opts, run.timings, run.info, "gamma", "projected")
     if r1.x is None:
         raise InfeasibleError(f"the H-infinity LMIs have no solution (solver status "
                               f"{r1.status})", hint="check stabilisability/detectability of "
                               "the plant and, for a polytope, that one quadratic Lyapunov "
                               "function can exist",
-                              details={"status": r1.status, "info": info})
-    g_opt = prob1.values(r1.x)["g"]
-    info["gamma_first"] = sc.unscale_gamma(g_opt)
-    if opts.scale and g_opt > 0:
-        # one common factor on z so that gamma ~ 1: the -gamma I blocks then have the size
-        # of the identity in the coupling LMI (a gamma of 1e3 made the margin invisible)
-        cz = float(2.0 ** np.round(np.log2(max(sc.unscale_gamma(g_opt), opts.gamma_atol))))
-        sc = Scaling(sc.T, sc.Su, sc.Sy, cz)
-        Ps = [sc.apply(p) for p in P0]
-        g_opt = info["gamma_first"] / cz
-        info["scaling"]["z"] = cz
-    Tcoord = np.eye(Ps[0].A.shape[0])
-
-    # -- stage 3: refine in Lyapunov-balanced coordinates (projected LMIs: cheap) ---------
-    Ps, Tcoord, g_opt = _refine(Ps, Tcoord, g_opt, opts, timings, info)
-    g_proj = g_opt
-    info["gamma_projected"] = sc.unscale_gamma(g_proj)
-
-    # -- stage 3b: with a pole region, gamma on the full LMIs, in those coordinates -------
-    if region.active:
-        info["first_gamma_solve"] = "full"
-        rf = None
-        for bound in (None, 1e4, 1e6):
-            t0 = time.perf_counter()
-            pf = full_problem(Ps, eps=opts.eps, region=region, lyap_bound=bound)
-            timings["build"] += time.perf_counter() - t0
-            rf = _timed_solve(pf, opts, timings, "gamma_region")
-            info["solves"].append({"stage": "gamma_region", "form": "full", "lyap_bound": bound,
-                                   "status": rf.status, "iterations": rf.iterations,
-                                   "seconds": rf.solve_time})
-            if rf.x is not None:
-                break
-        if rf.x is None:
-            raise InfeasibleError(
-                f"the H-infinity LMIs have a solution (gamma {info['gamma_projected']:.6g}) but "
-                f"not with the pole region {region} (solver status {rf.status})",
-                hint="relax the pole region (max_modulus, min_decay, min_damping)",
-                details={"status": rf.status, "info": info})
-        g_opt = max(float(pf.values(rf.x)["g"]), g_opt)
-    else:
-        info["first_gamma_solve"] = "projected"
-    info["gamma_opt"] = sc.unscale_gamma(g_opt)
-
-    # -- stage 4: controller, fallback chain ----------------------------------------------
-    g_floor = opts.gamma_atol / sc.cz  # scaled absolute floor (optimum 0)
-    steps = [("backoff", dict(gamma_fixed=max(g_opt * opts.gamma_backoff, g_floor),
-                              objective="conditioning"))]
-    if opts.gamma_backoff < opts.widened_backoff < opts.larger_backoff:
-        steps.append(("widened_backoff", dict(gamma_fixed=max(g_opt * opts.widened_backoff,
-                                                              g_floor),
-                                              objective="conditioning")))
-    steps += [("larger_backoff", dict(gamma_fixed=max(g_opt * opts.larger_backoff, g_floor),
-                                      objective="conditioning")),
-             ("bounded_lyapunov", dict(objective="gamma", lyap_bound=opts.lyap_bound,
-                                       ctrl_bound=opts.lyap_bound ** 1.5)),
-             ("optimal", dict(objective="gamma"))]
-    attempts = []
-    result = None
-    for name, kw in steps:
-        att = {"step": name}
-        attempts.append(att)
-        extra = {}
-        if kw["objective"] == "conditioning" and opts.margin_fraction > 0:
-            # the projected margin ignores the pole region; with one, measure it at the same
-            # relative back-off above the region-free optimum (at the region's own level it
-            # asked for more than the region allows: NumericalError, one full solve lost)
-            g_m = kw["gamma_fixed"] * (g_proj / g_opt if region.active else 1.0)
-            c_req, att["margin"] = _coupling_target(Ps, g_m, opts, region, timings, info)
-            if c_req is not None:
-                extra["coupling_min"] = c_req
-        for extra_kw in ([extra, {}] if extra else [{}]):
-            # with the coupling target first; if that solve fails, the weighted margin
-            t0 = time.perf_counter()
-            prob = full_problem(Ps, eps=opts.eps, region=region, ctrl_weight=opts.ctrl_weight,
-                                margin_weight=(opts.margin_weight
-                                               if kw["objective"] == "conditioning" else 0.0),
-                                **kw, **extra_kw)
-            timings["build"] += time.perf_counter() - t0
-            r = _timed_solve(prob, opts, timings, "controller")
-            att.update(status=r.status, iterations=r.iterations,
-                       coupling_target_used=bool(extra_kw))
-            info["solves"].append({"stage": f"controller:{name}", "form": "full",
-                                   "status": r.status,
-                                   "iterations": r.iterations, "seconds": r.solve_time,
-                                   "coupling_min": extra_kw.get("coupling_min")})
-            if r.x is not None:
-                break
-        if r.x is None:
-            att["failed"] = f"solver status {r.status}"
-            continue
-        t0 = time.perf_counter()
-        vals = prob.values(r.x)
-        g_s = kw.get("gamma_fixed", vals.get("g"))
-        lmi_ok, lmi_info = _lmis_ok(prob, r.x, opts.lmi_tol, opts.eps)
-        att["lmi"] = {k: lmi_info[k] for k in ("worst_rel_margin", "worst_lmi")}
-        try:
-            M, N, cinfo = split_mn(vals["X"], vals["Y"])
-            att["conditioning"] = cinfo
-            Ks = [reconstruct(Ps[i], vals["X"], vals["Y"], vals[f"Ah{i}"], vals[f"Bh{i}"],
-                              vals[f"Ch{i}"], vals[f"Dh{i}"], M, N) for i in range(len(Ps))]
-        except (NumericalError, np.linalg.LinAlgError) as exc:
-            att["failed"] = f"reconstruction: {exc}"
-            timings["verify"] = timings.get("verify", 0.0) + time.perf_counter() - t0
-            continue
-        Ks = balance_controllers([sc.unscale_controller(k) for k in Ks])
-        try:
-            Kd = [d22_transform(k, D22) for k in Ks]
-        except NumericalError as exc:
-            att["failed"] = f"D22 transformation: {exc}"
-            continue
-        gamma = sc.unscale_gamma(g_s)
-        vchecks = [check_closed_loop(plants[i], Kd[i], gamma, rtol=opts.verify_rtol,
-                                     region=region) for i in range(len(plants))]
-        att["vertices"] = vchecks
-        ok = lmi_ok and all(c["ok"] for c in vchecks)
-        if ok and grid is not None:
-            gres = grid(Ks, lambda k: d22_transform(k, D22), gamma)
-            att["grid"] = gres
-            ok = gres["ok"]
-        timings["verify"] = timings.get("verify", 0.0) + time.perf_counter() - t0
-        g_ref = sc.unscale_gamma(g_opt)
-        att["gamma_ratio"] = gamma / g_ref if g_ref > 0 else np.inf
-        if ok and not (att["gamma_ratio"] <= opts.max_gamma_ratio
-                       or gamma <= opts.larger_backoff * opts.gamma_atol):
-            ok = False
-            att["rejected"] = (f"certified gamma {gamma:.6g} is {att['gamma_ratio']:.3g} x "
-                               f"gamma_opt {g_ref:.6g} (> max_gamma_ratio "
-                               f"{opts.max_gamma_ratio:g})")
-        att["verified"] = bool(ok)
-        att["gamma"] = gamma
-        att["controller_poles_max_modulus"] = float(max(
-            (np.max(np.abs(np.linalg.eigvals(k.A))) if k.A.size else 0.0) for k in Kd))
-        result = {"gamma": gamma, "controllers": Kd, "controllers0": Ks, "step": name,
-                  "verified": bool(ok), "attempt": att}
-        if ok:
-            break
-        att["failed"] = att.get("rejected") or _diagnose(att)
-
-    timings["total"] = time.perf_counter() - t_start
-    solver_total = sum(v for k, v in timings.items() if k.endswith("_solver"))
-    timings["solver_total"] = solver_total
-    timings["overhead_ratio"] = timings["total"] / solver_total if solver_total > 0 else np.nan
-    info.update(timings=timings, attempts=attempts,
-                coordinates_cond=float(np.linalg.cond(Tcoord)) if Tcoord.size else 1.0)
-    if result is None or not result["verified"]:
-        diag = "; ".join(f"{a['step']}: {a.get('failed', 'not verified')}" for a in attempts)
-        if result is None or opts.raise_on_failure:
-            raise VerificationError(f"no step of the controller chain passed verification "
-                                    f"({diag})", details={"info": info})
-    ratio = result["attempt"].get("gamma_ratio", np.nan)
-    info["gamma_ratio"] = ratio
-    if result["verified"] and ratio > opts.larger_backoff * 1.01 and \
-            result["gamma"] > opts.larger_backoff * opts.gamma_atol:
-        info["gamma_excess"] = (f"step {result['step']!r} certifies gamma "
-                                f"{result['gamma']:.6g} = {ratio:.3g} x gamma_opt "
-                                f"{info['gamma_opt']:.6g}; the back-off steps failed "
-                                f"({'; '.join(a.get('failed', '') for a in attempts[:-1])})")
-        warnings.warn(info["gamma_excess"], GammaExcessWarning, stacklevel=3)
-    info.update(step=result["step"], verified=result["verified"], gamma=result["gamma"],
-                verification=result["attempt"])
-    if ric_job is not None:
-        _cross_check(riccati.collect(ric_job), info, opts, region)
-    result["info"] = info
-    return result
+                              details={"status": r1.status, "info": run.info})
+    return scale_z(sc, P0, Ps, float(prob1.values(r1.x)["g"]), opts, run.info)
 
 
-def _refine(Ps, Tcoord, g_opt, opts, timings, info):
-    """Stage 3: ``opts.refine`` passes of (bounded solve at ``1.02 g``, move to the
-    coordinates where that X and Y are equal and diagonal, re-solve gamma), all on the
-    projected LMIs. Stops when a pass gains less than 1e-5 (relative): below any
+def _refine(run: _Run, Ps: list[Plant], g_opt: float
+            ) -> tuple[list[Plant], FloatArray, float]:
+    """Stage 3: ``opts.refine`` passes of (bounded solve at ``REFINE_GAMMA_FACTOR * g``,
+    move to the coordinates where that X and Y are equal and diagonal, re-solve gamma),
+    all on the projected LMIs.
+
+    Stops when a pass gains less than :data:`REFINE_MIN_GAIN` (relative): below any
     back-off, so it cannot change the certified result. Returns ``(Ps, Tcoord, g_opt)``;
     the balanced coordinates are kept whatever gamma came out (they suit the controller
-    stage)."""
+    stage).
+    """
+    opts, timings, info = run.opts, run.timings, run.info
     n = Ps[0].A.shape[0]
+    Tcoord = np.eye(n)
     for _ in range(opts.refine if n > 0 else 0):
-        t0 = time.perf_counter()
-        pb = projected_problem(Ps, eps=opts.eps, gamma_fixed=g_opt * 1.02)
-        timings["build"] += time.perf_counter() - t0
-        rb = _timed_solve(pb, opts, timings, "refine")
-        info["solves"].append({"stage": "refine_bounded", "form": "projected", "status": rb.status,
-                               "iterations": rb.iterations, "seconds": rb.solve_time})
+        pb, rb = solve_recorded(
+            lambda Ps=Ps, g=g_opt: projected_problem(Ps, eps=opts.eps,
+                                                     gamma_fixed=g * REFINE_GAMMA_FACTOR),
+            opts, timings, info, "refine", "refine_bounded", "projected")
         if rb.x is None:
             break
         v = pb.values(rb.x)
-        T, sig = _xy_balance(v["X"], v["Y"])
-        if T is None:
+        T, sig = lyapunov_balance(v["X"], v["Y"])
+        if T is None or sig is None:
             break
-        Pb = [_similarity(p, T) for p in Ps]
-        t0 = time.perf_counter()
-        p2 = projected_problem(Pb, eps=opts.eps)
-        timings["build"] += time.perf_counter() - t0
-        r2 = _timed_solve(p2, opts, timings, "refine")
-        info["solves"].append({"stage": "refine_gamma", "form": "projected", "status": r2.status,
-                               "iterations": r2.iterations, "seconds": r2.solve_time})
+        Pb = [similarity(p, T) for p in Ps]
+        p2, r2 = solve_recorded(lambda Pb=Pb: projected_problem(Pb, eps=opts.eps), opts, timings,
+                                info, "refine", "refine_gamma", "projected")
         Ps, Tcoord = Pb, Tcoord @ T
         info["balanced_sigma"] = [float(s) for s in sig]
         if r2.x is None:
             break
         g2 = p2.values(r2.x)["g"]
-        ok2, _ = _lmis_ok(p2, r2.x, opts.lmi_tol, opts.eps)
-        if not (ok2 and g2 < g_opt * (1 - 1e-6)):
+        ok2, _ = certificate_ok(p2, r2.x, opts.lmi_tol, opts.eps)
+        if not (ok2 and g2 < g_opt * (1 - REFINE_MIN_DECREASE)):
             break
         gain = 1.0 - g2 / g_opt
         g_opt = g2
-        if gain < 1e-5:
+        if gain < REFINE_MIN_GAIN:
             break
     return Ps, Tcoord, g_opt
 
 
-def _coupling_target(Ps, g, opts, region, timings, info):
-    """Coupling level ``c`` to impose on the conditioning solve at gamma ``g``.
+def _gamma_region_stage(run: _Run, Ps: list[Plant], g_proj: float) -> float:
+    """Stage 3b: with a pole region, minimise gamma once on the full LMIs (in the balanced
+    coordinates); the projected optimum ``g_proj`` is then only a lower bound. Without a
+    region returns ``g_proj``."""
+    opts, region, info = run.opts, run.region, run.info
+    if not region.active:
+        info["first_gamma_solve"] = "projected"
+        return g_proj
+    info["first_gamma_solve"] = "full"
+    pf, rf = solve_gamma(lambda bound: full_problem(Ps, eps=opts.eps, region=region,
+                                                    lyap_bound=bound),
+                         opts, run.timings, info, "gamma_region", "full")
+    if rf.x is None:
+        raise InfeasibleError(
+            f"the H-infinity LMIs have a solution (gamma {info['gamma_projected']:.6g}) but "
+            f"not with the pole region {region} (solver status {rf.status})",
+            hint="relax the pole region (max_modulus, min_decay, min_damping)",
+            details={"status": rf.status, "info": info})
+    return max(float(pf.values(rf.x)["g"]), g_proj)
 
-    Two small solves on the projected LMIs (no controller variables): the smallest
-    ``t`` with ``X, Y <= t I`` at ``g``, then the largest ``c`` with
-    ``[[X, c I], [c I, Y]] >= 0`` (``eig(X Y) >= c**2``) and ``X, Y <= margin_bound * t I``.
-    ``c`` is invariant under every scaling the pipeline applies (state, u, y, z), so
-    "a fraction of the margin this gamma allows" is a scale-free requirement, where a
-    fixed weight on an additive margin was not (it traded against ``tr``-like terms whose
-    size changes with the z scaling and stopped acting at small back-off). Returns
-    ``(c_req, report)``; ``c_req`` is None when either solve fails or ``c_max <= 1``
-    (then the weighted margin of :func:`.formulation.full_problem` is used instead).
-    """
-    rep: dict = {}
-    # projected LMIs even with a pole region: the H-inf part sets the margin, they are 4-10x
-    # cheaper than the full ones, and if the region makes c_req infeasible the caller falls
-    # back to the weighted margin
-    pt = projected_problem(Ps, eps=opts.eps, gamma_fixed=g)
-    rt = _timed_solve(pt, opts, timings, "margin")
-    rep["ref_status"] = rt.status
-    info["solves"].append({"stage": "margin_ref", "form": "projected", "status": rt.status,
-                           "iterations": rt.iterations})
-    if rt.x is None:
-        return None, rep
-    v = pt.values(rt.x)
-    t_ref = float(v["t"])
-    L = opts.margin_bound * t_ref
-    pm = projected_problem(Ps, eps=opts.eps, gamma_fixed=g, objective="margin", lyap_bound=L)
-    rm = _timed_solve(pm, opts, timings, "margin")
-    info["solves"].append({"stage": "margin", "form": "projected", "status": rm.status,
-                           "iterations": rm.iterations})
-    rep.update(status=rm.status, t_ref=t_ref)
-    if rm.x is None:
-        return None, rep
-    c_max = float(pm.values(rm.x)["c"])
-    rep["c_max"] = c_max
-    if not c_max > 1.0:
-        return None, rep
-    c_req = 1.0 + opts.margin_fraction * (c_max - 1.0)
-    rep["c_req"] = c_req
-    return c_req, rep
+
+def _controller_stage(run: _Run, Ps: list[Plant], sc: Scaling, D22: FloatArray, g_opt: float,
+                      g_proj: float, grid: GridCheck | None
+                      ) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
+    """Stages 4-5: the fallback chain, each step reconstructed and verified
+    (:func:`_evaluate_step`)."""
+    opts, region = run.opts, run.region
+    # the projected margin ignores the pole region; with one, measure it at the same
+    # relative back-off above the region-free optimum (at the region's own level it asked
+    # for more than the region allows: NumericalError, one full solve lost)
+    margin_ratio = g_proj / g_opt if region.active else 1.0
+
+    def build(kw: dict[str, Any]) -> LMIProblem:
+        conditioning = kw["objective"] == "conditioning"
+        return full_problem(Ps, eps=opts.eps, region=region, ctrl_weight=opts.ctrl_weight,
+                            margin_weight=opts.margin_weight if conditioning else 0.0, **kw)
+
+    def coupling(g: float) -> tuple[float | None, dict[str, Any]]:
+        return coupling_target(
+            lambda **kw: projected_problem(Ps, eps=opts.eps, **kw), g * margin_ratio, opts,
+            run.timings, run.info)
+
+    def solve_one(name: str, kw: dict[str, Any], att: dict[str, Any]
+                  ) -> tuple[LMIProblem, SolveResult]:
+        return solve_step(name, kw, att, build, coupling, opts, run.timings, run.info)
+
+    def evaluate(name: str, kw: dict[str, Any], prob: LMIProblem, x: FloatArray,
+                 att: dict[str, Any]) -> tuple[bool, float, dict[str, Any]] | None:
+        return _evaluate_step(run, Ps, sc, D22, grid, kw, prob, x, att)
+
+    steps = fallback_steps(g_opt, opts, opts.gamma_atol / sc.cz)
+    return run_chain(steps, solve_one, evaluate, _diagnose, sc.unscale_gamma(g_opt), opts)
+
+
+def _evaluate_step(run: _Run, Ps: list[Plant], sc: Scaling, D22: FloatArray,
+                   grid: GridCheck | None, kw: dict[str, Any], prob: LMIProblem, x: FloatArray,
+                   att: dict[str, Any]) -> tuple[bool, float, dict[str, Any]] | None:
+    """Stage 5 for one solved step: LMIs at the point, controllers (one per vertex, common
+    M, N), unscaled and balanced, D22 restored, closed loops at the vertices and on the
+    grid. None when the reconstruction failed (``att["failed"]`` says why)."""
+    opts, timings = run.opts, run.timings
+    t0 = time.perf_counter()
+    vals = prob.values(x)
+    g_s = kw.get("gamma_fixed", vals.get("g"))
+    lmi_ok, lmi_info = certificate_ok(prob, x, opts.lmi_tol, opts.eps)
+    att["lmi"] = {k: lmi_info[k] for k in ("worst_rel_margin", "worst_lmi")}
+    try:
+        M, N, cinfo = split_mn(vals["X"], vals["Y"])
+        att["conditioning"] = cinfo
+        Ks = [reconstruct(Ps[i], vals["X"], vals["Y"], vals[f"Ah{i}"], vals[f"Bh{i}"],
+                          vals[f"Ch{i}"], vals[f"Dh{i}"], M, N) for i in range(len(Ps))]
+    except (NumericalError, np.linalg.LinAlgError) as exc:
+        att["failed"] = f"reconstruction: {exc}"
+        add_time(timings, "verify", t0)
+        return None
+    Ks = balance_controllers([sc.unscale_controller(k) for k in Ks])
+    try:
+        Kd = [d22_transform(k, D22) for k in Ks]
+    except NumericalError as exc:
+        att["failed"] = f"D22 transformation: {exc}"
+        return None
+    gamma = sc.unscale_gamma(g_s)
+    vchecks = [check_closed_loop(P, K, gamma, rtol=opts.verify_rtol, region=run.region)
+               for P, K in zip(run.plants, Kd)]
+    att["vertices"] = vchecks
+    ok = lmi_ok and all(c["ok"] for c in vchecks)
+    if ok and grid is not None:
+        gres = grid(Ks, lambda k: d22_transform(k, D22), gamma)
+        att["grid"] = gres
+        ok = gres["ok"]
+    add_time(timings, "verify", t0)
+    att["controller_poles_max_modulus"] = float(max(
+        (np.max(np.abs(np.linalg.eigvals(k.A))) if k.A.size else 0.0) for k in Kd))
+    return ok, gamma, {"controllers": Kd, "controllers0": Ks}
 
 
 def _cross_check(ric: dict, info: dict, opts, region) -> None:

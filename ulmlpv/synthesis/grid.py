@@ -46,14 +46,34 @@ Verification (hard gate)
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from ulmlpv.errors import InfeasibleError, NumericalError, UsageError, VerificationError
-from ulmlpv.synthesis.core import GammaExcessWarning, SynthesisOptions, _similarity, _xy_balance
+from ulmlpv.errors import InfeasibleError, NumericalError, UsageError
+from ulmlpv.synthesis.chain import (
+    REFINE_MIN_DECREASE,
+    REGULARISATION_RETRIES,
+    add_time,
+    certificate_ok,
+    conclude_chain,
+    coupling_target,
+    fallback_steps,
+    lyapunov_balance,
+    run_chain,
+    scale_plants,
+    scale_z,
+    similarity,
+    solve_gamma,
+    solve_recorded,
+    solve_step,
+    without_d22,
+)
+from ulmlpv.synthesis.core import SynthesisOptions
+from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.grid_lmi import (
     GridLyapunov,
     combine,
@@ -62,15 +82,27 @@ from ulmlpv.synthesis.grid_lmi import (
     rate_vertices,
     theta_names,
 )
-from ulmlpv.synthesis.lmi import bblock
+from ulmlpv.synthesis.lmi import LMIProblem, bblock
 from ulmlpv.synthesis.plant import Controller, Plant, partition
 from ulmlpv.synthesis.polytope import multilinear_weights
 from ulmlpv.synthesis.reconstruct import d22_transform, reconstruct, split_mn
-from ulmlpv.synthesis.scaling import Scaling, compute_scaling, identity_scaling
-from ulmlpv.synthesis.solve import solve
+from ulmlpv.synthesis.scaling import Scaling
+from ulmlpv.synthesis.solve import SolveResult
 from ulmlpv.synthesis.verify import check_closed_loop, closed_loop
 
-__all__ = ["hinfsyn_grid", "GridResult", "GridOptions", "tensor_axes"]
+__all__ = ["hinfsyn_grid", "GridResult", "GridOptions", "tensor_axes", "FALLBACK_COUPLING",
+           "GRID_RETRIES"]
+
+FloatArray = NDArray[np.float64]
+
+#: Coupling level ``c`` (``eig(X Y) >= c**2``) imposed when the margin solve fails (on
+#: Wu96 the margin solve at 2 % back-off stopped with NumericalError, and the plain coupling
+#: then left the pair on the boundary: controller poles at 3e5 rad/s, a frozen loop
+#: unstable).
+FALLBACK_COUPLING = 1.05
+#: Regularisation retries of every grid solve (both of
+#: :data:`ulmlpv.synthesis.chain.REGULARISATION_RETRIES`).
+GRID_RETRIES = len(REGULARISATION_RETRIES)
 
 
 @dataclass
@@ -252,7 +284,7 @@ def _controller_at(st, rho, rho_dot=None, scaled=False):
     rho_dot = np.atleast_1d(np.asarray(rho_dot, dtype=float))
     if rho_dot.shape != (p,):
         raise UsageError(f"rho_dot has {rho_dot.size} entries, the grid has {p} parameters")
-    Ps = _similarity(st["scaling"].apply(st["plant0_at"](rho)), st["T"])
+    Ps = similarity(st["scaling"].apply(st["plant0_at"](rho)), st["T"])
     ra = _rho_arg(rho, p)
     Xk, Yk = st["Xk"], st["Yk"]
     X = combine(st["bx"].values(ra), Xk)
@@ -314,40 +346,6 @@ def _dissipation_margin(st, rho, rho_dot, gamma_s) -> float:
     return float(ev[0] / max(1.0, float(np.max(np.abs(ev)))))
 
 
-#: Clarabel settings tried in turn when a solve stops with NumericalError or
-#: InsufficientProgress: stronger static regularisation of the KKT system (as the polytopic
-#: pipeline does), then also without chordal decomposition (on Wu96 the decomposed
-#: problem stopped at the first iteration with a zero step).
-_RETRIES = ({"static_regularization_constant": 1e-7},
-            {"static_regularization_constant": 1e-7, "chordal_decomposition_enable": False})
-
-
-def _solve_timed(prob, opts, timings, key):
-    r = solve(prob, backend=opts.backend, tolerances=opts.tolerances)
-    for retry in _RETRIES if opts.backend == "clarabel" else ():
-        if r.x is not None or r.status not in ("NumericalError", "InsufficientProgress"):
-            break
-        tol = {**retry, **opts.tolerances}
-        r2 = solve(prob, backend=opts.backend, tolerances=tol)
-        r2.solve_time += r.solve_time
-        r2.setup_time += r.setup_time
-        r2.extra["retried_after"] = r.status
-        r = r2
-    timings[key + "_solver"] = timings.get(key + "_solver", 0.0) + r.solve_time
-    timings[key + "_setup"] = timings.get(key + "_setup", 0.0) + r.setup_time
-    return r
-
-
-def _certificate_ok(prob, x, tol) -> tuple[bool, dict]:
-    """The certificate's LMIs (H-inf, coupling, pole region) at x from their functions."""
-    eigs = prob.lmi_eigs(x)
-    cert = {k: e for k, e in eigs.items()
-            if k.startswith(("hinf", "coupling[", "decay[", "disk[", "sector["))}
-    worst_name = min(cert, key=lambda k: cert[k]["rel_margin"])
-    worst = cert[worst_name]["rel_margin"]
-    return worst >= -tol, {"worst_rel_margin": worst, "worst_lmi": worst_name}
-
-
 def hinfsyn_grid(plant_at: Callable, grid, basis, basis_derivatives, rate_bounds,
                  nmeas: int, ncon: int, **options) -> GridResult:
     """Grid-based LPV H-inf synthesis with parameter-dependent Lyapunov matrices.
@@ -392,6 +390,116 @@ def hinfsyn_grid(plant_at: Callable, grid, basis, basis_derivatives, rate_bounds
     t_start = time.perf_counter()
     gopts, rest = GridOptions.split(dict(options))
     opts = SynthesisOptions.from_kwargs(rest)
+    gp = _grid_problem(plant_at, grid, basis, basis_derivatives, rate_bounds, nmeas, ncon, gopts)
+    timings: dict[str, float] = {}
+    P0, sc, Ps = scale_plants(gp.plants, opts, timings)
+    R, rb = gp.rate_vertices, gp.rate_bounds
+    info: dict[str, Any] = {
+        "n_points": len(gp.plants), "n_rate_vertices": int(R.shape[0]),
+        "rate_vertices": R.tolist(),
+        "dims": dict(zip(("n", "nw", "nu", "nz", "ny"), gp.plants[0].dims)),
+        "lyapunov": {"X": "constant" if gopts.constant in ("X", "XY") else "basis",
+                     "Y": "constant" if gopts.constant in ("Y", "XY") else "basis",
+                     "basis_size": len(basis)},
+        "scaling": {"state": sc.T.tolist(), "u": sc.Su.tolist(), "y": sc.Sy.tolist()},
+        "solves": []}
+    run = _GridRun(gp, gopts, opts, timings, info)
+
+    prob1, r1 = _gamma_stage(run, Ps)
+    sc, Ps, g_opt = scale_z(sc, P0, Ps, float(prob1.values(r1.x)["g"]), opts, info)
+    Ps, Tcoord, g_opt = _refine(run, Ps, g_opt, prob1, r1.x)
+    info["gamma_opt"] = sc.unscale_gamma(g_opt)
+    info["coordinates_cond"] = float(np.linalg.cond(Tcoord))
+    if gopts.gamma_only:
+        timings["total"] = time.perf_counter() - t_start
+        info.update(timings=timings, step="gamma_only", verified=False,
+                    gamma=info["gamma_opt"])
+        return GridResult(gamma=float(info["gamma_opt"]), info=info, grid=gp.points,
+                          rate_bounds=rb)
+
+    result, attempts = _controller_stage(run, Ps, sc, Tcoord, g_opt)
+    result = conclude_chain(result, attempts, info, timings, t_start, opts,
+                            "grid controller chain", stacklevel=2)
+    att = result["attempt"]
+    info.update(grid=att.get("grid"), dense_lmi=att.get("dense_lmi"),
+                controller_needs_rate=bool(run.n_theta > 1 or gopts.constant is None))
+    return GridResult(gamma=float(result["gamma"]), info=info, grid=gp.points, rate_bounds=rb,
+                      _state=result["state"])
+
+
+@dataclass
+class _GridInputs:
+    """The checked inputs of :func:`hinfsyn_grid`."""
+
+    points: FloatArray               # (N, p) design points
+    axes: list[FloatArray]           # sorted axis values of the tensor grid
+    index: NDArray[np.int_]          # grid row of each multi-index
+    rate_bounds: FloatArray          # (p, 2)
+    rate_vertices: FloatArray        # (V, p)
+    bx: _Basis                       # basis of X
+    by: _Basis                       # basis of Y
+    lyap: GridLyapunov               # both bases evaluated on the grid and rate vertices
+    plant_raw: Callable[[Any], Plant]  # rho -> checked partitioned plant (D22 kept)
+    plants: list[Plant]              # plant_raw at every design point
+
+    @property
+    def p(self) -> int:
+        """Number of scheduling parameters."""
+        return self.points.shape[1]
+
+    @property
+    def centre(self) -> int:
+        """Row of the grid point nearest the centre of the tensor grid."""
+        return int(self.index[tuple(s // 2 for s in self.index.shape)])
+
+
+@dataclass
+class _GridRun:
+    """What every stage of one grid synthesis reads and writes."""
+
+    gp: _GridInputs
+    gopts: GridOptions
+    opts: SynthesisOptions
+    timings: dict[str, float]
+    info: dict[str, Any]
+
+    @property
+    def region(self) -> PoleRegion:
+        """The closed-loop pole region of the options."""
+        return self.opts.region
+
+    @property
+    def n_theta(self) -> int:
+        """Controller-variable sets per grid point (one per rate vertex when X and Y vary)."""
+        return self.gp.lyap.n_rates if self.gopts.constant is None else 1
+
+    @property
+    def frozen_weights(self) -> FloatArray:
+        """Weights of the controller-variable sets at the frozen rate (0 clipped to the box)."""
+        rb = self.gp.rate_bounds
+        rate0 = np.clip(0.0, rb[:, 0], rb[:, 1])
+        free = rb[:, 1] > rb[:, 0]
+        if self.n_theta > 1 and np.any(free):
+            return multilinear_weights(rate0[free], rb[free])
+        return np.ones(self.n_theta)
+
+    def problem(self, Ps: list[Plant], **kw: Any) -> LMIProblem:
+        """The LMIs gamma is minimised on: full with a pole region, else projected."""
+        if self.region.active:
+            return full_grid_problem(Ps, self.gp.lyap, self.n_theta, self.frozen_weights,
+                                     eps=self.opts.eps, region=self.region, **kw)
+        return projected_grid_problem(Ps, self.gp.lyap, eps=self.opts.eps, **kw)
+
+    @property
+    def form(self) -> str:
+        """``"full"`` with a pole region, else ``"projected"``."""
+        return "full" if self.region.active else "projected"
+
+
+def _grid_problem(plant_at: Callable[[Any], Any], grid: Any, basis: list[Callable[[Any], float]],
+                  basis_derivatives: list[Callable[[Any], Any]], rate_bounds: Any, nmeas: int,
+                  ncon: int, gopts: GridOptions) -> _GridInputs:
+    """Check and evaluate the inputs of :func:`hinfsyn_grid` (UsageError on bad ones)."""
     axes, index = tensor_axes(grid)
     G = np.asarray(grid, dtype=float).reshape(index.size, -1)
     p = G.shape[1]
@@ -421,9 +529,8 @@ def hinfsyn_grid(plant_at: Callable, grid, basis, basis_derivatives, rate_bounds
         raise UsageError(f"a basis function or derivative failed at a grid point: {exc}") from exc
     if not (np.all(np.isfinite(fx)) and np.all(np.isfinite(dfx))):
         raise UsageError("a basis function or derivative is not finite on the grid")
-    lyap = GridLyapunov(fx, dfx, fy, dfy)
 
-    def plant_raw(rho):
+    def plant_raw(rho: Any) -> Plant:
         P = plant_at(_rho_arg(rho, p))
         P = P if isinstance(P, Plant) else partition(P, nmeas, ncon)
         if P.dims[2] != ncon or P.dims[4] != nmeas:
@@ -436,204 +543,131 @@ def hinfsyn_grid(plant_at: Callable, grid, basis, basis_derivatives, rate_bounds
     for i, P in enumerate(plants):
         if P.dims != dims:
             raise UsageError(f"grid point {i} has dimensions {P.dims}, point 0 has {dims}")
-    P0 = [P.replace(D22=np.zeros_like(P.D22)) for P in plants]
-    timings: dict = {}
-    t0 = time.perf_counter()
-    sc = compute_scaling(P0) if opts.scale else identity_scaling(P0[0])
-    Ps = [sc.apply(P) for P in P0]
-    timings["scaling"] = time.perf_counter() - t0
-    both = gopts.constant is None
-    n_theta = lyap.n_rates if both else 1
-    info: dict = {"n_points": len(plants), "n_rate_vertices": int(R.shape[0]),
-                  "rate_vertices": R.tolist(),
-                  "dims": dict(zip(("n", "nw", "nu", "nz", "ny"), dims)),
-                  "lyapunov": {"X": "constant" if gopts.constant in ("X", "XY") else "basis",
-                               "Y": "constant" if gopts.constant in ("Y", "XY") else "basis",
-                               "basis_size": len(basis)},
-                  "scaling": {"state": sc.T.tolist(), "u": sc.Su.tolist(), "y": sc.Sy.tolist()},
-                  "solves": []}
-    region = opts.region
-    rate0 = np.clip(0.0, rb[:, 0], rb[:, 1])
-    free = rb[:, 1] > rb[:, 0]
-    frozen_w = (multilinear_weights(rate0[free], rb[free]) if (n_theta > 1 and np.any(free))
-                else np.ones(n_theta))
+    return _GridInputs(G, axes, index, rb, R, bx, by, GridLyapunov(fx, dfx, fy, dfy), plant_raw,
+                       plants)
 
-    # -- gamma ----------------------------------------------------------------------------
-    r1, prob1 = None, None
-    for bound in (None, 1e4, 1e6):
-        t0 = time.perf_counter()
-        if region.active:
-            prob1 = full_grid_problem(Ps, lyap, n_theta, frozen_w, eps=opts.eps, region=region,
-                                      lyap_bound=bound)
-        else:
-            prob1 = projected_grid_problem(Ps, lyap, eps=opts.eps, lyap_bound=bound)
-        timings["build"] = timings.get("build", 0.0) + time.perf_counter() - t0
-        r1 = _solve_timed(prob1, opts, timings, "gamma")
-        info["solves"].append({"stage": "gamma", "lyap_bound": bound, "status": r1.status,
-                               "iterations": r1.iterations})
-        if r1.x is not None:
-            break
+
+def _gamma_stage(run: _GridRun, Ps: list[Plant]) -> tuple[LMIProblem, SolveResult]:
+    """Minimum gamma on the grid LMIs (projected, or full with a pole region), with the
+    escalating Lyapunov bounds of :func:`ulmlpv.synthesis.chain.solve_gamma`."""
+    prob1, r1 = solve_gamma(lambda bound: run.problem(Ps, lyap_bound=bound), run.opts,
+                            run.timings, run.info, "gamma", run.form, GRID_RETRIES)
     if r1.x is None:
         raise InfeasibleError(f"the grid H-infinity LMIs have no solution (solver status "
                               f"{r1.status})", hint="check stabilisability/detectability at "
                               "every grid point; widen the basis or narrow the rate bounds",
-                              details={"status": r1.status, "info": info})
-    g_opt = float(prob1.values(r1.x)["g"])
-    info["gamma_first"] = sc.unscale_gamma(g_opt)
-    if opts.scale and g_opt > 0:
-        cz = float(2.0 ** np.round(np.log2(info["gamma_first"])))
-        sc = Scaling(sc.T, sc.Su, sc.Sy, cz)
-        Ps = [sc.apply(P) for P in P0]
-        g_opt = info["gamma_first"] / cz
-        info["scaling"]["z"] = cz
-    # -- refine in Lyapunov-balanced coordinates -------------------------------------------
-    # The pair of the last gamma solve, at the grid point nearest the centre, is balanced
-    # (T^-1 X T^-T = T' Y T = Sigma) and gamma re-solved in those coordinates. The
-    # polytopic pipeline balances a bounded pair solved at 1.02 gamma instead; on Wu96
-    # that bounded solve fails (NumericalError) while the gamma pair's balancing took
-    # gamma_opt from 0.957 to 0.9077 and 0.9066 in two passes.
-    centre = int(index[tuple(s // 2 for s in index.shape)])
-    Tcoord = np.eye(dims[0])
-    p_last, x_last = prob1, r1.x
-    for _ in range(opts.refine if dims[0] > 0 else 0):
+                              details={"status": r1.status, "info": run.info})
+    return prob1, r1
+
+
+def _refine(run: _GridRun, Ps: list[Plant], g_opt: float, prob1: LMIProblem, x1: FloatArray
+            ) -> tuple[list[Plant], FloatArray, float]:
+    """Refine gamma in Lyapunov-balanced coordinates (``opts.refine`` passes).
+
+    The pair of the last gamma solve, at the grid point nearest the centre, is balanced
+    (``T^-1 X T^-T = T' Y T = Sigma``) and gamma re-solved in those coordinates. The
+    polytopic pipeline balances a bounded pair solved at 1.02 gamma instead; on Wu96 that
+    bounded solve fails (NumericalError) while the gamma pair's balancing took gamma_opt
+    from 0.957 to 0.9077 and 0.9066 in two passes. Returns ``(Ps, Tcoord, g_opt)``.
+    """
+    opts, lyap, info, centre = run.opts, run.gp.lyap, run.info, run.gp.centre
+    n = Ps[0].A.shape[0]
+    Tcoord = np.eye(n)
+    p_last, x_last = prob1, x1
+    for _ in range(opts.refine if n > 0 else 0):
         v = p_last.values(x_last)
-        T, sig = _xy_balance(combine(lyap.fx[centre], [v[k] for k in lyap.x_names()]),
-                             combine(lyap.fy[centre], [v[k] for k in lyap.y_names()]))
-        if T is None:
+        T, sig = lyapunov_balance(combine(lyap.fx[centre], [v[k] for k in lyap.x_names()]),
+                                  combine(lyap.fy[centre], [v[k] for k in lyap.y_names()]))
+        if T is None or sig is None:
             break
-        Pb = [_similarity(P, T) for P in Ps]
-        t0 = time.perf_counter()
-        p2 = (full_grid_problem(Pb, lyap, n_theta, frozen_w, eps=opts.eps, region=region)
-              if region.active else projected_grid_problem(Pb, lyap, eps=opts.eps))
-        timings["build"] += time.perf_counter() - t0
-        r2 = _solve_timed(p2, opts, timings, "refine")
-        info["solves"].append({"stage": "refine_gamma", "status": r2.status,
-                               "iterations": r2.iterations})
+        Pb = [similarity(P, T) for P in Ps]
+        p2, r2 = solve_recorded(lambda Pb=Pb: run.problem(Pb), opts, run.timings, info,
+                                "refine", "refine_gamma", run.form, GRID_RETRIES)
         Ps, Tcoord = Pb, Tcoord @ T
         info["balanced_sigma"] = [float(x) for x in sig]
         if r2.x is None:
             break
         g2 = float(p2.values(r2.x)["g"])
-        ok2, _ = _certificate_ok(p2, r2.x, opts.lmi_tol)
-        if not (ok2 and g2 < g_opt * (1 - 1e-6)):
+        ok2, _ = certificate_ok(p2, r2.x, opts.lmi_tol)
+        if not (ok2 and g2 < g_opt * (1 - REFINE_MIN_DECREASE)):
             break
         g_opt, p_last, x_last = g2, p2, r2.x
-    info["gamma_opt"] = sc.unscale_gamma(g_opt)
-    info["coordinates_cond"] = float(np.linalg.cond(Tcoord))
-    if gopts.gamma_only:
-        timings["total"] = time.perf_counter() - t_start
-        info.update(timings=timings, step="gamma_only", verified=False,
-                    gamma=info["gamma_opt"])
-        return GridResult(gamma=float(info["gamma_opt"]), info=info, grid=G, rate_bounds=rb)
-
-    # -- controller chain -----------------------------------------------------------------
-    dense = _dense_points(axes, int(gopts.dense_factor))
-    steps = [("backoff", dict(gamma_fixed=g_opt * opts.gamma_backoff, objective="conditioning")),
-             ("larger_backoff", dict(gamma_fixed=g_opt * opts.larger_backoff,
-                                     objective="conditioning")),
-             ("bounded_lyapunov", dict(objective="gamma", lyap_bound=opts.lyap_bound,
-                                       ctrl_bound=opts.lyap_bound ** 1.5)),
-             ("optimal", dict(objective="gamma"))]
-    attempts, result = [], None
-    for name, kw in steps:
-        att = {"step": name}
-        attempts.append(att)
-        tries = [{}]
-        if kw["objective"] == "conditioning" and opts.margin_fraction > 0:
-            c_req, att["margin"] = _coupling_target(Ps, lyap, kw["gamma_fixed"], opts,
-                                                    timings, info)
-            if c_req is not None:
-                tries = [{"coupling_min": c_req}, {}]
-        r = prob = None
-        for extra in tries:
-            t0 = time.perf_counter()
-            prob = full_grid_problem(Ps, lyap, n_theta, frozen_w, eps=opts.eps, region=region,
-                                     ctrl_weight=opts.ctrl_weight, **kw, **extra)
-            timings["build"] = timings.get("build", 0.0) + time.perf_counter() - t0
-            r = _solve_timed(prob, opts, timings, "controller")
-            att.update(status=r.status, iterations=r.iterations,
-                       coupling_target_used=bool(extra))
-            info["solves"].append({"stage": f"controller:{name}", "status": r.status,
-                                   "iterations": r.iterations,
-                                   "coupling_min": extra.get("coupling_min")})
-            if r.x is not None:
-                break
-        if r.x is None:
-            att["failed"] = f"solver status {r.status}"
-            continue
-        t0 = time.perf_counter()
-        vals = prob.values(r.x)
-        g_s = float(kw.get("gamma_fixed", vals.get("g")))
-        gamma = sc.unscale_gamma(g_s)
-        lmi_ok, att["lmi"] = _certificate_ok(prob, r.x, opts.lmi_tol)
-        Xk = [vals[k] for k in lyap.x_names()]
-        Yk = [vals[k] for k in lyap.y_names()]
-        Xc, Yc = combine(lyap.fx[centre], Xk), combine(lyap.fy[centre], Yk)
-        try:
-            M0, N0, att["conditioning"] = split_mn(Xc, Yc)
-        except NumericalError as exc:
-            att["failed"] = f"reconstruction: {exc}"
-            continue
-        st = {"p": p, "rate_bounds": rb, "axes": axes, "index": index, "scaling": sc,
-              "bx": bx, "by": by, "Xk": Xk, "Yk": Yk, "n_theta": n_theta,
-              "theta": [[[vals[t] for t in theta_names(g, j)] for j in range(n_theta)]
-                        for g in range(len(plants))],
-              "mode": "M" if gopts.constant in ("X", "XY") else "N", "M0": M0, "N0": N0,
-              "plant0_at": lambda rho: sc_free(plant_raw(rho)),
-              "D22_at": lambda rho: plant_raw(rho).D22, "fd_step": gopts.fd_step,
-              "corr_varies": gopts.constant is None, "T": Tcoord}
-        try:
-            ok, checks = _verify(st, G, R, dense, plant_raw, gamma, g_s, opts, gopts, region)
-        except (NumericalError, np.linalg.LinAlgError) as exc:
-            att["failed"] = f"reconstruction: {exc}"
-            timings["verify"] = timings.get("verify", 0.0) + time.perf_counter() - t0
-            continue
-        att.update(checks)
-        ok = ok and lmi_ok
-        timings["verify"] = timings.get("verify", 0.0) + time.perf_counter() - t0
-        g_ref = info["gamma_opt"]
-        att["gamma_ratio"] = gamma / g_ref if g_ref > 0 else np.inf
-        if ok and not att["gamma_ratio"] <= opts.max_gamma_ratio:
-            ok = False
-            att["rejected"] = (f"certified gamma {gamma:.6g} is {att['gamma_ratio']:.3g} x "
-                               f"gamma_opt {g_ref:.6g} (> max_gamma_ratio "
-                               f"{opts.max_gamma_ratio:g})")
-        att["verified"] = bool(ok)
-        att["gamma"] = gamma
-        result = {"gamma": gamma, "state": st, "step": name, "verified": bool(ok),
-                  "attempt": att}
-        if ok:
-            break
-        att["failed"] = att.get("rejected") or _diagnose(att, lmi_ok)
-
-    timings["total"] = time.perf_counter() - t_start
-    solver_total = sum(v for k, v in timings.items() if k.endswith("_solver"))
-    timings["solver_total"] = solver_total
-    timings["overhead_ratio"] = timings["total"] / solver_total if solver_total > 0 else np.nan
-    info.update(timings=timings, attempts=attempts)
-    if result is None or not result["verified"]:
-        diag = "; ".join(f"{a['step']}: {a.get('failed', 'not verified')}" for a in attempts)
-        if result is None or opts.raise_on_failure:
-            raise VerificationError(f"no step of the grid controller chain passed "
-                                    f"verification ({diag})", details={"info": info})
-    ratio = result["attempt"].get("gamma_ratio", np.nan)
-    info["gamma_ratio"] = ratio
-    if result["verified"] and ratio > opts.larger_backoff * 1.01:
-        info["gamma_excess"] = (f"step {result['step']!r} certifies gamma "
-                                f"{result['gamma']:.6g} = {ratio:.3g} x gamma_opt "
-                                f"{info['gamma_opt']:.6g}")
-        warnings.warn(info["gamma_excess"], GammaExcessWarning, stacklevel=2)
-    att = result["attempt"]
-    info.update(step=result["step"], verified=result["verified"], gamma=result["gamma"],
-                verification=att, grid=att.get("grid"), dense_lmi=att.get("dense_lmi"),
-                controller_needs_rate=bool(n_theta > 1 or gopts.constant is None))
-    return GridResult(gamma=float(result["gamma"]), info=info, grid=G, rate_bounds=rb,
-                      _state=result["state"])
+    return Ps, Tcoord, g_opt
 
 
-def sc_free(P: Plant) -> Plant:
-    """The plant with D22 removed (the synthesis works on D22 = 0, see reconstruct)."""
-    return P.replace(D22=np.zeros_like(P.D22))
+def _controller_stage(run: _GridRun, Ps: list[Plant], sc: Scaling, Tcoord: FloatArray,
+                      g_opt: float) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
+    """The controller chain of :mod:`ulmlpv.synthesis.chain` on the grid LMIs, each step
+    checked by :func:`_evaluate_step`."""
+    opts, gp = run.opts, run.gp
+    dense = _dense_points(gp.axes, int(run.gopts.dense_factor))
+
+    def build(kw: dict[str, Any]) -> LMIProblem:
+        return full_grid_problem(Ps, gp.lyap, run.n_theta, run.frozen_weights, eps=opts.eps,
+                                 region=run.region, ctrl_weight=opts.ctrl_weight, **kw)
+
+    def coupling(g: float) -> tuple[float | None, dict[str, Any]]:
+        return coupling_target(
+            lambda **kw: projected_grid_problem(Ps, gp.lyap, eps=opts.eps, **kw), g, opts,
+            run.timings, run.info, fallback=FALLBACK_COUPLING)
+
+    def solve_one(name: str, kw: dict[str, Any], att: dict[str, Any]
+                  ) -> tuple[LMIProblem, SolveResult]:
+        return solve_step(name, kw, att, build, coupling, opts, run.timings, run.info,
+                          GRID_RETRIES)
+
+    def evaluate(name: str, kw: dict[str, Any], prob: LMIProblem, x: FloatArray,
+                 att: dict[str, Any]) -> tuple[bool, float, dict[str, Any]] | None:
+        return _evaluate_step(run, sc, Tcoord, dense, kw, prob, x, att)
+
+    def diagnose(att: dict[str, Any]) -> str:
+        return _diagnose(att, att["lmi"]["worst_rel_margin"] >= -opts.lmi_tol)
+
+    steps = fallback_steps(g_opt, opts, opts.gamma_atol / sc.cz)
+    return run_chain(steps, solve_one, evaluate, diagnose, run.info["gamma_opt"], opts)
+
+
+def _evaluate_step(run: _GridRun, sc: Scaling, Tcoord: FloatArray, dense: FloatArray,
+                   kw: dict[str, Any], prob: LMIProblem, x: FloatArray, att: dict[str, Any]
+                   ) -> tuple[bool, float, dict[str, Any]] | None:
+    """One solved step: the certificate's LMIs, the controller state (basis ``M0``/``N0``
+    at the centre point) and the checks of :func:`_verify`. None when the reconstruction
+    failed (``att["failed"]`` says why)."""
+    opts, gopts, gp = run.opts, run.gopts, run.gp
+    lyap = gp.lyap
+    t0 = time.perf_counter()
+    vals = prob.values(x)
+    g_s = float(kw.get("gamma_fixed", vals.get("g")))
+    gamma = sc.unscale_gamma(g_s)
+    lmi_ok, lmi_info = certificate_ok(prob, x, opts.lmi_tol)
+    att["lmi"] = {k: lmi_info[k] for k in ("worst_rel_margin", "worst_lmi")}
+    Xk = [vals[k] for k in lyap.x_names()]
+    Yk = [vals[k] for k in lyap.y_names()]
+    Xc, Yc = combine(lyap.fx[gp.centre], Xk), combine(lyap.fy[gp.centre], Yk)
+    try:
+        M0, N0, att["conditioning"] = split_mn(Xc, Yc)
+    except NumericalError as exc:
+        att["failed"] = f"reconstruction: {exc}"
+        return None
+    plant_raw = gp.plant_raw
+    st = {"p": gp.p, "rate_bounds": gp.rate_bounds, "axes": gp.axes, "index": gp.index,
+          "scaling": sc, "bx": gp.bx, "by": gp.by, "Xk": Xk, "Yk": Yk, "n_theta": run.n_theta,
+          "theta": [[[vals[t] for t in theta_names(g, j)] for j in range(run.n_theta)]
+                    for g in range(len(gp.plants))],
+          "mode": "M" if gopts.constant in ("X", "XY") else "N", "M0": M0, "N0": N0,
+          "plant0_at": lambda rho: without_d22(plant_raw(rho)),
+          "D22_at": lambda rho: plant_raw(rho).D22, "fd_step": gopts.fd_step,
+          "corr_varies": gopts.constant is None, "T": Tcoord}
+    try:
+        ok, checks = _verify(st, gp.points, gp.rate_vertices, dense, plant_raw, gamma, g_s,
+                             opts, gopts, run.region)
+    except (NumericalError, np.linalg.LinAlgError) as exc:
+        att["failed"] = f"reconstruction: {exc}"
+        add_time(run.timings, "verify", t0)
+        return None
+    att.update(checks)
+    add_time(run.timings, "verify", t0)
+    return ok and lmi_ok, gamma, {"state": st}
 
 
 def _verify(st, G, R, dense, plant_raw, gamma, g_s, opts, gopts, region):
@@ -673,45 +707,6 @@ def _verify(st, G, R, dense, plant_raw, gamma, g_s, opts, gopts, region):
                 "diagnosis": diagnosis, "source": "plant_at", "factor": int(gopts.dense_factor)}
     ok = design["ok"] and ok_f and (dense_lmi["ok"] or not gopts.dense_lmi_gate)
     return ok, {"dissipation": design, "grid": grid_rep, "dense_lmi": dense_lmi}
-
-
-#: Coupling level ``c`` (``eig(X Y) >= c**2``) imposed when the margin solve fails.
-_FALLBACK_COUPLING = 1.05
-
-
-def _coupling_target(Ps, lyap, g, opts, timings, info):
-    """Scale-free coupling level ``c`` (``eig(X Y) >= c**2`` at every grid point) for the
-    conditioning solve at gamma ``g``: as ``ulmlpv.synthesis.core`` does for a polytope,
-    a fraction ``margin_fraction`` of the largest level allowed with ``X, Y <=
-    margin_bound * t_ref``."""
-    rep: dict = {}
-    pt = projected_grid_problem(Ps, lyap, eps=opts.eps, gamma_fixed=g)
-    rt = _solve_timed(pt, opts, timings, "margin")
-    rep["ref_status"] = rt.status
-    info["solves"].append({"stage": "margin_ref", "status": rt.status,
-                           "iterations": rt.iterations})
-    if rt.x is None:
-        return None, rep
-    v = pt.values(rt.x)
-    t_ref = float(v["t"])
-    pm = projected_grid_problem(Ps, lyap, eps=opts.eps, gamma_fixed=g, objective="margin",
-                                lyap_bound=opts.margin_bound * t_ref)
-    rm = _solve_timed(pm, opts, timings, "margin")
-    info["solves"].append({"stage": "margin", "status": rm.status, "iterations": rm.iterations})
-    rep.update(status=rm.status, t_ref=t_ref)
-    if rm.x is None:
-        # a fixed, modest level instead (on Wu96 the margin solve at 2 % back-off stopped
-        # with NumericalError, and the plain coupling then left the pair on the boundary:
-        # controller poles at 3e5 rad/s, a frozen loop unstable)
-        rep["c_req"] = _FALLBACK_COUPLING
-        return _FALLBACK_COUPLING, rep
-    c_max = float(pm.values(rm.x)["c"])
-    rep["c_max"] = c_max
-    if not c_max > 1.0:
-        return None, rep
-    c_req = 1.0 + opts.margin_fraction * (c_max - 1.0)
-    rep["c_req"] = c_req
-    return c_req, rep
 
 
 def _diagnose(att, lmi_ok) -> str:
