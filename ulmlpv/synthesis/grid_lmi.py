@@ -45,24 +45,32 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
+from numpy.typing import NDArray
 
-from ulmlpv.synthesis.formulation import PoleRegion, null_basis
-from ulmlpv.synthesis.lmi import LMIProblem, bblock
+from ulmlpv.synthesis.formulation import (
+    DEFAULT_EPS,
+    PoleRegion,
+    RegionLMI,
+    coupling_block,
+    hinf_block,
+    null_basis,
+    projected_r_block,
+    projected_s_block,
+    region_lmis,
+    region_phi,
+    theta_block,
+)
+from ulmlpv.synthesis.lmi import LMIProblem, scalar_eye
 from ulmlpv.synthesis.plant import Plant
 
-__all__ = ["GridLyapunov", "rate_vertices", "combine", "hinf_block", "projected_grid_problem",
+__all__ = ["GridLyapunov", "rate_vertices", "combine", "projected_grid_problem",
            "full_grid_problem", "theta_names", "drop_duplicate_lmis"]
 
-
-def _T(M):
-    return np.swapaxes(M, -1, -2)
-
-
-def _eye_like(g, k):
-    return np.asarray(g)[..., None, None] * np.eye(k) if np.ndim(g) == 0 else g * np.eye(k)
+FloatArray = NDArray[np.float64]
 
 
 def rate_vertices(rate_bounds) -> np.ndarray:
@@ -134,24 +142,6 @@ def theta_names(g: int, j: int) -> list[str]:
     return [f"Ah{g}_{j}", f"Bh{g}_{j}", f"Ch{g}_{j}", f"Dh{g}_{j}"]
 
 
-def hinf_block(P: Plant, X, Y, Xdot, Ydot, Ah, Bh, Ch, Dh, g) -> np.ndarray:
-    """The SGC97 H-inf matrix with rate terms (``< 0`` is the condition), see module doc."""
-    A, B1, B2, C1, C2, D11, D12, D21 = P.A, P.B1, P.B2, P.C1, P.C2, P.D11, P.D12, P.D21
-    nw, nz = B1.shape[1], C1.shape[0]
-    p11 = A @ X + X @ A.T + B2 @ Ch + _T(B2 @ Ch) - Xdot
-    p21 = Ah + _T(A + B2 @ Dh @ C2)
-    p22 = A.T @ Y + Y @ A + Bh @ C2 + _T(Bh @ C2) + Ydot
-    p31 = _T(B1 + B2 @ Dh @ D21)
-    p32 = _T(Y @ B1 + Bh @ D21)
-    p41 = C1 @ X + D12 @ Ch
-    p42 = C1 + D12 @ Dh @ C2
-    p43 = D11 + D12 @ Dh @ D21
-    return bblock([[p11, _T(p21), _T(p31), _T(p41)],
-                   [p21, p22, _T(p32), _T(p42)],
-                   [p31, p32, -_eye_like(g, nw), _T(p43)],
-                   [p41, p42, p43, -_eye_like(g, nz)]])
-
-
 def _xy(kw, lyap: GridLyapunov, g: int, v: int | None):
     """X, Y (and Xdot, Ydot at rate vertex v) at grid point g from keyword variables."""
     Xs = [kw[nm] for nm in lyap.x_names()]
@@ -163,21 +153,23 @@ def _xy(kw, lyap: GridLyapunov, g: int, v: int | None):
     return X, Y, combine(lyap.dfx[g, v], Xs), combine(lyap.dfy[g, v], Ys)
 
 
-def _bounds_and_coupling(prob, lyap, N, n, eps, lyap_bound, coupling_min, t_names=None):
+def _add_grid_bounds(prob: LMIProblem, lyap: GridLyapunov, N: int, n: int, eps: float,
+                     lyap_bound: float | None, coupling_min: float | None,
+                     t_names: tuple[str, str] | None = None) -> None:
+    """At every grid point: the coupling LMI, the coupling target ``coupling_min``, the
+    bounds ``X, Y <= lyap_bound I`` and the targets ``X <= tx I``, ``Y <= ty I``."""
     In = np.eye(n)
     xy = lyap.x_names() + lyap.y_names()
     for g in range(N):
-        def coupling(g=g, **kw):
-            X, Y = _xy(kw, lyap, g, None)
-            return bblock([[X, In], [In, Y]]) - eps * np.eye(2 * n)
+        def coupling(g: int = g, **kw: Any) -> FloatArray:
+            return coupling_block(*_xy(kw, lyap, g, None), eps)
 
         prob.add_lmi(f"coupling[{g}]", coupling, xy)
         if coupling_min is not None:
             cm = float(coupling_min)
 
-            def target(g=g, cm=cm, **kw):
-                X, Y = _xy(kw, lyap, g, None)
-                return bblock([[X, cm * In], [cm * In, Y]]) - eps * np.eye(2 * n)
+            def target(g: int = g, cm: float = cm, **kw: Any) -> FloatArray:
+                return coupling_block(*_xy(kw, lyap, g, None), eps, cm)
 
             prob.add_lmi(f"coupling_target[{g}]", target, xy)
         if lyap_bound is not None:
@@ -187,10 +179,10 @@ def _bounds_and_coupling(prob, lyap, N, n, eps, lyap_bound, coupling_min, t_name
                          - combine(lyap.fy[g], [kw[k] for k in lyap.y_names()]), lyap.y_names())
         if t_names is not None:
             tx, ty = t_names
-            prob.add_lmi(f"X_t[{g}]", lambda g=g, tx=tx, **kw: _eye_like(kw[tx], n)
+            prob.add_lmi(f"X_t[{g}]", lambda g=g, tx=tx, **kw: scalar_eye(kw[tx], n)
                          - combine(lyap.fx[g], [kw[k] for k in lyap.x_names()]),
                          lyap.x_names() + [tx])
-            prob.add_lmi(f"Y_t[{g}]", lambda g=g, ty=ty, **kw: _eye_like(kw[ty], n)
+            prob.add_lmi(f"Y_t[{g}]", lambda g=g, ty=ty, **kw: scalar_eye(kw[ty], n)
                          - combine(lyap.fy[g], [kw[k] for k in lyap.y_names()]),
                          lyap.y_names() + [ty])
 
@@ -217,13 +209,14 @@ def drop_duplicate_lmis(prob: LMIProblem) -> LMIProblem:
     return prob
 
 
-def _declare_lyapunov(prob, lyap, n):
+def _declare_lyapunov(prob: LMIProblem, lyap: GridLyapunov, n: int) -> None:
+    """The symmetric variables ``X_k``, ``Y_k`` of the bases."""
     for nm in lyap.x_names() + lyap.y_names():
         prob.sym(nm, n)
 
 
 # ---------------------------------------------------------------------------------------
-def projected_grid_problem(plants: list[Plant], lyap: GridLyapunov, eps: float = 1e-8,
+def projected_grid_problem(plants: list[Plant], lyap: GridLyapunov, eps: float = DEFAULT_EPS,
                            lyap_bound: float | None = None, gamma_fixed: float | None = None,
                            objective: str | None = None) -> LMIProblem:
     """Wu96's projected LMIs at every grid point and rate vertex.
@@ -233,6 +226,7 @@ def projected_grid_problem(plants: list[Plant], lyap: GridLyapunov, eps: float =
     plants : list of Plant
         Scaled plants at the N grid points, D22 = 0.
     lyap : GridLyapunov
+        Basis data of X(rho), Y(rho) at the grid points and rate vertices.
     eps : float
         Strictness margin on every LMI.
     lyap_bound : float, optional
@@ -254,55 +248,55 @@ def projected_grid_problem(plants: list[Plant], lyap: GridLyapunov, eps: float =
     prob.scalar(extra)
     gvar = ["g"] if gamma_fixed is None else []
     for gi, P in enumerate(plants):
-        TR = sla.block_diag(null_basis(np.hstack([P.B2.T, P.D12.T])), np.eye(nw))
-        TS = sla.block_diag(null_basis(np.hstack([P.C2, P.D21])), np.eye(nz))
-        A, B1, C1, D11 = P.A, P.B1, P.C1, P.D11
-        x_rates = range(lyap.n_rates) if lyap.x_varies(gi) else [0]
-        y_rates = range(lyap.n_rates) if lyap.y_varies(gi) else [0]
-        for v in x_rates:
-            def lmi_r(g=None, gi=gi, v=v, A=A, B1=B1, C1=C1, D11=D11, TR=TR, **kw):
-                gg = gamma_fixed if g is None else g
-                Xs = [kw[k] for k in lyap.x_names()]
-                X, Xd = combine(lyap.fx[gi], Xs), combine(lyap.dfx[gi, v], Xs)
-                M = bblock([[A @ X + X @ _T(A) - Xd, X @ C1.T, B1],
-                            [C1 @ X, -_eye_like(gg, nz), D11],
-                            [_T(B1), _T(D11), -_eye_like(gg, nw)]])
-                return -(TR.T @ M @ TR) - eps * np.eye(TR.shape[1])
-
-            if TR.shape[1]:
-                prob.add_lmi(f"hinf_R[{gi},{v}]", lmi_r, lyap.x_names() + gvar)
-        for v in y_rates:
-            def lmi_s(g=None, gi=gi, v=v, A=A, B1=B1, C1=C1, D11=D11, TS=TS, **kw):
-                gg = gamma_fixed if g is None else g
-                Ys = [kw[k] for k in lyap.y_names()]
-                Y, Yd = combine(lyap.fy[gi], Ys), combine(lyap.dfy[gi, v], Ys)
-                M = bblock([[A.T @ Y + Y @ A + Yd, Y @ B1, C1.T],
-                            [_T(Y @ B1), -_eye_like(gg, nw), _T(D11)],
-                            [C1, D11, -_eye_like(gg, nz)]])
-                return -(TS.T @ M @ TS) - eps * np.eye(TS.shape[1])
-
-            if TS.shape[1]:
-                prob.add_lmi(f"hinf_S[{gi},{v}]", lmi_s, lyap.y_names() + gvar)
+        _add_projected_point(prob, P, gi, lyap, eps, gamma_fixed, gvar)
     xy = lyap.x_names() + lyap.y_names()
     if margin:
         for gi in range(N):
-            def target(c, gi=gi, **kw):
-                X, Y = _xy(kw, lyap, gi, None)
-                return bblock([[X, _eye_like(c, n)], [_eye_like(c, n), Y]]) - eps * np.eye(2 * n)
+            def target(c: Any, gi: int = gi, **kw: Any) -> FloatArray:
+                return coupling_block(*_xy(kw, lyap, gi, None), eps, c)
 
             prob.add_lmi(f"coupling_target[{gi}]", target, xy + ["c"])
-        _bounds_and_coupling(prob, lyap, N, n, eps, lyap_bound, None)
+        _add_grid_bounds(prob, lyap, N, n, eps, lyap_bound, None)
         prob.minimise(-prob.selector("c"))
         return drop_duplicate_lmis(prob)
-    _bounds_and_coupling(prob, lyap, N, n, eps, lyap_bound, None,
-                         t_names=None if gamma_fixed is None else ("t", "t"))
+    _add_grid_bounds(prob, lyap, N, n, eps, lyap_bound, None,
+                     t_names=None if gamma_fixed is None else ("t", "t"))
     prob.minimise(prob.selector(extra))
     return drop_duplicate_lmis(prob)
 
 
+def _add_projected_point(prob: LMIProblem, P: Plant, gi: int, lyap: GridLyapunov, eps: float,
+                         gamma_fixed: float | None, gvar: list[str]) -> None:
+    """The projected LMIs of grid point ``gi`` (one per rate vertex on the side whose
+    matrix varies there, else one)."""
+    nw, nz = P.B1.shape[1], P.C1.shape[0]
+    TR = sla.block_diag(null_basis(np.hstack([P.B2.T, P.D12.T])), np.eye(nw))
+    TS = sla.block_diag(null_basis(np.hstack([P.C2, P.D21])), np.eye(nz))
+    x_rates = range(lyap.n_rates) if lyap.x_varies(gi) else [0]
+    y_rates = range(lyap.n_rates) if lyap.y_varies(gi) else [0]
+    for v in x_rates:
+        def lmi_r(g: Any = None, v: int = v, **kw: Any) -> FloatArray:
+            Xs = [kw[k] for k in lyap.x_names()]
+            X, Xd = combine(lyap.fx[gi], Xs), combine(lyap.dfx[gi, v], Xs)
+            M = projected_r_block(P, X, gamma_fixed if g is None else g, Xd)
+            return -(TR.T @ M @ TR) - eps * np.eye(TR.shape[1])
+
+        if TR.shape[1]:
+            prob.add_lmi(f"hinf_R[{gi},{v}]", lmi_r, lyap.x_names() + gvar)
+    for v in y_rates:
+        def lmi_s(g: Any = None, v: int = v, **kw: Any) -> FloatArray:
+            Ys = [kw[k] for k in lyap.y_names()]
+            Y, Yd = combine(lyap.fy[gi], Ys), combine(lyap.dfy[gi, v], Ys)
+            M = projected_s_block(P, Y, gamma_fixed if g is None else g, Yd)
+            return -(TS.T @ M @ TS) - eps * np.eye(TS.shape[1])
+
+        if TS.shape[1]:
+            prob.add_lmi(f"hinf_S[{gi},{v}]", lmi_s, lyap.y_names() + gvar)
+
+
 # ---------------------------------------------------------------------------------------
 def full_grid_problem(plants: list[Plant], lyap: GridLyapunov, n_theta: int,
-                      frozen_weights: np.ndarray, eps: float = 1e-8,
+                      frozen_weights: np.ndarray, eps: float = DEFAULT_EPS,
                       gamma_fixed: float | None = None, region: PoleRegion | None = None,
                       objective: str = "gamma", lyap_bound: float | None = None,
                       ctrl_bound: float | None = None, ctrl_weight: float = 1e-3,
@@ -314,16 +308,24 @@ def full_grid_problem(plants: list[Plant], lyap: GridLyapunov, n_theta: int,
     plants : list of Plant
         Scaled plants at the N grid points, D22 = 0.
     lyap : GridLyapunov
+        Basis data of X(rho), Y(rho) at the grid points and rate vertices.
     n_theta : int
         Controller-variable sets per grid point: ``lyap.n_rates`` (one per rate vertex,
         set ``v`` used at vertex ``v``) or 1 (shared; the controller needs no rho_dot).
     frozen_weights : ndarray, shape (n_theta,)
         Weights of the sets at the frozen rate (rho_dot = 0 clipped to the box): the
         controller whose poles the pole region constrains, with ``P(rho)`` frozen.
+    eps : float
+        Strictness margin on every LMI.
     gamma_fixed, region, objective, lyap_bound, ctrl_bound, ctrl_weight, coupling_min
-        As :func:`ulmlpv.synthesis.formulation.full_problem`; bounds and targets hold at
-        every grid point, ``tK`` bounds every controller-variable set.
+        As :func:`ulmlpv.synthesis.formulation.full_problem` (without the weighted
+        margin); bounds and targets hold at every grid point, ``tK`` bounds every
+        controller-variable set.
     """
+    if objective == "gamma" and gamma_fixed is not None:
+        raise ValueError("objective 'gamma' needs a gamma variable")
+    if objective not in ("gamma", "conditioning"):
+        raise ValueError(f"unknown objective {objective!r}")
     n, nw, nu, nz, ny = plants[0].dims
     N = len(plants)
     prob = LMIProblem()
@@ -340,88 +342,64 @@ def full_grid_problem(plants: list[Plant], lyap: GridLyapunov, n_theta: int,
     if objective == "conditioning":
         for nm in ("tX", "tY", "tK"):
             prob.scalar(nm)
-    xy = lyap.x_names() + lyap.y_names()
-    gvar = ["g"] if gamma_fixed is None else []
-    In = np.eye(n)
-    m = 2 * n + nw + nz
     for gi, P in enumerate(plants):
-        for v in range(lyap.n_rates):
-            j = v if n_theta > 1 else 0
-            tn = theta_names(gi, j)
-            if n_theta == 1 and v > 0 and not (lyap.x_varies(gi) or lyap.y_varies(gi)):
-                break  # same LMI at every rate vertex
-
-            def hinf(g=None, gi=gi, v=v, tn=tn, P=P, **kw):
-                X, Y, Xd, Yd = _xy(kw, lyap, gi, v)
-                gg = gamma_fixed if g is None else g
-                F = hinf_block(P, X, Y, Xd, Yd, *(kw[t] for t in tn), gg)
-                return -F - eps * np.eye(m)
-
-            prob.add_lmi(f"hinf[{gi},{v}]", hinf, xy + tn + gvar)
-
-        if region is not None and region.active:
-            fw = np.asarray(frozen_weights, dtype=float)
-            tsets = [theta_names(gi, j) for j in range(n_theta)]
-            allt = [t for ts in tsets for t in ts]
-
-            def phi(kw, gi=gi, P=P, tsets=tsets, fw=fw):
-                X, Y = _xy(kw, lyap, gi, None)
-                Ah, Bh, Ch, Dh = (combine(fw, [kw[ts[q]] for ts in tsets]) for q in range(4))
-                F = bblock([[P.A @ X + P.B2 @ Ch, P.A + P.B2 @ Dh @ P.C2],
-                            [Ah, Y @ P.A + Bh @ P.C2]])
-                return F, bblock([[X, In], [In, Y]])
-
-            if region.alpha_min is not None:
-                al = float(region.alpha_min)
-
-                def decay(al=al, phi=phi, **kw):
-                    F, Q = phi(kw)
-                    return -(F + _T(F) + 2 * al * Q) - eps * np.eye(2 * n)
-
-                prob.add_lmi(f"decay[{gi}]", decay, xy + allt)
-            if region.r_max is not None:
-                r = float(region.r_max)
-
-                def disk(r=r, phi=phi, **kw):
-                    F, Q = phi(kw)
-                    return bblock([[r * Q, -F], [-_T(F), r * Q]]) - eps * np.eye(4 * n)
-
-                prob.add_lmi(f"disk[{gi}]", disk, xy + allt)
-            if region.zeta_min is not None:
-                th = float(np.arccos(region.zeta_min))
-                s, c = np.sin(th), np.cos(th)
-
-                def sector(s=s, c=c, phi=phi, **kw):
-                    F, _ = phi(kw)
-                    S, K = F + _T(F), F - _T(F)
-                    return -bblock([[s * S, c * K], [-c * K, s * S]]) - eps * np.eye(4 * n)
-
-                prob.add_lmi(f"sector[{gi}]", sector, xy + allt)
-
-        if ctrl_bound is not None or objective == "conditioning":
-            for j in range(n_theta):
-                tn = theta_names(gi, j)
-
-                def theta_lmi(tK=None, tn=tn, **kw):
-                    Th = bblock([[kw[tn[0]], kw[tn[1]]], [kw[tn[2]], kw[tn[3]]]])
-                    t = ctrl_bound if tK is None else tK
-                    return bblock([[_eye_like(t, n + nu), Th], [_T(Th), _eye_like(t, n + ny)]])
-
-                if objective == "conditioning":
-                    prob.add_lmi(f"ctrl_t[{gi},{j}]", theta_lmi, tn + ["tK"])
-                else:
-                    prob.add_lmi(f"ctrl_bound[{gi},{j}]", lambda tn=tn, f=theta_lmi, **kw:
-                                 f(None, tn, **kw), tn)
-
-    _bounds_and_coupling(prob, lyap, N, n, eps, lyap_bound, coupling_min,
-                         t_names=("tX", "tY") if objective == "conditioning" else None)
+        _add_full_point(prob, P, gi, lyap, n_theta, frozen_weights, eps, gamma_fixed, region,
+                        objective, ctrl_bound)
+    _add_grid_bounds(prob, lyap, N, n, eps, lyap_bound, coupling_min,
+                     t_names=("tX", "tY") if objective == "conditioning" else None)
     if objective == "conditioning":
         prob.minimise(prob.selector("tX") + prob.selector("tY")
                       + ctrl_weight * prob.selector("tK"))
-    elif objective == "gamma":
-        if gamma_fixed is not None:
-            raise ValueError("objective 'gamma' needs a gamma variable")
-        prob.minimise(prob.selector("g"))
     else:
-        raise ValueError(f"unknown objective {objective!r}")
+        prob.minimise(prob.selector("g"))
     return drop_duplicate_lmis(prob)
+
+
+def _add_full_point(prob: LMIProblem, P: Plant, gi: int, lyap: GridLyapunov, n_theta: int,
+                    frozen_weights: np.ndarray, eps: float, gamma_fixed: float | None,
+                    region: PoleRegion | None, objective: str, ctrl_bound: float | None
+                    ) -> None:
+    """The LMIs of grid point ``gi``: H-inf at each rate vertex (:func:`hinf_block` with the
+    rate terms), the pole region on the frozen controller, the controller-variable bounds."""
+    n = P.A.shape[0]
+    m = 2 * n + P.B1.shape[1] + P.C1.shape[0]
+    xy = lyap.x_names() + lyap.y_names()
+    gvar = ["g"] if gamma_fixed is None else []
+    for v in range(lyap.n_rates):
+        tn = theta_names(gi, v if n_theta > 1 else 0)
+        if n_theta == 1 and v > 0 and not (lyap.x_varies(gi) or lyap.y_varies(gi)):
+            break  # same LMI at every rate vertex
+
+        def hinf(g: Any = None, v: int = v, tn: list[str] = tn, **kw: Any) -> FloatArray:
+            X, Y, Xd, Yd = _xy(kw, lyap, gi, v)
+            Ah, Bh, Ch, Dh = (kw[t] for t in tn)
+            F = hinf_block(P, X, Y, Ah, Bh, Ch, Dh, gamma_fixed if g is None else g, Xd, Yd)
+            return -F - eps * np.eye(m)
+
+        prob.add_lmi(f"hinf[{gi},{v}]", hinf, xy + tn + gvar)
+
+    if region is not None and region.active:
+        fw = np.asarray(frozen_weights, dtype=float)
+        tsets = [theta_names(gi, j) for j in range(n_theta)]
+        allt = [t for ts in tsets for t in ts]
+
+        def phi(kw: dict[str, Any]) -> tuple[FloatArray, FloatArray]:
+            X, Y = _xy(kw, lyap, gi, None)
+            Ah, Bh, Ch, Dh = (combine(fw, [kw[ts[q]] for ts in tsets]) for q in range(4))
+            return region_phi(P, X, Y, Ah, Bh, Ch, Dh)
+
+        for kind, lmi in region_lmis(region, n, eps):
+            def region_lmi(lmi: RegionLMI = lmi, **kw: Any) -> FloatArray:
+                return lmi(*phi(kw))
+
+            prob.add_lmi(f"{kind}[{gi}]", region_lmi, xy + allt)
+
+    if ctrl_bound is not None or objective == "conditioning":
+        for j in range(n_theta):
+            tn = theta_names(gi, j)
+            if objective == "conditioning":
+                prob.add_lmi(f"ctrl_t[{gi},{j}]", lambda tK, tn=tn, **kw:
+                             theta_block(*(kw[t] for t in tn), tK), tn + ["tK"])
+            else:
+                prob.add_lmi(f"ctrl_bound[{gi},{j}]", lambda tn=tn, **kw:
+                             theta_block(*(kw[t] for t in tn), ctrl_bound), tn)

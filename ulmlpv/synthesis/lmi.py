@@ -19,11 +19,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["Variable", "LMIProblem", "bblock", "sym_basis", "svec_index"]
+__all__ = ["Variable", "LMIProblem", "bblock", "sym_basis", "svec_index", "transpose", "scalar_eye"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +96,30 @@ def svec_index(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     cols = np.asarray(cols, dtype=int)
     w = np.where(rows == cols, 1.0, np.sqrt(2.0))
     return rows, cols, w
+
+
+def transpose(M: Any) -> Any:
+    """Transpose of the last two axes (a batch of matrices stays a batch).
+
+    Parameters
+    ----------
+    M : ndarray, shape (..., p, q)
+        A matrix or a batch of matrices.
+    """
+    return np.swapaxes(M, -1, -2)
+
+
+def scalar_eye(g: Any, k: int) -> Any:
+    """``g * I_k`` for a scalar ``g`` or a batch of scalars of shape ``(b, 1, 1)``.
+
+    Parameters
+    ----------
+    g : float or ndarray
+        The scalar (a number, a 0-d array, or a batch as the LMI functions receive it).
+    k : int
+        Size of the identity.
+    """
+    return np.asarray(g)[..., None, None] * np.eye(k) if np.ndim(g) == 0 else g * np.eye(k)
 
 
 def bblock(rows: list[list]) -> np.ndarray:
