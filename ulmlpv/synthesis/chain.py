@@ -27,6 +27,7 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -276,7 +277,7 @@ def solve_gamma(build: Callable[[float | None], LMIProblem], opts: Any,
         The last problem and its result (``x`` None when every bound failed).
     """
     for bound in GAMMA_LYAP_BOUNDS:
-        prob, r = solve_recorded(lambda b=bound: build(b), opts, timings, info, stage, stage,
+        prob, r = solve_recorded(partial(build, bound), opts, timings, info, stage, stage,
                                  form, retries, lyap_bound=bound)
         if r.x is not None:
             break
@@ -514,7 +515,7 @@ def solve_step(name: str, kw: dict[str, Any], att: dict[str, Any],
         if c_req is not None:
             tries = [{"coupling_min": c_req}, {}]
     for extra in tries:
-        prob, r = solve_recorded(lambda e=extra: build({**kw, **e}), opts, timings, info,
+        prob, r = solve_recorded(partial(build, {**kw, **extra}), opts, timings, info,
                                  "controller", f"controller:{name}", "full", retries,
                                  coupling_min=extra.get("coupling_min"))
         att.update(status=r.status, iterations=r.iterations, coupling_target_used=bool(extra))

@@ -51,6 +51,7 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -385,8 +386,7 @@ def _refine(run: _Run, Ps: list[Plant], g_opt: float
     Tcoord = np.eye(n)
     for _ in range(opts.refine if n > 0 else 0):
         pb, rb = solve_recorded(
-            lambda Ps=Ps, g=g_opt: projected_problem(Ps, eps=opts.eps,
-                                                     gamma_fixed=g * REFINE_GAMMA_FACTOR),
+            partial(projected_problem, Ps, eps=opts.eps, gamma_fixed=g_opt * REFINE_GAMMA_FACTOR),
             opts, timings, info, "refine", "refine_bounded", "projected")
         if rb.x is None:
             break
@@ -395,7 +395,7 @@ def _refine(run: _Run, Ps: list[Plant], g_opt: float
         if T is None or sig is None:
             break
         Pb = [similarity(p, T) for p in Ps]
-        p2, r2 = solve_recorded(lambda Pb=Pb: projected_problem(Pb, eps=opts.eps), opts, timings,
+        p2, r2 = solve_recorded(partial(projected_problem, Pb, eps=opts.eps), opts, timings,
                                 info, "refine", "refine_gamma", "projected")
         Ps, Tcoord = Pb, Tcoord @ T
         info["balanced_sigma"] = [float(s) for s in sig]
@@ -475,7 +475,7 @@ def _evaluate_step(run: _Run, Ps: list[Plant], sc: Scaling, D22: FloatArray,
     opts, timings = run.opts, run.timings
     t0 = time.perf_counter()
     vals = prob.values(x)
-    g_s = kw.get("gamma_fixed", vals.get("g"))
+    g_s = float(kw["gamma_fixed"] if "gamma_fixed" in kw else vals["g"])
     lmi_ok, lmi_info = certificate_ok(prob, x, opts.lmi_tol, opts.eps)
     att["lmi"] = {k: lmi_info[k] for k in ("worst_rel_margin", "worst_lmi")}
     try:

@@ -528,22 +528,26 @@ def _add_vertex_lmis(prob: LMIProblem, P: Plant, i: int, eps: float, gamma_fixed
     names = ["X", "Y"] + theta
 
     def hinf(X: Any, Y: Any, g: Any = None, **kw: Any) -> FloatArray:
-        F = hinf_block(P, X, Y, *(kw[t] for t in theta), gamma_fixed if g is None else g)
+        Ah, Bh, Ch, Dh = (kw[t] for t in theta)
+        F = hinf_block(P, X, Y, Ah, Bh, Ch, Dh, gamma_fixed if g is None else g)
         return -F - eps * np.eye(m)
 
     prob.add_lmi(f"hinf[{i}]", hinf, names + ([] if gamma_fixed is not None else ["g"]))
     if region is not None and region.active:
         for kind, lmi in region_lmis(region, n, eps):
             def region_lmi(X: Any, Y: Any, lmi: RegionLMI = lmi, **kw: Any) -> FloatArray:
-                return lmi(*region_phi(P, X, Y, *(kw[t] for t in theta)))
+                Ah, Bh, Ch, Dh = (kw[t] for t in theta)
+                return lmi(*region_phi(P, X, Y, Ah, Bh, Ch, Dh))
 
             prob.add_lmi(f"{kind}[{i}]", region_lmi, names)
+    def theta_lmi(tK: Any = None, **kw: Any) -> FloatArray:
+        Ah, Bh, Ch, Dh = (kw[t] for t in theta)
+        return theta_block(Ah, Bh, Ch, Dh, ctrl_bound if tK is None else tK)
+
     if objective == "conditioning":
-        prob.add_lmi(f"ctrl_t[{i}]", lambda tK, **kw: theta_block(*(kw[t] for t in theta), tK),
-                     theta + ["tK"])
+        prob.add_lmi(f"ctrl_t[{i}]", theta_lmi, theta + ["tK"])
     elif ctrl_bound is not None:
-        prob.add_lmi(f"ctrl_bound[{i}]",
-                     lambda **kw: theta_block(*(kw[t] for t in theta), ctrl_bound), theta)
+        prob.add_lmi(f"ctrl_bound[{i}]", theta_lmi, theta)
 
 
 def _add_coupling(prob: LMIProblem, n: int, eps: float, objective: str,

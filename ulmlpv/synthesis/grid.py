@@ -48,6 +48,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -180,7 +181,7 @@ def _grid_weights(rho, axes, index) -> list[tuple[int, float]]:
         j = int(np.clip(np.searchsorted(a, x, side="right") - 1, 0, a.size - 2))
         t = (x - a[j]) / (a[j + 1] - a[j])
         per_axis.append([(j, 1.0 - t), (j + 1, t)])
-    out = {}
+    out: dict[int, float] = {}
     for combo in np.ndindex(*(2,) * len(axes)):
         w = 1.0
         mi = []
@@ -405,9 +406,9 @@ def hinfsyn_grid(plant_at: Callable, grid, basis, basis_derivatives, rate_bounds
         "solves": []}
     run = _GridRun(gp, gopts, opts, timings, info)
 
-    prob1, r1 = _gamma_stage(run, Ps)
-    sc, Ps, g_opt = scale_z(sc, P0, Ps, float(prob1.values(r1.x)["g"]), opts, info)
-    Ps, Tcoord, g_opt = _refine(run, Ps, g_opt, prob1, r1.x)
+    prob1, x1 = _gamma_stage(run, Ps)
+    sc, Ps, g_opt = scale_z(sc, P0, Ps, float(prob1.values(x1)["g"]), opts, info)
+    Ps, Tcoord, g_opt = _refine(run, Ps, g_opt, prob1, x1)
     info["gamma_opt"] = sc.unscale_gamma(g_opt)
     info["coordinates_cond"] = float(np.linalg.cond(Tcoord))
     if gopts.gamma_only:
@@ -547,7 +548,7 @@ def _grid_problem(plant_at: Callable[[Any], Any], grid: Any, basis: list[Callabl
                        plants)
 
 
-def _gamma_stage(run: _GridRun, Ps: list[Plant]) -> tuple[LMIProblem, SolveResult]:
+def _gamma_stage(run: _GridRun, Ps: list[Plant]) -> tuple[LMIProblem, FloatArray]:
     """Minimum gamma on the grid LMIs (projected, or full with a pole region), with the
     escalating Lyapunov bounds of :func:`ulmlpv.synthesis.chain.solve_gamma`."""
     prob1, r1 = solve_gamma(lambda bound: run.problem(Ps, lyap_bound=bound), run.opts,
@@ -557,7 +558,7 @@ def _gamma_stage(run: _GridRun, Ps: list[Plant]) -> tuple[LMIProblem, SolveResul
                               f"{r1.status})", hint="check stabilisability/detectability at "
                               "every grid point; widen the basis or narrow the rate bounds",
                               details={"status": r1.status, "info": run.info})
-    return prob1, r1
+    return prob1, r1.x
 
 
 def _refine(run: _GridRun, Ps: list[Plant], g_opt: float, prob1: LMIProblem, x1: FloatArray
@@ -581,7 +582,7 @@ def _refine(run: _GridRun, Ps: list[Plant], g_opt: float, prob1: LMIProblem, x1:
         if T is None or sig is None:
             break
         Pb = [similarity(P, T) for P in Ps]
-        p2, r2 = solve_recorded(lambda Pb=Pb: run.problem(Pb), opts, run.timings, info,
+        p2, r2 = solve_recorded(partial(run.problem, Pb), opts, run.timings, info,
                                 "refine", "refine_gamma", run.form, GRID_RETRIES)
         Ps, Tcoord = Pb, Tcoord @ T
         info["balanced_sigma"] = [float(x) for x in sig]
@@ -637,7 +638,7 @@ def _evaluate_step(run: _GridRun, sc: Scaling, Tcoord: FloatArray, dense: FloatA
     lyap = gp.lyap
     t0 = time.perf_counter()
     vals = prob.values(x)
-    g_s = float(kw.get("gamma_fixed", vals.get("g")))
+    g_s = float(kw["gamma_fixed"] if "gamma_fixed" in kw else vals["g"])
     gamma = sc.unscale_gamma(g_s)
     lmi_ok, lmi_info = certificate_ok(prob, x, opts.lmi_tol)
     att["lmi"] = {k: lmi_info[k] for k in ("worst_rel_margin", "worst_lmi")}

@@ -162,14 +162,16 @@ def _add_grid_bounds(prob: LMIProblem, lyap: GridLyapunov, N: int, n: int, eps: 
     xy = lyap.x_names() + lyap.y_names()
     for g in range(N):
         def coupling(g: int = g, **kw: Any) -> FloatArray:
-            return coupling_block(*_xy(kw, lyap, g, None), eps)
+            X, Y = _xy(kw, lyap, g, None)
+            return coupling_block(X, Y, eps)
 
         prob.add_lmi(f"coupling[{g}]", coupling, xy)
         if coupling_min is not None:
             cm = float(coupling_min)
 
             def target(g: int = g, cm: float = cm, **kw: Any) -> FloatArray:
-                return coupling_block(*_xy(kw, lyap, g, None), eps, cm)
+                X, Y = _xy(kw, lyap, g, None)
+                return coupling_block(X, Y, eps, cm)
 
             prob.add_lmi(f"coupling_target[{g}]", target, xy)
         if lyap_bound is not None:
@@ -253,7 +255,8 @@ def projected_grid_problem(plants: list[Plant], lyap: GridLyapunov, eps: float =
     if margin:
         for gi in range(N):
             def target(c: Any, gi: int = gi, **kw: Any) -> FloatArray:
-                return coupling_block(*_xy(kw, lyap, gi, None), eps, c)
+                X, Y = _xy(kw, lyap, gi, None)
+                return coupling_block(X, Y, eps, c)
 
             prob.add_lmi(f"coupling_target[{gi}]", target, xy + ["c"])
         _add_grid_bounds(prob, lyap, N, n, eps, lyap_bound, None)
@@ -397,9 +400,12 @@ def _add_full_point(prob: LMIProblem, P: Plant, gi: int, lyap: GridLyapunov, n_t
     if ctrl_bound is not None or objective == "conditioning":
         for j in range(n_theta):
             tn = theta_names(gi, j)
+
+            def theta_lmi(tK: Any = None, tn: list[str] = tn, **kw: Any) -> FloatArray:
+                Ah, Bh, Ch, Dh = (kw[t] for t in tn)
+                return theta_block(Ah, Bh, Ch, Dh, ctrl_bound if tK is None else tK)
+
             if objective == "conditioning":
-                prob.add_lmi(f"ctrl_t[{gi},{j}]", lambda tK, tn=tn, **kw:
-                             theta_block(*(kw[t] for t in tn), tK), tn + ["tK"])
+                prob.add_lmi(f"ctrl_t[{gi},{j}]", theta_lmi, tn + ["tK"])
             else:
-                prob.add_lmi(f"ctrl_bound[{gi},{j}]", lambda tn=tn, **kw:
-                             theta_block(*(kw[t] for t in tn), ctrl_bound), tn)
+                prob.add_lmi(f"ctrl_bound[{gi},{j}]", theta_lmi, tn)

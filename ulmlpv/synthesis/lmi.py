@@ -87,13 +87,13 @@ def sym_basis(n: int) -> np.ndarray:
 def svec_index(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Row/column indices and weights of Clarabel's svec (upper triangle, column-major,
     off-diagonal entries scaled by sqrt(2))."""
-    rows, cols = [], []
+    r, c = [], []
     for j in range(m):
         for i in range(j + 1):
-            rows.append(i)
-            cols.append(j)
-    rows = np.asarray(rows, dtype=int)
-    cols = np.asarray(cols, dtype=int)
+            r.append(i)
+            c.append(j)
+    rows = np.asarray(r, dtype=int)
+    cols = np.asarray(c, dtype=int)
     w = np.where(rows == cols, 1.0, np.sqrt(2.0))
     return rows, cols, w
 
@@ -129,8 +129,8 @@ def bblock(rows: list[list]) -> np.ndarray:
     size is inferred from its row and column neighbours.
     """
     batch = ()
-    heights = [None] * len(rows)
-    widths = [None] * len(rows[0])
+    heights: list[int | None] = [None] * len(rows)
+    widths: list[int | None] = [None] * len(rows[0])
     for i, row in enumerate(rows):
         for j, blk in enumerate(row):
             if isinstance(blk, np.ndarray) and blk.ndim >= 2:
@@ -138,19 +138,19 @@ def bblock(rows: list[list]) -> np.ndarray:
                 widths[j] = blk.shape[-1]
                 if blk.ndim > 2:
                     batch = np.broadcast_shapes(batch, blk.shape[:-2])
-    if any(h is None for h in heights) or any(w is None for w in widths):
+    hs = [h for h in heights if h is not None]
+    ws = [w for w in widths if w is not None]
+    if len(hs) < len(heights) or len(ws) < len(widths):
         raise ValueError("every block row and column needs at least one sized block")
-    H = sum(heights)
-    W = sum(widths)
-    out = np.zeros(batch + (H, W))
+    out = np.zeros(batch + (sum(hs), sum(ws)))
     r0 = 0
     for i, row in enumerate(rows):
         c0 = 0
         for j, blk in enumerate(row):
             if isinstance(blk, np.ndarray) and blk.ndim >= 2:
-                out[..., r0:r0 + heights[i], c0:c0 + widths[j]] = blk
-            c0 += widths[j]
-        r0 += heights[i]
+                out[..., r0:r0 + hs[i], c0:c0 + ws[j]] = blk
+            c0 += ws[j]
+        r0 += hs[i]
     return out
 
 

@@ -82,17 +82,17 @@ def hinfnorm(A, B, C, D, tol: float = 1e-7, max_iter: int = 100):
     # Initial lower bound: D, DC gain, and the frequencies of the poles (Bruinsma-Steinbuch)
     # plus a coarse sweep, so that narrow peaks are not missed by the first level.
     lam = np.linalg.eigvals(A)
-    cand = [0.0]
+    cands = [0.0]
     absl = np.abs(lam)
     resonant = lam[np.abs(lam.imag) > 0]
     if resonant.size:
         r = resonant[np.argmax(np.abs(resonant.imag / resonant.real))]
-        cand.append(abs(r))
-    cand.extend(np.abs(lam.imag[lam.imag > 0]))
+        cands.append(abs(r))
+    cands.extend(np.abs(lam.imag[lam.imag > 0]))
     lo_w = max(np.min(absl[absl > 0]) if np.any(absl > 0) else 1.0, 1e-12) / 10
     hi_w = max(np.max(absl), 1e-12) * 10
-    cand.extend(np.geomspace(lo_w, hi_w, 40))
-    cand = np.asarray(cand)
+    cands.extend(np.geomspace(lo_w, hi_w, 40))
+    cand = np.asarray(cands)
     sv = sigma_max(A, B, C, D, cand)
     k = int(np.argmax(sv))
     lower = float(sv[k])

@@ -147,7 +147,7 @@ class PolytopicResult:
     info: dict
     bounds: np.ndarray | None = None
     _k0: list = field(default_factory=list, repr=False)
-    _d22: np.ndarray | None = field(default=None, repr=False)
+    _d22: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
 
     def controller_at(self, weights):
         """Controller for convex vertex weights (``sum = 1``), as ``control.StateSpace``."""
@@ -176,8 +176,8 @@ def _grid_checker(plants, bounds, plant_at, grid_points, opts, region):
         ok = True
         diagnosis = ""
         count = 0
-        for rho in itertools.product(*axes):
-            rho = np.asarray(rho)
+        for point in itertools.product(*axes):
+            rho = np.asarray(point)
             w = multilinear_weights(rho, b)
             if plant_at is not None:
                 Pr = plant_at(rho) if bounds is not None else plant_at(w)

@@ -22,6 +22,7 @@ import threading
 import time
 from dataclasses import dataclass
 from importlib.util import find_spec
+from typing import Any
 
 import numpy as np
 
@@ -101,8 +102,10 @@ def start(plants: list[Plant], timeout: float = 20.0, gtol: float = 1e-7) -> Ric
     try:
         proc = subprocess.Popen([sys.executable, "-c", _SCRIPT], stdin=subprocess.PIPE,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        proc.stdin.write(_payload(plants, gtol))
-        proc.stdin.close()
+        stdin = proc.stdin
+        assert stdin is not None  # stdin=PIPE
+        stdin.write(_payload(plants, gtol))
+        stdin.close()
         proc.stdin = None  # written and closed: communicate() must not touch it again
     except OSError as exc:
         return RiccatiJob(None, t0, timeout, f"could not start: {exc}")
@@ -124,7 +127,7 @@ def collect(job: RiccatiJob) -> dict:
         (largest vertex optimum SB10AD found, or None), ``seconds``, and ``reason`` when there is
         no result (not installed, timed out, failed).
     """
-    out = {"gammas": [], "lower_bound": None}
+    out: dict[str, Any] = {"gammas": [], "lower_bound": None}
     if job.proc is None:
         out["reason"] = job.reason
         out["seconds"] = 0.0
