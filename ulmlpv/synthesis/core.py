@@ -77,7 +77,7 @@ from ulmlpv.synthesis.chain import (
 )
 from ulmlpv.synthesis.formulation import PoleRegion, full_problem, projected_problem
 from ulmlpv.synthesis.lmi import LMIProblem
-from ulmlpv.synthesis.plant import Controller, Plant
+from ulmlpv.synthesis.plant import BLOCKS, Controller, Plant
 from ulmlpv.synthesis.reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
 from ulmlpv.synthesis.scaling import Scaling
 from ulmlpv.synthesis.solve import SolveResult
@@ -150,6 +150,7 @@ class SynthesisOptions:
     tolerances : dict
         Clarabel settings (see :data:`.solve.DEFAULT_TOLERANCES`).
     backend : {"clarabel", "cvxpy"}
+        Solver route (:func:`ulmlpv.synthesis.solve.solve`); both end in Clarabel.
     verify_rtol : float
         A closed loop passes if its H-inf norm is ``<= gamma (1 + verify_rtol)``.
     lmi_tol : float
@@ -194,7 +195,7 @@ class SynthesisOptions:
     margin_weight: float = 1000.0
     margin_fraction: float = 0.5
     margin_bound: float = 10.0
-    tolerances: dict = field(default_factory=dict)
+    tolerances: dict[str, Any] = field(default_factory=dict)
     backend: str = "clarabel"
     verify_rtol: float = 1e-3
     lmi_tol: float = 1e-7
@@ -206,7 +207,20 @@ class SynthesisOptions:
     gap_rtol: float = 0.01
 
     @classmethod
-    def from_kwargs(cls, kw: dict) -> SynthesisOptions:
+    def from_kwargs(cls, kw: dict[str, Any]) -> SynthesisOptions:
+        """Options from the keyword arguments of an entry point, checked.
+
+        Parameters
+        ----------
+        kw : dict
+            Option names (the fields above) and values; missing ones take the defaults.
+
+        Raises
+        ------
+        UsageError
+            An unknown option name, or back-offs not ordered ``1 <= gamma_backoff <=
+            larger_backoff``.
+        """
         known = set(cls.__dataclass_fields__)
         bad = sorted(set(kw) - known)
         if bad:
@@ -219,6 +233,7 @@ class SynthesisOptions:
 
     @property
     def region(self) -> PoleRegion:
+        """The closed-loop pole region of ``alpha_min``, ``r_max``, ``zeta_min``."""
         return PoleRegion(self.alpha_min, self.r_max, self.zeta_min)
 
 
@@ -233,7 +248,21 @@ _FILTER_HINT = {
 
 
 def check_common(plants: list[Plant], rtol: float = COMMON_RTOL) -> None:
-    """Refuse vertices that differ in B2, C2, D12, D21 or D22 (UsageError)."""
+    """Refuse vertices that differ in B2, C2, D12, D21 or D22, or in their dimensions.
+
+    Parameters
+    ----------
+    plants : list of Plant
+        Vertex plants (one plant passes trivially).
+    rtol : float
+        A block differs when its largest entrywise difference from vertex 0 exceeds
+        ``rtol * max(1, max |block of vertex 0|)``.
+
+    Raises
+    ------
+    UsageError
+        With a hint naming the filter that makes the block common.
+    """
     dims = plants[0].dims
     for i, p in enumerate(plants):
         if p.dims != dims:
@@ -253,10 +282,22 @@ def check_common(plants: list[Plant], rtol: float = COMMON_RTOL) -> None:
 
 
 def check_finite(plants: list[Plant]) -> None:
-    """Refuse NaN/Inf in any block and empty performance channels (UsageError), before any
-    solve: a NaN made the solver report "no solution", which is a different diagnosis."""
+    """Refuse NaN/Inf in any block and empty performance channels, before any solve.
+
+    A NaN made the solver report "no solution", which is a different diagnosis.
+
+    Parameters
+    ----------
+    plants : list of Plant
+        Vertex plants (or the one LTI plant).
+
+    Raises
+    ------
+    UsageError
+        A non-finite entry (block, vertex and position named), or ``nw = 0`` / ``nz = 0``.
+    """
     for i, p in enumerate(plants):
-        for name in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22"):
+        for name in BLOCKS:
             M = getattr(p, name)
             bad = ~np.isfinite(M)
             if np.any(bad):
@@ -277,7 +318,8 @@ def check_finite(plants: list[Plant]) -> None:
                          "H2 design")
 
 
-def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
+def synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | None = None
+               ) -> dict[str, Any]:
     """Run the pipeline on vertex plants (unscaled, possibly D22 != 0).
 
     Parameters
@@ -285,10 +327,11 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid=None) -> dict:
     plants : list of Plant
         One (LTI) or more (polytope vertices) generalised plants.
     opts : SynthesisOptions
+        Back-offs, pole region, tolerances and checks of every stage (see the class).
     grid : callable, optional
-        ``grid(controllers0, controller_transform) -> dict`` extra verification (the
-        polytopic entry point passes the interior grid check); must return a dict with
-        ``ok``.
+        ``grid(controllers0, controller_transform, gamma) -> dict`` extra verification
+        (:data:`GridCheck`; the polytopic entry point passes the interior grid check);
+        must return a dict with ``ok``.
 
     Returns
     -------

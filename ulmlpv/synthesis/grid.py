@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
 
+import control
 import numpy as np
 from numpy.typing import NDArray
 
@@ -134,7 +135,19 @@ class GridOptions:
     gamma_only: bool = False
 
     @classmethod
-    def split(cls, kw: dict) -> tuple[GridOptions, dict]:
+    def split(cls, kw: dict[str, Any]) -> tuple[GridOptions, dict[str, Any]]:
+        """Take the grid options out of ``kw`` (in place) and check them.
+
+        Parameters
+        ----------
+        kw : dict
+            All keyword options of :func:`hinfsyn_grid`; the grid ones are removed.
+
+        Returns
+        -------
+        (GridOptions, dict)
+            The grid options and what is left for :class:`SynthesisOptions`.
+        """
         mine = {k: kw.pop(k) for k in list(kw) if k in cls.__dataclass_fields__}
         o = cls(**mine)
         if o.constant not in (None, "X", "Y", "XY"):
@@ -249,31 +262,54 @@ class GridResult:
         check), ``dense_lmi``, ``rate_vertices``, ``lyapunov`` (which matrices vary),
         ``controller_needs_rate``.
     grid : ndarray, shape (N, p)
+        The design points, one row each.
     rate_bounds : ndarray, shape (p, 2)
+        ``(lo, hi)`` of each parameter rate, 1/s in the parameter's units.
     """
 
     gamma: float
-    info: dict
-    grid: np.ndarray
-    rate_bounds: np.ndarray
-    _state: dict = field(default_factory=dict, repr=False)
+    info: dict[str, Any]
+    grid: FloatArray
+    rate_bounds: FloatArray
+    _state: dict[str, Any] = field(default_factory=dict, repr=False)
 
-    def controller(self, rho, rho_dot=None) -> Controller:
+    def controller(self, rho: Any, rho_dot: Any = None) -> Controller:
         """Controller matrices at ``(rho, rho_dot)`` (original I/O, D22 restored).
 
-        ``rho_dot`` defaults to the frozen rate (0 clipped to the rate box); rho outside
-        the grid is clipped for the controller variables (the plant is evaluated at rho).
+        Parameters
+        ----------
+        rho : float or array_like, shape (p,)
+            Parameter value; outside the grid it is clipped for the controller variables
+            (the plant is evaluated at rho).
+        rho_dot : float or array_like, shape (p,), optional
+            Parameter rate; defaults to the frozen rate (0 clipped to the rate box).
+
+        Raises
+        ------
+        UsageError
+            The result has no controller (``gamma_only=True``), or rho / rho_dot have the
+            wrong number of entries.
         """
         if not self._state:
             raise UsageError("this result has no controller (gamma_only=True)")
         return _controller_at(self._state, rho, rho_dot)[0]
 
-    def controller_at(self, rho, rho_dot=None):
-        """:meth:`controller` as a ``control.StateSpace``."""
+    def controller_at(self, rho: Any, rho_dot: Any = None) -> control.StateSpace:
+        """:meth:`controller` as a ``control.StateSpace``.
+
+        Parameters
+        ----------
+        rho : float or array_like, shape (p,)
+            Parameter value (see :meth:`controller`).
+        rho_dot : float or array_like, shape (p,), optional
+            Parameter rate (default: the frozen rate).
+        """
         return self.controller(rho, rho_dot).to_statespace()
 
 
-def _controller_at(st, rho, rho_dot=None, scaled=False):
+def _controller_at(st: dict[str, Any], rho: Any, rho_dot: Any = None
+                   ) -> tuple[Controller, Controller, Plant, FloatArray, FloatArray, FloatArray,
+                              FloatArray]:
     """(controller, scaled controller, scaled plant, X, Y, M, N) at (rho, rho_dot)."""
     p = st["p"]
     rho = np.atleast_1d(np.asarray(rho, dtype=float))

@@ -73,9 +73,19 @@ __all__ = ["GridLyapunov", "rate_vertices", "combine", "projected_grid_problem",
 FloatArray = NDArray[np.float64]
 
 
-def rate_vertices(rate_bounds) -> np.ndarray:
-    """Vertices of the rate box, shape ``(V, p)``, first parameter slowest; an axis with
-    ``lo == hi`` contributes one value (no duplicate vertices)."""
+def rate_vertices(rate_bounds: Any) -> FloatArray:
+    """Vertices of the rate box, first parameter slowest.
+
+    Parameters
+    ----------
+    rate_bounds : array_like, shape (p, 2)
+        ``(lo, hi)`` of each parameter rate; an axis with ``lo == hi`` contributes one
+        value (no duplicate vertices).
+
+    Returns
+    -------
+    ndarray, shape (V, p)
+    """
     rb = np.asarray(rate_bounds, dtype=float).reshape(-1, 2)
     axes = [(lo,) if lo == hi else (lo, hi) for lo, hi in rb]
     return np.array(list(itertools.product(*axes)), dtype=float).reshape(-1, rb.shape[0])
@@ -113,16 +123,31 @@ class GridLyapunov:
         return self.dfx.shape[1]
 
     def x_names(self) -> list[str]:
+        """Variable names of the basis matrices of X: ``X0, X1, ...``."""
         return [f"X{k}" for k in range(self.kx)]
 
     def y_names(self) -> list[str]:
+        """Variable names of the basis matrices of Y: ``Y0, Y1, ...``."""
         return [f"Y{k}" for k in range(self.ky)]
 
     def x_varies(self, g: int) -> bool:
-        """Whether Xdot is non-zero at grid point g for some rate vertex."""
+        """Whether Xdot is non-zero at grid point g for some rate vertex.
+
+        Parameters
+        ----------
+        g : int
+            Grid point (row of the grid).
+        """
         return bool(np.any(self.dfx[g] != 0.0))
 
     def y_varies(self, g: int) -> bool:
+        """Whether Ydot is non-zero at grid point g for some rate vertex.
+
+        Parameters
+        ----------
+        g : int
+            Grid point (row of the grid).
+        """
         return bool(np.any(self.dfy[g] != 0.0))
 
 

@@ -23,8 +23,11 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import NDArray
 
 __all__ = ["Variable", "LMIProblem", "bblock", "sym_basis", "svec_index", "transpose", "scalar_eye"]
+
+FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -84,9 +87,22 @@ def sym_basis(n: int) -> np.ndarray:
     return out
 
 
-def svec_index(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Row/column indices and weights of Clarabel's svec (upper triangle, column-major,
-    off-diagonal entries scaled by sqrt(2))."""
+def svec_index(m: int) -> tuple[NDArray[np.int_], NDArray[np.int_], FloatArray]:
+    """Row/column indices and weights of Clarabel's svec.
+
+    The svec of a symmetric matrix is its upper triangle, column-major, with the
+    off-diagonal entries scaled by sqrt(2) (so that it preserves the inner product).
+
+    Parameters
+    ----------
+    m : int
+        Size of the symmetric matrix.
+
+    Returns
+    -------
+    rows, cols : ndarray of int, shape (m (m + 1) / 2,)
+    weights : ndarray, shape (m (m + 1) / 2,)
+    """
     r, c = [], []
     for j in range(m):
         for i in range(j + 1):
@@ -122,11 +138,14 @@ def scalar_eye(g: Any, k: int) -> Any:
     return np.asarray(g)[..., None, None] * np.eye(k) if np.ndim(g) == 0 else g * np.eye(k)
 
 
-def bblock(rows: list[list]) -> np.ndarray:
+def bblock(rows: list[list[Any]]) -> FloatArray:
     """``np.block`` that broadcasts a leading batch axis.
 
-    Entries are arrays of shape ``(..., p, q)``; ``0`` or ``None`` means a zero block whose
-    size is inferred from its row and column neighbours.
+    Parameters
+    ----------
+    rows : list of list
+        Block rows; entries are arrays of shape ``(..., p, q)``, and ``0`` or ``None``
+        means a zero block whose size is inferred from its row and column neighbours.
     """
     batch = ()
     heights: list[int | None] = [None] * len(rows)
@@ -190,12 +209,37 @@ class LMIProblem:
         return v
 
     def sym(self, name: str, n: int) -> Variable:
+        """Declare a symmetric ``n x n`` matrix variable.
+
+        Parameters
+        ----------
+        name : str
+            Variable name (the keyword the LMI functions receive).
+        n : int
+            Size.
+        """
         return self._add(name, "sym", (n, n))
 
     def full(self, name: str, p: int, q: int) -> Variable:
+        """Declare a full ``p x q`` matrix variable.
+
+        Parameters
+        ----------
+        name : str
+            Variable name (the keyword the LMI functions receive).
+        p, q : int
+            Rows and columns.
+        """
         return self._add(name, "full", (p, q))
 
     def scalar(self, name: str) -> Variable:
+        """Declare a scalar variable.
+
+        Parameters
+        ----------
+        name : str
+            Variable name (the keyword the LMI functions receive).
+        """
         return self._add(name, "scalar", ())
 
     # -- constraints -------------------------------------------------------------------
@@ -209,9 +253,19 @@ class LMIProblem:
     def add_lmi(self, name: str, func: Callable, var_names: list[str]) -> None:
         """Add ``func(**vars) >= 0`` (PSD).
 
-        ``func`` takes the variables named in ``var_names`` as keyword arguments, each
-        either of its own shape or with one leading batch axis (scalars then have shape
-        ``(b, 1, 1)``), and returns a symmetric array ``(..., m, m)`` affine in them.
+        The coefficients are extracted by evaluating ``func`` once at zero and once on the
+        basis of each variable (module doc); an LMI of size 0 is dropped.
+
+        Parameters
+        ----------
+        name : str
+            Label of the LMI in :meth:`lmi_eigs` and in the certificate checks.
+        func : callable
+            Takes the variables named in ``var_names`` as keyword arguments, each either of
+            its own shape or with one leading batch axis (scalars then have shape
+            ``(b, 1, 1)``), and returns a symmetric array ``(..., m, m)`` affine in them.
+        var_names : list of str
+            The variables ``func`` depends on (declared before).
         """
         zeros = self._zero_vars(var_names)
         F0 = np.asarray(func(**zeros), dtype=float)
@@ -241,13 +295,31 @@ class LMIProblem:
         self.lmis.append(_LMI(name, func, m, coeff, const, list(var_names)))
 
     def add_linear(self, name: str, G: np.ndarray, g0: np.ndarray) -> None:
-        """Add ``g0 + G x >= 0`` elementwise (``G`` of shape ``(k, nv)``)."""
+        """Add ``g0 + G x >= 0`` elementwise.
+
+        Parameters
+        ----------
+        name : str
+            Label of the constraint.
+        G : ndarray, shape (k, nv)
+            Coefficients on the stacked variable vector.
+        g0 : ndarray, shape (k,)
+            Constant term.
+        """
         self.lin_G.append(sp.csc_matrix(np.atleast_2d(G)))
         self.lin_g0.append(np.atleast_1d(np.asarray(g0, dtype=float)))
         self.lin_names.append(name)
 
     def selector(self, var: str, index=None) -> np.ndarray:
-        """Row vector ``e`` with ``e @ x`` = the scalar variable (or one entry of a matrix)."""
+        """Row vector ``e`` with ``e @ x`` = the scalar variable (or one entry of a matrix).
+
+        Parameters
+        ----------
+        var : str
+            A scalar or full variable.
+        index : (int, int), optional
+            The entry of a full variable.
+        """
         v = self.variables[var]
         e = np.zeros(self.nv)
         if v.kind == "scalar":
@@ -268,17 +340,35 @@ class LMIProblem:
         return e
 
     def minimise(self, c: np.ndarray) -> None:
+        """Set the objective ``min c @ x``.
+
+        Parameters
+        ----------
+        c : ndarray, shape (nv,)
+            Objective row (built from :meth:`selector` and :meth:`trace_row`).
+        """
         self.objective = {"c": np.asarray(c, dtype=float)}
 
     # -- evaluation --------------------------------------------------------------------
-    def values(self, x: np.ndarray) -> dict:
-        """Named variable values at ``x``."""
+    def values(self, x: np.ndarray) -> dict[str, Any]:
+        """Named variable values at ``x``.
+
+        Parameters
+        ----------
+        x : ndarray, shape (nv,)
+            The point (stacked variables).
+        """
         return {nm: v.value(x) for nm, v in self.variables.items()}
 
     def lmi_eigs(self, x: np.ndarray) -> dict:
         """For each LMI ``F >= 0``: minimum eigenvalue and that divided by ``max(1, ||F||)``.
 
         Computed from the original functions, not from the solver's slack.
+
+        Parameters
+        ----------
+        x : ndarray, shape (nv,)
+            The point (stacked variables).
         """
         vals = self.values(x)
         out = {}

@@ -10,20 +10,30 @@ The controller convention is python-control's: positive feedback ``u = K y``.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import control
 import numpy as np
 
 from ulmlpv.errors import UsageError
 
-__all__ = ["Plant", "Controller", "partition", "from_matrices"]
+__all__ = ["Plant", "Controller", "partition", "from_matrices", "BLOCKS"]
 
-_NAMES = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
+#: The nine blocks of a generalised plant, in the order of :class:`Plant`'s fields.
+BLOCKS = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
 
 
 @dataclass(frozen=True)
 class Plant:
-    """Generalised plant matrices (float arrays; shapes from n, nw, nu, nz, ny)."""
+    """Generalised plant matrices (float arrays; shapes from n, nw, nu, nz, ny).
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, n)
+    B1, B2 : ndarray, shapes (n, nw), (n, nu)
+    C1, C2 : ndarray, shapes (nz, n), (ny, n)
+    D11, D12, D21, D22 : ndarray, shapes (nz, nw), (nz, nu), (ny, nw), (ny, nu)
+    """
 
     A: np.ndarray
     B1: np.ndarray
@@ -41,10 +51,18 @@ class Plant:
         return (self.A.shape[0], self.B1.shape[1], self.B2.shape[1], self.C1.shape[0],
                 self.C2.shape[0])
 
-    def replace(self, **kw) -> Plant:
+    def replace(self, **kw: np.ndarray) -> Plant:
+        """A copy with some blocks replaced.
+
+        Parameters
+        ----------
+        **kw : ndarray
+            New blocks by name (``A``, ``B1``, ..., ``D22``), same shapes as the old.
+        """
         return replace(self, **kw)
 
-    def to_statespace(self):
+    def to_statespace(self) -> control.StateSpace:
+        """The plant as ``control.StateSpace``, inputs ``[w; u]``, outputs ``[z; y]``."""
         B = np.hstack([self.B1, self.B2])
         C = np.vstack([self.C1, self.C2])
         D = np.block([[self.D11, self.D12], [self.D21, self.D22]])
@@ -60,19 +78,46 @@ class Controller:
     C: np.ndarray
     D: np.ndarray
 
-    def to_statespace(self):
+    def to_statespace(self) -> control.StateSpace:
+        """The controller as ``control.StateSpace`` (input y, output u)."""
         return control.ss(self.A, self.B, self.C, self.D)
 
     @staticmethod
-    def combine(controllers, weights) -> Controller:
-        """Convex combination of controller matrices (same realisation basis)."""
+    def combine(controllers: list[Controller], weights: Any) -> Controller:
+        """Convex combination of controller matrices (same realisation basis).
+
+        Parameters
+        ----------
+        controllers : list of Controller
+            Vertex controllers sharing one state basis (common M, N of the synthesis).
+        weights : array_like, shape (len(controllers),)
+            Convex weights (non-negative, summing to 1; not checked here).
+        """
         w = np.asarray(weights, dtype=float)
         return Controller(*(sum(wi * getattr(k, f) for wi, k in zip(w, controllers))
                             for f in "ABCD"))
 
 
-def from_matrices(A, B1, B2, C1, C2, D11, D12, D21, D22) -> Plant:
-    """Plant from its nine blocks (array_like), with shape checks."""
+def from_matrices(A: Any, B1: Any, B2: Any, C1: Any, C2: Any, D11: Any, D12: Any, D21: Any,
+                  D22: Any) -> Plant:
+    """Plant from its nine blocks, with shape checks.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    B1, B2 : array_like, shapes (n, nw), (n, nu)
+        Disturbance and control input matrices.
+    C1, C2 : array_like, shapes (nz, n), (ny, n)
+        Performance and measurement output matrices.
+    D11, D12, D21, D22 : array_like, shapes (nz, nw), (nz, nu), (ny, nw), (ny, nu)
+        Feedthroughs w -> z, u -> z, w -> y, u -> y.
+
+    Raises
+    ------
+    UsageError
+        A block whose shape does not fit the others.
+    """
     mats = [np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B1, B2, C1, C2, D11, D12,
                                                                D21, D22)]
     A, B1, B2, C1, C2, D11, D12, D21, D22 = mats
@@ -80,13 +125,13 @@ def from_matrices(A, B1, B2, C1, C2, D11, D12, D21, D22) -> Plant:
     nw, nu, nz, ny = B1.shape[1], B2.shape[1], C1.shape[0], C2.shape[0]
     expect = {"A": (n, n), "B1": (n, nw), "B2": (n, nu), "C1": (nz, n), "C2": (ny, n),
               "D11": (nz, nw), "D12": (nz, nu), "D21": (ny, nw), "D22": (ny, nu)}
-    for name, M in zip(_NAMES, mats):
+    for name, M in zip(BLOCKS, mats):
         if M.shape != expect[name]:
             raise UsageError(f"plant block {name} has shape {M.shape}, expected {expect[name]}")
     return Plant(*mats)
 
 
-def partition(P, nmeas: int, ncon: int) -> Plant:
+def partition(P: Any, nmeas: int, ncon: int) -> Plant:
     """Split a ``control.StateSpace`` with inputs [w; u] and outputs [z; y].
 
     Parameters

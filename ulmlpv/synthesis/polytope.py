@@ -24,36 +24,66 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import control
 import numpy as np
+from numpy.typing import NDArray
 
 from ulmlpv.errors import UsageError
 from ulmlpv.synthesis.core import SynthesisOptions, synthesise
-from ulmlpv.synthesis.plant import Controller, Plant, partition
+from ulmlpv.synthesis.plant import BLOCKS, Controller, Plant, partition
 from ulmlpv.synthesis.reconstruct import d22_transform
 from ulmlpv.synthesis.verify import check_closed_loop
 
 __all__ = ["box_vertices", "multilinear_weights", "add_input_filter", "hinfsyn_polytopic",
-           "PolytopicResult", "interpolate_plants"]
+           "PolytopicResult", "interpolate_plants", "WEIGHT_ATOL"]
+
+FloatArray = NDArray[np.float64]
+#: Vertex weights may be this far below 0 and their sum this far from 1 (rounding of
+#: weights computed by the caller).
+WEIGHT_ATOL = (1e-12, 1e-9)
 
 
-def _check_bounds(bounds) -> np.ndarray:
+def _check_bounds(bounds: Any) -> FloatArray:
+    """The box as an array of shape (p, 2), or UsageError."""
     b = np.asarray(bounds, dtype=float)
     if b.ndim != 2 or b.shape[1] != 2 or np.any(b[:, 1] <= b[:, 0]):
         raise UsageError("bounds must be a list of (lo, hi) pairs with lo < hi")
     return b
 
 
-def box_vertices(bounds) -> np.ndarray:
-    """Parameter values at the box vertices, shape ``(2**p, p)``, first parameter slowest."""
+def box_vertices(bounds: Any) -> FloatArray:
+    """Parameter values at the box vertices, first parameter slowest.
+
+    Parameters
+    ----------
+    bounds : array_like, shape (p, 2)
+        ``(lo, hi)`` of each parameter, ``lo < hi``.
+
+    Returns
+    -------
+    ndarray, shape (2**p, p)
+    """
     b = _check_bounds(bounds)
     return np.array(list(itertools.product(*[(lo, hi) for lo, hi in b])))
 
 
-def multilinear_weights(rho, bounds) -> np.ndarray:
-    """Convex coordinates of ``rho`` in the box, shape ``(2**p,)``, sum 1, vertex order as
-    :func:`box_vertices`. ``rho`` outside the box is clipped to it."""
+def multilinear_weights(rho: Any, bounds: Any) -> FloatArray:
+    """Convex coordinates of ``rho`` in the box, vertex order as :func:`box_vertices`.
+
+    Parameters
+    ----------
+    rho : float or array_like, shape (p,)
+        Parameter value; outside the box it is clipped to it.
+    bounds : array_like, shape (p, 2)
+        ``(lo, hi)`` of each parameter, ``lo < hi``.
+
+    Returns
+    -------
+    ndarray, shape (2**p,)
+        Non-negative weights summing to 1.
+    """
     b = _check_bounds(bounds)
     rho = np.atleast_1d(np.asarray(rho, dtype=float))
     if rho.shape != (b.shape[0],):
@@ -65,14 +95,22 @@ def multilinear_weights(rho, bounds) -> np.ndarray:
     return w
 
 
-def interpolate_plants(plants: list[Plant], weights) -> Plant:
-    """``sum_k w_k P_k`` blockwise."""
+def interpolate_plants(plants: list[Plant], weights: Any) -> Plant:
+    """``sum_k w_k P_k`` blockwise.
+
+    Parameters
+    ----------
+    plants : list of Plant
+        Vertex plants (same dimensions).
+    weights : array_like, shape (len(plants),)
+        Convex weights (e.g. :func:`multilinear_weights`).
+    """
     w = np.asarray(weights, dtype=float)
-    fields = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
-    return Plant(*(sum(wk * getattr(p, f) for wk, p in zip(w, plants)) for f in fields))
+    return Plant(*(sum(wk * getattr(p, f) for wk, p in zip(w, plants)) for f in BLOCKS))
 
 
-def add_input_filter(vertices, tau: float, ncon: int, nmeas: int, u_weight=None):
+def add_input_filter(vertices: list[control.StateSpace], tau: float, ncon: int, nmeas: int,
+                     u_weight: Any = None) -> list[control.StateSpace]:
     """Put ``u_f' = (u - u_f) / tau`` in front of each vertex plant.
 
     The filter state ``u_f`` (ncon states) is appended to the plant state, the plant is
@@ -89,6 +127,7 @@ def add_input_filter(vertices, tau: float, ncon: int, nmeas: int, u_weight=None)
     tau : float
         Filter time constant, s.
     ncon, nmeas : int
+        Number of control inputs (last inputs) and measurements (last outputs).
     u_weight : array_like, optional
         Extra performance outputs ``u_weight @ u`` (a weight on the new input, which keeps
         D12 full column rank; ``z`` already contains ``D12 u_f`` through the state).
@@ -149,17 +188,30 @@ class PolytopicResult:
     _k0: list = field(default_factory=list, repr=False)
     _d22: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
 
-    def controller_at(self, weights):
-        """Controller for convex vertex weights (``sum = 1``), as ``control.StateSpace``."""
+    def controller_at(self, weights: Any) -> control.StateSpace:
+        """Controller for convex vertex weights, as ``control.StateSpace``.
+
+        Parameters
+        ----------
+        weights : array_like, shape (2**p,)
+            Non-negative vertex weights summing to 1 (vertex order of the input).
+        """
         w = np.asarray(weights, dtype=float)
-        if w.shape != (len(self._k0),) or np.any(w < -1e-12) or abs(w.sum() - 1) > 1e-9:
+        neg_tol, sum_tol = WEIGHT_ATOL
+        if w.shape != (len(self._k0),) or np.any(w < -neg_tol) or abs(w.sum() - 1) > sum_tol:
             raise UsageError(f"weights must be {len(self._k0)} non-negative numbers summing "
                              "to 1")
         K = d22_transform(Controller.combine(self._k0, w), self._d22)
         return K.to_statespace()
 
-    def controller_at_rho(self, rho):
-        """Controller at parameter value ``rho`` (needs ``bounds``)."""
+    def controller_at_rho(self, rho: Any) -> control.StateSpace:
+        """Controller at a parameter value (needs ``bounds``).
+
+        Parameters
+        ----------
+        rho : float or array_like, shape (p,)
+            Parameter value, clipped to the box.
+        """
         if self.bounds is None:
             raise UsageError("no bounds were given; use controller_at(weights)")
         return self.controller_at(multilinear_weights(rho, self.bounds))
@@ -204,9 +256,9 @@ def _grid_checker(plants, bounds, plant_at, grid_points, opts, region):
     return check
 
 
-def hinfsyn_polytopic(vertices, nmeas: int, ncon: int, bounds=None,
-                      plant_at: Callable | None = None, grid_points: int = 5,
-                      **options) -> PolytopicResult:
+def hinfsyn_polytopic(vertices: list[control.StateSpace], nmeas: int, ncon: int,
+                      bounds: Any = None, plant_at: Callable[[Any], Any] | None = None,
+                      grid_points: int = 5, **options: Any) -> PolytopicResult:
     """Polytopic LPV H-inf synthesis: common (X, Y), one controller per vertex.
 
     Parameters
@@ -216,6 +268,7 @@ def hinfsyn_polytopic(vertices, nmeas: int, ncon: int, bounds=None,
         :func:`box_vertices` (first parameter slowest). B2, C2, D12, D21 and D22 must be
         the same at every vertex (else :class:`UsageError`; see :func:`add_input_filter`).
     nmeas, ncon : int
+        Number of measurements (last outputs) and control inputs (last inputs).
     bounds : list of (lo, hi), optional
         The parameter box; used for the interior grid check and ``controller_at_rho``.
         Without it the grid is laid out in normalised coordinates ``[0, 1]^p``.

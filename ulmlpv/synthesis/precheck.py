@@ -20,13 +20,23 @@ close a mode is. Pure functions of the plant matrices; no solver.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
 
 #: relative PBH margin below which a mode counts as uncontrollable / unobservable
 PBH_TOL = 1e-7
+#: |Im s| below this fraction of max(1, |s|) prints a mode as real
+REAL_MODE_RTOL = 1e-9
+#: a fixed mode is attributed to at most this many states ...
+MODE_STATES_MAX = 3
+#: ... each carrying at least this fraction of the largest eigenvector entry
+MODE_STATE_SHARE = 0.2
+#: strictness margin of the placement LMIs of :func:`region_placeable`
+PLACEMENT_EPS = 1e-6
 
 
 @dataclass(frozen=True)
@@ -55,10 +65,12 @@ class FixedMode:
     states: tuple[str, ...] = ()
 
     def describe(self) -> str:
+        """One sentence: the mode, its states, why it is fixed and which bound it breaks."""
         why = " and ".join(w for w, f in (("uncontrollable from the control input", self.uncontrollable),
                                           ("unobservable from the measurement", self.unobservable)) if f)
         lam = self.eigenvalue
-        s = f"{lam.real:.4g}" if abs(lam.imag) < 1e-9 * max(1.0, abs(lam)) else f"{lam.real:.4g}{lam.imag:+.4g}j"
+        real = abs(lam.imag) < REAL_MODE_RTOL * max(1.0, abs(lam))
+        s = f"{lam.real:.4g}" if real else f"{lam.real:.4g}{lam.imag:+.4g}j"
         where = f" (states {', '.join(self.states)})" if self.states else ""
         return f"mode s = {s} rad/s{where} is {why} and lies outside the region: {self.violation}"
 
@@ -83,7 +95,20 @@ def region_violation(lam: complex, max_modulus: float | None = None, min_decay: 
 
 
 def pbh_margin(A: np.ndarray, M: np.ndarray, lam: complex, controllability: bool) -> float:
-    """Relative PBH margin: sigma_min([A - lam I, M]) (or of [A - lam I; M]) over max(1, ||[A, M]||)."""
+    """Relative PBH margin of the mode ``lam``: 0 when it is exactly fixed.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        State matrix.
+    M : ndarray
+        ``B2`` (shape (n, nu)) for controllability, ``C2`` (shape (ny, n)) for observability.
+    lam : complex
+        The eigenvalue of A, rad/s.
+    controllability : bool
+        True: ``sigma_min([A - lam I, M]) / max(1, ||[A, M]||)``; False: the same of
+        ``[A - lam I; M]`` over ``max(1, ||[A; M]||)``.
+    """
     n = A.shape[0]
     shifted = A - lam * np.eye(n)
     K = np.hstack([shifted, M]) if controllability else np.vstack([shifted, M])
@@ -92,13 +117,15 @@ def pbh_margin(A: np.ndarray, M: np.ndarray, lam: complex, controllability: bool
     return float(s[-1]) / scale
 
 
-def fixed_modes(A, B2, C2, max_modulus: float | None = None, min_decay: float | None = None,
-                min_damping: float | None = None, state_names=(), tol: float = PBH_TOL) -> list[FixedMode]:
+def fixed_modes(A: Any, B2: Any, C2: Any, max_modulus: float | None = None, min_decay: float | None = None,
+                min_damping: float | None = None, state_names: Sequence[str] = (),
+                tol: float = PBH_TOL) -> list[FixedMode]:
     """The modes of A outside the region that are uncontrollable from B2 or unobservable from C2.
 
     Parameters
     ----------
     A : ndarray (n, n)
+        State matrix (rad/s).
     B2 : ndarray (n, nu)
         Control-input matrix.
     C2 : ndarray (ny, n)
@@ -124,21 +151,40 @@ def fixed_modes(A, B2, C2, max_modulus: float | None = None, min_decay: float | 
         if cm > tol and om > tol:
             continue
         w = np.abs(vecs[:, i])
-        names = tuple(state_names[j] for j in np.argsort(-w)[:3] if w[j] >= 0.2 * w.max()) if len(state_names) else ()
+        names = (tuple(state_names[j] for j in np.argsort(-w)[:MODE_STATES_MAX]
+                       if w[j] >= MODE_STATE_SHARE * w.max()) if len(state_names) else ())
         out.append(FixedMode(complex(lam), cm <= tol, om <= tol, cm, om, bad, names))
     return out
 
 
-def open_loop_modes_outside(A, max_modulus: float | None = None, min_decay: float | None = None,
+def open_loop_modes_outside(A: Any, max_modulus: float | None = None, min_decay: float | None = None,
                             min_damping: float | None = None) -> list[complex]:
-    """Eigenvalues of A outside the region (controllable or not): the ones a controller must move."""
+    """Eigenvalues of A outside the region (controllable or not): the ones a controller must move.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix.
+    max_modulus : float, optional
+        Largest closed-loop pole modulus, rad/s.
+    min_decay : float, optional
+        Smallest decay rate (``Re s < -min_decay``), 1/s.
+    min_damping : float, optional
+        Smallest damping ratio.
+
+    Returns
+    -------
+    list of complex
+        One of each conjugate pair (the one with ``Im >= 0``).
+    """
     return [complex(lam) for lam in np.linalg.eigvals(np.asarray(A, float))
             if region_violation(lam, max_modulus, min_decay, min_damping) is not None and np.imag(lam) >= 0
             and math.isfinite(abs(lam))]
 
 
-def region_placeable(As, Bs, max_modulus: float | None = None, min_decay: float | None = None,
-                     min_damping: float | None = None, eps: float = 1e-6) -> str:
+def region_placeable(As: Sequence[Any], Bs: Sequence[Any], max_modulus: float | None = None,
+                     min_decay: float | None = None, min_damping: float | None = None,
+                     eps: float = PLACEMENT_EPS) -> str:
     """Can one quadratic Lyapunov matrix put ``A_i + B W_i R^{-1}`` in the region at every vertex?
 
     Solves, for R = R^T >= I and free W_i (one per vertex), with M_i = A_i R + B_i W_i,
@@ -155,8 +201,27 @@ def region_placeable(As, Bs, max_modulus: float | None = None, min_decay: float 
     by the best margin t (every LMI <= -t I, R >= t I, trace R = 1): a strictly feasible
     point would give t > 0, so only an optimal t <= 0 counts (measured: -2.4e-10 for the
     ShiftCar ULM design at alpha = 5, against +5.5e-7 at alpha = 10, which synthesises).
-    Returns ``"feasible"``, ``"infeasible"`` or ``"unknown"`` (numerically undecided: do
-    not refuse).
+
+    Parameters
+    ----------
+    As : sequence of array_like, each (n, n)
+        Vertex state matrices (or their transposes for the Y side).
+    Bs : sequence of array_like, each (n, m)
+        Vertex input matrices B2 (or C2 transposed for the Y side).
+    max_modulus : float, optional
+        Largest pole modulus r, rad/s.
+    min_decay : float, optional
+        Smallest decay rate a, 1/s.
+    min_damping : float, optional
+        Smallest damping ratio (sector half-angle ``arccos min_damping``).
+    eps : float
+        Strictness margin of the feasibility LMIs.
+
+    Returns
+    -------
+    str
+        ``"feasible"``, ``"infeasible"`` or ``"unknown"`` (numerically undecided: do not
+        refuse).
     """
     verdict = _placement_feasibility(As, Bs, max_modulus, min_decay, min_damping, eps)
     if verdict != "infeasible":

@@ -16,23 +16,50 @@ and can be interpolated.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ulmlpv.errors import NumericalError
 from ulmlpv.synthesis.plant import Controller, Plant
 from ulmlpv.synthesis.scaling import balance_diagonal
 
-__all__ = ["split_mn", "reconstruct", "d22_transform", "balance_controllers"]
+__all__ = ["split_mn", "reconstruct", "d22_transform", "balance_controllers", "SINGULAR_SIGMA",
+           "D22_MAX_COND"]
+
+FloatArray = NDArray[np.float64]
+#: ``I - X Y`` with a smallest singular value at or below this is singular (the
+#: verification judges every larger one).
+SINGULAR_SIGMA = 1e-300
+#: ``I + Dk D22`` worse conditioned than this makes the D22 loop transformation ill-posed.
+D22_MAX_COND = 1e12
 
 
-def split_mn(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Balanced factors ``M, N`` of ``I - X Y`` and their conditioning."""
+def split_mn(X: FloatArray, Y: FloatArray) -> tuple[FloatArray, FloatArray, dict[str, float]]:
+    """Balanced factors ``M, N`` of ``I - X Y`` and their conditioning.
+
+    Parameters
+    ----------
+    X, Y : ndarray, shape (n, n)
+        The Lyapunov pair.
+
+    Returns
+    -------
+    M, N : ndarray, shape (n, n)
+        ``M = U S^1/2``, ``N = V S^1/2`` from ``I - X Y = U S V^T``.
+    info : dict
+        ``cond_I_minus_XY``, ``cond_M`` (= cond N), ``cond_X``, ``cond_Y``.
+
+    Raises
+    ------
+    NumericalError
+        ``I - X Y`` is singular (the pair is on the coupling boundary).
+    """
     n = X.shape[0]
     if n == 0:  # static controller: nothing to split
         return np.zeros((0, 0)), np.zeros((0, 0)), {"cond_I_minus_XY": 1.0, "cond_M": 1.0,
                                                     "cond_X": 1.0, "cond_Y": 1.0}
     IXY = np.eye(n) - X @ Y
     U, s, Vt = np.linalg.svd(IXY)
-    if not s[-1] > 1e-300 or not np.isfinite(s[0]):  # verification judges the rest
+    if not s[-1] > SINGULAR_SIGMA or not np.isfinite(s[0]):  # verification judges the rest
         raise NumericalError("I - XY is singular: the Lyapunov pair sits on the coupling "
                              "boundary (gamma too close to its optimum)",
                              hint="increase gamma_backoff",
@@ -45,8 +72,21 @@ def split_mn(X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict
     return M, N, info
 
 
-def reconstruct(P: Plant, X, Y, Ah, Bh, Ch, Dh, M, N) -> Controller:
-    """Controller at one vertex (plant with D22 = 0)."""
+def reconstruct(P: Plant, X: FloatArray, Y: FloatArray, Ah: FloatArray, Bh: FloatArray,
+                Ch: FloatArray, Dh: FloatArray, M: FloatArray, N: FloatArray) -> Controller:
+    """Controller at one vertex (plant with D22 = 0): the inversion of the module doc.
+
+    Parameters
+    ----------
+    P : Plant
+        Scaled vertex plant, D22 = 0.
+    X, Y : ndarray, shape (n, n)
+        The Lyapunov pair.
+    Ah, Bh, Ch, Dh : ndarray, shapes (n, n), (n, ny), (nu, n), (nu, ny)
+        The transformed controller variables of this vertex.
+    M, N : ndarray, shape (n, n)
+        Factors with ``M N^T = I - X Y`` (:func:`split_mn`).
+    """
     A, B2, C2 = P.A, P.B2, P.C2
     Dk = Dh
     # Ck M^T = Ch - Dk C2 X  ->  Ck = (Ch - Dk C2 X) M^-T
@@ -62,13 +102,25 @@ def d22_transform(K0: Controller, D22: np.ndarray) -> Controller:
 
     K0 was designed for ``y0 = y - D22 u``; closing ``u = K0 (y - D22 u)`` gives the
     realisation below, valid when ``I + Dk D22`` is invertible.
+
+    Parameters
+    ----------
+    K0 : Controller
+        Controller designed for the plant with D22 = 0.
+    D22 : ndarray, shape (ny, nu)
+        The plant's feedthrough u -> y (all zero: K0 is returned).
+
+    Raises
+    ------
+    NumericalError
+        ``I + Dk D22`` is worse conditioned than :data:`D22_MAX_COND`.
     """
     if not np.any(D22):
         return K0
     nu = K0.D.shape[0]
     E = np.eye(nu) + K0.D @ D22
     c = np.linalg.cond(E)
-    if not np.isfinite(c) or c > 1e12:
+    if not np.isfinite(c) or c > D22_MAX_COND:
         raise NumericalError("I + Dk D22 is singular: the loop transformation for D22 != 0 "
                              "is ill-posed", details={"cond": float(c)})
     Ei = np.linalg.inv(E)
@@ -84,6 +136,11 @@ def balance_controllers(Ks: list[Controller]) -> list[Controller]:
 
     Same transfer functions; entries of comparable size, which matters once the
     controller is discretised and run in floating point.
+
+    Parameters
+    ----------
+    Ks : list of Controller
+        Vertex controllers sharing one state basis (it stays shared).
     """
     n = Ks[0].A.shape[0]
     if n == 0:

@@ -160,7 +160,13 @@ def collect(job: RiccatiJob) -> dict:
 
 
 def cancel(job: RiccatiJob | None) -> None:
-    """Kill the subprocess if it is still running (no-op once collected)."""
+    """Kill the subprocess if it is still running (no-op once collected).
+
+    Parameters
+    ----------
+    job : RiccatiJob or None
+        From :func:`start` (None: nothing was started).
+    """
     if job is not None and job.timer is not None:
         job.timer.cancel()
     if job is None or job.proc is None or job.proc.poll() is not None:

@@ -18,6 +18,7 @@ vertex-independent.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,15 +40,33 @@ BALANCE_GAIN = 0.95
 
 @dataclass(frozen=True)
 class Scaling:
-    """``x = T x_s``, ``u = Su u_s``, ``y = Sy y_s``, ``z_s = z / cz`` (T, Su, Sy diagonal,
-    stored as vectors)."""
+    """``x = T x_s``, ``u = Su u_s``, ``y = Sy y_s``, ``z_s = z / cz``.
 
-    T: np.ndarray
-    Su: np.ndarray
-    Sy: np.ndarray
+    Attributes
+    ----------
+    T : ndarray, shape (n,)
+        Diagonal of the state scaling (powers of two).
+    Su : ndarray, shape (nu,)
+        Diagonal of the input scaling.
+    Sy : ndarray, shape (ny,)
+        Diagonal of the measurement scaling.
+    cz : float
+        Common factor of the performance outputs; gamma scales by ``1 / cz``.
+    """
+
+    T: FloatArray
+    Su: FloatArray
+    Sy: FloatArray
     cz: float = 1.0
 
     def apply(self, P: Plant) -> Plant:
+        """The scaled plant (same H-inf problem, gamma divided by ``cz``).
+
+        Parameters
+        ----------
+        P : Plant
+            Plant in original coordinates.
+        """
         t, ti = self.T, 1.0 / self.T
         su, sy_i, czi = self.Su, 1.0 / self.Sy, 1.0 / self.cz
         return Plant(
@@ -63,21 +82,41 @@ class Scaling:
         )
 
     def unscale_controller(self, K: Controller) -> Controller:
-        """Controller for the original plant from one designed for the scaled plant."""
+        """Controller for the original plant from one designed for the scaled plant.
+
+        Parameters
+        ----------
+        K : Controller
+            Controller of the scaled plant (its state is not scaled: ``K = Su K_s Sy^-1``).
+        """
         syi = 1.0 / self.Sy
         return Controller(K.A, K.B * syi[None, :], self.Su[:, None] * K.C,
                           self.Su[:, None] * K.D * syi[None, :])
 
     def unscale_gamma(self, gamma_s: float) -> float:
+        """gamma of the original plant from that of the scaled one.
+
+        Parameters
+        ----------
+        gamma_s : float
+            Level in the scaled units (``z_s = z / cz``).
+        """
         return gamma_s * self.cz
 
 
 def identity_scaling(P: Plant) -> Scaling:
+    """The scaling that changes nothing, sized for ``P``.
+
+    Parameters
+    ----------
+    P : Plant
+        Gives n, nu and ny.
+    """
     n, nw, nu, nz, ny = P.dims
     return Scaling(np.ones(n), np.ones(nu), np.ones(ny), 1.0)
 
 
-def _pow2(v):
+def _pow2(v: Any) -> Any:
     """The power of two nearest ``v`` on a log scale (elementwise)."""
     return 2.0 ** np.round(np.log2(v))
 
@@ -134,6 +173,19 @@ def compute_scaling(plants: list[Plant], balance_states: bool = True, scale_io: 
 
     The elementwise maximum of |.| over the vertices is balanced, so one vertex with large
     entries is not made worse to help another.
+
+    Parameters
+    ----------
+    plants : list of Plant
+        One plant or the vertices (D22 is not used).
+    balance_states : bool
+        Balance the state coordinates (:func:`balance_diagonal`), then normalise their
+        geometric mean to a power of two near 1.
+    scale_io : bool
+        Scale u and y so that the columns of ``[B2; D12]`` and the rows of ``[C2, D21]``
+        have norm ~1 (powers of two).
+    max_sweeps : int
+        Sweeps of the state balancing at most.
     """
     absmax = {f: np.max([np.abs(getattr(p, f)) for p in plants], axis=0)
               for f in ("A", "B1", "B2", "C1", "C2", "D12", "D21")}

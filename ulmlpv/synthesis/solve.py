@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import clarabel
 import cvxpy as cp
@@ -77,17 +78,21 @@ def _pad(M, nv):
     return sp.hstack([M, sp.csc_matrix((M.shape[0], nv - M.shape[1]))], format="csc")
 
 
-def solve(prob: LMIProblem, backend: str = "clarabel", tolerances: dict | None = None,
+def solve(prob: LMIProblem, backend: str = "clarabel", tolerances: dict[str, Any] | None = None,
           verbose: bool = False) -> SolveResult:
     """Solve ``prob``; never raises on solver failure (the status says what happened).
 
     Parameters
     ----------
     prob : LMIProblem
+        The problem as data.
     backend : {"clarabel", "cvxpy"}
+        Direct Clarabel assembly, or the same data through cvxpy (a cross-check).
     tolerances : dict, optional
         Clarabel settings (``tol_gap_abs``, ``tol_gap_rel``, ``tol_feas``, ``max_iter``,
         ...) overriding :data:`DEFAULT_TOLERANCES`.
+    verbose : bool
+        Let the solver print its iterations.
     """
     tol = dict(DEFAULT_TOLERANCES)
     tol.update(tolerances or {})

@@ -9,18 +9,35 @@ reported separately (``LMIProblem.lmi_eigs``).
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
+from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.norms import hinfnorm
 from ulmlpv.synthesis.plant import Controller, Plant
 
 __all__ = ["closed_loop", "check_closed_loop"]
 
+FloatArray = NDArray[np.float64]
 
-def closed_loop(P: Plant, K: Controller):
+
+def closed_loop(P: Plant, K: Controller
+                ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Closed loop of ``P`` with ``u = K y`` (positive feedback, D22 included).
 
-    Returns ``(A, B, C, D)`` with state ``[x; xk]``, input w, output z.
+    Parameters
+    ----------
+    P : Plant
+        The plant.
+    K : Controller
+        The controller (``I - D22 Dk`` must be invertible).
+
+    Returns
+    -------
+    (A, B, C, D)
+        State ``[x; xk]``, input w, output z.
     """
     ny = P.D22.shape[0]
     E = np.eye(ny) - P.D22 @ K.D  # y = E^-1 (C2 x + D22 Ck xk + D21 w)
@@ -41,14 +58,22 @@ def closed_loop(P: Plant, K: Controller):
 
 
 def check_closed_loop(P: Plant, K: Controller, gamma: float, rtol: float = 1e-3,
-                      region=None, stability_margin: float = 0.0) -> dict:
+                      region: PoleRegion | None = None, stability_margin: float = 0.0
+                      ) -> dict[str, Any]:
     """Stability, norm and pole-region figures of one closed loop.
 
     Parameters
     ----------
+    P : Plant
+        The plant (original coordinates, D22 included).
+    K : Controller
+        The controller, ``u = K y``.
     gamma : float
         The level the synthesis claims; passes if ``norm <= gamma (1 + rtol)``.
+    rtol : float
+        Relative slack of the norm check.
     region : PoleRegion, optional
+        Pole region the closed-loop poles must lie in.
     stability_margin : float
         Require ``max Re(eig) < -stability_margin`` (rad/s).
     """
@@ -56,7 +81,7 @@ def check_closed_loop(P: Plant, K: Controller, gamma: float, rtol: float = 1e-3,
     ev = np.linalg.eigvals(A) if A.size else np.zeros(0)
     max_re = float(np.max(ev.real)) if ev.size else -np.inf
     stable = bool(max_re < -stability_margin)
-    out = {"stable": stable, "max_real_pole": max_re,
+    out: dict[str, Any] = {"stable": stable, "max_real_pole": max_re,
            "max_pole_modulus": float(np.max(np.abs(ev))) if ev.size else 0.0}
     if stable:
         nrm, ninfo = hinfnorm(A, B, C, D)

@@ -151,6 +151,7 @@ def _assemble(Ap, Bu, Bd, Ca, Da, Gx, Gw, Af, Bf, mode: str):
 
 
 def _mode(acceleration: str, filter_acceleration: bool) -> str:
+    """The acceleration mode of :func:`ulmlpv.ulm.law.ulm_law_rows`."""
     if acceleration == "estimated":
         return "estimated"
     return "filtered" if filter_acceleration else "raw"
@@ -162,18 +163,36 @@ def extended_continuous(
 ) -> LinearModel:
     """The continuous extended model used for synthesis (original coordinates).
 
-    ``kind``/``tau``/``T``: the filter G (:class:`ulmlpv.ulm.filters.UlmFilter`), in its
-    continuous form with the discrete filter's mean delay; ``acceleration``: "measured"
-    (a_m, through G when ``filter_acceleration``) or "estimated" (G_f on the speed).
+    The filter G is in its continuous form with the discrete filter's mean delay
+    (:meth:`ulmlpv.ulm.filters.UlmFilter.continuous`).
+
+    Parameters
+    ----------
+    model : DesignModel
+        Nominal mass, drag and actuator time constant.
+    b : float
+        Frozen pedal-to-force gain, N per % pedal.
+    P_d : float
+        Frozen speed at which the drag is linearised, m/s.
+    alpha : float
+        ULM gain in the paper's units, m/s^2 per full pedal.
+    form : {"feedforward", "disturbance"}
+        Placement of u_nomref in the law (:data:`ulmlpv.ulm.law.FORMS`).
+    h : float
+        Controller sample time, s.
+    kind : {"delay", "lag", "paper"}
+        The filter G (:class:`ulmlpv.ulm.filters.UlmFilter`).
+    tau : float
+        Time constant of the lag, s.
+    T : float
+        Time constant of the paper's filter (eqs. 18-19), s.
+    acceleration : {"measured", "estimated"}
+        a_m measured, or estimated by G_f on the speed (needs ``kind="paper"``).
+    filter_acceleration : bool
+        Pass the measured a_m (and a_ref) through G as well.
     """
-    f = _setup(kind, tau, T, h, acceleration)
-    mode = _mode(acceleration, filter_acceleration)
-    A, Bu, Bd, Ca, Da = model.matrices(b, P_d)
-    Af, Bf, Clp, Cder = f.continuous()
-    Gx, Gw = ulm_law_rows(Ca, Da, alpha_pct(alpha), form, Clp, Cder, mode)
-    Ae, Be, Beu = _assemble(A, Bu, Bd, Ca, Da, Gx, Gw, Af, Bf, mode)
-    C, D, Du = _outputs(Ca, Da, Gx, Gw)
-    return LinearModel(Ae, Be, Beu, C, D, Du, None, _names(f.order, mode), _INPUTS, _OUTPUTS)
+    return _extended(model, b, P_d, alpha, form, h, _setup(kind, tau, T, h, acceleration),
+                     _mode(acceleration, filter_acceleration), discrete=False)
 
 
 def extended_discrete(
@@ -183,22 +202,80 @@ def extended_discrete(
     """The discrete extended model: exactly what the run-time code computes at sample time h.
 
     X[k] = [v[k], F[k], z_u[k], z_n[k] (, z_a[k], z_r[k])], each filter state already containing
-    its input of sample k-1; w[k] = [a_ref[k], u_nomref[k], d[k]], d held over the sample.
+    its input of sample k-1; w[k] = [a_ref[k], u_nomref[k], d[k]], d held over the sample (ZOH).
+
+    Parameters
+    ----------
+    model : DesignModel
+        Nominal mass, drag and actuator time constant.
+    b : float
+        Frozen pedal-to-force gain, N per % pedal.
+    P_d : float
+        Frozen speed at which the drag is linearised, m/s.
+    alpha : float
+        ULM gain in the paper's units, m/s^2 per full pedal.
+    form : {"feedforward", "disturbance"}
+        Placement of u_nomref in the law (:data:`ulmlpv.ulm.law.FORMS`).
+    h : float
+        Controller sample time, s.
+    kind : {"delay", "lag", "paper"}
+        The filter G (:class:`ulmlpv.ulm.filters.UlmFilter`).
+    tau : float
+        Time constant of the lag, s.
+    T : float
+        Time constant of the paper's filter (eqs. 18-19), s.
+    acceleration : {"measured", "estimated"}
+        a_m measured, or estimated by G_f on the speed (needs ``kind="paper"``).
+    filter_acceleration : bool
+        Pass the measured a_m (and a_ref) through G as well.
     """
-    f = _setup(kind, tau, T, h, acceleration)
-    mode = _mode(acceleration, filter_acceleration)
+    return _extended(model, b, P_d, alpha, form, h, _setup(kind, tau, T, h, acceleration),
+                     _mode(acceleration, filter_acceleration), discrete=True)
+
+
+def _extended(model: DesignModel, b: float, P_d: float, alpha: float, form: str, h: float,
+              f: UlmFilter, mode: str, discrete: bool) -> LinearModel:
+    """The one substitution of the law into the plant and filter rows (module doc), with the
+    plant and G discretised (ZOH at ``h``) or continuous."""
     A, Bu, Bd, Ca, Da = model.matrices(b, P_d)
-    Afd, Bfd, Clp, Cder = f.discrete()
+    Af, Bf, Clp, Cder = f.discrete() if discrete else f.continuous()
     Gx, Gw = ulm_law_rows(Ca, Da, alpha_pct(alpha), form, Clp, Cder, mode)
-    Ad, Bud_d = zoh(A, np.hstack([Bu, Bd]), h)
-    Ae, Be, Beu = _assemble(Ad, Bud_d[:, :1], Bud_d[:, 1:], Ca, Da, Gx, Gw, Afd, Bfd, mode)
+    if discrete:
+        Ad, Bud_d = zoh(A, np.hstack([Bu, Bd]), h)
+        A, Bu, Bd = Ad, Bud_d[:, :1], Bud_d[:, 1:]
+    Ae, Be, Beu = _assemble(A, Bu, Bd, Ca, Da, Gx, Gw, Af, Bf, mode)
     C, D, Du = _outputs(Ca, Da, Gx, Gw)
-    return LinearModel(Ae, Be, Beu, C, D, Du, h, _names(f.order, mode), _INPUTS, _OUTPUTS)
+    return LinearModel(Ae, Be, Beu, C, D, Du, h if discrete else None, _names(f.order, mode),
+                       _INPUTS, _OUTPUTS)
 
 
-def simulate_linear(sys: LinearModel, w: np.ndarray, u_lpv: np.ndarray, x0: np.ndarray | None = None) -> dict:
-    """Step a discrete LinearModel: returns states (N+1, n) and outputs (N, 3)."""
-    assert sys.dt is not None, "simulate_linear takes a discrete model"
+def simulate_linear(sys: LinearModel, w: np.ndarray, u_lpv: np.ndarray,
+                    x0: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Step a discrete LinearModel.
+
+    Parameters
+    ----------
+    sys : LinearModel
+        A discrete model (``dt`` set, e.g. :func:`extended_discrete`).
+    w : ndarray, shape (N, 3)
+        Exogenous inputs ``[a_ref, u_nomref, d]`` per sample (m/s^2, %, m/s^2).
+    u_lpv : ndarray, shape (N,)
+        LPV control input per sample, % pedal.
+    x0 : ndarray, shape (n,), optional
+        Initial state (default 0).
+
+    Returns
+    -------
+    dict
+        ``x``: states, shape (N + 1, n); ``y``: outputs ``[v, u, a_m]``, shape (N, 3).
+
+    Raises
+    ------
+    ValueError
+        ``sys`` is continuous.
+    """
+    if sys.dt is None:
+        raise ValueError("simulate_linear takes a discrete model")
     N = w.shape[0]
     x = np.zeros(sys.A.shape[0]) if x0 is None else np.array(x0, float)
     X = np.zeros((N + 1, x.size))

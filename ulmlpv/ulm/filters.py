@@ -25,7 +25,17 @@ from scipy.linalg import expm
 
 
 def lag_pole(h: float, kind: str, tau: float) -> float:
-    """phi of the discrete G_u recursion (dimensionless, in [0, 1))."""
+    """phi of the discrete G_u recursion (dimensionless, in [0, 1)).
+
+    Parameters
+    ----------
+    h : float
+        Controller sample time, s.
+    kind : {"delay", "lag"}
+        One-sample delay (phi = 0) or first-order lag with that delay (phi = exp(-h/tau)).
+    tau : float
+        Time constant of the lag, s (unused for the delay).
+    """
     if kind == "delay":
         return 0.0
     if kind == "lag":
@@ -42,6 +52,15 @@ def equivalent_tau(h: float, kind: str, tau: float) -> float:
     (1 - phi) * s per sample, a rate (1 - phi)/h; a continuous lag tau_eq gives
     s/tau_eq. Matching: tau_eq = h / (1 - exp(-h/tau)). For tau = h this is
     1.58 h, not h: a continuous model with tau would overstate the gain by 1.58x.
+
+    Parameters
+    ----------
+    h : float
+        Controller sample time, s.
+    kind : {"delay", "lag"}
+        The discrete filter (see :func:`lag_pole`); the delay gives ``tau_eq = h``.
+    tau : float
+        Time constant of the discrete lag, s.
     """
     return h / (1.0 - lag_pole(h, kind, tau))
 

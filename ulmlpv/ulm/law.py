@@ -43,27 +43,79 @@ from numba import njit  # the scalar law is compiled into the closed-loop kernel
 FORMS = {"feedforward": 1.0, "disturbance": 0.0}
 
 
+#: Percent per full pedal: the paper normalises the pedal to 1 (Fig. 7), ulmlpv runs it in %.
+PCT_PER_FULL_PEDAL = 100.0
+
+
 def alpha_pct(alpha: float) -> float:
-    """alpha in m/s^2 per % pedal from the paper's m/s^2 per full pedal."""
-    return alpha / 100.0
+    """alpha in m/s^2 per % pedal from the paper's m/s^2 per full pedal.
+
+    Parameters
+    ----------
+    alpha : float
+        m/s^2 per full pedal.
+    """
+    return alpha / PCT_PER_FULL_PEDAL
 
 
 @njit(cache=True)
 def filter_step(g_prev: float, u_prev: float, phi: float) -> float:
-    """One sample of G_u: g[k] = phi g[k-1] + (1 - phi) u[k-1]."""
+    """One sample of G_u: g[k] = phi g[k-1] + (1 - phi) u[k-1].
+
+    Parameters
+    ----------
+    g_prev : float
+        Filter output of the previous sample, g[k-1] (% pedal).
+    u_prev : float
+        Filter input of the previous sample, u[k-1] (% pedal).
+    phi : float
+        Pole of the recursion (:func:`ulmlpv.ulm.filters.lag_pole`), in [0, 1).
+    """
     return phi * g_prev + (1.0 - phi) * u_prev
 
 
 @njit(cache=True)
 def delta_hat(a_m: float, a_ref: float, g_u: float, g_nom: float, alpha_pct: float) -> float:
-    """Estimate of Delta = F - F_nom (m/s^2) from the error dynamics edot = Delta + alpha u_tilde."""
+    """Estimate of Delta = F - F_nom (m/s^2) from the error dynamics edot = Delta + alpha u_tilde.
+
+    Parameters
+    ----------
+    a_m : float
+        Measured longitudinal acceleration, m/s^2.
+    a_ref : float
+        Reference acceleration, m/s^2.
+    g_u : float
+        G_u of the past applied pedal, %.
+    g_nom : float
+        G_u of u_nomref, %.
+    alpha_pct : float
+        ULM gain, m/s^2 per % pedal.
+    """
     return (a_m - a_ref) - alpha_pct * (g_u - g_nom)
 
 
 @njit(cache=True)
 def ulm_control(a_m: float, a_ref: float, u_nomref: float, g_u: float, g_nom: float, alpha_pct: float,
                 c_ff: float) -> float:
-    """u_ULM (% pedal) of the law above."""
+    """u_ULM (% pedal) of the law above.
+
+    Parameters
+    ----------
+    a_m : float
+        Measured longitudinal acceleration, m/s^2.
+    a_ref : float
+        Reference acceleration, m/s^2.
+    u_nomref : float
+        Nominal reference pedal (feedforward), %.
+    g_u : float
+        G_u of the past applied pedal, %.
+    g_nom : float
+        G_u of u_nomref, %.
+    alpha_pct : float
+        ULM gain, m/s^2 per % pedal.
+    c_ff : float
+        Feedforward coefficient of u_nomref (:data:`FORMS`: 1 feedforward, 0 disturbance).
+    """
     return c_ff * u_nomref - delta_hat(a_m, a_ref, g_u, g_nom, alpha_pct) / alpha_pct
 
 
