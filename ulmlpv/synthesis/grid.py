@@ -90,7 +90,7 @@ from ulmlpv.synthesis.polytope import multilinear_weights
 from ulmlpv.synthesis.reconstruct import d22_transform, reconstruct, split_mn
 from ulmlpv.synthesis.scaling import Scaling
 from ulmlpv.synthesis.solve import SolveResult
-from ulmlpv.synthesis.verify import check_closed_loop, closed_loop
+from ulmlpv.synthesis.verify import check_frozen_loops, closed_loop
 
 __all__ = ["hinfsyn_grid", "GridResult", "GridOptions", "tensor_axes", "FALLBACK_COUPLING",
            "GRID_RETRIES"]
@@ -717,32 +717,18 @@ def _verify(st, G, R, dense, plant_raw, gamma, g_s, opts, gopts, region):
     gw, vw, worst = min(diss, key=lambda t: t[2])
     design = {"worst_rel_margin": worst, "rho": G[gw].tolist(), "rho_dot": R[vw].tolist(),
               "ok": bool(worst >= -opts.lmi_tol)}
-    # frozen closed loops on the dense grid
-    worst_f = {"norm_ratio": 0.0}
-    ok_f, diagnosis = True, ""
-    dense_margin = []
-    for rho in dense:
-        K = _controller_at(st, rho, rate0)[0]
-        c = check_closed_loop(plant_raw(rho), K, gamma, rtol=opts.verify_rtol, region=region)
-        ratio = c["norm"] / gamma if np.isfinite(c["norm"]) else np.inf
-        if ratio > worst_f["norm_ratio"]:
-            worst_f = {"norm_ratio": ratio, "rho": rho.tolist(), "norm": c["norm"],
-                       "max_real_pole": c["max_real_pole"]}
-        if not c["ok"] and ok_f:
-            ok_f = False
-            what = (f"unstable (max Re pole {c['max_real_pole']:.3g})" if not c["stable"]
-                    else f"norm {c['norm']:.6g} > gamma {gamma:.6g}" if not c["norm_ok"]
-                    else f"pole region violated {c.get('region')}")
-            diagnosis = f"dense grid point rho={rho.tolist()}: frozen closed loop {what}"
-        for v in range(R.shape[0]):
-            dense_margin.append((rho, R[v], _dissipation_margin(st, rho, R[v], g_s)))
+    # frozen closed loops on the dense grid, and the dissipation inequality there
+    frozen = check_frozen_loops(dense, lambda rho: (plant_raw(rho), _controller_at(st, rho, rate0)[0]),
+                                gamma, opts.verify_rtol, region,
+                                "dense grid point rho={rho}: frozen closed loop {what}")
+    dense_margin = [(rho, R[v], _dissipation_margin(st, rho, R[v], g_s))
+                    for rho in dense for v in range(R.shape[0])]
     rho_w, rd_w, m_w = min(dense_margin, key=lambda t: t[2])
     dense_lmi = {"worst_rel_margin": m_w, "rho": np.asarray(rho_w).tolist(),
                  "rho_dot": np.asarray(rd_w).tolist(), "ok": bool(m_w >= -opts.lmi_tol),
                  "points": int(dense.shape[0]), "gate": bool(gopts.dense_lmi_gate)}
-    grid_rep = {"ok": ok_f, "points": int(dense.shape[0]), "worst": worst_f,
-                "diagnosis": diagnosis, "source": "plant_at", "factor": int(gopts.dense_factor)}
-    ok = design["ok"] and ok_f and (dense_lmi["ok"] or not gopts.dense_lmi_gate)
+    grid_rep = {**frozen, "source": "plant_at", "factor": int(gopts.dense_factor)}
+    ok = design["ok"] and frozen["ok"] and (dense_lmi["ok"] or not gopts.dense_lmi_gate)
     return ok, {"dissipation": design, "grid": grid_rep, "dense_lmi": dense_lmi}
 
 

@@ -34,7 +34,7 @@ from ulmlpv.errors import UsageError
 from ulmlpv.synthesis.core import SynthesisOptions, synthesise
 from ulmlpv.synthesis.plant import BLOCKS, Controller, Plant, partition
 from ulmlpv.synthesis.reconstruct import d22_transform
-from ulmlpv.synthesis.verify import check_closed_loop
+from ulmlpv.synthesis.verify import check_frozen_loops
 
 __all__ = ["box_vertices", "multilinear_weights", "add_input_filter", "hinfsyn_polytopic",
            "PolytopicResult", "interpolate_plants", "WEIGHT_ATOL"]
@@ -223,13 +223,9 @@ def _grid_checker(plants, bounds, plant_at, grid_points, opts, region):
     b = np.asarray(bounds, dtype=float) if bounds is not None else np.tile([0.0, 1.0], (p, 1))
     axes = [np.linspace(lo, hi, grid_points) for lo, hi in b]
 
-    def check(K0s, transform, gamma):
-        worst = {"norm_ratio": 0.0}
-        ok = True
-        diagnosis = ""
-        count = 0
-        for point in itertools.product(*axes):
-            rho = np.asarray(point)
+    def check(K0s: list[Controller], transform: Callable[[Controller], Controller],
+              gamma: float) -> dict[str, Any]:
+        def loop_at(rho: FloatArray) -> tuple[Plant, Controller]:
             w = multilinear_weights(rho, b)
             if plant_at is not None:
                 Pr = plant_at(rho) if bounds is not None else plant_at(w)
@@ -237,21 +233,13 @@ def _grid_checker(plants, bounds, plant_at, grid_points, opts, region):
                     if not isinstance(Pr, Plant) else Pr
             else:
                 Pr = interpolate_plants(plants, w)
-            K = transform(Controller.combine(K0s, w))
-            c = check_closed_loop(Pr, K, gamma, rtol=opts.verify_rtol, region=region)
-            count += 1
-            ratio = c["norm"] / gamma if np.isfinite(c["norm"]) else np.inf
-            if ratio > worst["norm_ratio"]:
-                worst = {"norm_ratio": ratio, "rho": rho.tolist(), "norm": c["norm"],
-                         "max_real_pole": c["max_real_pole"]}
-            if not c["ok"] and ok:
-                ok = False
-                what = (f"unstable (max Re pole {c['max_real_pole']:.3g})" if not c["stable"]
-                        else f"norm {c['norm']:.6g} > gamma {gamma:.6g}" if not c["norm_ok"]
-                        else f"pole region violated {c.get('region')}")
-                diagnosis = f"grid point rho={rho.tolist()}: closed loop {what}"
-        return {"ok": ok, "points": count, "worst": worst, "diagnosis": diagnosis,
-                "source": "plant_at" if plant_at is not None else "multilinear interpolation"}
+            return Pr, transform(Controller.combine(K0s, w))
+
+        points = (np.asarray(point) for point in itertools.product(*axes))
+        rep = check_frozen_loops(points, loop_at, gamma, opts.verify_rtol, region,
+                                 "grid point rho={rho}: closed loop {what}")
+        rep["source"] = "plant_at" if plant_at is not None else "multilinear interpolation"
+        return rep
 
     return check
 

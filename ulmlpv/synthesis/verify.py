@@ -9,6 +9,7 @@ reported separately (``LMIProblem.lmi_eigs``).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -18,7 +19,7 @@ from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.norms import hinfnorm
 from ulmlpv.synthesis.plant import Controller, Plant
 
-__all__ = ["closed_loop", "check_closed_loop"]
+__all__ = ["closed_loop", "check_closed_loop", "check_frozen_loops"]
 
 FloatArray = NDArray[np.float64]
 
@@ -97,3 +98,48 @@ def check_closed_loop(P: Plant, K: Controller, gamma: float, rtol: float = 1e-3,
         out["region"] = reg
         out["ok"] = out["ok"] and reg["ok"]
     return out
+
+
+def check_frozen_loops(points: Iterable[FloatArray],
+                       loop_at: Callable[[FloatArray], tuple[Plant, Controller]], gamma: float,
+                       rtol: float, region: PoleRegion | None, describe: str) -> dict[str, Any]:
+    """:func:`check_closed_loop` at every frozen parameter value of a grid.
+
+    Parameters
+    ----------
+    points : iterable of ndarray, each shape (p,)
+        The parameter values.
+    loop_at : callable
+        ``loop_at(rho) -> (plant, controller)`` at that value.
+    gamma : float
+        The certified level every loop must meet.
+    rtol : float
+        Relative slack of the norm check.
+    region : PoleRegion, optional
+        Pole region every loop must meet.
+    describe : str
+        Diagnosis of the first failure, with the fields ``{rho}`` and ``{what}``.
+
+    Returns
+    -------
+    dict
+        ``ok``, ``points`` (how many), ``worst`` (largest ``norm / gamma``, with its
+        ``rho``, ``norm``, ``max_real_pole``) and ``diagnosis`` (empty when all pass).
+    """
+    worst: dict[str, Any] = {"norm_ratio": 0.0}
+    ok, diagnosis, count = True, "", 0
+    for rho in points:
+        P, K = loop_at(rho)
+        c = check_closed_loop(P, K, gamma, rtol=rtol, region=region)
+        count += 1
+        ratio = c["norm"] / gamma if np.isfinite(c["norm"]) else np.inf
+        if ratio > worst["norm_ratio"]:
+            worst = {"norm_ratio": ratio, "rho": rho.tolist(), "norm": c["norm"],
+                     "max_real_pole": c["max_real_pole"]}
+        if not c["ok"] and ok:
+            ok = False
+            what = (f"unstable (max Re pole {c['max_real_pole']:.3g})" if not c["stable"]
+                    else f"norm {c['norm']:.6g} > gamma {gamma:.6g}" if not c["norm_ok"]
+                    else f"pole region violated {c.get('region')}")
+            diagnosis = describe.format(rho=rho.tolist(), what=what)
+    return {"ok": ok, "points": count, "worst": worst, "diagnosis": diagnosis}

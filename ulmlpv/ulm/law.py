@@ -31,8 +31,8 @@ Two run-time refinements (a car's controller needs them; neither changes the fro
 eq. 20 placement ("disturbance" form), in which the ULM loop integrates
 -u_nomref and the LPV controller must reject it. If u_nomref were not passed
 through the same G the nominal feedforward would cancel and the law would
-silently become the original Fliess-Join iP law; :func:`ulm_law_matrices`
-makes that impossible by construction and the tests check it.
+silently become the original Fliess-Join iP law; :func:`ulm_law_rows` makes that
+impossible by construction (one filter row C_lp on both) and the tests check it.
 """
 
 from __future__ import annotations
@@ -154,32 +154,6 @@ def held_estimate(dh: float, dh_held: float, timer: float, shifting: bool, hold_
     if timer > 0.0:
         return dh_held, max(timer - h, 0.0), dh_held, 1.0
     return dh, 0.0, dh, 0.0
-
-
-def ulm_law_matrices(Ca: np.ndarray, Da: np.ndarray, alpha: float, form: str) -> tuple[np.ndarray, np.ndarray]:
-    """The law as ``u = G_x [x_p; g_u; g_nom] + G_w [a_ref; u_nomref; d] + u_LPV``.
-
-    Parameters
-    ----------
-    Ca : (1, n_p) array
-        Row giving the measured acceleration from the plant state, a_m = Ca x_p + Da d.
-    Da : (1, 1) array
-        Feedthrough of the acceleration disturbance d into a_m.
-    alpha : float
-        m/s^2 per full pedal.
-    form : {"feedforward", "disturbance"}
-
-    Returns
-    -------
-    G_x : (1, n_p + 2) array
-    G_w : (1, 3) array
-    """
-    a = alpha_pct(alpha)
-    c_ff = FORMS[form]
-    Ca = np.atleast_2d(Ca)
-    G_x = np.hstack([-Ca / a, [[1.0, -1.0]]])
-    G_w = np.array([[1.0 / a, c_ff, -float(np.asarray(Da).ravel()[0]) / a]])
-    return G_x, G_w
 
 
 ACCELERATION_MODES = ("raw", "filtered", "estimated")
