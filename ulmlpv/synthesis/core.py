@@ -75,7 +75,7 @@ from ulmlpv.synthesis.chain import (
     solve_recorded,
     solve_step,
 )
-from ulmlpv.synthesis.formulation import PoleRegion, full_problem, projected_problem
+from ulmlpv.synthesis.formulation import DEFAULT_CTRL_WEIGHT, DEFAULT_EPS, PoleRegion, full_problem, projected_problem
 from ulmlpv.synthesis.lmi import LMIProblem
 from ulmlpv.synthesis.plant import BLOCKS, Controller, Plant
 from ulmlpv.synthesis.reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
@@ -188,10 +188,10 @@ class SynthesisOptions:
     alpha_min: float | None = None
     r_max: float | None = None
     zeta_min: float | None = None
-    eps: float = 1e-8
+    eps: float = DEFAULT_EPS
     scale: bool = True
     refine: int = 2
-    ctrl_weight: float = 1e-3
+    ctrl_weight: float = DEFAULT_CTRL_WEIGHT
     margin_weight: float = 1000.0
     margin_fraction: float = 0.5
     margin_bound: float = 10.0
@@ -203,7 +203,7 @@ class SynthesisOptions:
     max_gamma_ratio: float = 2.0
     gamma_atol: float = 1e-4
     cross_check: bool | None = None
-    cross_check_timeout: float = 20.0
+    cross_check_timeout: float = riccati.DEFAULT_TIMEOUT
     gap_rtol: float = 0.01
 
     @classmethod

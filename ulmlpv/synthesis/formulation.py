@@ -42,11 +42,14 @@ from ulmlpv.synthesis.plant import Plant
 
 __all__ = ["PoleRegion", "projected_problem", "full_problem", "null_basis", "NULL_RTOL",
            "hinf_block", "projected_r_block", "projected_s_block", "region_phi",
-           "region_lmis", "theta_block", "coupling_block", "DEFAULT_EPS", "REGION_RTOL"]
+           "region_lmis", "theta_block", "coupling_block", "DEFAULT_EPS", "REGION_RTOL",
+           "DEFAULT_CTRL_WEIGHT"]
 
 FloatArray = NDArray[np.float64]
 #: Default strictness margin of every LMI (``F - eps I >= 0`` stands for ``F > 0``).
 DEFAULT_EPS = 1e-8
+#: Default weight of the controller-variable bound ``tK`` in the conditioning objective.
+DEFAULT_CTRL_WEIGHT = 1e-3
 #: Relative rank tolerance of the null-space bases of the projection lemma.
 NULL_RTOL = 1e-10
 #: Relative slack of :meth:`PoleRegion.contains` (poles on the boundary within rounding).
@@ -425,7 +428,7 @@ def _add_lyapunov_targets(prob: LMIProblem, n: int, tx: str, ty: str) -> None:
 def full_problem(plants: list[Plant], eps: float = DEFAULT_EPS, gamma_fixed: float | None = None,
                  region: PoleRegion | None = None, objective: str = "gamma",
                  lyap_bound: float | None = None, ctrl_bound: float | None = None,
-                 ctrl_weight: float = 1e-3, margin_weight: float = 0.0,
+                 ctrl_weight: float = DEFAULT_CTRL_WEIGHT, margin_weight: float = 0.0,
                  coupling_min: float | None = None) -> LMIProblem:
     """SGC97 change-of-variables LMIs at every vertex with common X, Y.
 

@@ -102,6 +102,8 @@ FloatArray = NDArray[np.float64]
 #: then left the pair on the boundary: controller poles at 3e5 rad/s, a frozen loop
 #: unstable).
 FALLBACK_COUPLING = 1.05
+#: Guard of the finite-difference step at a zero rate.
+_TINY = 1e-300
 #: Regularisation retries of every grid solve (both of
 #: :data:`ulmlpv.synthesis.chain.REGULARISATION_RETRIES`).
 GRID_RETRIES = len(REGULARISATION_RETRIES)
@@ -369,7 +371,7 @@ def _dissipation_margin(st, rho, rho_dot, gamma_s) -> float:
     rd = np.atleast_1d(np.asarray(rho_dot, dtype=float))
     if np.any(rd != 0):
         h = st["fd_step"] * max(1.0, float(np.max(np.abs(rho))))
-        h /= max(1e-300, float(np.max(np.abs(rd))))
+        h /= max(_TINY, float(np.max(np.abs(rd))))
         Pp = _p_closed(*_controller_at(st, rho + h * rd, rho_dot)[3:])
         Pm = _p_closed(*_controller_at(st, rho - h * rd, rho_dot)[3:])
         Pdot = (Pp - Pm) / (2 * h)

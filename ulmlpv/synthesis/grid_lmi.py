@@ -52,6 +52,7 @@ import scipy.linalg as sla
 from numpy.typing import NDArray
 
 from ulmlpv.synthesis.formulation import (
+    DEFAULT_CTRL_WEIGHT,
     DEFAULT_EPS,
     PoleRegion,
     RegionLMI,
@@ -327,7 +328,7 @@ def full_grid_problem(plants: list[Plant], lyap: GridLyapunov, n_theta: int,
                       frozen_weights: np.ndarray, eps: float = DEFAULT_EPS,
                       gamma_fixed: float | None = None, region: PoleRegion | None = None,
                       objective: str = "gamma", lyap_bound: float | None = None,
-                      ctrl_bound: float | None = None, ctrl_weight: float = 1e-3,
+                      ctrl_bound: float | None = None, ctrl_weight: float = DEFAULT_CTRL_WEIGHT,
                       coupling_min: float | None = None) -> LMIProblem:
     """The change-of-variables LMIs (module doc) at every grid point and rate vertex.
 

@@ -28,6 +28,8 @@ from numpy.typing import NDArray
 __all__ = ["Variable", "LMIProblem", "bblock", "sym_basis", "svec_index", "transpose", "scalar_eye"]
 
 FloatArray = NDArray[np.float64]
+#: Coefficients below this (denormal rounding of the basis evaluation) are exact zeros.
+_DENORMAL = 1e-300
 
 
 @dataclass(frozen=True)
@@ -290,7 +292,7 @@ class LMIProblem:
         dense = np.zeros((nsv, self.nv))
         for off, S in blocks:
             dense[:, off:off + S.shape[0]] += S.T
-        dense[np.abs(dense) < 1e-300] = 0.0
+        dense[np.abs(dense) < _DENORMAL] = 0.0
         coeff = sp.csc_matrix(dense)
         self.lmis.append(_LMI(name, func, m, coeff, const, list(var_names)))
 

@@ -15,7 +15,24 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["hinfnorm", "sigma_max", "is_stable"]
+__all__ = ["hinfnorm", "sigma_max", "is_stable", "SWEEP_POINTS", "SWEEP_DECADE_MARGIN"]
+
+#: Points of the coarse log sweep behind the first lower bound (narrow peaks between the
+#: pole frequencies are not missed by the first level).
+SWEEP_POINTS = 40
+#: The sweep runs from the slowest pole modulus / this to the fastest * this.
+SWEEP_DECADE_MARGIN = 10
+#: Smallest frequency (rad/s) the sweep limits may take (poles at the origin).
+_W_FLOOR = 1e-12
+#: An eigenvalue of the Hamiltonian is on the imaginary axis when ``|Re| <= ON_AXIS_RTOL |lambda|
+#: + ON_AXIS_ATOL ||H||``: rounding in eig is ~eps ||H||, while a near-miss leaves its
+#: eigenvalues ~sqrt(tol) |w| away.
+ON_AXIS_RTOL = 1e-9
+ON_AXIS_ATOL = 1e-12
+#: Digits to which the crossing frequencies are rounded to keep one of each +/- pair.
+_FREQ_DIGITS = 12
+#: Guard of the geometric midpoint at a zero frequency.
+_TINY = 1e-300
 
 
 def sigma_max(A, B, C, D, w) -> np.ndarray:
@@ -89,9 +106,9 @@ def hinfnorm(A, B, C, D, tol: float = 1e-7, max_iter: int = 100):
         r = resonant[np.argmax(np.abs(resonant.imag / resonant.real))]
         cands.append(abs(r))
     cands.extend(np.abs(lam.imag[lam.imag > 0]))
-    lo_w = max(np.min(absl[absl > 0]) if np.any(absl > 0) else 1.0, 1e-12) / 10
-    hi_w = max(np.max(absl), 1e-12) * 10
-    cands.extend(np.geomspace(lo_w, hi_w, 40))
+    lo_w = max(np.min(absl[absl > 0]) if np.any(absl > 0) else 1.0, _W_FLOOR) / SWEEP_DECADE_MARGIN
+    hi_w = max(np.max(absl), _W_FLOOR) * SWEEP_DECADE_MARGIN
+    cands.extend(np.geomspace(lo_w, hi_w, SWEEP_POINTS))
     cand = np.asarray(cands)
     sv = sigma_max(A, B, C, D, cand)
     k = int(np.argmax(sv))
@@ -114,7 +131,7 @@ def hinfnorm(A, B, C, D, tol: float = 1e-7, max_iter: int = 100):
         else:
             # geometric midpoints away from zero, arithmetic otherwise
             a, b = w_im[:-1], w_im[1:]
-            mids = np.where(a > 0, np.sqrt(np.maximum(a, 1e-300) * b), 0.5 * (a + b))
+            mids = np.where(a > 0, np.sqrt(np.maximum(a, _TINY) * b), 0.5 * (a + b))
         sv = sigma_max(A, B, C, D, mids)
         k = int(np.argmax(sv))
         if sv[k] <= lower * (1.0 + tol):
@@ -149,9 +166,9 @@ def _imag_axis_frequencies(A, B, C, D, g, scale_h) -> np.ndarray:
     hs = max(scale_h, np.linalg.norm(H, 1))
     # rounding in eig is ~eps*||H||; a true crossing at level (1+2tol)*g_lb leaves its
     # eigenvalues exactly on the axis, a near-miss leaves them ~sqrt(tol)*|w| away
-    on_axis = np.abs(ev.real) <= 1e-9 * np.abs(ev) + 1e-12 * hs
+    on_axis = np.abs(ev.real) <= ON_AXIS_RTOL * np.abs(ev) + ON_AXIS_ATOL * hs
     w = np.abs(ev.imag[on_axis])
     if w.size:
         # keep one of each +/- pair
-        w = np.unique(np.round(w, 12))
+        w = np.unique(np.round(w, _FREQ_DIGITS))
     return w

@@ -28,7 +28,20 @@ import numpy as np
 
 from ulmlpv.synthesis.plant import Plant
 
-__all__ = ["RiccatiJob", "start", "collect", "cancel", "slycot_available"]
+__all__ = ["RiccatiJob", "start", "collect", "cancel", "slycot_available", "GAMMA0",
+           "DEFAULT_TIMEOUT", "DEFAULT_GTOL"]
+
+#: Upper end of SB10AD's gamma bisection (larger than any gamma the pipeline meets).
+GAMMA0 = 1e8
+#: Seconds after which the SB10AD subprocess is abandoned.
+DEFAULT_TIMEOUT = 20.0
+#: SB10AD's bisection tolerance on gamma.
+DEFAULT_GTOL = 1e-7
+#: A non-zero exit this close to the timeout (fraction) counts as timed out (killed).
+_TIMEOUT_FRACTION = 0.999
+#: Characters of an SB10AD error / of the subprocess' stderr kept in the report.
+_ERROR_CHARS = 200
+_STDERR_CHARS = 300
 
 _SCRIPT = r"""
 import json, sys
@@ -44,7 +57,7 @@ for p in d["plants"]:
                           gtol=d["gtol"])
         out.append(float(r[0]))
     except Exception as exc:
-        out.append(type(exc).__name__ + ": " + str(exc)[:200])
+        out.append(type(exc).__name__ + ": " + str(exc)[:d["error_chars"]])
 print(json.dumps(out))
 """
 
@@ -77,11 +90,13 @@ def _payload(plants: list[Plant], gtol: float) -> str:
             row["shape_" + k] = list(M.shape)
         rows.append(row)
     _, _, nu, _, ny = plants[0].dims
-    return json.dumps({"plants": rows, "ncon": int(nu), "nmeas": int(ny), "gamma0": 1e8,
+    return json.dumps({"plants": rows, "ncon": int(nu), "nmeas": int(ny), "gamma0": GAMMA0,
+                       "error_chars": _ERROR_CHARS,
                        "gtol": gtol})
 
 
-def start(plants: list[Plant], timeout: float = 20.0, gtol: float = 1e-7) -> RiccatiJob:
+def start(plants: list[Plant], timeout: float = DEFAULT_TIMEOUT, gtol: float = DEFAULT_GTOL
+          ) -> RiccatiJob:
     """Start SB10AD (``job=1``) on every plant in one subprocess.
 
     Parameters
@@ -141,11 +156,11 @@ def collect(job: RiccatiJob) -> dict:
     if job.timer is not None:
         job.timer.cancel()
     out["seconds"] = time.perf_counter() - job.t_start
-    if job.proc.returncode != 0 and out["seconds"] >= job.timeout * 0.999:
+    if job.proc.returncode != 0 and out["seconds"] >= job.timeout * _TIMEOUT_FRACTION:
         out["reason"] = f"SB10AD timed out after {job.timeout:g} s"
         return out
     if job.proc.returncode != 0:
-        out["reason"] = f"SB10AD subprocess failed: {stderr.strip()[-300:]}"
+        out["reason"] = f"SB10AD subprocess failed: {stderr.strip()[-_STDERR_CHARS:]}"
         return out
     gammas = json.loads(stdout)
     out["gammas"] = gammas
