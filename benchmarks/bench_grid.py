@@ -24,7 +24,12 @@ import json
 import time
 from pathlib import Path
 
+import control
+import cvxpy as cp
 import numpy as np
+import scipy.linalg as sla
+
+from ulmlpv.synthesis import hinfsyn_grid
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "synthesis" / "data" / "LPV_Wu96_LPVTools_grid.json"
@@ -35,8 +40,6 @@ DBASIS = [lambda r: 0.0, lambda r: -np.sin(r), np.cos]
 
 def wu96():
     """(plant_at, grid) of the benchmark; plant_at(rho) rebuilds the file's points."""
-    import control
-
     d = json.loads(DATA.read_text())
     base = {k: np.asarray(d["points"][0][k], dtype=float) for k in NAMES}
 
@@ -55,9 +58,6 @@ def wu96():
 
 def naive_cvxpy(plant_at, grid, rate, nmeas=2, ncon=2):
     """Plain cvxpy, projected Wu96 LMIs at every grid point and rate vertex, one solve."""
-    import cvxpy as cp
-    import scipy.linalg as sla
-
     t0 = time.perf_counter()
     P0 = plant_at(grid[0])
     n = P0.nstates
@@ -105,8 +105,6 @@ def naive_cvxpy(plant_at, grid, rate, nmeas=2, ncon=2):
 
 
 def main():
-    from ulmlpv.synthesis import hinfsyn_grid
-
     plant_at, grid, d = wu96()
     t0 = time.perf_counter()
     res = hinfsyn_grid(plant_at, grid, BASIS, DBASIS, [(-5.0, 5.0)], 2, 2, gamma_backoff=1.02)

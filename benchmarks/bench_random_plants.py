@@ -32,7 +32,11 @@ import sys
 import time
 import warnings
 
+import control
 import numpy as np
+from control import augw, ss, tf
+
+from ulmlpv.synthesis import hinfsyn
 
 _SB10AD = r"""
 import json, sys, time
@@ -67,8 +71,6 @@ def sb10ad(P, nmeas, ncon, timeout):
 
 
 def regular(rng, n, spread):
-    import control
-
     A = rng.standard_normal((n, n)) + rng.uniform(-1.0, 0.5) * np.eye(n)
     B1 = rng.standard_normal((n, 2))
     B2 = rng.standard_normal((n, 1))
@@ -84,9 +86,6 @@ def regular(rng, n, spread):
 
 
 def mixsens(rng):
-    import control
-    from control import augw, ss, tf
-
     s = tf([1, 0], 1)
     g = tf(1, 1)
     for _ in range(int(rng.integers(1, 4))):
@@ -100,8 +99,6 @@ def mixsens(rng):
 
 
 def zero(rng, n):
-    import control
-
     A = rng.standard_normal((n, n)) - (np.sqrt(n) + 1.0) * np.eye(n)
     B = rng.standard_normal((n, 1))
     C = B.T.copy()
@@ -109,8 +106,6 @@ def zero(rng, n):
 
 
 def unstable(rng, n):
-    import control
-
     P = regular(rng, n, 0.0)
     A = np.asarray(P.A)
     lam = np.linalg.eigvals(A)
@@ -138,8 +133,6 @@ def main():
     ap.add_argument("--count", type=int, default=36)
     ap.add_argument("--timeout", type=float, default=30.0)
     args = ap.parse_args()
-    from ulmlpv.synthesis import hinfsyn
-
     hinfsyn(regular(np.random.default_rng(0), 2, 0.0), 1, 1)  # warm-up (imports, threads)
     print(f"{'seed':>4s} {'family':9s} {'n':>3s} {'SB10AD':>11s} {'ulmlpv':>11s} {'ratio':>8s} "
           f"{'step':16s} {'gap flag':8s} {'t SB10AD':>8s} {'t ulmlpv':>8s}")

@@ -31,13 +31,20 @@ from __future__ import annotations
 
 import argparse
 import time
+import warnings
+from pathlib import Path
 
+import control
+import cvxpy as cp
 import numpy as np
+
+from ulmlpv.config.loader import load_scenario
+from ulmlpv.design.lpv import design
+from ulmlpv.experiments import build
+from ulmlpv.synthesis import box_vertices, hinfsyn_polytopic
 
 
 def random_polytope(n, nvert, seed, nw=2, nz=2, nu=1, ny=1):
-    import control
-
     rng = np.random.default_rng(seed)
     A0 = rng.standard_normal((n, n)) / np.sqrt(n) - 1.2 * np.eye(n)
     B1 = 0.5 * rng.standard_normal((n, nw))
@@ -61,8 +68,6 @@ def random_polytope(n, nvert, seed, nw=2, nz=2, nu=1, ny=1):
 def naive_cvxpy(vertices, nmeas, ncon, r_max=None):
     """Plain cvxpy: SGC97 LMIs per vertex as expressions, one solve (with the pole disk
     ``|s| < r_max`` at every vertex if given)."""
-    import cvxpy as cp
-
     t0 = time.perf_counter()
     V0 = vertices[0]
     n = V0.nstates
@@ -112,8 +117,6 @@ def naive_cvxpy(vertices, nmeas, ncon, r_max=None):
 
 
 def ours(vertices, nmeas, ncon):
-    from ulmlpv.synthesis import hinfsyn_polytopic
-
     t0 = time.perf_counter()
     res = hinfsyn_polytopic(vertices, nmeas, ncon, grid_points=3 if len(vertices) > 1 else 0,
                             raise_on_failure=False)
@@ -128,8 +131,6 @@ def ours(vertices, nmeas, ncon):
 
 def _guard(route, V):
     """Run a route; a failure is a row of the table, not the end of the run."""
-    import warnings
-
     t0 = time.perf_counter()
     try:
         with warnings.catch_warnings():
@@ -143,14 +144,6 @@ def _guard(route, V):
 
 def vehicle_designs():
     """Both designs of scenarios/paper.yaml: ours against a plain cvxpy solve, same run."""
-    import warnings
-    from pathlib import Path
-
-    from ulmlpv.config.loader import load_scenario
-    from ulmlpv.design.lpv import design
-    from ulmlpv.experiments import build
-    from ulmlpv.synthesis import box_vertices
-
     root = Path(__file__).resolve().parents[1]
     sc = load_scenario(root / "scenarios" / "paper.yaml").scenario
     t0 = time.perf_counter()
