@@ -77,7 +77,7 @@ from ulmlpv.synthesis.chain import (
 )
 from ulmlpv.synthesis.formulation import DEFAULT_CTRL_WEIGHT, DEFAULT_EPS, PoleRegion, full_problem, projected_problem
 from ulmlpv.synthesis.lmi import LMIProblem
-from ulmlpv.synthesis.plant import BLOCKS, Controller, Plant
+from ulmlpv.synthesis.plant import BLOCKS, ControllerMatrices, Plant
 from ulmlpv.synthesis.reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
 from ulmlpv.synthesis.scaling import Scaling
 from ulmlpv.synthesis.solve import SolveResult
@@ -89,7 +89,7 @@ __all__ = ["SynthesisOptions", "synthesise", "check_common", "check_finite", "Ga
 FloatArray = NDArray[np.float64]
 #: ``grid(controllers0, controller_transform, gamma) -> report`` (report has ``ok``): the
 #: extra verification of :func:`synthesise` (the polytopic interior grid check).
-GridCheck = Callable[[list[Controller], Callable[[Controller], Controller], float],
+GridCheck = Callable[[list[ControllerMatrices], Callable[[ControllerMatrices], ControllerMatrices], float],
                      dict[str, Any]]
 
 #: Stage 3 solves the bounded problem at this multiple of the current gamma estimate:
@@ -335,7 +335,7 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | No
 
     Returns
     -------
-    dict with ``gamma``, ``controllers`` (list of Controller, original coordinates, D22
+    dict with ``gamma``, ``controllers`` (list of ControllerMatrices, original coordinates, D22
     restored), ``controllers0`` (before the D22 transformation; the ones to interpolate),
     ``info``.
     """

@@ -85,12 +85,12 @@ from ulmlpv.synthesis.grid_lmi import (
     theta_names,
 )
 from ulmlpv.synthesis.lmi import LMIProblem, bblock
-from ulmlpv.synthesis.plant import Controller, Plant, partition
+from ulmlpv.synthesis.plant import ControllerMatrices, Plant, partition
 from ulmlpv.synthesis.polytope import multilinear_weights
 from ulmlpv.synthesis.reconstruct import d22_transform, reconstruct, split_mn
 from ulmlpv.synthesis.scaling import Scaling
 from ulmlpv.synthesis.solve import SolveResult
-from ulmlpv.synthesis.verify import check_frozen_loops, closed_loop
+from ulmlpv.synthesis.verify import check_frozen_loops, closed_loop_matrices
 
 __all__ = ["hinfsyn_grid", "GridResult", "GridOptions", "tensor_axes", "FALLBACK_COUPLING",
            "GRID_RETRIES"]
@@ -275,7 +275,7 @@ class GridResult:
     rate_bounds: FloatArray
     _state: dict[str, Any] = field(default_factory=dict, repr=False)
 
-    def controller(self, rho: Any, rho_dot: Any = None) -> Controller:
+    def controller(self, rho: Any, rho_dot: Any = None) -> ControllerMatrices:
         """Controller matrices at ``(rho, rho_dot)`` (original I/O, D22 restored).
 
         Parameters
@@ -310,7 +310,7 @@ class GridResult:
 
 
 def _controller_at(st: dict[str, Any], rho: Any, rho_dot: Any = None
-                   ) -> tuple[Controller, Controller, Plant, FloatArray, FloatArray, FloatArray,
+                   ) -> tuple[ControllerMatrices, ControllerMatrices, Plant, FloatArray, FloatArray, FloatArray,
                               FloatArray]:
     """(controller, scaled controller, scaled plant, X, Y, M, N) at (rho, rho_dot)."""
     p = st["p"]
@@ -366,7 +366,7 @@ def _dissipation_margin(st, rho, rho_dot, gamma_s) -> float:
     """Worst relative eigenvalue of ``-[[A'P + PA + Pdot, PB, C'], [B'P, -gI, D'],
     [C, D, -gI]]`` for the scaled closed loop at (rho, rho_dot); >= 0 passes."""
     _, Ks, Ps, X, Y, M, N = _controller_at(st, rho, rho_dot)
-    A, B, C, D = closed_loop(Ps, Ks)
+    A, B, C, D = closed_loop_matrices(Ps, Ks)
     P = _p_closed(X, Y, M, N)
     rd = np.atleast_1d(np.asarray(rho_dot, dtype=float))
     if np.any(rd != 0):

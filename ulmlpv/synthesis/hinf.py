@@ -7,7 +7,7 @@ import numpy as np
 
 from ulmlpv.synthesis.core import SynthesisOptions, synthesise
 from ulmlpv.synthesis.plant import partition
-from ulmlpv.synthesis.verify import closed_loop
+from ulmlpv.synthesis.verify import closed_loop_matrices
 
 __all__ = ["hinfsyn", "HinfInfo"]
 
@@ -72,7 +72,7 @@ def hinfsyn(P, nmeas: int, ncon: int, **options):
     plant = partition(P, nmeas, ncon)
     res = synthesise([plant], opts)
     K = res["controllers"][0]
-    A, B, C, D = closed_loop(plant, K)
+    A, B, C, D = closed_loop_matrices(plant, K)
     CL = control.ss(A, B, C, D)
     info = HinfInfo(res["info"])
     info["closed_loop_norm"] = info["verification"]["vertices"][0].get("norm", np.inf)

@@ -17,7 +17,7 @@ import numpy as np
 
 from ulmlpv.errors import UsageError
 
-__all__ = ["Plant", "Controller", "partition", "from_matrices", "BLOCKS"]
+__all__ = ["Plant", "ControllerMatrices", "partition", "from_matrices", "BLOCKS"]
 
 #: The nine blocks of a generalised plant, in the order of :class:`Plant`'s fields.
 BLOCKS = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
@@ -70,7 +70,7 @@ class Plant:
 
 
 @dataclass(frozen=True)
-class Controller:
+class ControllerMatrices:
     """Controller matrices ``xk' = Ak xk + Bk y``, ``u = Ck xk + Dk y``."""
 
     A: np.ndarray
@@ -83,18 +83,18 @@ class Controller:
         return control.ss(self.A, self.B, self.C, self.D)
 
     @staticmethod
-    def combine(controllers: list[Controller], weights: Any) -> Controller:
+    def combine(controllers: list[ControllerMatrices], weights: Any) -> ControllerMatrices:
         """Convex combination of controller matrices (same realisation basis).
 
         Parameters
         ----------
-        controllers : list of Controller
+        controllers : list of ControllerMatrices
             Vertex controllers sharing one state basis (common M, N of the synthesis).
         weights : array_like, shape (len(controllers),)
             Convex weights (non-negative, summing to 1; not checked here).
         """
         w = np.asarray(weights, dtype=float)
-        return Controller(*(sum(wi * getattr(k, f) for wi, k in zip(w, controllers))
+        return ControllerMatrices(*(sum(wi * getattr(k, f) for wi, k in zip(w, controllers))
                             for f in "ABCD"))
 
 

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from ulmlpv.errors import UsageError
 from ulmlpv.synthesis.core import SynthesisOptions, synthesise
-from ulmlpv.synthesis.plant import BLOCKS, Controller, Plant, partition
+from ulmlpv.synthesis.plant import BLOCKS, ControllerMatrices, Plant, partition
 from ulmlpv.synthesis.reconstruct import d22_transform
 from ulmlpv.synthesis.verify import check_frozen_loops
 
@@ -201,7 +201,7 @@ class PolytopicResult:
         if w.shape != (len(self._k0),) or np.any(w < -neg_tol) or abs(w.sum() - 1) > sum_tol:
             raise UsageError(f"weights must be {len(self._k0)} non-negative numbers summing "
                              "to 1")
-        K = d22_transform(Controller.combine(self._k0, w), self._d22)
+        K = d22_transform(ControllerMatrices.combine(self._k0, w), self._d22)
         return K.to_statespace()
 
     def controller_at_rho(self, rho: Any) -> control.StateSpace:
@@ -223,9 +223,9 @@ def _grid_checker(plants, bounds, plant_at, grid_points, opts, region):
     b = np.asarray(bounds, dtype=float) if bounds is not None else np.tile([0.0, 1.0], (p, 1))
     axes = [np.linspace(lo, hi, grid_points) for lo, hi in b]
 
-    def check(K0s: list[Controller], transform: Callable[[Controller], Controller],
+    def check(K0s: list[ControllerMatrices], transform: Callable[[ControllerMatrices], ControllerMatrices],
               gamma: float) -> dict[str, Any]:
-        def loop_at(rho: FloatArray) -> tuple[Plant, Controller]:
+        def loop_at(rho: FloatArray) -> tuple[Plant, ControllerMatrices]:
             w = multilinear_weights(rho, b)
             if plant_at is not None:
                 Pr = plant_at(rho) if bounds is not None else plant_at(w)
@@ -233,7 +233,7 @@ def _grid_checker(plants, bounds, plant_at, grid_points, opts, region):
                     if not isinstance(Pr, Plant) else Pr
             else:
                 Pr = interpolate_plants(plants, w)
-            return Pr, transform(Controller.combine(K0s, w))
+            return Pr, transform(ControllerMatrices.combine(K0s, w))
 
         points = (np.asarray(point) for point in itertools.product(*axes))
         rep = check_frozen_loops(points, loop_at, gamma, opts.verify_rtol, region,

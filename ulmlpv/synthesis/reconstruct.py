@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ulmlpv.errors import NumericalError
-from ulmlpv.synthesis.plant import Controller, Plant
+from ulmlpv.synthesis.plant import ControllerMatrices, Plant
 from ulmlpv.synthesis.scaling import balance_diagonal
 
 __all__ = ["split_mn", "reconstruct", "d22_transform", "balance_controllers", "SINGULAR_SIGMA",
@@ -73,7 +73,7 @@ def split_mn(X: FloatArray, Y: FloatArray) -> tuple[FloatArray, FloatArray, dict
 
 
 def reconstruct(P: Plant, X: FloatArray, Y: FloatArray, Ah: FloatArray, Bh: FloatArray,
-                Ch: FloatArray, Dh: FloatArray, M: FloatArray, N: FloatArray) -> Controller:
+                Ch: FloatArray, Dh: FloatArray, M: FloatArray, N: FloatArray) -> ControllerMatrices:
     """Controller at one vertex (plant with D22 = 0): the inversion of the module doc.
 
     Parameters
@@ -94,10 +94,10 @@ def reconstruct(P: Plant, X: FloatArray, Y: FloatArray, Ah: FloatArray, Bh: Floa
     Bk = np.linalg.solve(N, Bh - Y @ B2 @ Dk)
     R = Ah - N @ Bk @ C2 @ X - Y @ B2 @ Ck @ M.T - Y @ (A + B2 @ Dk @ C2) @ X
     Ak = np.linalg.solve(N, np.linalg.solve(M, R.T).T)
-    return Controller(Ak, Bk, Ck, Dk)
+    return ControllerMatrices(Ak, Bk, Ck, Dk)
 
 
-def d22_transform(K0: Controller, D22: np.ndarray) -> Controller:
+def d22_transform(K0: ControllerMatrices, D22: np.ndarray) -> ControllerMatrices:
     """``K = K0 (I + D22 K0)^-1``: the controller for the plant with feedthrough D22.
 
     K0 was designed for ``y0 = y - D22 u``; closing ``u = K0 (y - D22 u)`` gives the
@@ -105,7 +105,7 @@ def d22_transform(K0: Controller, D22: np.ndarray) -> Controller:
 
     Parameters
     ----------
-    K0 : Controller
+    K0 : ControllerMatrices
         Controller designed for the plant with D22 = 0.
     D22 : ndarray, shape (ny, nu)
         The plant's feedthrough u -> y (all zero: K0 is returned).
@@ -128,10 +128,10 @@ def d22_transform(K0: Controller, D22: np.ndarray) -> Controller:
     Dk = Ei @ K0.D
     Ak = K0.A - K0.B @ D22 @ Ck
     Bk = K0.B @ (np.eye(D22.shape[0]) - D22 @ Dk)
-    return Controller(Ak, Bk, Ck, Dk)
+    return ControllerMatrices(Ak, Bk, Ck, Dk)
 
 
-def balance_controllers(Ks: list[Controller]) -> list[Controller]:
+def balance_controllers(Ks: list[ControllerMatrices]) -> list[ControllerMatrices]:
     """One diagonal (power-of-two) state similarity for all vertex controllers.
 
     Same transfer functions; entries of comparable size, which matters once the
@@ -139,7 +139,7 @@ def balance_controllers(Ks: list[Controller]) -> list[Controller]:
 
     Parameters
     ----------
-    Ks : list of Controller
+    Ks : list of ControllerMatrices
         Vertex controllers sharing one state basis (it stays shared).
     """
     n = Ks[0].A.shape[0]
@@ -149,5 +149,5 @@ def balance_controllers(Ks: list[Controller]) -> list[Controller]:
                          np.max([np.abs(k.B) for k in Ks], axis=0),
                          np.max([np.abs(k.C) for k in Ks], axis=0))
     ti = 1.0 / t
-    return [Controller(ti[:, None] * k.A * t[None, :], ti[:, None] * k.B, k.C * t[None, :], k.D)
+    return [ControllerMatrices(ti[:, None] * k.A * t[None, :], ti[:, None] * k.B, k.C * t[None, :], k.D)
             for k in Ks]

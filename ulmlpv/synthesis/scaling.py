@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ulmlpv.synthesis.plant import Controller, Plant
+from ulmlpv.synthesis.plant import ControllerMatrices, Plant
 
 __all__ = ["Scaling", "compute_scaling", "identity_scaling", "balance_diagonal", "BALANCE_SWEEPS",
            "BALANCE_GAIN"]
@@ -81,16 +81,16 @@ class Scaling:
             D22=sy_i[:, None] * P.D22 * su[None, :],
         )
 
-    def unscale_controller(self, K: Controller) -> Controller:
+    def unscale_controller(self, K: ControllerMatrices) -> ControllerMatrices:
         """Controller for the original plant from one designed for the scaled plant.
 
         Parameters
         ----------
-        K : Controller
+        K : ControllerMatrices
             Controller of the scaled plant (its state is not scaled: ``K = Su K_s Sy^-1``).
         """
         syi = 1.0 / self.Sy
-        return Controller(K.A, K.B * syi[None, :], self.Su[:, None] * K.C,
+        return ControllerMatrices(K.A, K.B * syi[None, :], self.Su[:, None] * K.C,
                           self.Su[:, None] * K.D * syi[None, :])
 
     def unscale_gamma(self, gamma_s: float) -> float:

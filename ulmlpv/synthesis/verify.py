@@ -17,14 +17,14 @@ from numpy.typing import NDArray
 
 from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.norms import hinfnorm
-from ulmlpv.synthesis.plant import Controller, Plant
+from ulmlpv.synthesis.plant import ControllerMatrices, Plant
 
-__all__ = ["closed_loop", "check_closed_loop", "check_frozen_loops"]
+__all__ = ["closed_loop_matrices", "check_closed_loop", "check_frozen_loops"]
 
 FloatArray = NDArray[np.float64]
 
 
-def closed_loop(P: Plant, K: Controller
+def closed_loop_matrices(P: Plant, K: ControllerMatrices
                 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Closed loop of ``P`` with ``u = K y`` (positive feedback, D22 included).
 
@@ -32,7 +32,7 @@ def closed_loop(P: Plant, K: Controller
     ----------
     P : Plant
         The plant.
-    K : Controller
+    K : ControllerMatrices
         The controller (``I - D22 Dk`` must be invertible).
 
     Returns
@@ -58,7 +58,7 @@ def closed_loop(P: Plant, K: Controller
     return A, B, C, D
 
 
-def check_closed_loop(P: Plant, K: Controller, gamma: float, rtol: float = 1e-3,
+def check_closed_loop(P: Plant, K: ControllerMatrices, gamma: float, rtol: float = 1e-3,
                       region: PoleRegion | None = None, stability_margin: float = 0.0
                       ) -> dict[str, Any]:
     """Stability, norm and pole-region figures of one closed loop.
@@ -67,7 +67,7 @@ def check_closed_loop(P: Plant, K: Controller, gamma: float, rtol: float = 1e-3,
     ----------
     P : Plant
         The plant (original coordinates, D22 included).
-    K : Controller
+    K : ControllerMatrices
         The controller, ``u = K y``.
     gamma : float
         The level the synthesis claims; passes if ``norm <= gamma (1 + rtol)``.
@@ -78,7 +78,7 @@ def check_closed_loop(P: Plant, K: Controller, gamma: float, rtol: float = 1e-3,
     stability_margin : float
         Require ``max Re(eig) < -stability_margin`` (rad/s).
     """
-    A, B, C, D = closed_loop(P, K)
+    A, B, C, D = closed_loop_matrices(P, K)
     ev = np.linalg.eigvals(A) if A.size else np.zeros(0)
     max_re = float(np.max(ev.real)) if ev.size else -np.inf
     stable = bool(max_re < -stability_margin)
@@ -101,7 +101,7 @@ def check_closed_loop(P: Plant, K: Controller, gamma: float, rtol: float = 1e-3,
 
 
 def check_frozen_loops(points: Iterable[FloatArray],
-                       loop_at: Callable[[FloatArray], tuple[Plant, Controller]], gamma: float,
+                       loop_at: Callable[[FloatArray], tuple[Plant, ControllerMatrices]], gamma: float,
                        rtol: float, region: PoleRegion | None, describe: str) -> dict[str, Any]:
     """:func:`check_closed_loop` at every frozen parameter value of a grid.
 
