@@ -551,7 +551,8 @@ def _evaluate_step(run: _Run, Ps: list[Plant], sc: Scaling, D22: FloatArray,
     return ok, gamma, {"controllers": Kd, "controllers0": Ks}
 
 
-def _cross_check(ric: dict, info: dict, opts, region) -> None:
+def _cross_check(ric: dict[str, Any], info: dict[str, Any], opts: SynthesisOptions,
+                 region: PoleRegion) -> None:
     """Put the Riccati lower bound beside the LMI figures; warn on a gap that must not be."""
     info["riccati"] = ric
     lb = ric.get("lower_bound")
@@ -571,7 +572,7 @@ def _cross_check(ric: dict, info: dict, opts, region) -> None:
         warnings.warn(info["gamma_gap"], GammaGapWarning, stacklevel=3)
 
 
-def _diagnose(att: dict) -> str:
+def _diagnose(att: dict[str, Any]) -> str:
     """Short text naming the first check that failed, with its figures."""
     lm = att.get("lmi", {})
     if lm and lm.get("worst_rel_margin", 0) < 0:

@@ -159,7 +159,7 @@ class GridOptions:
         return o, kw
 
 
-def tensor_axes(grid) -> tuple[list[np.ndarray], np.ndarray]:
+def tensor_axes(grid: Any) -> tuple[list[FloatArray], NDArray[np.int_]]:
     """Axes of a tensor-product grid and the row of each multi-index.
 
     Returns ``(axes, index)``: ``axes[i]`` sorted unique values of parameter i, ``index``
@@ -247,7 +247,8 @@ def _constant_basis(p) -> _Basis:
     return _Basis([lambda rho: 1.0], [lambda rho: np.zeros(p)], p)
 
 
-def _rho_arg(row, p):
+def _rho_arg(row: Any, p: int) -> float | FloatArray:
+    """rho as the user's callables take it: a float for one parameter, else an array."""
     return float(row[0]) if p == 1 else np.asarray(row, dtype=float)
 
 
@@ -353,7 +354,7 @@ def _controller_at(st: dict[str, Any], rho: Any, rho_dot: Any = None
     return K, Ks, Ps, X, Y, M, N
 
 
-def _p_closed(X, Y, M, N):
+def _p_closed(X: FloatArray, Y: FloatArray, M: FloatArray, N: FloatArray) -> FloatArray:
     """Closed-loop Lyapunov matrix ``P_cl = Pi_2 Pi_1^-1`` (state [x; xk])."""
     n = X.shape[0]
     Pi1 = np.block([[X, np.eye(n)], [M.T, np.zeros((n, n))]])
@@ -385,8 +386,9 @@ def _dissipation_margin(st, rho, rho_dot, gamma_s) -> float:
     return float(ev[0] / max(1.0, float(np.max(np.abs(ev)))))
 
 
-def hinfsyn_grid(plant_at: Callable, grid, basis, basis_derivatives, rate_bounds,
-                 nmeas: int, ncon: int, **options) -> GridResult:
+def hinfsyn_grid(plant_at: Callable[[Any], Any], grid: Any, basis: list[Callable[[Any], float]],
+                 basis_derivatives: list[Callable[[Any], Any]], rate_bounds: Any, nmeas: int,
+                 ncon: int, **options: Any) -> GridResult:
     """Grid-based LPV H-inf synthesis with parameter-dependent Lyapunov matrices.
 
     Parameters
@@ -709,7 +711,9 @@ def _evaluate_step(run: _GridRun, sc: Scaling, Tcoord: FloatArray, dense: FloatA
     return ok and lmi_ok, gamma, {"state": st}
 
 
-def _verify(st, G, R, dense, plant_raw, gamma, g_s, opts, gopts, region):
+def _verify(st: dict[str, Any], G: FloatArray, R: FloatArray, dense: FloatArray,
+            plant_raw: Callable[[Any], Plant], gamma: float, g_s: float, opts: SynthesisOptions,
+            gopts: GridOptions, region: PoleRegion) -> tuple[bool, dict[str, Any]]:
     """The a-posteriori checks of the module doc; returns (ok, report)."""
     rb = st["rate_bounds"]
     rate0 = np.clip(0.0, rb[:, 0], rb[:, 1])
@@ -734,7 +738,8 @@ def _verify(st, G, R, dense, plant_raw, gamma, g_s, opts, gopts, region):
     return ok, {"dissipation": design, "grid": grid_rep, "dense_lmi": dense_lmi}
 
 
-def _diagnose(att, lmi_ok) -> str:
+def _diagnose(att: dict[str, Any], lmi_ok: bool) -> str:
+    """Short text naming the first check of a grid step that failed, with its figures."""
     if not lmi_ok:
         lm = att["lmi"]
         return f"LMI {lm['worst_lmi']} min eigenvalue {lm['worst_rel_margin']:.3g} (relative)"

@@ -152,8 +152,16 @@ class GridLyapunov:
         return bool(np.any(self.dfy[g] != 0.0))
 
 
-def combine(coeffs, mats) -> np.ndarray:
-    """``sum_k coeffs[k] mats[k]`` (each of shape ``(..., n, n)``, broadcast)."""
+def combine(coeffs: Any, mats: list[Any]) -> Any:
+    """``sum_k coeffs[k] mats[k]`` (each of shape ``(..., n, n)``, broadcast).
+
+    Parameters
+    ----------
+    coeffs : array_like, shape (k,)
+        Basis-function values (zero ones are skipped, so no batch axis is added by them).
+    mats : list of ndarray
+        The k matrices (or batches of matrices).
+    """
     out = 0.0
     for c, M in zip(coeffs, mats):
         if c != 0.0:
@@ -168,7 +176,7 @@ def theta_names(g: int, j: int) -> list[str]:
     return [f"Ah{g}_{j}", f"Bh{g}_{j}", f"Ch{g}_{j}", f"Dh{g}_{j}"]
 
 
-def _xy(kw, lyap: GridLyapunov, g: int, v: int | None):
+def _xy(kw: dict[str, Any], lyap: GridLyapunov, g: int, v: int | None) -> tuple[Any, ...]:
     """X, Y (and Xdot, Ydot at rate vertex v) at grid point g from keyword variables."""
     Xs = [kw[nm] for nm in lyap.x_names()]
     Ys = [kw[nm] for nm in lyap.y_names()]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import control
 import numpy as np
 
@@ -23,11 +25,13 @@ class HinfInfo(dict):
     ``mixsyn``'s ``info[1]``) gives ``info["rcond"]``; everything else is the dict.
     """
 
-    def __array__(self, dtype=None, copy=None):
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        """``info["rcond"]`` as an array (``copy`` is accepted for numpy 2 and ignored)."""
         return np.asarray(self["rcond"], dtype=dtype)
 
 
-def hinfsyn(P, nmeas: int, ncon: int, **options):
+def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
+            ) -> tuple[control.StateSpace, control.StateSpace, float, HinfInfo]:
     """Full-order H-infinity output-feedback controller by LMIs.
 
     Parameters

@@ -12,6 +12,8 @@ This module is the independent check of the LMI synthesis; it shares no code wit
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import scipy.linalg as sla
 
@@ -35,8 +37,16 @@ _FREQ_DIGITS = 12
 _TINY = 1e-300
 
 
-def sigma_max(A, B, C, D, w) -> np.ndarray:
-    """Largest singular value of ``G(jw) = C (jwI - A)^-1 B + D`` for each ``w`` (rad/s)."""
+def sigma_max(A: Any, B: Any, C: Any, D: Any, w: Any) -> np.ndarray:
+    """Largest singular value of ``G(jw) = C (jwI - A)^-1 B + D`` for each ``w``.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices, shapes (n, n), (n, m), (p, n), (p, m).
+    w : float or array_like
+        Frequencies, rad/s.
+    """
     A = np.asarray(A, dtype=float)
     n = A.shape[0]
     w = np.atleast_1d(np.asarray(w, dtype=float))
@@ -55,15 +65,24 @@ def sigma_max(A, B, C, D, w) -> np.ndarray:
     return out
 
 
-def is_stable(A, margin: float = 0.0) -> bool:
-    """True if every eigenvalue of ``A`` has real part ``< -margin``."""
+def is_stable(A: Any, margin: float = 0.0) -> bool:
+    """True if every eigenvalue of ``A`` has real part ``< -margin``.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        State matrix (an empty one is stable).
+    margin : float
+        Required decay rate, 1/s.
+    """
     A = np.asarray(A, dtype=float)
     if A.size == 0:
         return True
     return bool(np.max(np.linalg.eigvals(A).real) < -margin)
 
 
-def hinfnorm(A, B, C, D, tol: float = 1e-7, max_iter: int = 100):
+def hinfnorm(A: Any, B: Any, C: Any, D: Any, tol: float = 1e-7, max_iter: int = 100
+             ) -> tuple[float, dict[str, Any]]:
     """H-infinity norm of a stable continuous-time system.
 
     Parameters
@@ -73,6 +92,7 @@ def hinfnorm(A, B, C, D, tol: float = 1e-7, max_iter: int = 100):
     tol : float
         Relative accuracy: the returned upper bound is ``(1 + 2 tol)`` times the lower.
     max_iter : int
+        Level-set iterations at most (the bracket at the last one is returned).
 
     Returns
     -------

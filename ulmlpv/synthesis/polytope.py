@@ -31,7 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ulmlpv.errors import UsageError
-from ulmlpv.synthesis.core import SynthesisOptions, synthesise
+from ulmlpv.synthesis.core import GridCheck, SynthesisOptions, synthesise
+from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.plant import BLOCKS, ControllerMatrices, Plant, partition
 from ulmlpv.synthesis.reconstruct import d22_transform
 from ulmlpv.synthesis.verify import check_frozen_loops
@@ -217,7 +218,9 @@ class PolytopicResult:
         return self.controller_at(multilinear_weights(rho, self.bounds))
 
 
-def _grid_checker(plants, bounds, plant_at, grid_points, opts, region):
+def _grid_checker(plants: list[Plant], bounds: FloatArray | None,
+                  plant_at: Callable[[Any], Any] | None, grid_points: int, opts: SynthesisOptions,
+                  region: PoleRegion) -> GridCheck:
     """Closure checking frozen-parameter closed loops on a grid inside the box."""
     p = int(round(np.log2(len(plants))))
     b = np.asarray(bounds, dtype=float) if bounds is not None else np.tile([0.0, 1.0], (p, 1))

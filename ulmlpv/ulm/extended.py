@@ -52,8 +52,22 @@ class DesignModel:
     k_drag: float
     T: float
 
-    def matrices(self, b: float, P_d: float):
-        """(A_p, B_u, B_d, C_a, D_a) at frozen gain b (N/%) and P_d (m/s)."""
+    def matrices(self, b: float, P_d: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(A_p, B_u, B_d, C_a, D_a) of the design model at a frozen point.
+
+        Parameters
+        ----------
+        b : float
+            Pedal-to-force gain, N per % pedal.
+        P_d : float
+            Speed at which the drag is linearised, m/s.
+
+        Returns
+        -------
+        A_p (2, 2), B_u (2, 1), B_d (2, 1), C_a (1, 2), D_a (1, 1)
+            State ``[v, F]``; ``a_m = C_a x + D_a d``.
+        """
         m, k, T = self.mass, self.k_drag, self.T
         A = np.array([[-k * P_d / m, 1.0 / m], [0.0, -1.0 / T]])
         Bu = np.array([[0.0], [b / T]])

@@ -135,7 +135,7 @@ class UlmFilter:
     T: float = 0.05
     h: float = 0.01
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"unknown filter kind {self.kind!r}; known: {', '.join(KINDS)}")
         if self.h <= 0 or self.tau <= 0 or self.T <= 0:

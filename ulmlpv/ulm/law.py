@@ -129,7 +129,8 @@ def alpha_following_gain(b: float, mass: float, ratio: float) -> float:
 
 
 @njit(cache=True)
-def held_estimate(dh: float, dh_held: float, timer: float, shifting: bool, hold_after: float, h: float):
+def held_estimate(dh: float, dh_held: float, timer: float, shifting: bool, hold_after: float,
+                  h: float) -> tuple[float, float, float, float]:
     """Delta_hat frozen during a shift and ``hold_after`` seconds after it.
 
     Parameters
