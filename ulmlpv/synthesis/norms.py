@@ -116,27 +116,7 @@ def hinfnorm(A: Any, B: Any, C: Any, D: Any, tol: float = 1e-7, max_iter: int = 
         info.update(lower=dnorm, upper=dnorm, peak_frequency=np.inf)
         return dnorm, info
 
-    # Initial lower bound: D, DC gain, and the frequencies of the poles (Bruinsma-Steinbuch)
-    # plus a coarse sweep, so that narrow peaks are not missed by the first level.
-    lam = np.linalg.eigvals(A)
-    cands = [0.0]
-    absl = np.abs(lam)
-    resonant = lam[np.abs(lam.imag) > 0]
-    if resonant.size:
-        r = resonant[np.argmax(np.abs(resonant.imag / resonant.real))]
-        cands.append(abs(r))
-    cands.extend(np.abs(lam.imag[lam.imag > 0]))
-    lo_w = max(np.min(absl[absl > 0]) if np.any(absl > 0) else 1.0, _W_FLOOR) / SWEEP_DECADE_MARGIN
-    hi_w = max(np.max(absl), _W_FLOOR) * SWEEP_DECADE_MARGIN
-    cands.extend(np.geomspace(lo_w, hi_w, SWEEP_POINTS))
-    cand = np.asarray(cands)
-    sv = sigma_max(A, B, C, D, cand)
-    k = int(np.argmax(sv))
-    lower = float(sv[k])
-    wpeak = float(cand[k])
-    if dnorm >= lower:
-        lower, wpeak = dnorm, np.inf
-
+    lower, wpeak = _initial_lower_bound(A, B, C, D, dnorm)
     scale_h = max(1.0, np.linalg.norm(A, 1))
     for it in range(1, max_iter + 1):
         info["iterations"] = it
@@ -162,6 +142,32 @@ def hinfnorm(A: Any, B: Any, C: Any, D: Any, tol: float = 1e-7, max_iter: int = 
         lower, wpeak = float(sv[k]), float(mids[k])
     info.update(lower=lower, upper=(1.0 + 2.0 * tol) * lower, peak_frequency=wpeak)
     return info["upper"], info
+
+
+def _initial_lower_bound(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                         dnorm: float) -> tuple[float, float]:
+    """First lower bound and its frequency: D, the DC gain, the frequencies of the poles
+    (Bruinsma-Steinbuch) and a coarse sweep, so that narrow peaks are not missed by the
+    first level."""
+    lam = np.linalg.eigvals(A)
+    cands = [0.0]
+    absl = np.abs(lam)
+    resonant = lam[np.abs(lam.imag) > 0]
+    if resonant.size:
+        r = resonant[np.argmax(np.abs(resonant.imag / resonant.real))]
+        cands.append(abs(r))
+    cands.extend(np.abs(lam.imag[lam.imag > 0]))
+    lo_w = max(np.min(absl[absl > 0]) if np.any(absl > 0) else 1.0, _W_FLOOR) / SWEEP_DECADE_MARGIN
+    hi_w = max(np.max(absl), _W_FLOOR) * SWEEP_DECADE_MARGIN
+    cands.extend(np.geomspace(lo_w, hi_w, SWEEP_POINTS))
+    cand = np.asarray(cands)
+    sv = sigma_max(A, B, C, D, cand)
+    k = int(np.argmax(sv))
+    lower = float(sv[k])
+    wpeak = float(cand[k])
+    if dnorm >= lower:
+        lower, wpeak = dnorm, np.inf
+    return lower, wpeak
 
 
 def _imag_axis_frequencies(A, B, C, D, g, scale_h) -> np.ndarray:
