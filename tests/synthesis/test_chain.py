@@ -1,0 +1,67 @@
+"""The stages both pipelines share (ulmlpv.synthesis.chain) and the diagonal balancing."""
+
+import numpy as np
+
+import ulmlpv.synthesis.chain as chain
+from ulmlpv.synthesis.core import SynthesisOptions
+from ulmlpv.synthesis.lmi import LMIProblem
+from ulmlpv.synthesis.scaling import balance_diagonal
+from ulmlpv.synthesis.solve import SolveResult
+
+
+def test_fallback_steps_order_widened_step_and_floor():
+    names = [n for n, _ in chain.fallback_steps(1.0, SynthesisOptions(), 0.0)]
+    assert names == ["backoff", "widened_backoff", "larger_backoff", "bounded_lyapunov", "optimal"]
+    # the widened step only lies strictly between the two back-offs
+    names = [n for n, _ in chain.fallback_steps(1.0, SynthesisOptions(gamma_backoff=1.02), 0.0)]
+    assert "widened_backoff" not in names
+    steps = dict(chain.fallback_steps(0.0, SynthesisOptions(), 1e-4))
+    assert steps["backoff"]["gamma_fixed"] == 1e-4 and steps["larger_backoff"]["gamma_fixed"] == 1e-4
+    assert steps["bounded_lyapunov"]["ctrl_bound"] == SynthesisOptions().lyap_bound ** 1.5
+
+
+def test_timed_solve_retries_with_regularisation(monkeypatch):
+    calls = []
+
+    def failing(prob, backend, tolerances):
+        calls.append(dict(tolerances))
+        return SolveResult(None, "NumericalError", 3, 0.5, 0.25, np.nan, "test")
+
+    monkeypatch.setattr(chain, "solve", failing)
+    for retries in (0, 1, 2):
+        calls.clear()
+        timings: dict = {}
+        r = chain.timed_solve(LMIProblem(), SynthesisOptions(), timings, "k", retries)
+        assert len(calls) == 1 + retries
+        assert timings["k_solver"] == 0.5 * len(calls) and timings["k_setup"] == 0.25 * len(calls)
+        if retries:
+            assert r.extra["retried_after"] == "NumericalError"
+            assert calls[1] == chain.REGULARISATION_RETRIES[0]
+    # the user's tolerances win over the retry's
+    calls.clear()
+    chain.timed_solve(LMIProblem(), SynthesisOptions(tolerances={"static_regularization_constant": 1e-5}),
+                      {}, "k", 1)
+    assert calls[1]["static_regularization_constant"] == 1e-5
+
+
+def test_balance_diagonal_powers_of_two_and_balance():
+    A = np.array([[1.0, 1e4, 0.0], [1e-4, 1.0, 1e3], [0.0, 1e-3, 1.0]])
+    B = np.array([[1.0], [1e-2], [1e2]])
+    C = np.array([[1e2, 1.0, 1e-2]])
+    t = balance_diagonal(np.abs(A), np.abs(B), np.abs(C))
+    assert np.all(np.log2(t) == np.round(np.log2(t)))
+    As = A * t[None, :] / t[:, None]
+    assert np.max(np.abs(As)) < np.max(np.abs(A)) / 10
+    assert np.array_equal(balance_diagonal(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))),
+                          np.ones(0))
+
+
+def test_lyapunov_balance_equalises_the_pair():
+    rng = np.random.default_rng(1)
+    M = rng.standard_normal((4, 4))
+    X = M @ M.T + 4 * np.eye(4)
+    Y = np.linalg.inv(X) + np.diag([1.0, 2.0, 3.0, 4.0])
+    T, s = chain.lyapunov_balance(X, Y)
+    Ti = np.linalg.inv(T)
+    assert np.allclose(Ti @ X @ Ti.T, np.diag(s)) and np.allclose(T.T @ Y @ T, np.diag(s))
+    assert chain.lyapunov_balance(-X, Y) == (None, None)
