@@ -1,5 +1,7 @@
 """Grid-based LPV synthesis with parameter-dependent Lyapunov matrices (hinfsyn_grid)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import load, to_ss
@@ -60,19 +62,19 @@ def test_wu96_controller_uses_the_rate(wu96_result):
 
     res = wu96_result
     st = res._state
-    g_s = res.gamma / st["scaling"].cz
+    g_s = res.gamma / st.scaling.cz
     K0 = res.controller(0.3)
     Kp = res.controller(0.3, 5.0)
     assert np.max(np.abs(Kp.A - K0.A)) > 1e-6 * np.max(np.abs(K0.A))
     # the term Ydot X handed back to Ah, with its sign flipped or left out, breaks the
     # inequality (measured: margins -8e-6 / -4e-6 against +3e-12 relative)
-    neg = _Basis(st["by"].funcs, [lambda r, f=f: -np.asarray(f(r)) for f in st["by"].grads], 1)
-    zero = _Basis(st["by"].funcs, [lambda r: 0.0 for _ in st["by"].grads], 1)
+    neg = _Basis(st.by.funcs, [lambda r, f=f: -np.asarray(f(r)) for f in st.by.grads], 1)
+    zero = _Basis(st.by.funcs, [lambda r: 0.0 for _ in st.by.grads], 1)
     for rho in res.grid[[1, 3], 0]:
         for rd in (-5.0, 5.0):
             assert _dissipation_margin(st, rho, [rd], g_s) > -1e-7
-            assert _dissipation_margin(dict(st, by=neg), rho, [rd], g_s) < -1e-6
-            assert _dissipation_margin(dict(st, by=zero), rho, [rd], g_s) < -1e-6
+            assert _dissipation_margin(replace(st, by=neg), rho, [rd], g_s) < -1e-6
+            assert _dissipation_margin(replace(st, by=zero), rho, [rd], g_s) < -1e-6
 
 
 def _frozen_lti_gamma(P):

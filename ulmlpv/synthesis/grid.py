@@ -274,7 +274,7 @@ class GridResult:
     info: dict[str, Any]
     grid: FloatArray
     rate_bounds: FloatArray
-    _state: dict[str, Any] = field(default_factory=dict, repr=False)
+    _state: _ControllerState | None = field(default=None, repr=False)
 
     def controller(self, rho: Any, rho_dot: Any = None) -> ControllerMatrices:
         """Controller matrices at ``(rho, rho_dot)`` (original I/O, D22 restored).
@@ -293,7 +293,7 @@ class GridResult:
             The result has no controller (``gamma_only=True``), or rho / rho_dot have the
             wrong number of entries.
         """
-        if not self._state:
+        if self._state is None:
             raise UsageError("this result has no controller (gamma_only=True)")
         return _controller_at(self._state, rho, rho_dot)[0]
 
@@ -310,47 +310,78 @@ class GridResult:
         return self.controller(rho, rho_dot).to_statespace()
 
 
-def _controller_at(st: dict[str, Any], rho: Any, rho_dot: Any = None
+@dataclass(frozen=True)
+class _ControllerState:
+    """What the controller at ``(rho, rho_dot)`` is computed from (module doc)."""
+
+    p: int                              # scheduling parameters
+    rate_bounds: FloatArray             # (p, 2)
+    axes: list[FloatArray]              # tensor-grid axes
+    index: NDArray[np.int_]             # grid row of each multi-index
+    scaling: Scaling                    # plant scaling, z factor included
+    T: FloatArray                       # balanced state coordinates of the LMIs
+    bx: _Basis                          # basis of X(rho)
+    by: _Basis                          # basis of Y(rho)
+    Xk: list[FloatArray]                # basis matrices of X
+    Yk: list[FloatArray]                # basis matrices of Y
+    n_theta: int                        # controller-variable sets per grid point
+    theta: list[list[list[FloatArray]]]  # [grid point][set] -> [Ah, Bh, Ch, Dh]
+    mode: str                           # "N": N = N0 constant; "M": M = M0 constant
+    M0: FloatArray
+    N0: FloatArray
+    plant_raw: Callable[[Any], Plant]   # rho -> plant (original coordinates, D22 kept)
+    fd_step: float                      # relative step of the Pdot_cl difference
+
+    def plant0_at(self, rho: Any) -> Plant:
+        """The plant at rho with D22 removed (what the LMIs saw, before scaling)."""
+        return without_d22(self.plant_raw(rho))
+
+    def D22_at(self, rho: Any) -> FloatArray:
+        """The plant's D22 at rho (restored on the controller)."""
+        return self.plant_raw(rho).D22
+
+
+def _controller_at(st: _ControllerState, rho: Any, rho_dot: Any = None
                    ) -> tuple[ControllerMatrices, ControllerMatrices, Plant, FloatArray, FloatArray, FloatArray,
                               FloatArray]:
     """(controller, scaled controller, scaled plant, X, Y, M, N) at (rho, rho_dot)."""
-    p = st["p"]
+    p = st.p
     rho = np.atleast_1d(np.asarray(rho, dtype=float))
     if rho.shape != (p,):
         raise UsageError(f"rho has {rho.size} entries, the grid has {p} parameters")
-    rb = st["rate_bounds"]
+    rb = st.rate_bounds
     if rho_dot is None:
         rho_dot = np.clip(0.0, rb[:, 0], rb[:, 1])
     rho_dot = np.atleast_1d(np.asarray(rho_dot, dtype=float))
     if rho_dot.shape != (p,):
         raise UsageError(f"rho_dot has {rho_dot.size} entries, the grid has {p} parameters")
-    Ps = similarity(st["scaling"].apply(st["plant0_at"](rho)), st["T"])
+    Ps = similarity(st.scaling.apply(st.plant0_at(rho)), st.T)
     ra = _rho_arg(rho, p)
-    Xk, Yk = st["Xk"], st["Yk"]
-    X = combine(st["bx"].values(ra), Xk)
-    Y = combine(st["by"].values(ra), Yk)
-    Xd = combine(st["bx"].rates(ra, rho_dot), Xk)
-    Yd = combine(st["by"].rates(ra, rho_dot), Yk)
-    gw = _grid_weights(rho, st["axes"], st["index"])
-    if st["n_theta"] > 1:
+    Xk, Yk = st.Xk, st.Yk
+    X = combine(st.bx.values(ra), Xk)
+    Y = combine(st.by.values(ra), Yk)
+    Xd = combine(st.bx.rates(ra, rho_dot), Xk)
+    Yd = combine(st.by.rates(ra, rho_dot), Yk)
+    gw = _grid_weights(rho, st.axes, st.index)
+    if st.n_theta > 1:
         free = rb[:, 1] > rb[:, 0]
         rw = multilinear_weights(rho_dot[free], rb[free]) if np.any(free) else np.ones(1)
     else:
         rw = np.ones(1)
-    th = st["theta"]  # (N, n_theta, 4) arrays
+    th = st.theta  # (N, n_theta, 4) arrays
     Ah, Bh, Ch, Dh = (sum(wg * wr * th[g][j][q] for g, wg in gw for j, wr in enumerate(rw))
                       for q in range(4))
     n = X.shape[0]
-    if st["mode"] == "N":
-        N = st["N0"]
+    if st.mode == "N":
+        N = st.N0
         M = np.linalg.solve(N, (np.eye(n) - X @ Y).T).T  # M = (I - XY) N0^-T
         corr = Yd @ X
     else:
-        M = st["M0"]
+        M = st.M0
         N = np.linalg.solve(M, np.eye(n) - X @ Y).T      # N' = M0^-1 (I - XY)
         corr = -(Y @ Xd)
     Ks = reconstruct(Ps, X, Y, Ah - corr, Bh, Ch, Dh, M, N)
-    K = d22_transform(st["scaling"].unscale_controller(Ks), st["D22_at"](rho))
+    K = d22_transform(st.scaling.unscale_controller(Ks), st.D22_at(rho))
     return K, Ks, Ps, X, Y, M, N
 
 
@@ -363,7 +394,7 @@ def _p_closed(X: FloatArray, Y: FloatArray, M: FloatArray, N: FloatArray) -> Flo
     return 0.5 * (P + P.T)
 
 
-def _dissipation_margin(st, rho, rho_dot, gamma_s) -> float:
+def _dissipation_margin(st: _ControllerState, rho: Any, rho_dot: Any, gamma_s: float) -> float:
     """Worst relative eigenvalue of ``-[[A'P + PA + Pdot, PB, C'], [B'P, -gI, D'],
     [C, D, -gI]]`` for the scaled closed loop at (rho, rho_dot); >= 0 passes."""
     _, Ks, Ps, X, Y, M, N = _controller_at(st, rho, rho_dot)
@@ -371,7 +402,7 @@ def _dissipation_margin(st, rho, rho_dot, gamma_s) -> float:
     P = _p_closed(X, Y, M, N)
     rd = np.atleast_1d(np.asarray(rho_dot, dtype=float))
     if np.any(rd != 0):
-        h = st["fd_step"] * max(1.0, float(np.max(np.abs(rho))))
+        h = st.fd_step * max(1.0, float(np.max(np.abs(rho))))
         h /= max(_TINY, float(np.max(np.abs(rd))))
         Pp = _p_closed(*_controller_at(st, rho + h * rd, rho_dot)[3:])
         Pm = _p_closed(*_controller_at(st, rho - h * rd, rho_dot)[3:])
@@ -691,14 +722,13 @@ def _evaluate_step(run: _GridRun, sc: Scaling, Tcoord: FloatArray, dense: FloatA
         att["failed"] = f"reconstruction: {exc}"
         return None
     plant_raw = gp.plant_raw
-    st = {"p": gp.p, "rate_bounds": gp.rate_bounds, "axes": gp.axes, "index": gp.index,
-          "scaling": sc, "bx": gp.bx, "by": gp.by, "Xk": Xk, "Yk": Yk, "n_theta": run.n_theta,
-          "theta": [[[vals[t] for t in theta_names(g, j)] for j in range(run.n_theta)]
-                    for g in range(len(gp.plants))],
-          "mode": "M" if gopts.constant in ("X", "XY") else "N", "M0": M0, "N0": N0,
-          "plant0_at": lambda rho: without_d22(plant_raw(rho)),
-          "D22_at": lambda rho: plant_raw(rho).D22, "fd_step": gopts.fd_step,
-          "corr_varies": gopts.constant is None, "T": Tcoord}
+    st = _ControllerState(
+        p=gp.p, rate_bounds=gp.rate_bounds, axes=gp.axes, index=gp.index, scaling=sc, T=Tcoord,
+        bx=gp.bx, by=gp.by, Xk=Xk, Yk=Yk, n_theta=run.n_theta,
+        theta=[[[vals[t] for t in theta_names(g, j)] for j in range(run.n_theta)]
+               for g in range(len(gp.plants))],
+        mode="M" if gopts.constant in ("X", "XY") else "N", M0=M0, N0=N0, plant_raw=plant_raw,
+        fd_step=gopts.fd_step)
     try:
         ok, checks = _verify(st, gp.points, gp.rate_vertices, dense, plant_raw, gamma, g_s,
                              opts, gopts, run.region)
@@ -711,11 +741,11 @@ def _evaluate_step(run: _GridRun, sc: Scaling, Tcoord: FloatArray, dense: FloatA
     return ok and lmi_ok, gamma, {"state": st}
 
 
-def _verify(st: dict[str, Any], G: FloatArray, R: FloatArray, dense: FloatArray,
+def _verify(st: _ControllerState, G: FloatArray, R: FloatArray, dense: FloatArray,
             plant_raw: Callable[[Any], Plant], gamma: float, g_s: float, opts: SynthesisOptions,
             gopts: GridOptions, region: PoleRegion) -> tuple[bool, dict[str, Any]]:
     """The a-posteriori checks of the module doc; returns (ok, report)."""
-    rb = st["rate_bounds"]
+    rb = st.rate_bounds
     rate0 = np.clip(0.0, rb[:, 0], rb[:, 1])
     # closed-loop dissipation inequality at the design points and rate vertices
     diss = [(g, v, _dissipation_margin(st, G[g], R[v], g_s))
