@@ -1,9 +1,12 @@
 """The synthesis pipeline shared by the LTI and the polytopic entry points.
 
-Stages (timings and figures of each go to ``info``):
+Stages (timings and figures of each go to ``info``; the machinery the grid pipeline shares
+is in :mod:`ulmlpv.synthesis.chain`, each stage below is one function of this module:
+:func:`_gamma_stage`, :func:`_refine`, :func:`_gamma_region_stage`,
+:func:`_controller_stage` with :func:`_evaluate_step`, :func:`_cross_check`):
 
-1. **scale** the plant(s) (:mod:`.scaling`), drop D22 (restored at the end, see
-   :func:`.reconstruct.d22_transform`);
+1. **scale** the plant(s) (:mod:`ulmlpv.synthesis.scaling`), drop D22 (restored at the end,
+   see :func:`ulmlpv.synthesis.reconstruct.d22_transform`);
 2. **gamma**: minimise gamma on the projected LMIs (X, Y, gamma only). On badly scaled
    plants the gamma-optimal Lyapunov pair runs off to infinity in some directions (the
    infimum is not attained), the interior-point iterates stall and the gamma returned is
@@ -20,7 +23,7 @@ Stages (timings and figures of each go to ``info``):
    the cost (``info["solves"]`` records the ``form`` of every solve).
 4. **controller**, a fallback chain, first step that verifies wins (``info["step"]``):
    ``"backoff"``: full LMIs at ``gamma_backoff * gamma_opt`` minimising the conditioning
-   objective of :func:`.formulation.full_problem`, with the scale-free coupling target
+   objective of :func:`ulmlpv.synthesis.formulation.full_problem`, with the scale-free coupling target
    ``eig(X Y) >= c**2`` of :func:`ulmlpv.synthesis.chain.coupling_target` (half the
    margin that gamma allows; ``info["verification"]["margin"]``). Without it the pair sat on ``eig(X Y) = 1`` at
    0.3 % back-off and the controller poles reached 1e7-1e10 rad/s;
@@ -30,9 +33,9 @@ Stages (timings and figures of each go to ``info``):
    ``"bounded_lyapunov"``: minimise gamma with ``X, Y <= lyap_bound I`` and bounded
    controller variables;
    ``"optimal"``: minimise gamma on the full LMIs, no bounds; accepted only if it verifies.
-5. **verify** (:mod:`.verify`): LMI eigenvalues at the point, closed-loop stability and
+5. **verify** (:mod:`ulmlpv.synthesis.verify`): LMI eigenvalues at the point, closed-loop stability and
    H-inf norm at every vertex (and on the grid, for a polytope), pole region.
-6. **cross-check** (:mod:`.riccati`): SB10AD's Riccati optimum of every vertex, started in
+6. **cross-check** (:mod:`ulmlpv.synthesis.riccati`): SB10AD's Riccati optimum of every vertex, started in
    a subprocess before stage 2 and collected here, gives an independent lower bound
    (``info["gamma_lower_bound"]``). For one plant without a pole region the LMI optimum
    must equal it: a gap above ``gap_rtol`` raises a :class:`GammaGapWarning` and sets
@@ -125,7 +128,7 @@ class SynthesisOptions:
         ``X, Y <= lyap_bound I`` (and ``||Theta|| <= lyap_bound**1.5``) in the
         ``"bounded_lyapunov"`` step, in the scaled, balanced coordinates.
     alpha_min, r_max, zeta_min : float, optional
-        Closed-loop pole region (see :class:`.formulation.PoleRegion`), rad/s.
+        Closed-loop pole region (see :class:`ulmlpv.synthesis.formulation.PoleRegion`), rad/s.
     eps : float
         Strictness margin on every LMI (scaled coordinates).
     scale : bool
@@ -137,7 +140,7 @@ class SynthesisOptions:
         Weight of the controller-variable bound in the conditioning objective.
     margin_weight : float
         Weight of the coupling margin ``[[X, I], [I, Y]] >= d I`` in the conditioning
-        objective (see :func:`.formulation.full_problem`); used only when the scale-free
+        objective (see :func:`ulmlpv.synthesis.formulation.full_problem`); used only when the scale-free
         coupling target below cannot be computed.
     margin_fraction : float
         The conditioning solves require ``eig(X Y) >= c**2`` with
@@ -148,7 +151,7 @@ class SynthesisOptions:
     margin_bound : float
         See ``margin_fraction``.
     tolerances : dict
-        Clarabel settings (see :data:`.solve.DEFAULT_TOLERANCES`).
+        Clarabel settings (see :data:`ulmlpv.synthesis.solve.DEFAULT_TOLERANCES`).
     backend : {"clarabel", "cvxpy"}
         Solver route (:func:`ulmlpv.synthesis.solve.solve`); both end in Clarabel.
     verify_rtol : float

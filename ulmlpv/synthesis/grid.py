@@ -6,8 +6,10 @@ Yang, Packard and Becker 1996; Apkarian and Adams 1998): the LMIs of
 with ``X(rho) = sum_k f_k(rho) X_k`` and ``Y(rho)`` likewise, and the same stages, options
 and ``info`` keys as :func:`ulmlpv.synthesis.hinfsyn_polytopic`: plant scaling, minimum
 gamma on the projected LMIs, a conditioning solve at ``gamma_backoff * gamma_opt`` with
-the scale-free coupling target, the fallback chain, and an a-posteriori check that is a
-hard gate (``info["verified"]``).
+the scale-free coupling target, the fallback chain (all from
+:mod:`ulmlpv.synthesis.chain`), and an a-posteriori check that is a hard gate
+(``info["verified"]``). The refinement differs: it balances the pair of the last gamma
+solve (see :func:`_refine`).
 
 Controller at (rho, rho_dot)
 ----------------------------

@@ -38,7 +38,7 @@ affine in rho_dot, a convex combination of vertex LMIs, so the full form then ha
 same optimum as the projected one). When X or Y is constant one set per grid point is
 used and the controller does not need rho_dot.
 
-Every matrix function here also takes a leading batch axis (see :mod:`.lmi`).
+Every matrix function here also takes a leading batch axis (see :mod:`ulmlpv.synthesis.lmi`).
 """
 
 from __future__ import annotations
