@@ -3,8 +3,8 @@
 import time
 
 import pytest
-
 from plants.shiftcar import ShiftCar
+
 from ulmlpv.config.schema import Scenario
 from ulmlpv.design.lpv import design, precheck
 from ulmlpv.errors import InfeasibleError

@@ -3,7 +3,9 @@ import pytest
 
 from ulmlpv.config.schema import WeightsConfig
 from ulmlpv.design.generalised import UlmSetup, Weights, generalised_plant
-from ulmlpv.design.scheduled import multilinear_weights
+from ulmlpv.design.scheduled import vertex_weights
+from ulmlpv.synthesis import box_vertices
+from ulmlpv.synthesis import multilinear_weights as reference_weights
 from ulmlpv.ulm.extended import DesignModel, extended_continuous
 
 MODEL = DesignModel(1500.0, 0.396, 0.3)
@@ -11,8 +13,6 @@ W = Weights.from_config(WeightsConfig())
 
 
 def _corners(bounds):
-    from ulmlpv.synthesis import box_vertices
-
     return list(box_vertices(bounds))
 
 
@@ -49,14 +49,12 @@ def test_plant_is_multilinear_in_the_box(case):
     for _ in range(5):
         rho = np.array([rng.uniform(lo, hi) for lo, hi in bounds])
         lam = np.zeros(len(verts))
-        multilinear_weights(rho, np.array(bounds), lam)
+        vertex_weights(rho, np.array(bounds), lam)
         assert abs(lam.sum() - 1) < 1e-12 and lam.min() >= 0
-        from ulmlpv.synthesis import multilinear_weights as reference_weights
-
         np.testing.assert_allclose(lam, reference_weights(rho, bounds), atol=1e-14)
         P = _plant(rho, **kw)
         for name in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21"):
-            interp = sum(l * getattr(v, name) for l, v in zip(lam, verts))
+            interp = sum(w * getattr(v, name) for w, v in zip(lam, verts))
             np.testing.assert_allclose(interp, getattr(P, name), rtol=1e-10, atol=1e-10, err_msg=name)
 
 

@@ -5,8 +5,20 @@ import numpy as np
 from ulmlpv.config.schema import WeightsConfig
 from ulmlpv.design.generalised import W_NAMES, Weights, generalised_plant
 from ulmlpv.design.lpv import with_input_filter, with_measurement_filter
-from ulmlpv.design.scheduled import (M_AM, M_AREF, M_EXTRA, M_GEAR, M_UPREV, M_VM, M_VREF, N_CSTATE_EXTRA, OUT_NAMES,
-                                     GainTables, controller_kernel, pack_params)
+from ulmlpv.design.scheduled import (
+    M_AM,
+    M_AREF,
+    M_EXTRA,
+    M_GEAR,
+    M_UPREV,
+    M_VM,
+    M_VREF,
+    N_CSTATE_EXTRA,
+    OUT_NAMES,
+    GainTables,
+    controller_kernel,
+    pack_params,
+)
 from ulmlpv.ulm.extended import DesignModel
 
 MODEL = DesignModel(1500.0, 0.396, 0.3)
@@ -30,7 +42,8 @@ def test_raw_second_measurement_is_acceleration_error_without_grade():
     one = generalised_plant(MODEL, w, 0.05, 60.0, 20.0, None)
     np.testing.assert_array_equal(P.C2[0], one.C2[0])
     iv, iF = P.state_names.index("v"), P.state_names.index("F")
-    assert np.isclose(P.C2[1, iF], -1.0 / (MODEL.mass * 1e-3)) and np.isclose(P.C2[1, iv], MODEL.k_drag * 20.0 / MODEL.mass)
+    assert np.isclose(P.C2[1, iF], -1.0 / (MODEL.mass * 1e-3))
+    assert np.isclose(P.C2[1, iv], MODEL.k_drag * 20.0 / MODEL.mass)
     g, na, d = W_NAMES.index("w_g"), W_NAMES.index("w_na"), W_NAMES.index("w_d")
     assert P.B1[iv, g] == -0.4 and P.D21[1, g] == 0.0  # grade: in dv/dt, not in a_m
     assert P.D21[1, na] == -W.W_na and P.D21[1, d] == -W.W_d
@@ -95,8 +108,8 @@ def test_kernel_uses_both_measurements():
 
 
 def test_accelerometer_offset_reaches_only_the_controller():
-    from ulmlpv.simulation.faults import with_accel_bias
     from ulmlpv.design.scheduled import KernelController
+    from ulmlpv.simulation.faults import with_accel_bias
 
     nv, nx = 4, 1
     A, B = np.tile(-np.eye(nx), (nv, 1, 1)), np.zeros((nv, nx, 2))

@@ -44,9 +44,9 @@ import numpy as np
 
 from ulmlpv.design.weights import SSBlock, relative_degree, tf_block
 from ulmlpv.synthesis.plant import Plant
+from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter
 from ulmlpv.ulm.law import FORMS, alpha_pct
-from ulmlpv.ulm.extended import DesignModel
 
 FORCE_SCALE = 1e-3  # forces carried in kN inside the generalised plant (conditioning)
 W_NAMES = ("w_r", "w_n", "w_d", "w_u", "w_a", "w_g", "w_na")
@@ -67,7 +67,7 @@ class Weights:
     W_na: float = 0.05
 
     @classmethod
-    def from_config(cls, cfg) -> "Weights":
+    def from_config(cls, cfg) -> Weights:
         """From :class:`ulmlpv.config.schema.WeightsConfig`. Checks the shapes docs/design.md §5 requires."""
         from ulmlpv.errors import ConfigError
 

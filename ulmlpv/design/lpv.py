@@ -13,10 +13,18 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field, replace
 
+import control
 import numpy as np
+from scipy.io import savemat
 
 from ulmlpv.design.generalised import GeneralisedPlant, UlmSetup, Weights, generalised_plant
+from ulmlpv.design.scheduled import vertex_weights
 from ulmlpv.errors import InfeasibleError, UlmlpvError, VerificationError
+from ulmlpv.io import load_npz, save_npz
+from ulmlpv.synthesis.plant import Controller
+from ulmlpv.synthesis.polytope import box_vertices, hinfsyn_polytopic
+from ulmlpv.synthesis.precheck import fixed_modes, open_loop_modes_outside, pbh_margin, region_placeable
+from ulmlpv.synthesis.verify import closed_loop
 from ulmlpv.ulm.extended import DesignModel
 
 
@@ -157,16 +165,11 @@ def _vertex_text(spec: DesignSpec, rho) -> str:
 
 
 def _with_alpha(spec: DesignSpec, alpha: float) -> DesignSpec:
-    from dataclasses import replace
-
     return replace(spec, ulm=UlmSetup(alpha, spec.ulm.form, spec.ulm.kind, spec.ulm.tau, spec.ulm.h))
 
 
 def _placeable(spec: DesignSpec, r_max: float | None = None) -> dict:
     """Verdict of :func:`~ulmlpv.synthesis.precheck.region_placeable` on the control (X) and measurement (Y) sides."""
-    from ulmlpv.synthesis import box_vertices
-    from ulmlpv.synthesis.precheck import region_placeable
-
     plants = [spec.plant_at(r) for r in box_vertices(spec.bounds)]
     region = (r_max or spec.pole_bound, spec.alpha_min, spec.zeta_min)
     return {"control input": region_placeable([P.A for P in plants], [P.B2 for P in plants], *region),
@@ -201,9 +204,6 @@ def precheck(spec: DesignSpec, name: str) -> dict:
 
     Returns the record of the checks; raises :class:`~ulmlpv.errors.InfeasibleError`.
     """
-    from ulmlpv.synthesis import box_vertices
-    from ulmlpv.synthesis.precheck import fixed_modes, open_loop_modes_outside, pbh_margin
-
     region = dict(max_modulus=spec.pole_bound, min_decay=spec.alpha_min, min_damping=spec.zeta_min)
     region_text = f"|s| < {spec.pole_bound:g} rad/s" + (f", Re s < -{spec.alpha_min:g}" if spec.alpha_min else "") + (
         f", damping >= {spec.zeta_min:g}" if spec.zeta_min else "")
@@ -262,8 +262,6 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
         From :func:`precheck` (before any solve) or the synthesis; the grid check inside
         the box is a hard gate. Every message starts with the design name.
     """
-    from ulmlpv.synthesis import box_vertices
-
     t0 = time.perf_counter()
     checks = precheck(spec, name) if checks is None else checks
     t_check = time.perf_counter() - t0
@@ -287,8 +285,6 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
 
 
 def _synthesise(spec: DesignSpec, name: str, plants, bounds, extra_options):
-    from ulmlpv.synthesis import hinfsyn_polytopic
-
     return hinfsyn_polytopic(
         plants,
         nmeas=spec.nmeas,
@@ -339,8 +335,6 @@ def _result(spec: DesignSpec, name: str, res, verts, t0: float, log, extra: dict
 
 def save_controller(path, r: DesignResult) -> None:
     """``controller.npz``: AK, BK, CK, DK stacked over vertices, rho_vertices, rho_names, alpha, gamma, Ts."""
-    from ulmlpv.io import save_npz
-
     save_npz(
         path,
         AK=r.AK, BK=r.BK, CK=r.CK, DK=r.DK,
@@ -356,8 +350,6 @@ def save_controller(path, r: DesignResult) -> None:
 
 
 def load_controller(path) -> DesignResult:
-    from ulmlpv.io import load_npz
-
     z = load_npz(path)
     return DesignResult(
         name=str(z["name"]),
@@ -374,12 +366,8 @@ def load_controller(path) -> DesignResult:
 
 def controller_at(r: DesignResult, rho, discrete: bool = False):
     """The frozen controller at ``rho`` as ``control.StateSpace`` (continuous, or as run at h)."""
-    import control
-
-    from ulmlpv.design.scheduled import multilinear_weights
-
     lam = np.zeros(r.AK.shape[0])
-    multilinear_weights(np.asarray(rho, float), np.asarray(r.bounds, float), lam)
+    vertex_weights(np.asarray(rho, float), np.asarray(r.bounds, float), lam)
     A, B, C, D = (np.tensordot(lam, M, axes=1) for M in (r.AK, r.BK, r.CK, r.DK))
     if not discrete:
         return control.ss(A, B, C, D)
@@ -388,10 +376,61 @@ def controller_at(r: DesignResult, rho, discrete: bool = False):
     return control.ss(Minv @ (np.eye(A.shape[0]) + 0.5 * r.h * A), r.h * Minv @ B, C, D, r.h)
 
 
+def synthesised_controller(r: DesignResult, i: int) -> Controller:
+    """Vertex ``i``'s controller as synthesised: the run-time matrices without the input filter.
+
+    Parameters
+    ----------
+    r : DesignResult
+        The design (run-time matrices, input filter of time constant ``tau_in`` last in the state).
+    i : int
+        Vertex index (order of :func:`ulmlpv.synthesis.box_vertices`).
+    """
+    n = r.AK.shape[1] - 1
+    tau = r.tau_in
+    return Controller(r.AK[i, :n, :n], r.BK[i, :n], r.AK[i, n:, :n] * tau, r.BK[i, n:] * tau)
+
+
+@dataclass(frozen=True)
+class FrozenLoop:
+    """The closed loop of the synthesis plant and the synthesised controller at one frozen rho.
+
+    State [x; x_K], input w, output z (as :func:`ulmlpv.synthesis.verify.closed_loop`);
+    ``e_row`` and ``u_row`` read the tracking error e = v_ref - v (m/s) and the controller
+    output u_c (%) from that state.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    e_row: np.ndarray
+    u_row: np.ndarray
+
+
+def closed_loop_at(r: DesignResult, plant: GeneralisedPlant, rho) -> FrozenLoop:
+    """The frozen closed loop at ``rho``: ``plant`` closed by the interpolated synthesised controller.
+
+    Parameters
+    ----------
+    r : DesignResult
+        The design; its vertex controllers are weighted by :func:`ulmlpv.design.scheduled.vertex_weights`.
+    plant : GeneralisedPlant
+        The synthesis plant at the same rho (``DesignSpec.plant_at(rho)``), D22 = 0.
+    rho : array_like, shape (npar,)
+        The frozen scheduling point.
+    """
+    lam = np.zeros(r.AK.shape[0])
+    vertex_weights(np.asarray(rho, float), np.asarray(r.bounds, float), lam)
+    K = Controller.combine([synthesised_controller(r, i) for i in range(r.AK.shape[0])], lam)
+    A, B, C, D = closed_loop(plant, K)
+    e = np.concatenate([plant.e_row, np.zeros(K.A.shape[0])])
+    u = np.hstack([K.D @ plant.C2, K.C])[0]
+    return FrozenLoop(A, B, C, D, e, u)
+
+
 def export_mat(path, r: DesignResult) -> None:
     """MATLAB .mat for Simulink users (same arrays as the npz, vertices along the first axis)."""
-    from scipy.io import savemat
-
     savemat(
         path,
         {

@@ -6,8 +6,9 @@ Fliess-Join iP/iPI) is the same law with different data::
     u[k] = u_LPV[k] + u_ULM[k] + c_add * u_nomref[k]
 
 * ``u_LPV``: a scheduled linear controller x' = A(rho) x + B(rho) y, u = C(rho) x + D(rho) y
-  with y = v_ref - v_m (and, for the 2-DOF baseline, y = [v_ref - v_m, a_ref - a_m]); (A, B, C, D)(rho) = sum_i lambda_i(rho) (A_i, B_i, C_i, D_i), lambda the
-  multilinear convex coordinates of the measured rho in the box. The vertex matrices
+  with y = v_ref - v_m (and, for the 2-DOF baseline, y = [v_ref - v_m, a_ref - a_m]);
+  (A, B, C, D)(rho) = sum_i lambda_i(rho) (A_i, B_i, C_i, D_i), lambda the multilinear
+  convex coordinates of the measured rho in the box (:func:`vertex_weights`). The vertex matrices
   already contain the input filter (its state is the controller's last state, its
   output u_LPV), so u_LPV has no feedthrough of y. Discretised at run time at the
   controller sample time h by the trapezoidal rule (A-stable, exact for constant
@@ -39,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_UPREV, M_VM, M_VREF
+from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_UPREV, M_VM, M_VREF, PEDAL_LIMIT_PCT
 from ulmlpv.ulm.law import FORMS, alpha_following_gain, alpha_pct, delta_hat, held_estimate
 
 # header slots of cparams
@@ -51,18 +52,33 @@ H_NY = 15  # measurements of the LPV controller: 1, or 2 for the 2-DOF baseline 
 H_OFF = 16  # offsets of the packed arrays start here
 O_BOUNDS, O_A, O_B, O_C, O_D, O_TG, O_TGRID, O_BG, O_BGRID, O_RHO_EXTRA, O_FILT = range(11)
 N_FILT = 10  # A_d (2x2), B_d (2), C_lp (2), C_der (2) of the ULM filter G, padded to order 2
+#: Length of the header; its last slots hold the gain-table sizes.
 HEADER = 32
+H_NTG_U, H_NTG_V, H_NBG = HEADER - 4, HEADER - 3, HEADER - 2  # throttle pedal / speed, brake pedal grid sizes
 
-# cstate layout: [x (nx), z_u[0], z_n[0], u_nomref_prev, mode, delta_hat_held, hold_timer, gear_prev,
-#                 z_u[1], z_n[1], z_a[0], z_a[1], z_r[0], z_r[1], s_a_prev, a_ref_prev]
+# cstate layout: x (nx entries), then at nx + S_*:
+(S_ZU0, S_ZN0, S_UNOM_PREV, S_MODE, S_DH_HELD, S_HOLD_TIMER, S_GEAR_PREV, S_ZU1, S_ZN1, S_ZA0, S_ZA1, S_ZR0, S_ZR1,
+ S_SA_PREV, S_AREF_PREV) = range(15)
 N_CSTATE_EXTRA = 15
 OUT_NAMES = ("u_lpv", "u_ulm", "u_ff", "rho_b", "rho_pd", "delta_hat", "ulm_hold")
 
 
 @njit(cache=True)
-def multilinear_weights(rho, bounds, lam):
-    """Convex coordinates of rho in the box (vertex order of :func:`ulmlpv.synthesis.box_vertices`:
-    first parameter slowest, vertex i has parameter j at its upper bound iff bit npar-1-j of i is set)."""
+def vertex_weights(rho, bounds, lam):
+    """Write into ``lam`` the convex coordinates of ``rho`` in the box (multilinear interpolation).
+
+    Vertex order of :func:`ulmlpv.synthesis.box_vertices`: first parameter slowest, vertex i
+    has parameter j at its upper bound iff bit npar-1-j of i is set. rho is clipped to the box.
+
+    Parameters
+    ----------
+    rho : ndarray, shape (npar,)
+        Scheduling point (b in N/%, P_d in m/s [, 1/alpha]).
+    bounds : ndarray, shape (npar, 2)
+        Lower and upper bound of each parameter.
+    lam : ndarray, shape (2**npar,)
+        Output: vertex weights, >= 0, summing to 1.
+    """
     npar = rho.shape[0]
     nv = lam.shape[0]
     for i in range(nv):
@@ -123,31 +139,44 @@ def _view(p, slot, n):
 
 
 @njit(cache=True)
-def controller_kernel(cstate, p, meas, out):
-    nx = int(p[H_NX])
-    nv = int(p[H_NV])
-    npar = int(p[H_NP])
-    h = p[H_H]
-    v_ref = meas[M_VREF]
-    a_ref = meas[M_AREF]
-    v_m = meas[M_VM]
-    a_m = meas[M_AM]
-    u_prev = meas[M_UPREV]
-    u_nomref = meas[M_EXTRA] if meas.shape[0] > M_EXTRA else 0.0
+def scheduling_point(cstate, p, u_prev, v_m):
+    """rho from measured signals only: the pedal gain b selected by the previous applied pedal, P_d = v_m.
 
-    # --- scheduling from measured signals only
+    The side (throttle / brake) switches when the previous applied pedal leaves the
+    hysteresis band [-band, band] and is kept inside it (state ``cstate[nx + S_MODE]``);
+    b is the throttle table at (max(u_prev, u_floor), v_m) or the brake table at
+    max(-u_prev, u_floor). Every entry is clipped to the design box.
+
+    Parameters
+    ----------
+    cstate : ndarray
+        Controller state (f8[nx + N_CSTATE_EXTRA]); its mode slot is updated.
+    p : ndarray
+        Controller parameters of :func:`pack_params`.
+    u_prev : float
+        Pedal applied over the previous sample, %.
+    v_m : float
+        Measured speed, m/s.
+
+    Returns
+    -------
+    rho : ndarray, shape (npar,)
+        (b in N/%, P_d in m/s [, 1/alpha]).
+    """
+    nx = int(p[H_NX])
+    npar = int(p[H_NP])
     band = p[H_BAND]
-    mode = cstate[nx + 3]
+    mode = cstate[nx + S_MODE]
     if u_prev > band:
         mode = 1.0
     elif u_prev < -band:
         mode = -1.0
-    cstate[nx + 3] = mode
+    cstate[nx + S_MODE] = mode
     bounds = _view(p, O_BOUNDS, 2 * npar).reshape((npar, 2))
     ufloor = p[H_UFLOOR]
-    ntg_u = int(p[HEADER - 4])
-    ntg_v = int(p[HEADER - 3])
-    nbg = int(p[HEADER - 2])
+    ntg_u = int(p[H_NTG_U])
+    ntg_v = int(p[H_NTG_V])
+    nbg = int(p[H_NBG])
     if mode >= 0.0:
         tgrid = _view(p, O_TGRID, ntg_u + ntg_v)
         tg = _view(p, O_TG, ntg_u * ntg_v).reshape((ntg_u, ntg_v))
@@ -161,10 +190,18 @@ def controller_kernel(cstate, p, meas, out):
         rho[2] = _view(p, O_RHO_EXTRA, 1)[0]
     for j in range(npar):
         rho[j] = min(max(rho[j], bounds[j, 0]), bounds[j, 1])
-    lam = np.empty(nv)
-    multilinear_weights(rho, bounds, lam)
+    return rho
 
-    # --- interpolated controller; y = [v_ref - v_m (, a_ref - a_m)]
+
+@njit(cache=True)
+def _frozen_controller(p, rho):
+    """(A, B, C, D) of the LPV controller at rho: the vertex matrices weighted by :func:`vertex_weights`."""
+    nx = int(p[H_NX])
+    nv = int(p[H_NV])
+    npar = int(p[H_NP])
+    bounds = _view(p, O_BOUNDS, 2 * npar).reshape((npar, 2))
+    lam = np.empty(nv)
+    vertex_weights(rho, bounds, lam)
     ny = max(int(p[H_NY]), 1)
     Av = _view(p, O_A, nv * nx * nx).reshape((nv, nx, nx))
     Bv = _view(p, O_B, nv * nx * ny).reshape((nv, nx, ny))
@@ -182,6 +219,70 @@ def controller_kernel(cstate, p, meas, out):
         B += li * Bv[i]
         C += li * Cv[i]
         D += li * Dv[i]
+    return A, B, C, D
+
+
+@njit(cache=True)
+def _ulm_step(cstate, p, meas, rho0, u_nomref):
+    """The ULM's filters and estimate for this sample; returns (u_ULM %, Delta_hat m/s^2, hold flag)."""
+    nx = int(p[H_NX])
+    h = p[H_H]
+    a_ref = meas[M_AREF]
+    v_m = meas[M_VM]
+    a_m = meas[M_AM]
+    u_prev = meas[M_UPREV]
+    hold = 0.0
+    ap = p[H_AP]
+    if p[H_ALPHA_RATIO] > 0.0:
+        ap = alpha_following_gain(rho0, p[H_MASS], p[H_ALPHA_RATIO])
+    F = _view(p, O_FILT, N_FILT)
+    g, _ = _filter_step(cstate, nx + S_ZU0, nx + S_ZU1, F, u_prev)
+    gn, _ = _filter_step(cstate, nx + S_ZN0, nx + S_ZN1, F, cstate[nx + S_UNOM_PREV])
+    acc = int(p[H_ACC_MODE])
+    if acc == 0:
+        dh = delta_hat(a_m, a_ref, g, gn, ap)
+    else:
+        ya_lp, ya_der = _filter_step(cstate, nx + S_ZA0, nx + S_ZA1, F, cstate[nx + S_SA_PREV])
+        yr, _ = _filter_step(cstate, nx + S_ZR0, nx + S_ZR1, F, cstate[nx + S_AREF_PREV])
+        dh = delta_hat(ya_lp if acc == 1 else ya_der, yr, g, gn, ap)
+        cstate[nx + S_SA_PREV] = a_m if acc == 1 else v_m
+        cstate[nx + S_AREF_PREV] = a_ref
+    if p[H_SHIFT_HOLD] >= 0.0:
+        shifting = meas[M_SHIFT] > 0.5 or (cstate[nx + S_GEAR_PREV] > 0.0 and meas[M_GEAR] != cstate[nx + S_GEAR_PREV])
+        dh, cstate[nx + S_HOLD_TIMER], cstate[nx + S_DH_HELD], hold = held_estimate(
+            dh, cstate[nx + S_DH_HELD], cstate[nx + S_HOLD_TIMER], shifting, p[H_SHIFT_HOLD], h)
+    cstate[nx + S_GEAR_PREV] = meas[M_GEAR]
+    return p[H_CFF] * u_nomref - dh / ap, dh, hold
+
+
+@njit(cache=True)
+def controller_kernel(cstate, p, meas, out):
+    """One controller sample: u = u_LPV + u_ULM + c_add u_nomref (module docstring).
+
+    Parameters
+    ----------
+    cstate : ndarray
+        Controller state, f8[nx + N_CSTATE_EXTRA] (:meth:`KernelController.initial_state`), updated in place.
+    p : ndarray
+        Controller parameters of :func:`pack_params`.
+    meas : ndarray
+        Measurement vector, laid out as :mod:`ulmlpv.boundary` defines (``meas[M_EXTRA]`` = u_nomref, %).
+    out : ndarray
+        Output, f8[1 + len(OUT_NAMES)]: the pedal command (%) and the signals of ``OUT_NAMES``.
+    """
+    nx = int(p[H_NX])
+    h = p[H_H]
+    v_ref = meas[M_VREF]
+    a_ref = meas[M_AREF]
+    v_m = meas[M_VM]
+    a_m = meas[M_AM]
+    u_prev = meas[M_UPREV]
+    u_nomref = meas[M_EXTRA] if meas.shape[0] > M_EXTRA else 0.0
+
+    rho = scheduling_point(cstate, p, u_prev, v_m)
+    # interpolated controller; y = [v_ref - v_m (, a_ref - a_m)]
+    A, B, C, D = _frozen_controller(p, rho)
+    ny = B.shape[1]
     x = cstate[:nx]
     yv = np.empty(ny)
     yv[0] = v_ref - v_m
@@ -194,38 +295,17 @@ def controller_kernel(cstate, p, meas, out):
     for i in range(nx):
         u_lpv += C[i] * x[i]
 
-    # --- ultra-local model
     u_ulm = 0.0
     dh = 0.0
     hold = 0.0
     if p[H_USE_ULM] > 0.0:
-        ap = p[H_AP]
-        if p[H_ALPHA_RATIO] > 0.0:
-            ap = alpha_following_gain(rho[0], p[H_MASS], p[H_ALPHA_RATIO])
-        F = _view(p, O_FILT, N_FILT)
-        g, _ = _filter_step(cstate, nx, nx + 7, F, u_prev)
-        gn, _ = _filter_step(cstate, nx + 1, nx + 8, F, cstate[nx + 2])
-        acc = int(p[H_ACC_MODE])
-        if acc == 0:
-            dh = delta_hat(a_m, a_ref, g, gn, ap)
-        else:
-            ya_lp, ya_der = _filter_step(cstate, nx + 9, nx + 10, F, cstate[nx + 13])
-            yr, _ = _filter_step(cstate, nx + 11, nx + 12, F, cstate[nx + 14])
-            dh = delta_hat(ya_lp if acc == 1 else ya_der, yr, g, gn, ap)
-            cstate[nx + 13] = a_m if acc == 1 else v_m
-            cstate[nx + 14] = a_ref
-        if p[H_SHIFT_HOLD] >= 0.0:
-            shifting = meas[M_SHIFT] > 0.5 or (cstate[nx + 6] > 0.0 and meas[M_GEAR] != cstate[nx + 6])
-            dh, cstate[nx + 5], cstate[nx + 4], hold = held_estimate(dh, cstate[nx + 4], cstate[nx + 5], shifting,
-                                                                   p[H_SHIFT_HOLD], h)
-        cstate[nx + 6] = meas[M_GEAR]
-        u_ulm = p[H_CFF] * u_nomref - dh / ap
-    cstate[nx + 2] = u_nomref
+        u_ulm, dh, hold = _ulm_step(cstate, p, meas, rho[0], u_nomref)
+    cstate[nx + S_UNOM_PREV] = u_nomref
     u_ff = p[H_CADD] * u_nomref
     u = u_lpv + u_ulm + u_ff
 
-    # --- LPV state update (trapezoidal), held while saturating in the error's direction
-    if not ((u > 100.0 and y > 0.0) or (u < -100.0 and y < 0.0)):
+    # LPV state update (trapezoidal), held while saturating in the error's direction
+    if not ((u > PEDAL_LIMIT_PCT and y > 0.0) or (u < -PEDAL_LIMIT_PCT and y < 0.0)):
         M = np.eye(nx) - 0.5 * h * A
         rhs = x + 0.5 * h * (A @ x) + h * (B @ yv)
         xn = np.linalg.solve(M, rhs)
@@ -306,9 +386,9 @@ def pack_params(
             raise ValueError("alpha_gain_ratio and mass must be positive")
         p[H_ALPHA_RATIO] = alpha_gain_ratio
         p[H_MASS] = mass
-    p[HEADER - 4] = len(tables.pedal)
-    p[HEADER - 3] = len(tables.speed)
-    p[HEADER - 2] = len(tables.brake_pedal)
+    p[H_NTG_U] = len(tables.pedal)
+    p[H_NTG_V] = len(tables.speed)
+    p[H_NBG] = len(tables.brake_pedal)
     off = HEADER
     for slot, blk in enumerate(blocks):
         p[H_OFF + slot] = off
@@ -366,13 +446,13 @@ class KernelController:
     def initial_state(self, v0: float) -> np.ndarray:
         nx = self.nx
         s = np.zeros(nx + N_CSTATE_EXTRA)
-        s[nx + 3] = 1.0  # start in throttle mode
+        s[nx + S_MODE] = 1.0  # start in throttle mode
         if int(self.params[H_ACC_MODE]) == ACC_MODES["estimated"]:
             # G_f's speed filter starts at rest at v0 (no fake acceleration at t = 0)
             off = int(self.params[H_OFF + O_FILT])
             F = self.params[off:off + N_FILT]
             z = np.linalg.lstsq(np.eye(2) - F[:4].reshape(2, 2), F[4:6] * v0, rcond=None)[0]
-            s[nx + 9], s[nx + 10], s[nx + 13] = z[0], z[1], v0
+            s[nx + S_ZA0], s[nx + S_ZA1], s[nx + S_SA_PREV] = z[0], z[1], v0
         return s
 
     def reference_extras(self, profile) -> np.ndarray:

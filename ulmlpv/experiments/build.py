@@ -252,62 +252,53 @@ def runtime_controllers(sc, designs: dict, nm, names=None) -> dict:
 
     ``designs`` maps a controller name (a tuned baseline has its own synthesis) or a
     design name (:data:`DESIGN_OF`) to its DesignResult; the controller's own entry wins.
+    Each is built by :func:`ulmlpv.design.runtime.runtime_controller`, which takes h and
+    alpha from the design (a scheduled alpha: checks ``ulm.alpha`` against its range).
     """
-    from ulmlpv.design.scheduled import KernelController, pack_params
+    from ulmlpv.design.runtime import UlmRuntime, runtime_controller
     from ulmlpv.ulm.filters import lag_pole
 
     names = list(names or CONTROLLERS)
-    h = sc.simulation.controller_dt
     u = sc.ulm
-    phi = lag_pole(h, u.filter.kind, u.filter.tau) if u.filter.kind != "paper" else 0.0
+    phi = lag_pole(sc.simulation.controller_dt, u.filter.kind, u.filter.tau) if u.filter.kind != "paper" else 0.0
+    ulm = UlmRuntime(form=u.form, phi=phi, filter=ulm_filter(sc).discrete(), acceleration=acceleration_mode(u),
+                     shift_hold=u.shift_hold_s, alpha_gain_ratio=u.alpha_gain_ratio,
+                     mass=nm.mass if u.alpha_gain_ratio is not None else 0.0)
     tables = gain_tables(nm, sc.nominal.gain_kind)
-    band = sc.design.brake_hysteresis_pct
-    floor = sc.nominal.gain_floor_pct
+    common = dict(band=sc.design.brake_hysteresis_pct, u_floor=sc.nominal.gain_floor_pct)
     nomref = _NomRef(nm)
     out = {}
     for name in names:
         if name == "lpv_ulm":
-            d = designs["lpv_ulm"]
-            extra = 1.0 / u.alpha if u.schedule_alpha else None
-            p = pack_params(d.AK, d.BK, d.CK, d.DK, d.bounds, tables, h=h, use_ulm=True, form=u.form, phi=phi,
-                            alpha=u.alpha, band=band, u_floor=floor, rho_extra=extra, shift_hold=u.shift_hold_s,
-                            alpha_gain_ratio=u.alpha_gain_ratio, mass=nm.mass,
-                            ulm_filter=ulm_filter(sc).discrete(), acceleration=acceleration_mode(u))
-            out[name] = KernelController(name, h, p, nomref)
+            out[name] = runtime_controller(designs["lpv_ulm"], tables, ulm=ulm, alpha=u.alpha, name=name,
+                                           u_nomref=nomref, **common)
         elif name in ("lpv_only", "lpv_ff", "lpv_2dof", "lpv_only_untuned"):
             d = designs[name] if name in designs else designs[DESIGN_OF[name]]
             ff = name in ("lpv_ff", "lpv_2dof")
-            p = pack_params(d.AK, d.BK, d.CK, d.DK, d.bounds, tables, h=h, use_ulm=False,
-                            add_ff=ff, band=band, u_floor=floor)
-            out[name] = KernelController(name, h, p, nomref if ff else None)
+            out[name] = runtime_controller(d, tables, name=name, add_ff=ff, u_nomref=nomref if ff else None, **common)
         elif name == "ip":
-            out[name] = ip_controller(sc, tables, phi)
+            out[name] = ip_controller(sc, tables, ulm)
         else:
             raise ConfigError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     return out
 
 
-def ip_controller(sc, tables, phi: float):
+def ip_controller(sc, tables, ulm):
     """Fliess-Join iPI: u = G[u] + (a_ref - a_m + K_P e + K_I int e) / alpha, no nominal model.
 
     The same kernel with the ULM on (form "disturbance", u_nomref = 0, so the law is
-    exactly the original iP one) and a one-state PI as the "LPV" part.
+    exactly the original iP one; alpha fixed, the gain tables' default floor) and a
+    one-state PI as the "LPV" part (:func:`ulmlpv.design.runtime.ip_design`). ``ulm`` is the
+    scenario's :class:`ulmlpv.design.runtime.UlmRuntime`.
     """
-    from ulmlpv.design.scheduled import KernelController, pack_params
-    from ulmlpv.ulm.law import alpha_pct
+    from dataclasses import replace
+
+    from ulmlpv.design.runtime import ip_design, runtime_controller
 
     u = sc.ulm
-    ap = alpha_pct(u.alpha)
-    nv = 4
-    A = np.zeros((nv, 1, 1))
-    B = np.ones((nv, 1))
-    C = np.full((nv, 1), u.ip_ki / ap)
-    D = np.full(nv, u.ip_kp / ap)
-    bounds = np.array([[0.0, 1.0], [0.0, 1.0]])
-    p = pack_params(A, B, C, D, bounds, tables, h=sc.simulation.controller_dt, use_ulm=True, form="disturbance",
-                    phi=phi, alpha=u.alpha, band=sc.design.brake_hysteresis_pct, shift_hold=u.shift_hold_s,
-                    ulm_filter=ulm_filter(sc).discrete(), acceleration=acceleration_mode(u))
-    return KernelController("ip", sc.simulation.controller_dt, p, None)
+    ip_ulm = replace(ulm, form="disturbance", alpha_gain_ratio=None, mass=0.0)
+    return runtime_controller(ip_design(u.ip_kp, u.ip_ki, u.alpha, sc.simulation.controller_dt), tables, ulm=ip_ulm,
+                              band=sc.design.brake_hysteresis_pct)
 
 
 # ----------------------------------------------------------------------------- profiles
