@@ -24,11 +24,22 @@ def _step(c, cs, a_m, gear=3.0, shift=0.0, u_prev=10.0, u_nom=10.0):
     return dict(zip(("u",) + c.out_names, out))
 
 
-def test_meas_layout_is_the_simulators():
-    from ulmlpv.simulation import closed_loop as CL
-
-    assert (S.M_VREF, S.M_AREF, S.M_VM, S.M_AM, S.M_GEAR, S.M_UPREV, S.M_SHIFT, S.M_EXTRA) == (
-        CL.M_VREF, CL.M_AREF, CL.M_VM, CL.M_AM, CL.M_GEAR, CL.M_UPREV, CL.M_SHIFT, CL.M_EXTRA)
+def test_scheduling_uses_measurements_with_hysteresis():
+    """b from the previous applied pedal (throttle table at (max(u, floor), v_m), brake table at max(-u, floor)),
+    the side kept inside the hysteresis band; P_d = v_m; both clipped to the box."""
+    pedal, speed = np.array([0.0, 50.0, 100.0]), np.array([0.0, 20.0, 40.0])
+    tables = GainTables(pedal, speed, 10.0 + pedal[:, None] + 0.5 * speed[None, :], pedal, 50.0 + 0.25 * pedal)
+    nv = 4
+    p = pack_params(np.zeros((nv, 1, 1)), np.zeros((nv, 1)), np.zeros((nv, 1)), np.zeros(nv),
+                    [[1.0, 200.0], [0.0, 30.0]], tables, h=H, use_ulm=False, band=0.5, u_floor=5.0)
+    c = KernelController("t", H, p)
+    cs = c.initial_state(10.0)
+    assert S.scheduling_point(cs, p, 20.0, 12.0).tolist() == [10.0 + 20.0 + 6.0, 12.0]
+    assert S.scheduling_point(cs, p, 2.0, 12.0)[0] == 10.0 + 5.0 + 6.0  # the floor
+    assert S.scheduling_point(cs, p, -0.2, 12.0)[0] == 10.0 + 5.0 + 6.0  # inside the band: still throttle
+    assert S.scheduling_point(cs, p, -30.0, 50.0).tolist() == [50.0 + 7.5, 30.0]  # brake; v_m clipped to the box
+    assert S.scheduling_point(cs, p, 0.2, 12.0)[0] == 50.0 + 1.25  # inside the band: still brake
+    assert cs[c.nx + S.S_MODE] == -1.0
 
 
 def test_estimate_is_held_during_a_shift_and_hold_time_after():

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from numba import njit
 
+from ulmlpv.boundary import M_EXTRA, M_UPREV, M_VM
 from ulmlpv.errors import ConfigError, DivergenceError
 from ulmlpv.simulation import PIDriver, SimResult, constant_profile, random_profile, simulate, simulate_batch
-from ulmlpv.boundary import M_EXTRA, M_UPREV, M_VM
 from ulmlpv.vehicle import Vehicle
 
 

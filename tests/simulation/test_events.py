@@ -2,8 +2,13 @@
 
 import numpy as np
 
-from ulmlpv.simulation.events import (brake_near_upshifts, fastest_reversal_hz, gear_changes_per_minute,
-                                      pedal_turning_points, upshift_times)
+from ulmlpv.simulation.events import (
+    brake_near_upshifts,
+    fastest_reversal_hz,
+    gear_changes_per_minute,
+    pedal_turning_points,
+    upshift_times,
+)
 
 T = np.arange(0.0, 20.0, 0.01)
 

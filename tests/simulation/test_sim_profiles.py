@@ -2,11 +2,22 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ulmlpv.errors import ConfigError
-from ulmlpv.simulation import (constant_profile, cycle_names, drive_cycle, load_cycle_csv, mae, max_abs,
-                               random_profile, rms, step_profile, time_outside_band)
+from ulmlpv.simulation import (
+    constant_profile,
+    cycle_names,
+    drive_cycle,
+    load_cycle_csv,
+    mae,
+    max_abs,
+    random_profile,
+    rms,
+    step_profile,
+    time_outside_band,
+)
 
 
 @settings(max_examples=25, deadline=None)

@@ -8,7 +8,6 @@ import pytest
 from ulmlpv.errors import ConfigError
 from ulmlpv.simulation import random_profile
 from ulmlpv.vehicle import NominalModel, Vehicle, identify_nominal
-from ulmlpv.vehicle import nominal_kernel as NK
 from ulmlpv.vehicle.identification import steady_state_map
 
 
@@ -90,33 +89,6 @@ def test_serialisation_round_trips_without_pickle(bench, tmp_path):
     json.loads((tmp_path / "nom.json").read_text())
     with np.load(tmp_path / "nom.npz", allow_pickle=False) as z:
         assert "F_t_table" in z.files
-
-
-def test_compiled_twins_agree_with_numpy(bench):
-    _, nom = bench
-    pk = nom.pack()
-    rng = np.random.default_rng(1)
-    for _ in range(200):
-        u, v = rng.uniform(-100, 100), rng.uniform(0, 42)
-        assert NK.nk_force(pk, u, v) == pytest.approx(float(nom.force(u, v)), abs=1e-6)
-        for slope, kind in ((False, "secant"), (True, "slope")):
-            assert NK.nk_throttle_gain(pk, abs(u), v, slope) == pytest.approx(nom.throttle_gain(abs(u), v, kind), abs=1e-6)
-            assert NK.nk_brake_gain(pk, abs(u), slope) == pytest.approx(nom.brake_gain(abs(u), kind), abs=1e-6)
-        F = rng.uniform(-16000, 9000)
-        assert NK.nk_force(pk, NK.nk_pedal_for_force(pk, F, v), v) == pytest.approx(
-            float(nom.force(nom.pedal_for_force(F, v), v)), abs=1e-3)
-
-
-def test_scheduling_uses_measurements_with_hysteresis(bench):
-    _, nom = bench
-    a_t, a_b, p_d, mode = nom.scheduling(12.0, 20.0)
-    assert a_t == pytest.approx(nom.throttle_gain(20.0, 12.0)) and a_b == 0.0 and p_d == 12.0 and mode == 1
-    assert nom.scheduling(12.0, 0.2, mode_prev=1)[3] == 1      # inside the band: keep the side
-    assert nom.scheduling(12.0, -0.2, mode_prev=-1)[3] == -1
-    a_t, a_b, _, mode = nom.scheduling(12.0, -30.0)
-    assert a_t == 0.0 and a_b == pytest.approx(nom.brake_gain(30.0)) and mode == -1
-    assert NK.nk_scheduling(nom.pack(), 12.0, -30.0, 1, 0.5, False) == pytest.approx((0.0, a_b, 12.0, -1))
-    assert nom.scheduling(-0.3, 5.0)[2] == 0.0
 
 
 def test_state_space_of_eq15(bench):

@@ -4,8 +4,8 @@ import time
 
 import numpy as np
 import pytest
-
 from plants.shiftcar import F_BRAKE_MAX, T_ACT, ShiftCar, ShiftCarNoMass
+
 from ulmlpv.errors import ConfigError
 from ulmlpv.vehicle import Vehicle, identify_nominal
 from ulmlpv.vehicle.bench import PlantBench, fit_drag

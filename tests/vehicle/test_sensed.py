@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from plants.shiftcar import ShiftCar
+
 from ulmlpv.vehicle.sensed import SensedPlant
 
 

@@ -1,15 +1,25 @@
 """Unit tests of the plant components, presets and the plant interface."""
 
-import subprocess
-import sys
 import textwrap
 
 import numpy as np
 import pytest
 
 from ulmlpv.errors import ConfigError
-from ulmlpv.vehicle import Plant, Vehicle, load_plant_class, load_preset, presets
-from ulmlpv.vehicle import brakes, engine, gearbox, resistance, sensors, torque_converter as tc, tyre
+from ulmlpv.vehicle import (
+    TruthPlant,
+    Vehicle,
+    brakes,
+    engine,
+    gearbox,
+    load_plant_class,
+    load_preset,
+    presets,
+    resistance,
+    sensors,
+    tyre,
+)
+from ulmlpv.vehicle import torque_converter as tc
 from ulmlpv.vehicle._numerics import solve4
 
 
@@ -54,9 +64,9 @@ def test_converter_torques_and_partials():
     assert f(200.0, 220.0)[0] < 0.0  # overrun: the wheels drive the engine
     for we, wt in ((200.0, 50.0), (300.0, 250.0), (150.0, 160.0)):
         _, _, dpe, dpt, dte, dtt = f(we, wt)
-        assert dpe == pytest.approx(fd(lambda q: f(q, wt)[0], we), rel=1e-4, abs=1e-6)
-        assert dpt == pytest.approx(fd(lambda q: f(we, q)[0], wt), rel=1e-4, abs=1e-6)
-        assert dtt == pytest.approx(fd(lambda q: f(we, q)[1], wt), rel=1e-4, abs=1e-6)
+        assert dpe == pytest.approx(fd(lambda q, wt=wt: f(q, wt)[0], we), rel=1e-4, abs=1e-6)
+        assert dpt == pytest.approx(fd(lambda q, we=we: f(we, q)[0], wt), rel=1e-4, abs=1e-6)
+        assert dtt == pytest.approx(fd(lambda q, we=we: f(we, q)[1], wt), rel=1e-4, abs=1e-6)
     assert tc.lockup_torque(5.0, 500.0, 10.0)[0] > 0 > tc.lockup_torque(-5.0, 500.0, 10.0)[0]
 
 
@@ -138,7 +148,7 @@ def test_presets_and_overrides():
 
 def test_vehicle_wrapper_steps_and_measures():
     veh = Vehicle.from_preset("sedan", seed=4)
-    assert isinstance(veh, Plant)
+    assert isinstance(veh, TruthPlant)
     m0 = veh.reset(20.0)
     assert m0.gear >= 5 and m0.v == pytest.approx(20.0, abs=0.1)
     for _ in range(2000):
@@ -149,12 +159,6 @@ def test_vehicle_wrapper_steps_and_measures():
         veh.step(10.0, 0.0)
     with pytest.raises(ConfigError):
         veh.reset(-3.0)
-
-
-def test_import_does_not_load_numba():
-    code = "import sys, ulmlpv.vehicle as v; v.presets(); print('numba' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
 
 
 def test_load_plant_class(tmp_path, monkeypatch):
@@ -168,7 +172,8 @@ def test_load_plant_class(tmp_path, monkeypatch):
     """))
     monkeypatch.syspath_prepend(str(tmp_path))
     assert load_plant_class("myplants:Good").__name__ == "Good"
-    for spec, msg in (("myplants", "look like"), ("nosuchmod_xyz:A", "cannot import"), ("myplants:Missing", "no attribute"),
+    for spec, msg in (("myplants", "look like"), ("nosuchmod_xyz:A", "cannot import"),
+                      ("myplants:Missing", "no attribute"),
                       ("myplants:NoStep", "lacks step"), ("myplants:thing", "not a class")):
         with pytest.raises(ConfigError, match=msg):
             load_plant_class(spec)

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ulmlpv.design.weights import SSBlock, relative_degree, tf_block
+from ulmlpv.errors import ConfigError
 from ulmlpv.synthesis.plant import Plant
 from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter
@@ -69,8 +70,6 @@ class Weights:
     @classmethod
     def from_config(cls, cfg) -> Weights:
         """From :class:`ulmlpv.config.schema.WeightsConfig`. Checks the shapes docs/design.md §5 requires."""
-        from ulmlpv.errors import ConfigError
-
         if relative_degree(cfg.W_ref.num, cfg.W_ref.den) < 3:
             raise ConfigError(
                 "design.weights.W_ref: relative degree must be >= 3 so that a_ref and the jerk exist",

@@ -6,7 +6,8 @@ reads is laid out as :mod:`ulmlpv.boundary` defines (``M_*``).
 Timing: at t_k = k h the controller sees the measurements, its command is saturated to
 [-100, 100], passed through the actuation layer (:mod:`ulmlpv.simulation.actuation`: command
 filter, coasting band, rate limits; a pass-through unless configured), held (ZOH) over
-[t_k, t_k + h) and split into throttle (u > 0) and brake (u < 0) by the plant. Row k of the log is the state at t_k and the pedal applied from t_k.
+[t_k, t_k + h) and split into throttle (u > 0) and brake (u < 0) by the plant. Row k of the
+log is the state at t_k and the pedal applied from t_k.
 
 Paths
 -----
@@ -32,12 +33,12 @@ import numpy as np
 from numba import njit, prange
 
 from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_T, M_UPREV, M_VM, M_VREF, M_WE, PEDAL_LIMIT_PCT
-from ..errors import ConfigError, DivergenceError
-from ..vehicle import kernel as K
-from ..vehicle.sensors import measure
-from .actuation import actuation_params, actuation_step
-from .actuation import initial_state as actuation_state
-from .profiles import Profile
+from ulmlpv.errors import ConfigError, DivergenceError
+from ulmlpv.simulation.actuation import actuation_params, actuation_step
+from ulmlpv.simulation.actuation import initial_state as actuation_state
+from ulmlpv.simulation.profiles import Profile
+from ulmlpv.vehicle import kernel as K
+from ulmlpv.vehicle.sensors import measure
 
 BASE_COLUMNS = ("t", "v_ref", "v", "v_m", "e", "a_m", "u", "throttle", "brake", "gear", "engine_speed", "a",
                 "u_cmd", "shift")
@@ -78,7 +79,7 @@ class SimResult:
 
         return pd.DataFrame(self.data)
 
-    def raise_if_diverged(self) -> "SimResult":
+    def raise_if_diverged(self) -> SimResult:
         if self.diverged:
             raise DivergenceError(
                 f"simulation {self.meta.get('profile', '')!r} with {self.meta.get('controller', '')!r} "
@@ -263,7 +264,7 @@ def simulate(plant, controller, profile: Profile, seed: int = 0, dt: float = DEF
 
     Parameters
     ----------
-    plant : Vehicle or Plant
+    plant : Vehicle or TruthPlant
         Built-in vehicle (compiled path) or any object with reset/step (Python path).
     controller : Controller
         See the module docstring.
@@ -294,9 +295,10 @@ def simulate(plant, controller, profile: Profile, seed: int = 0, dt: float = DEF
     if _is_builtin(plant) and not force_python:
         x, p = plant.kernel_data()
         K.plant_reset(x, p, s["v0"], float(s["grade"][0]))
-        nd, code, t_stop = _call_compiled(_run_core, x, p, controller.kernel, s["cs"], s["cparams"], float(dt), s["n_sub"], n,
-                                     prof.t, prof.v, prof.a, s["extras"], s["grade"], s["wind"], s["nz"],
-                                     s["n_out"], v_lo, v_hi, log, _aparams(actuation), actuation_state())
+        nd, code, t_stop = _call_compiled(_run_core, x, p, controller.kernel, s["cs"], s["cparams"], float(dt),
+                                          s["n_sub"], n, prof.t, prof.v, prof.a, s["extras"], s["grade"], s["wind"],
+                                          s["nz"], s["n_out"], v_lo, v_hi, log, _aparams(actuation),
+                                          actuation_state())
     else:
         nd, code, t_stop = _run_python(plant, controller, s, float(dt), v_lo, v_hi, log, _aparams(actuation))
     meta["wall_s"] = time.perf_counter() - t0
@@ -391,9 +393,9 @@ def simulate_batch(plant, controller, profiles, seeds=None, dt: float = DEFAULT_
     LOGS = np.full((nr, nmax, len(names)), np.nan)
     RES = np.zeros((nr, 3))
     t0 = time.perf_counter()
-    _call_compiled(_run_batch_parallel, X, p, controller.kernel, CS, preps[0]["cparams"], float(dt), preps[0]["n_sub"], NS, T,
-                        VREF, AREF, EXTRAS, GRADE, WIND, NZ, preps[0]["n_out"], -1.0, vhi, LOGS, RES,
-                        _aparams(actuation))
+    _call_compiled(_run_batch_parallel, X, p, controller.kernel, CS, preps[0]["cparams"], float(dt),
+                   preps[0]["n_sub"], NS, T, VREF, AREF, EXTRAS, GRADE, WIND, NZ, preps[0]["n_out"], -1.0, vhi, LOGS,
+                   RES, _aparams(actuation))
     wall = time.perf_counter() - t0
     out = []
     for i, s in enumerate(preps):

@@ -17,8 +17,8 @@ import copy
 import numpy as np
 from numba import njit
 
-from ulmlpv.design.scheduled import controller_kernel
 from ulmlpv.boundary import M_AM
+from ulmlpv.design.scheduled import controller_kernel
 
 
 @njit(cache=True)

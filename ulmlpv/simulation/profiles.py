@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ulmlpv.errors import ConfigError
 
 MPH = 0.44704  # m/s
 
@@ -61,7 +61,7 @@ class Profile:
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0])
 
-    def resample(self, dt: float) -> "Profile":
+    def resample(self, dt: float) -> Profile:
         """The profile on a grid of step dt from t[0] to t[-1] (linear interpolation)."""
         n = int(math.floor(self.duration / dt + 1e-9)) + 1
         t = self.t[0] + dt * np.arange(n)

@@ -1,31 +1,23 @@
-"""The truth plant (a nonlinear longitudinal vehicle), the nominal model and identification.
+"""The truth plant (a nonlinear longitudinal vehicle), the nominal model and its identification.
 
-Public API (imported lazily, so ``import ulmlpv.vehicle`` does not load numba):
-
-* :func:`presets` - names of the shipped presets ("sedan", "bmw_m8").
+* :func:`presets`, :func:`load_preset` - the shipped presets ("sedan", "bmw_m8") as validated dicts.
 * :class:`Vehicle` - ``Vehicle.from_preset(name, **overrides)``, ``.reset(v0)``,
-  ``.step(u, dt)``; compiled kernel in :mod:`ulmlpv.vehicle.kernel`.
-* :class:`Plant`, :func:`load_plant_class` - the plant protocol and user plants.
+  ``.step(u, dt)``; compiled kernel in :mod:`ulmlpv.vehicle.kernel` (components in
+  :mod:`.engine`, :mod:`.torque_converter`, :mod:`.gearbox`, :mod:`.driveline`,
+  :mod:`.brakes`, :mod:`.tyre`, :mod:`.resistance`, sensors in :mod:`.sensors` / :mod:`.sensed`).
+* :class:`TruthPlant`, :func:`load_plant_class` - the truth-plant protocol and user plants
+  (:mod:`.interface`).
 * :class:`NominalModel` - paper eqs. 10-15; :func:`identify_nominal` builds one from
-  test-bench runs on a truth plant.
+  test-bench runs on a truth plant (:mod:`.identification`, :mod:`.bench`).
 """
 
 from __future__ import annotations
 
-from .._lazy import lazy_getattr
-from .presets import load_preset, presets
+from ulmlpv.vehicle.identification import identify_nominal
+from ulmlpv.vehicle.interface import Measurement, TruthPlant, load_plant_class
+from ulmlpv.vehicle.nominal import NominalModel
+from ulmlpv.vehicle.presets import load_preset, presets
+from ulmlpv.vehicle.vehicle import Vehicle, VehicleMeasurement
 
-_LAZY = {
-    "Vehicle": ("vehicle", "Vehicle"),
-    "VehicleMeasurement": ("vehicle", "VehicleMeasurement"),
-    "Plant": ("interface", "Plant"),
-    "Measurement": ("interface", "Measurement"),
-    "load_plant_class": ("interface", "load_plant_class"),
-    "NominalModel": ("nominal", "NominalModel"),
-    "identify_nominal": ("identification", "identify_nominal"),
-}
-
-__all__ = ["presets", "load_preset", *_LAZY]
-
-
-__getattr__ = lazy_getattr(__name__, _LAZY)
+__all__ = ["presets", "load_preset", "Vehicle", "VehicleMeasurement", "TruthPlant", "Measurement",
+           "load_plant_class", "NominalModel", "identify_nominal"]

@@ -1,6 +1,6 @@
 """The identification bench for any plant: the chassis-dyno tests through ``reset``/``step``.
 
-A plant that only offers the :class:`~ulmlpv.vehicle.interface.Plant` protocol has no
+A plant that only offers the :class:`~ulmlpv.vehicle.interface.TruthPlant` protocol has no
 roller that holds its speed; ``reset(v)`` is the roller instead. Each test point is
 
     reset(v_j);  hold pedal u for settle_s;  F_net = m mean(a) over the last average_s,
@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.optimize import nnls
 
 from ulmlpv.errors import ConfigError
 
@@ -79,7 +80,7 @@ class PlantBench:
 
     Parameters
     ----------
-    plant : Plant
+    plant : TruthPlant
     mass : float
         kg, converts the measured acceleration to force.
     dt : float
@@ -166,8 +167,6 @@ def fit_drag(v, f_coast) -> tuple[float, dict]:
 
     Returns k and the fit record (coefficients, rms residual, N).
     """
-    from scipy.optimize import nnls
-
     v = np.asarray(v, float)
     y = -np.asarray(f_coast, float)
     A = np.column_stack([np.ones_like(v), v, v * v])

@@ -13,10 +13,9 @@ modern car reaches ~1 g on dry asphalt without locking wheels.
 
 from __future__ import annotations
 
-
 from numba import njit
 
-from ._numerics import interp1, smooth_coulomb
+from ulmlpv.vehicle._numerics import interp1, smooth_coulomb
 
 
 @njit(cache=True)

@@ -20,8 +20,8 @@ import math
 import numpy as np
 from numba import njit
 
-from ..errors import ConfigError
-from ._numerics import interp1
+from ulmlpv.errors import ConfigError
+from ulmlpv.vehicle._numerics import interp1
 
 RADS_PER_RPM = 2.0 * math.pi / 60.0
 

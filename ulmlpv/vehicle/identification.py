@@ -26,7 +26,7 @@ speed, time); mass and drag coefficients are the nominal's own (known) data.
 
 **Any plant.** The same procedure (grids, maps, clean-up, step tests) runs on every
 plant; only the roller differs. The built-in vehicle has a compiled one that holds the
-speed (:class:`KernelBench`); any other :class:`~ulmlpv.vehicle.interface.Plant` is
+speed (:class:`KernelBench`); any other :class:`~ulmlpv.vehicle.interface.TruthPlant` is
 restarted by ``reset(v)`` at each test speed and measured by its own ``a``
 (:class:`~ulmlpv.vehicle.bench.PlantBench`), which lets the speed drift during a test, so
 there the step tests come first and set a short hold, ``settle_s = clip(10 T_max, 0.3, 4)``
@@ -42,9 +42,10 @@ import math
 import numpy as np
 from numba import njit
 
-from ..errors import ConfigError
-from . import kernel as K
-from .nominal import NominalModel
+from ulmlpv.errors import ConfigError
+from ulmlpv.vehicle import kernel as K
+from ulmlpv.vehicle.bench import PlantBench, fit_drag, plant_mass
+from ulmlpv.vehicle.nominal import NominalModel
 
 
 @njit(cache=True)
@@ -147,14 +148,14 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
     """Identify a :class:`NominalModel` on any plant by the one bench procedure (module docstring).
 
     The built-in :class:`~ulmlpv.vehicle.Vehicle` runs on its compiled speed-holding roller
-    (:class:`KernelBench`); any other :class:`~ulmlpv.vehicle.interface.Plant` on
+    (:class:`KernelBench`); any other :class:`~ulmlpv.vehicle.interface.TruthPlant` on
     :class:`~ulmlpv.vehicle.bench.PlantBench` (``reset(v)`` as the roller). For a plant the
     step tests run first and set the settle time: ``settle_s = clip(10 T_max, 0.3, 4)`` s,
     ``average_s = settle_s / 3``, so a fast actuator identifies in a fraction of the time.
 
     Parameters
     ----------
-    vehicle : Vehicle or Plant
+    vehicle : Vehicle or TruthPlant
     v_grid : array_like, optional
         Bench speeds, m/s (default 0..8 m/s by 1, 8..14 by 1.5, then by 2.5 up to
         min(40, 0.8 v_max)).
@@ -183,8 +184,6 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
         naming what the plant lacks (mass, a speed-setting reset, a measurement field,
         a pedal that moves the force).
     """
-    from ulmlpv.vehicle.bench import PlantBench, fit_drag, plant_mass
-
     builtin = _is_builtin(vehicle)
     v_max = float(getattr(vehicle, "v_max", None) or 50.0)
     v_top = min(40.0, 0.8 * v_max)

@@ -43,7 +43,7 @@ import math
 import traceback
 from typing import Protocol, runtime_checkable
 
-from ..errors import ConfigError, PlantError, PlantFault
+from ulmlpv.errors import ConfigError, PlantError, PlantFault
 
 #: Measurement fields the simulator reads (each must convert to a float; v and a finite).
 MEASUREMENT_FIELDS = ("v", "a", "gear", "engine_speed")
@@ -58,8 +58,8 @@ class Measurement(Protocol):
 
 
 @runtime_checkable
-class Plant(Protocol):
-    """Truth plant as the simulator sees it (see the module docstring)."""
+class TruthPlant(Protocol):
+    """Truth plant as the simulator and the identification bench see it (see the module docstring)."""
 
     def reset(self, v0: float = 0.0) -> Measurement | None: ...
 

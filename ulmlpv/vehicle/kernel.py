@@ -1,6 +1,6 @@
 """Compiled truth-plant kernel on flat float64 arrays.
 
-Two arrays describe a vehicle: the parameters ``p`` (:func:`pack_params`, layout
+Two arrays describe a vehicle: the parameters ``p`` (:func:`pack_plant_params`, layout
 ``P_*``) and the state ``x`` (layout ``X_*``). Three functions act on them:
 
 ``plant_reset(x, p, v0, grade)``
@@ -31,14 +31,22 @@ import math
 import numpy as np
 from numba import njit
 
-from ._numerics import clip, delay_steps, lag_factor, ring_read, solve4
-from .brakes import abs_limit, axle_torques, friction_torque as brake_friction, pedal_to_pressure
-from .driveline import efficiency_factor, input_inertia, mass_matrix, spin_loss
-from .engine import RPM_PER_RADS, friction_torque, full_load_torque, idle_governor, limiter_factor, pedal_fraction
-from .gearbox import desired_gear, schedule_tables, shift_torque_factor
-from .resistance import aero_force, grade_force, rolling_force
-from .torque_converter import fluid_torques, lockup_torque
-from .tyre import magic_formula, normal_loads, slip_ratio
+from ulmlpv.vehicle._numerics import clip, delay_steps, lag_factor, ring_read, solve4
+from ulmlpv.vehicle.brakes import abs_limit, axle_torques, pedal_to_pressure
+from ulmlpv.vehicle.brakes import friction_torque as brake_friction
+from ulmlpv.vehicle.driveline import efficiency_factor, input_inertia, mass_matrix, spin_loss
+from ulmlpv.vehicle.engine import (
+    RPM_PER_RADS,
+    friction_torque,
+    full_load_torque,
+    idle_governor,
+    limiter_factor,
+    pedal_fraction,
+)
+from ulmlpv.vehicle.gearbox import desired_gear, schedule_tables, shift_torque_factor
+from ulmlpv.vehicle.resistance import aero_force, grade_force, rolling_force
+from ulmlpv.vehicle.torque_converter import fluid_torques, lockup_torque
+from ulmlpv.vehicle.tyre import magic_formula, normal_loads, slip_ratio
 
 NBUF = 256  # ring-buffer length: dead times up to (NBUF - 1) plant steps
 
@@ -208,7 +216,7 @@ O_SHIFT = 18     # 1 while a gear shift is in progress (TCU CAN flag), else 0
 N_OUT = 19
 
 
-def pack_params(cfg: dict, mu_scale: float = 1.0, gear_lock: int = 0) -> np.ndarray:
+def pack_plant_params(cfg: dict, mu_scale: float = 1.0, gear_lock: int = 0) -> np.ndarray:
     """Flat parameter array for the kernel from a validated preset dict.
 
     Parameters

@@ -19,14 +19,12 @@ Scheduling gains (paper's A_t, A_b; always >= 0):
   (the limit u -> 0 is the slope at 0);
 * ``kind="slope"``: A_t = dF_t/du, A_b = -dF_b/du_b.
 
-They are computed from measured signals only (:meth:`NominalModel.scheduling`): the
-measured speed and the pedal applied in the previous sample, with a hysteresis band
-around zero pedal selecting throttle or brake.
+At run time they are looked up from measured signals only (the measured speed and the
+pedal applied in the previous sample, with a hysteresis band around zero pedal selecting
+throttle or brake): :func:`ulmlpv.design.scheduled.scheduling_point`, on tables of these gains.
 
 The state-space form of eq. 15 is :meth:`NominalModel.matrices` (note: the drag entry is
-divided by m, which eq. 15 as printed leaves out). This module does not import numba;
-compiled twins of the lookups for controller kernels are in
-:mod:`ulmlpv.vehicle.nominal_kernel`.
+divided by m, which eq. 15 as printed leaves out). This module does not import numba.
 """
 
 from __future__ import annotations
@@ -38,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ulmlpv.errors import ConfigError
 
 GAIN_KINDS = ("secant", "slope")
 _U_EPS = 1.0  # % : below this the secant gain is taken as the slope over [0, _U_EPS]
@@ -251,31 +249,6 @@ class NominalModel:
         df = self.mass * jerk_ref + self.resistance_slope(v_ref) * a_ref
         return self.pedal_for_force(f_req + self.T * df, v_ref)
 
-    def scheduling(self, v_m, u_prev, kind: str = "secant", mode_prev: int = 1, band: float = 0.5):
-        """Scheduling signals from measured signals only.
-
-        Parameters
-        ----------
-        v_m : float
-            Measured speed, m/s.
-        u_prev : float
-            Pedal applied in the previous controller sample, %.
-        mode_prev : int
-            +1 throttle or -1 brake side selected last time.
-        band : float
-            Hysteresis half-width around zero pedal, %.
-
-        Returns
-        -------
-        A_t, A_b, P_d, mode : float, float, float, int
-            Following eq. 15's merging: A_b = 0 on the throttle side, A_t = 0 on the brake side.
-        """
-        mode = 1 if u_prev > band else (-1 if u_prev < -band else int(mode_prev))
-        p_d = max(float(v_m), 0.0)
-        if mode > 0:
-            return float(self.throttle_gain(max(u_prev, 0.0), p_d, kind)), 0.0, p_d, mode
-        return 0.0, float(self.brake_gain(max(-u_prev, 0.0), kind)), p_d, mode
-
     # ------------------------------------------------------------------ state space and simulation
     def matrices(self, A_t: float, A_b: float, P_d: float):
         """Eq. 15 at one scheduling point: x = [v, p_x, F_t, F_b], input the signed pedal.
@@ -317,7 +290,7 @@ class NominalModel:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "NominalModel":
+    def from_dict(cls, d: dict) -> NominalModel:
         """Build from :meth:`to_dict` output or a config section (same keys)."""
         need = ("mass", "rho_air", "c_d", "area", "T", "u_t", "v", "F_t_table", "u_b", "F_b_table")
         missing = [k for k in need if k not in d]
@@ -348,7 +321,7 @@ class NominalModel:
         return path
 
     @classmethod
-    def load(cls, path) -> "NominalModel":
+    def load(cls, path) -> NominalModel:
         """Read what :meth:`save` wrote."""
         path = Path(path)
         if path.suffix == ".json":
@@ -364,14 +337,3 @@ class NominalModel:
             d["meta"] = meta
             return cls.from_dict(d)
         raise ConfigError(f"nominal model: load .json or .npz, not {path.suffix!r}")
-
-    def pack(self) -> np.ndarray:
-        """Flat float64 array for :mod:`ulmlpv.vehicle.nominal_kernel`.
-
-        Layout: [mass, rho_air, c_d, area, T, crr, g, nu, nv, nb, u_t (nu), v (nv),
-        F_t_table row-major (nu*nv), u_b (nb), F_b_table (nb)].
-        """
-        head = [self.mass, self.rho_air, self.c_d, self.area, self.T, self.crr, self.g,
-                len(self.u_t), len(self.v), len(self.u_b)]
-        return np.ascontiguousarray(np.concatenate([np.asarray(head, float), self.u_t, self.v,
-                                                    self.F_t_table.ravel(), self.u_b, self.F_b_table]))

@@ -13,7 +13,6 @@ Overrides (keyword arguments) are either
 * or a nested path with ``__``: ``engine__idle_rpm=800``, ``tyre__mu=0.8``.
 
 Unknown keys, non-numeric or out-of-range values raise :class:`~ulmlpv.errors.ConfigError`.
-This module does not import numba.
 """
 
 from __future__ import annotations
@@ -25,8 +24,10 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import yaml
 
-from ..errors import ConfigError
+from ulmlpv.errors import ConfigError
+from ulmlpv.vehicle.gearbox import check_schedule, schedule_tables
 
 # alias -> nested path (None: handled by the Vehicle wrapper, not part of the preset)
 _ALIASES = {
@@ -226,7 +227,6 @@ def validate(cfg: dict, where: str = "preset") -> dict:
         arr = np.array(sch.get(k), dtype=float) if isinstance(sch.get(k), list) else None
         if arr is None or arr.shape[-1] != len(sped) or arr.ndim > 2 or (arr.ndim == 2 and arr.shape[0] != len(ratios)):
             raise ConfigError(f"gearbox.schedule.{k} must have one entry per pedal breakpoint (or one row per gear)")
-    from .gearbox import schedule_tables, check_schedule
 
     up, dn = schedule_tables(
         ratios, cfg["driveline"]["final_drive"], cfg["tyre"]["radius_m"], sped,
@@ -253,7 +253,6 @@ def load_preset(name: str, **overrides) -> dict:
 def _parse_preset(text: str, where: str) -> dict:
     """Parsed preset text, kept per content: every run of a stage builds its vehicle, and
     parsing the YAML took a fifth of a 120 s run."""
-    import yaml
 
     try:
         return yaml.safe_load(text)

@@ -37,11 +37,11 @@ def _quantise(x: float, q: float) -> float:
 
 
 class SensedPlant:
-    """A plant seen through the sensor chain (module docstring); itself a :class:`~.interface.Plant`.
+    """A plant seen through the sensor chain (module docstring); itself a :class:`~ulmlpv.vehicle.interface.TruthPlant`.
 
     Parameters
     ----------
-    plant : Plant
+    plant : TruthPlant
     speed_noise_std, accel_noise_std : float
         m/s, m/s^2 (white, per plant step).
     speed_quantum, accel_quantum : float

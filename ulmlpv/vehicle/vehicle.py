@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError
-from . import kernel as K
-from .presets import WRAPPER_KEYS, load_preset, validate
-from .sensors import measure
+from ulmlpv.errors import ConfigError
+from ulmlpv.vehicle import kernel as K
+from ulmlpv.vehicle.presets import WRAPPER_KEYS, load_preset, validate
+from ulmlpv.vehicle.sensors import measure
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,7 @@ class VehicleMeasurement:
 
 
 class Vehicle:
-    """Nonlinear longitudinal vehicle (the truth plant), implementing :class:`~.interface.Plant`.
+    """Nonlinear longitudinal vehicle (the truth plant), implementing :class:`~ulmlpv.vehicle.interface.TruthPlant`.
 
     Parameters
     ----------
@@ -73,7 +73,7 @@ class Vehicle:
             raise ConfigError(f"vehicle {name!r}: gear_lock must be 0 (automatic) or a gear 1..{ng}")
         self.name = name
         self.cfg = cfg
-        self.p = K.pack_params(cfg, mu_scale=float(mu), gear_lock=int(gear_lock))
+        self.p = K.pack_plant_params(cfg, mu_scale=float(mu), gear_lock=int(gear_lock))
         self.x = np.zeros(K.NX)
         self.grade = float(grade_pct) / 100.0
         self.wind = float(wind_mps)
@@ -83,7 +83,7 @@ class Vehicle:
         self.reset(0.0)
 
     @classmethod
-    def from_preset(cls, name: str, **overrides) -> "Vehicle":
+    def from_preset(cls, name: str, **overrides) -> Vehicle:
         """Build preset ``name`` with overrides (see :mod:`~.presets` for the keys)."""
         cfg = load_preset(name, **overrides)
         kw = {k: overrides[k] for k in WRAPPER_KEYS if k in overrides}
