@@ -20,7 +20,7 @@ from ulmlpv.vehicle import (
     tyre,
 )
 from ulmlpv.vehicle import torque_converter as tc
-from ulmlpv.vehicle._numerics import solve4
+from ulmlpv.vehicle.numerics import solve4
 
 
 def fd(f, x, h=1e-6):

@@ -42,6 +42,7 @@ from numba import njit
 
 from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_UPREV, M_VM, M_VREF, PEDAL_LIMIT_PCT
 from ulmlpv.ulm.law import FORMS, alpha_following_gain, alpha_pct, delta_hat, held_estimate
+from ulmlpv.vehicle.numerics import bracket
 
 # header slots of cparams
 H_NX, H_NV, H_NP, H_USE_ULM, H_CFF, H_CADD, H_PHI, H_AP, H_BAND, H_H, H_UFLOOR = range(11)
@@ -95,27 +96,17 @@ def vertex_weights(rho, bounds, lam):
 
 
 @njit(cache=True)
-def _interp1(grid, table, x):
-    n = grid.shape[0]
-    if x <= grid[0]:
-        return table[0]
-    if x >= grid[n - 1]:
-        return table[n - 1]
-    i = np.searchsorted(grid, x) - 1
-    t = (x - grid[i]) / (grid[i + 1] - grid[i])
+def _gain1(grid, table, x):
+    """Brake gain at pedal x: linear in the table, clamped at its ends (:func:`ulmlpv.vehicle.numerics.bracket`)."""
+    i, t = bracket(grid, grid.shape[0], x)
     return (1.0 - t) * table[i] + t * table[i + 1]
 
 
 @njit(cache=True)
-def _interp2(ugrid, vgrid, table, u, v):
-    nu = ugrid.shape[0]
-    nvv = vgrid.shape[0]
-    u = min(max(u, ugrid[0]), ugrid[nu - 1])
-    v = min(max(v, vgrid[0]), vgrid[nvv - 1])
-    i = min(max(np.searchsorted(ugrid, u) - 1, 0), nu - 2)
-    j = min(max(np.searchsorted(vgrid, v) - 1, 0), nvv - 2)
-    tu = (u - ugrid[i]) / (ugrid[i + 1] - ugrid[i])
-    tv = (v - vgrid[j]) / (vgrid[j + 1] - vgrid[j])
+def _gain2(ugrid, vgrid, table, u, v):
+    """Throttle gain at (pedal u, speed v): bilinear in the table, clamped at its edges."""
+    i, tu = bracket(ugrid, ugrid.shape[0], u)
+    j, tv = bracket(vgrid, vgrid.shape[0], v)
     return ((1 - tu) * (1 - tv) * table[i, j] + tu * (1 - tv) * table[i + 1, j]
             + (1 - tu) * tv * table[i, j + 1] + tu * tv * table[i + 1, j + 1])
 
@@ -180,9 +171,9 @@ def scheduling_point(cstate, p, u_prev, v_m):
     if mode >= 0.0:
         tgrid = _view(p, O_TGRID, ntg_u + ntg_v)
         tg = _view(p, O_TG, ntg_u * ntg_v).reshape((ntg_u, ntg_v))
-        b = _interp2(tgrid[:ntg_u], tgrid[ntg_u:], tg, max(u_prev, ufloor), v_m)
+        b = _gain2(tgrid[:ntg_u], tgrid[ntg_u:], tg, max(u_prev, ufloor), v_m)
     else:
-        b = _interp1(_view(p, O_BGRID, nbg), _view(p, O_BG, nbg), max(-u_prev, ufloor))
+        b = _gain1(_view(p, O_BGRID, nbg), _view(p, O_BG, nbg), max(-u_prev, ufloor))
     rho = np.empty(npar)
     rho[0] = b
     rho[1] = v_m

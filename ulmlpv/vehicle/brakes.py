@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ulmlpv.vehicle._numerics import interp1, smooth_coulomb
+from ulmlpv.vehicle.numerics import interp1, smooth_coulomb
 
 
 @njit(cache=True)

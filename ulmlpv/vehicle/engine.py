@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ulmlpv.vehicle._numerics import clip, interp1, interp2
+from ulmlpv.vehicle.numerics import clip, interp1, interp2
 
 RPM_PER_RADS = 60.0 / (2.0 * 3.141592653589793)
 

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from ulmlpv.errors import ConfigError
-from ulmlpv.vehicle._numerics import interp1
+from ulmlpv.vehicle.numerics import interp1
 
 RADS_PER_RPM = 2.0 * math.pi / 60.0
 

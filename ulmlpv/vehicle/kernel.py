@@ -31,7 +31,6 @@ import math
 import numpy as np
 from numba import njit
 
-from ulmlpv.vehicle._numerics import clip, delay_steps, lag_factor, ring_read, solve4
 from ulmlpv.vehicle.brakes import abs_limit, axle_torques, pedal_to_pressure
 from ulmlpv.vehicle.brakes import friction_torque as brake_friction
 from ulmlpv.vehicle.driveline import efficiency_factor, input_inertia, mass_matrix, spin_loss
@@ -44,6 +43,7 @@ from ulmlpv.vehicle.engine import (
     pedal_fraction,
 )
 from ulmlpv.vehicle.gearbox import desired_gear, schedule_tables, shift_torque_factor
+from ulmlpv.vehicle.numerics import clip, delay_steps, lag_factor, ring_read, solve4
 from ulmlpv.vehicle.resistance import aero_force, grade_force, rolling_force
 from ulmlpv.vehicle.torque_converter import fluid_torques, lockup_torque
 from ulmlpv.vehicle.tyre import magic_formula, normal_loads, slip_ratio

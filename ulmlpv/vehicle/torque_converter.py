@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ulmlpv.vehicle._numerics import interp1, smooth_coulomb
+from ulmlpv.vehicle.numerics import interp1, smooth_coulomb
 
 _W_MIN = 1.0  # rad/s: below this the pump carries no torque (engine stopped)
 

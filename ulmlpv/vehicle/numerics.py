@@ -1,4 +1,4 @@
-"""Small compiled numerical helpers shared by the plant components.
+"""Small compiled numerical helpers shared by the plant components and the controller kernel.
 
 Tables live in flat float64 parameter arrays with a fixed capacity and an explicit
 count, so every helper takes ``(xs, ys, n)`` and only reads the first ``n`` entries.
@@ -24,8 +24,24 @@ def _segment(xs, n, x):
 
 
 @njit(cache=True)
-def _bracket(xs, n, x):
-    """Segment index and fraction of x in xs[:n], clamped to the table."""
+def bracket(xs, n, x):
+    """Segment index and fraction of x in xs[:n], clamped to the table (the one table search).
+
+    Parameters
+    ----------
+    xs : ndarray
+        Strictly increasing breakpoints; only ``xs[:n]`` is read.
+    n : int
+        Number of breakpoints, >= 2.
+    x : float
+        Query point (same units as ``xs``).
+
+    Returns
+    -------
+    i, t : int, float
+        ``xs[i] <= x <= xs[i + 1]`` and t = (x - xs[i]) / (xs[i + 1] - xs[i]) in [0, 1]
+        (i = 0, t = 0 below the table; i = n - 2, t = 1 above it).
+    """
     if x <= xs[0]:
         return 0, 0.0
     if x >= xs[n - 1]:
@@ -61,10 +77,10 @@ def interp2(xs, nx, ys, ny, z, x, y):
 
     Clamped at the edges. Returns the value only.
     """
-    i, fx = _bracket(xs, nx, x)
+    i, fx = bracket(xs, nx, x)
     if ny == 1:
         return (1.0 - fx) * z[i] + fx * z[i + 1]
-    j, fy = _bracket(ys, ny, y)
+    j, fy = bracket(ys, ny, y)
     z00 = z[i * ny + j]
     z01 = z[i * ny + j + 1]
     z10 = z[(i + 1) * ny + j]
