@@ -364,10 +364,35 @@ def load_controller(path) -> DesignResult:
     )
 
 
-def controller_at(r: DesignResult, rho, discrete: bool = False):
-    """The frozen controller at ``rho`` as ``control.StateSpace`` (continuous, or as run at h)."""
+def weights_at(r: DesignResult, rho) -> np.ndarray:
+    """Vertex weights of ``rho`` in the design's box (:func:`ulmlpv.design.scheduled.vertex_weights`).
+
+    Parameters
+    ----------
+    r : DesignResult
+        The design (its ``bounds``).
+    rho : array_like, shape (npar,)
+        Scheduling point; clipped to the box.
+    """
     lam = np.zeros(r.AK.shape[0])
     vertex_weights(np.asarray(rho, float), np.asarray(r.bounds, float), lam)
+    return lam
+
+
+def controller_at(r: DesignResult, rho, discrete: bool = False):
+    """The frozen run-time controller at ``rho`` as ``control.StateSpace`` (input filter included).
+
+    Parameters
+    ----------
+    r : DesignResult
+        The design.
+    rho : array_like, shape (npar,)
+        Scheduling point (b in N/%, P_d in m/s [, 1/alpha]).
+    discrete : bool
+        False: continuous time; True: as the kernel runs it at h (trapezoidal in the state,
+        input held over the sample).
+    """
+    lam = weights_at(r, rho)
     A, B, C, D = (np.tensordot(lam, M, axes=1) for M in (r.AK, r.BK, r.CK, r.DK))
     if not discrete:
         return control.ss(A, B, C, D)
@@ -376,19 +401,22 @@ def controller_at(r: DesignResult, rho, discrete: bool = False):
     return control.ss(Minv @ (np.eye(A.shape[0]) + 0.5 * r.h * A), r.h * Minv @ B, C, D, r.h)
 
 
-def synthesised_controller(r: DesignResult, i: int) -> Controller:
-    """Vertex ``i``'s controller as synthesised: the run-time matrices without the input filter.
+def synthesised_matrices(r: DesignResult) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The vertex controllers as synthesised: the run-time matrices without the input filter.
 
     Parameters
     ----------
     r : DesignResult
-        The design (run-time matrices, input filter of time constant ``tau_in`` last in the state).
-    i : int
-        Vertex index (order of :func:`ulmlpv.synthesis.box_vertices`).
+        The design (input filter of time constant ``tau_in`` last in the run-time state).
+
+    Returns
+    -------
+    AK, BK, CK, DK : ndarray
+        Shapes (nv, n, n), (nv, n, ny), (nv, 1, n), (nv, 1, ny), n = nx - 1.
     """
     n = r.AK.shape[1] - 1
     tau = r.tau_in
-    return Controller(r.AK[i, :n, :n], r.BK[i, :n], r.AK[i, n:, :n] * tau, r.BK[i, n:] * tau)
+    return r.AK[:, :n, :n], r.BK[:, :n], r.AK[:, n:, :n] * tau, r.BK[:, n:] * tau
 
 
 @dataclass(frozen=True)
@@ -414,15 +442,14 @@ def closed_loop_at(r: DesignResult, plant: GeneralisedPlant, rho) -> FrozenLoop:
     Parameters
     ----------
     r : DesignResult
-        The design; its vertex controllers are weighted by :func:`ulmlpv.design.scheduled.vertex_weights`.
+        The design; its vertex controllers (:func:`synthesised_matrices`) are weighted by :func:`weights_at`.
     plant : GeneralisedPlant
         The synthesis plant at the same rho (``DesignSpec.plant_at(rho)``), D22 = 0.
     rho : array_like, shape (npar,)
         The frozen scheduling point.
     """
-    lam = np.zeros(r.AK.shape[0])
-    vertex_weights(np.asarray(rho, float), np.asarray(r.bounds, float), lam)
-    K = Controller.combine([synthesised_controller(r, i) for i in range(r.AK.shape[0])], lam)
+    lam = weights_at(r, rho)
+    K = Controller(*(np.tensordot(lam, M, axes=1) for M in synthesised_matrices(r)))
     A, B, C, D = closed_loop(plant, K)
     e = np.concatenate([plant.e_row, np.zeros(K.A.shape[0])])
     u = np.hstack([K.D @ plant.C2, K.C])[0]
