@@ -12,8 +12,12 @@ Two arrays describe a vehicle: the parameters ``p`` (:func:`pack_plant_params`, 
     write the signals (layout ``O_*``): true speed/acceleration, the delayed CAN
     signals before noise and quantisation, gear, engine speed, forces.
 
-All three are ``numba.njit(cache=True)``; ``plant_step.py_func`` is the same physics in
-plain Python (the benchmark's reference).
+All three are ``numba.njit(cache=True)``; with ``NUMBA_DISABLE_JIT=1`` the same code runs
+as plain Python (the benchmark's reference). ``plant_step`` is a sequence of named steps,
+each inlined into it at compile time: :func:`_brake_torques`, :func:`_axle_loads`,
+:func:`_tcu_step`, :func:`_engine_torque` (with :func:`_traction_factor`),
+:func:`_driveline_torques`, the tyre and road forces, :func:`_implicit_speeds` (or the
+standstill latch) and :func:`_can_sensors`.
 
 Integration: the component inputs (pedal paths, brake pressure, gear, lock-up) are
 updated explicitly; the four mechanical speeds y = [v, w_front, w_rear, w_engine] take
@@ -31,6 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ulmlpv.boundary import PEDAL_LIMIT_PCT
 from ulmlpv.vehicle.brakes import abs_limit, axle_torques, pedal_to_pressure
 from ulmlpv.vehicle.brakes import friction_torque as brake_friction
 from ulmlpv.vehicle.driveline import efficiency_factor, input_inertia, mass_matrix, spin_loss
@@ -49,6 +54,21 @@ from ulmlpv.vehicle.torque_converter import fluid_torques, lockup_torque
 from ulmlpv.vehicle.tyre import magic_formula, normal_loads, slip_ratio
 
 NBUF = 256  # ring-buffer length: dead times up to (NBUF - 1) plant steps
+# table capacities of the parameter layout (a preset's table may be shorter: its count is stored beside it)
+CAP_FL = 24        # full-load curve breakpoints
+CAP_PM_PED = 16    # pedal-map pedal breakpoints
+CAP_PM_RPM = 8     # pedal-map engine-speed breakpoints
+CAP_TC = 16        # torque-converter speed-ratio breakpoints
+CAP_GEARS = 12     # gear ratios
+CAP_SCH_PED = 12   # shift-schedule pedal breakpoints
+CAP_SCH_TAB = CAP_GEARS * CAP_SCH_PED  # shift speeds, one row per gear
+CAP_BRK = 16       # brake pedal-to-pressure breakpoints
+#: km/h per m/s.
+KMH_PER_MS = 3.6
+#: Standard gravity, m/s^2.
+G_STD = 9.81
+#: Pedal (%) of the light cruise for which :func:`plant_reset` picks the starting gear.
+CRUISE_PEDAL_PCT = 15.0
 
 
 class _Layout:
@@ -97,17 +117,17 @@ P_TAU_ENG = _P.add("tau_eng")
 P_W_CUT = _P.add("w_cut")
 P_W_CUT_BAND = _P.add("w_cut_band")
 P_FL_N = _P.add("fl_n")
-P_FL_W = _P.add("fl_w", 24)
-P_FL_T = _P.add("fl_t", 24)
+P_FL_W = _P.add("fl_w", CAP_FL)
+P_FL_T = _P.add("fl_t", CAP_FL)
 P_PM_NP = _P.add("pm_np")
 P_PM_NR = _P.add("pm_nr")
-P_PM_PED = _P.add("pm_ped", 16)
-P_PM_RPM = _P.add("pm_rpm", 8)
-P_PM_FRAC = _P.add("pm_frac", 128)
+P_PM_PED = _P.add("pm_ped", CAP_PM_PED)
+P_PM_RPM = _P.add("pm_rpm", CAP_PM_RPM)
+P_PM_FRAC = _P.add("pm_frac", CAP_PM_PED * CAP_PM_RPM)
 P_TC_N = _P.add("tc_n")
-P_TC_SR = _P.add("tc_sr", 16)
-P_TC_TR = _P.add("tc_tr", 16)
-P_TC_CAP = _P.add("tc_cap", 16)
+P_TC_SR = _P.add("tc_sr", CAP_TC)
+P_TC_TR = _P.add("tc_tr", CAP_TC)
+P_TC_CAP = _P.add("tc_cap", CAP_TC)
 P_TC_OVER = _P.add("tc_over")
 P_J_T = _P.add("j_t")
 P_LU_MIN_GEAR = _P.add("lu_min_gear")
@@ -118,7 +138,7 @@ P_LU_SLIP = _P.add("lu_slip")
 P_LU_TAU_ON = _P.add("lu_tau_on")
 P_LU_TAU_OFF = _P.add("lu_tau_off")
 P_NG = _P.add("n_gears")
-P_RATIOS = _P.add("ratios", 12)
+P_RATIOS = _P.add("ratios", CAP_GEARS)
 P_FINAL = _P.add("final")
 P_ETA = _P.add("eta")
 P_J_GB = _P.add("j_gb")
@@ -132,16 +152,16 @@ P_MIN_INTERVAL = _P.add("min_interval")
 P_TCU_TAU = _P.add("tcu_tau")
 P_GEAR_LOCK = _P.add("gear_lock")
 P_SCH_NP = _P.add("sch_np")
-P_SCH_PED = _P.add("sch_ped", 12)
-P_SCH_UP = _P.add("sch_up", 144)
-P_SCH_DN = _P.add("sch_dn", 144)
+P_SCH_PED = _P.add("sch_ped", CAP_SCH_PED)
+P_SCH_UP = _P.add("sch_up", CAP_SCH_TAB)
+P_SCH_DN = _P.add("sch_dn", CAP_SCH_TAB)
 P_BRK_TMAX = _P.add("brk_tmax")
 P_BRK_FRONT = _P.add("brk_front")
 P_BRK_DEAD = _P.add("brk_dead")
 P_BRK_TAU = _P.add("brk_tau")
 P_BRK_NP = _P.add("brk_np")
-P_BRK_PED = _P.add("brk_ped", 16)
-P_BRK_P = _P.add("brk_p", 16)
+P_BRK_PED = _P.add("brk_ped", CAP_BRK)
+P_BRK_P = _P.add("brk_p", CAP_BRK)
 P_BRK_WEPS = _P.add("brk_weps")
 P_ABS_MARGIN = _P.add("abs_margin")
 P_TCS_TAU = _P.add("tcs_tau")
@@ -233,14 +253,14 @@ def pack_plant_params(cfg: dict, mu_scale: float = 1.0, gear_lock: int = 0) -> n
         cfg[k] for k in ("body", "aero", "rolling", "engine", "torque_converter", "gearbox", "driveline",
                          "brakes", "tyre", "sensors")
     )
-    p[P_G] = 9.81
+    p[P_G] = G_STD
     p[P_MASS] = b["mass_kg"] + b["payload_kg"]
     p[P_FRONT_STATIC] = b["front_static_share"]
     p[P_H_CG] = b["cg_height_m"]
     p[P_WHEELBASE] = b["wheelbase_m"]
-    p[P_V_LIMIT] = b["speed_limiter_kmh"] / 3.6 if b["speed_limiter_kmh"] > 0 else 1.0e6
+    p[P_V_LIMIT] = b["speed_limiter_kmh"] / KMH_PER_MS if b["speed_limiter_kmh"] > 0 else 1.0e6
     p[P_V_LIMIT_BAND] = 1.0
-    p[P_V_MAX] = cfg.get("published", {}).get("top_speed_kmh", 250.0) / 3.6
+    p[P_V_MAX] = cfg.get("published", {}).get("top_speed_kmh", 250.0) / KMH_PER_MS
     p[P_RHO], p[P_CD], p[P_AREA] = ae["rho_air"], ae["c_d"], ae["area_m2"]
     p[P_CRR0], p[P_CRR2], p[P_V_EPS_RR] = ro["crr0"], ro["crr2_s2pm2"], 0.1
     p[P_RADIUS] = ty["radius_m"]
@@ -279,7 +299,7 @@ def pack_plant_params(cfg: dict, mu_scale: float = 1.0, gear_lock: int = 0) -> n
     p[P_J_T] = tc["turbine_inertia_kgm2"]
     lu = tc["lockup"]
     p[P_LU_MIN_GEAR] = int(lu["min_gear"])
-    p[P_LU_ON], p[P_LU_OFF] = lu["on_kmh"] / 3.6, lu["off_kmh"] / 3.6
+    p[P_LU_ON], p[P_LU_OFF] = lu["on_kmh"] / KMH_PER_MS, lu["off_kmh"] / KMH_PER_MS
     p[P_LU_CAP], p[P_LU_SLIP] = lu["capacity_nm"], lu["slip_rads"]
     p[P_LU_TAU_ON], p[P_LU_TAU_OFF] = lu["engage_s"] / 3.0, lu["release_s"] / 3.0
     ratios = np.asarray(gb["ratios"], float)
@@ -336,8 +356,8 @@ def _cruise_gear(p, v):
     nsp = int(p[P_SCH_NP])
     g = 1
     for _ in range(ng):
-        g2 = desired_gear(g, v, 15.0, ng, p[P_SCH_UP:P_SCH_UP + 144], p[P_SCH_DN:P_SCH_DN + 144],
-                          p[P_SCH_PED:P_SCH_PED + 12], nsp)
+        g2 = desired_gear(g, v, CRUISE_PEDAL_PCT, ng, p[P_SCH_UP:P_SCH_UP + CAP_SCH_TAB],
+                          p[P_SCH_DN:P_SCH_DN + CAP_SCH_TAB], p[P_SCH_PED:P_SCH_PED + CAP_SCH_PED], nsp)
         if g2 <= g:
             break
         g = g2
@@ -377,41 +397,28 @@ def plant_reset(x, p, v0, grade):
     x[X_TCS] = 1.0
 
 
-@njit(cache=True)
-def plant_step(x, p, u, dt, grade, wind):
-    """Advance the plant state ``x`` (in place) by ``dt`` seconds under pedal ``u`` (%)."""
-    u = clip(u, -100.0, 100.0)
-    ut = u if u > 0.0 else 0.0
-    ub = -u if u < 0.0 else 0.0
-    th = math.atan(grade)
-    sth = math.sin(th)
-    cth = math.cos(th)
-    g = p[P_G]
-    m = p[P_MASS]
-    r = p[P_RADIUS]
-    s = p[P_SPLIT]
-    mu = p[P_MU]
-    v = x[X_V]
-    wf = x[X_WF]
-    wr = x[X_WR]
-    we = x[X_WE]
-    idx = int(x[X_RIDX])
-
-    # brake hydraulics: dead time -> pedal-to-pressure -> lag -> axle torques (ABS-limited)
+@njit(cache=True, inline="always")
+def _brake_torques(x, p, ub, dt, idx):
+    """Brake hydraulics: dead time -> pedal-to-pressure -> lag -> axle torques (before ABS), N·m."""
     x[X_BUF_B + idx] = ub
     ub_d = ring_read(x[X_BUF_B:X_BUF_B + NBUF], idx + 1, NBUF, delay_steps(p[P_BRK_DEAD], dt, NBUF))
-    pcmd = pedal_to_pressure(ub_d, p[P_BRK_PED:P_BRK_PED + 16], p[P_BRK_P:P_BRK_P + 16], int(p[P_BRK_NP]))
+    pcmd = pedal_to_pressure(ub_d, p[P_BRK_PED:P_BRK_PED + CAP_BRK], p[P_BRK_P:P_BRK_P + CAP_BRK], int(p[P_BRK_NP]))
     x[X_PB] += (pcmd - x[X_PB]) * lag_factor(dt, p[P_BRK_TAU])
-    tbf, tbr = axle_torques(x[X_PB], p[P_BRK_TMAX], p[P_BRK_FRONT])
-    x[X_AF] += (x[X_A] + g * sth - x[X_AF]) * lag_factor(dt, p[P_TAU_AF])
-    fzf, fzr = normal_loads(m, g, cth, x[X_AF], p[P_FRONT_STATIC], p[P_H_CG], p[P_WHEELBASE])
-    tbf = abs_limit(tbf, mu, fzf, r, p[P_ABS_MARGIN])
-    tbr = abs_limit(tbr, mu, fzr, r, p[P_ABS_MARGIN])
+    return axle_torques(x[X_PB], p[P_BRK_TMAX], p[P_BRK_FRONT])
 
-    # TCU: filtered pedal, schedule, shift process, lock-up
+
+@njit(cache=True, inline="always")
+def _axle_loads(x, p, dt, sth, cth):
+    """Normal loads (N) of front and rear axle with the load transfer of the lagged acceleration."""
+    g = p[P_G]
+    x[X_AF] += (x[X_A] + g * sth - x[X_AF]) * lag_factor(dt, p[P_TAU_AF])
+    return normal_loads(p[P_MASS], g, cth, x[X_AF], p[P_FRONT_STATIC], p[P_H_CG], p[P_WHEELBASE])
+
+
+@njit(cache=True, inline="always")
+def _tcu_step(x, p, ut, dt, v_out):
+    """TCU: filtered pedal, shift schedule, shift process and lock-up; returns (gear, lock-up capacity N·m)."""
     x[X_PEDF] += (ut - x[X_PEDF]) * lag_factor(dt, p[P_TCU_TAU])
-    w_in = s * wf + (1.0 - s) * wr
-    v_out = w_in * r
     x[X_SINCE_SHIFT] += dt
     if x[X_SHIFT_TIMER] > 0.0:
         x[X_SHIFT_TIMER] = max(0.0, x[X_SHIFT_TIMER] - dt)
@@ -421,8 +428,9 @@ def plant_step(x, p, u, dt, grade, wind):
     if lock > 0:
         target = lock if lock <= ng else ng
     else:
-        target = desired_gear(gear, v_out, x[X_PEDF], ng, p[P_SCH_UP:P_SCH_UP + 144],
-                              p[P_SCH_DN:P_SCH_DN + 144], p[P_SCH_PED:P_SCH_PED + 12], int(p[P_SCH_NP]))
+        target = desired_gear(gear, v_out, x[X_PEDF], ng, p[P_SCH_UP:P_SCH_UP + CAP_SCH_TAB],
+                              p[P_SCH_DN:P_SCH_DN + CAP_SCH_TAB], p[P_SCH_PED:P_SCH_PED + CAP_SCH_PED],
+                              int(p[P_SCH_NP]))
     if (target != gear and x[X_SHIFT_TIMER] <= 0.0
             and x[X_SINCE_SHIFT] >= max(p[P_MIN_INTERVAL], p[P_SHIFT_TIME])):
         gear = target
@@ -439,18 +447,18 @@ def plant_step(x, p, u, dt, grade, wind):
     lu_target = 1.0 if (x[X_LU_EN] > 0.5 and x[X_SHIFT_TIMER] <= 0.0) else 0.0
     tau_lu = p[P_LU_TAU_ON] if lu_target > x[X_LU] else p[P_LU_TAU_OFF]
     x[X_LU] += (lu_target - x[X_LU]) * lag_factor(dt, tau_lu)
-    cap_lu = x[X_LU] * p[P_LU_CAP]
+    return gear, x[X_LU] * p[P_LU_CAP]
 
-    # engine: pedal path through the torque lag, limiters, idle governor, friction
-    tfr, dtfr = friction_torque(we, p[P_FR_C0], p[P_FR_C1], p[P_FR_C2])
-    tfl = full_load_torque(we, p[P_FL_W:P_FL_W + 24], p[P_FL_T:P_FL_T + 24], int(p[P_FL_N]))
-    frac = pedal_fraction(ut, we, p[P_PM_PED:P_PM_PED + 16], int(p[P_PM_NP]), p[P_PM_RPM:P_PM_RPM + 8],
-                          int(p[P_PM_NR]), p[P_PM_FRAC:P_PM_FRAC + 128])
-    x[X_TPED] += (frac * (tfl + tfr) - x[X_TPED]) * lag_factor(dt, p[P_TAU_ENG])
-    flim = limiter_factor(we, p[P_W_CUT], p[P_W_CUT_BAND]) * limiter_factor(v_out, p[P_V_LIMIT], p[P_V_LIMIT_BAND])
-    # traction control: an integral slip limiter on the engine's pedal-path torque keeps the
-    # driven wheels below the slip of the tyre's force peak (ESC/TCS is standard equipment)
-    # slip speed beyond max(tcs_slip |v|, 0.5 m/s), in units of slip ratio
+
+@njit(cache=True, inline="always")
+def _traction_factor(x, p, dt, v, wf, wr):
+    """Traction control: an integral slip limiter on the engine's pedal-path torque (factor 0..1).
+
+    It keeps the driven wheels below the slip of the tyre's force peak (ESC/TCS is standard
+    equipment): slip speed beyond max(tcs_slip |v|, 0.5 m/s), in units of slip ratio.
+    """
+    r = p[P_RADIUS]
+    s = p[P_SPLIT]
     dv_f = wf * r - v - max(p[P_TCS_SLIP] * abs(v), 0.5)
     dv_r = wr * r - v - max(p[P_TCS_SLIP] * abs(v), 0.5)
     excess = max(dv_f if s > 0.0 else -1.0, dv_r if s < 1.0 else -1.0) / max(abs(v), 1.0)
@@ -459,7 +467,23 @@ def plant_step(x, p, u, dt, grade, wind):
     else:
         x[X_TCS] += (1.0 - x[X_TCS]) * lag_factor(dt, p[P_TCS_TAU])
     x[X_TCS] = clip(x[X_TCS], 0.0, 1.0)
-    tped = flim * x[X_TCS] * x[X_TPED]
+    return x[X_TCS]
+
+
+@njit(cache=True, inline="always")
+def _engine_torque(x, p, ut, dt, v, wf, wr, we, v_out):
+    """Engine: pedal path through the torque lag, limiters, traction control, idle governor, friction.
+
+    Returns the brake torque te (N·m) and its slope dte/dwe.
+    """
+    tfr, dtfr = friction_torque(we, p[P_FR_C0], p[P_FR_C1], p[P_FR_C2])
+    tfl = full_load_torque(we, p[P_FL_W:P_FL_W + CAP_FL], p[P_FL_T:P_FL_T + CAP_FL], int(p[P_FL_N]))
+    frac = pedal_fraction(ut, we, p[P_PM_PED:P_PM_PED + CAP_PM_PED], int(p[P_PM_NP]),
+                          p[P_PM_RPM:P_PM_RPM + CAP_PM_RPM], int(p[P_PM_NR]),
+                          p[P_PM_FRAC:P_PM_FRAC + CAP_PM_PED * CAP_PM_RPM])
+    x[X_TPED] += (frac * (tfl + tfr) - x[X_TPED]) * lag_factor(dt, p[P_TAU_ENG])
+    flim = limiter_factor(we, p[P_W_CUT], p[P_W_CUT_BAND]) * limiter_factor(v_out, p[P_V_LIMIT], p[P_V_LIMIT_BAND])
+    tped = flim * _traction_factor(x, p, dt, v, wf, wr) * x[X_TPED]
     tfr_idle, _ = friction_torque(p[P_W_IDLE], p[P_FR_C0], p[P_FR_C1], p[P_FR_C2])
     tidle, dtidle = idle_governor(we, p[P_W_IDLE], p[P_K_IDLE], p[P_T_IDLE_MAX], tfr_idle)
     if tped >= tidle:
@@ -468,15 +492,21 @@ def plant_step(x, p, u, dt, grade, wind):
     else:
         tind = tidle
         dtind = dtidle
-    te = tind - tfr
-    dte = dtind - dtfr
+    return tind - tfr, dtind - dtfr
 
-    # converter, lock-up, gearbox, final drive
+
+@njit(cache=True, inline="always")
+def _driveline_torques(x, p, gear, we, w_in, cap_lu):
+    """Converter, lock-up clutch, gearbox and final drive at the current speeds.
+
+    Returns (i_tot, pump torque tp and its slopes dtp/dwe, dtp/dwt, lock-up torque tlu and
+    its slope, axle torque tax and its slopes dtax/dwt, dtax/dwe); torques in N·m.
+    """
     i_tot = p[P_RATIOS + gear - 1] * p[P_FINAL]
     w_t = i_tot * w_in
     tp, tt, dtp_we, dtp_wt, dtt_we, dtt_wt = fluid_torques(
-        we, w_t, p[P_TC_SR:P_TC_SR + 16], p[P_TC_TR:P_TC_TR + 16], p[P_TC_CAP:P_TC_CAP + 16], int(p[P_TC_N]),
-        p[P_TC_OVER])
+        we, w_t, p[P_TC_SR:P_TC_SR + CAP_TC], p[P_TC_TR:P_TC_TR + CAP_TC], p[P_TC_CAP:P_TC_CAP + CAP_TC],
+        int(p[P_TC_N]), p[P_TC_OVER])
     tlu, dtlu = lockup_torque(we - w_t, cap_lu, p[P_LU_SLIP])
     tgb = tt + tlu
     tloss, dtloss = spin_loss(w_t, p[P_SPIN_C0], p[P_SPIN_C1])
@@ -485,6 +515,115 @@ def plant_step(x, p, u, dt, grade, wind):
     tax = i_tot * (ef * ksh * tgb - tloss)
     dtax_dwt = i_tot * (ef * ksh * (dtt_wt - dtlu) - dtloss)
     dtax_dwe = i_tot * ef * ksh * (dtt_we + dtlu)
+    return i_tot, tp, dtp_we, dtp_wt, tlu, dtlu, tax, dtax_dwt, dtax_dwe
+
+
+@njit(cache=True, inline="always")
+def _implicit_speeds(x, p, dt, y, f, jac, inertia):
+    """One linearly implicit Euler step (M - dt J) dy = dt f of y = [v, w_front, w_rear, w_engine].
+
+    ``f`` = (f0..f3) the net force / torques, ``jac`` the Jacobian entries of the stiff
+    couplings and ``inertia`` = (mff, mfr, mrr); the workspace is the state's scratch slots.
+    Returns dy as (dv, dwf, dwr, dwe).
+    """
+    v, wf, wr, we = y
+    f0, f1, f2, f3 = f
+    (dfxf, dkf_dv, dkf_dw, dfxr, dkr_dv, dkr_dw, dfa, dfrr, dtbff, dtbrf, dtax_dwt, dtax_dwe, dtp_we, dtp_wt,
+     dtlu, dte, i_tot) = jac
+    mff, mfr, mrr = inertia
+    m = p[P_MASS]
+    r = p[P_RADIUS]
+    s = p[P_SPLIT]
+    a = x[X_SCR:X_SCR + 16].reshape((4, 4))
+    bb = x[X_SCR + 16:X_SCR + 20]
+    dwt_f = i_tot * s
+    dwt_r = i_tot * (1.0 - s)
+    de_dwt = -dtp_wt + dtlu
+    a[0, 0] = m - dt * (dfxf * dkf_dv + dfxr * dkr_dv - dfa - dfrr)
+    a[0, 1] = -dt * dfxf * dkf_dw
+    a[0, 2] = -dt * dfxr * dkr_dw
+    a[0, 3] = 0.0
+    a[1, 0] = dt * r * dfxf * dkf_dv
+    a[1, 1] = mff - dt * (s * dtax_dwt * dwt_f - r * dfxf * dkf_dw - dtbff)
+    a[1, 2] = mfr - dt * s * dtax_dwt * dwt_r
+    a[1, 3] = -dt * s * dtax_dwe
+    a[2, 0] = dt * r * dfxr * dkr_dv
+    a[2, 1] = mfr - dt * (1.0 - s) * dtax_dwt * dwt_f
+    a[2, 2] = mrr - dt * ((1.0 - s) * dtax_dwt * dwt_r - r * dfxr * dkr_dw - dtbrf)
+    a[2, 3] = -dt * (1.0 - s) * dtax_dwe
+    a[3, 0] = 0.0
+    a[3, 1] = -dt * de_dwt * dwt_f
+    a[3, 2] = -dt * de_dwt * dwt_r
+    a[3, 3] = p[P_J_E] - dt * (dte - dtp_we - dtlu)
+    bb[0] = dt * f0
+    bb[1] = dt * f1
+    bb[2] = dt * f2
+    bb[3] = dt * f3
+    solve4(a, bb)
+    return bb[0], bb[1], bb[2], bb[3]
+
+
+@njit(cache=True, inline="always")
+def _can_sensors(x, p, dt, idx, acc, wf_n, wr_n, sth):
+    """CAN sensors: wheel-speed based speed, accelerometer (specific force), transport delay."""
+    r = p[P_RADIUS]
+    wvm = p[P_VM_WF]
+    x[X_BUF_V + idx] = r * (wvm * wf_n + (1.0 - wvm) * wr_n)
+    x[X_BUF_A + idx] = acc + p[P_G] * sth
+    nds = delay_steps(p[P_S_DELAY], dt, NBUF)
+    x[X_VM] = ring_read(x[X_BUF_V:X_BUF_V + NBUF], idx + 1, NBUF, nds)
+    x[X_AM] = ring_read(x[X_BUF_A:X_BUF_A + NBUF], idx + 1, NBUF, nds)
+    x[X_RIDX] = (idx + 1) % NBUF
+
+
+# No reference counting (numba's NRT) in the step: it allocates nothing, and every array it
+# touches (x, p and their slices) lives in the caller. The increfs/decrefs of the slices and of
+# the arrays handed to the inlined steps below cost about a third of the step's time.
+@njit(cache=True, _nrt=False)
+def plant_step(x, p, u, dt, grade, wind):
+    """Advance the plant state ``x`` (in place) by ``dt`` seconds under pedal ``u`` (%).
+
+    Parameters
+    ----------
+    x : ndarray
+        State, f8[NX] (layout ``X_*``), updated in place.
+    p : ndarray
+        Parameters of :func:`pack_plant_params` (layout ``P_*``).
+    u : float
+        Signed pedal, %, clipped to [-PEDAL_LIMIT_PCT, PEDAL_LIMIT_PCT]: > 0 throttle, < 0 brake.
+    dt : float
+        Step, s.
+    grade : float
+        Road slope, rise/run.
+    wind : float
+        Head wind, m/s (+ against the car).
+    """
+    u = clip(u, -PEDAL_LIMIT_PCT, PEDAL_LIMIT_PCT)
+    ut = u if u > 0.0 else 0.0
+    ub = -u if u < 0.0 else 0.0
+    th = math.atan(grade)
+    sth = math.sin(th)
+    cth = math.cos(th)
+    g = p[P_G]
+    m = p[P_MASS]
+    r = p[P_RADIUS]
+    s = p[P_SPLIT]
+    mu = p[P_MU]
+    v = x[X_V]
+    wf = x[X_WF]
+    wr = x[X_WR]
+    we = x[X_WE]
+    idx = int(x[X_RIDX])
+
+    tbf, tbr = _brake_torques(x, p, ub, dt, idx)
+    fzf, fzr = _axle_loads(x, p, dt, sth, cth)
+    tbf = abs_limit(tbf, mu, fzf, r, p[P_ABS_MARGIN])
+    tbr = abs_limit(tbr, mu, fzr, r, p[P_ABS_MARGIN])
+    w_in = s * wf + (1.0 - s) * wr
+    v_out = w_in * r
+    gear, cap_lu = _tcu_step(x, p, ut, dt, v_out)
+    te, dte = _engine_torque(x, p, ut, dt, v, wf, wr, we, v_out)
+    i_tot, tp, dtp_we, dtp_wt, tlu, dtlu, tax, dtax_dwt, dtax_dwe = _driveline_torques(x, p, gear, we, w_in, cap_lu)
     j_in = input_inertia(p[P_J_T], p[P_J_GB], p[P_J_DS], p[P_RATIOS + gear - 1], p[P_FINAL])
     mff, mfr, mrr = mass_matrix(p[P_J_WF], p[P_J_WR], j_in, s)
 
@@ -519,38 +658,16 @@ def plant_step(x, p, u, dt, grade, wind):
             held = False
             x[X_HELD] = 0.0
     if not held:
-        a = x[X_SCR:X_SCR + 16].reshape((4, 4))
-        bb = x[X_SCR + 16:X_SCR + 20]
-        dwt_f = i_tot * s
-        dwt_r = i_tot * (1.0 - s)
-        de_dwt = -dtp_wt + dtlu
-        a[0, 0] = m - dt * (dfxf * dkf_dv + dfxr * dkr_dv - dfa - dfrr)
-        a[0, 1] = -dt * dfxf * dkf_dw
-        a[0, 2] = -dt * dfxr * dkr_dw
-        a[0, 3] = 0.0
-        a[1, 0] = dt * r * dfxf * dkf_dv
-        a[1, 1] = mff - dt * (s * dtax_dwt * dwt_f - r * dfxf * dkf_dw - dtbff)
-        a[1, 2] = mfr - dt * s * dtax_dwt * dwt_r
-        a[1, 3] = -dt * s * dtax_dwe
-        a[2, 0] = dt * r * dfxr * dkr_dv
-        a[2, 1] = mfr - dt * (1.0 - s) * dtax_dwt * dwt_f
-        a[2, 2] = mrr - dt * ((1.0 - s) * dtax_dwt * dwt_r - r * dfxr * dkr_dw - dtbrf)
-        a[2, 3] = -dt * (1.0 - s) * dtax_dwe
-        a[3, 0] = 0.0
-        a[3, 1] = -dt * de_dwt * dwt_f
-        a[3, 2] = -dt * de_dwt * dwt_r
-        a[3, 3] = p[P_J_E] - dt * (dte - dtp_we - dtlu)
-        bb[0] = dt * f0
-        bb[1] = dt * f1
-        bb[2] = dt * f2
-        bb[3] = dt * f3
-        solve4(a, bb)
-        v_n = v + bb[0]
-        wf_n = wf + bb[1]
-        wr_n = wr + bb[2]
-        we_n = we + bb[3]
+        dv, dwf, dwr, dwe = _implicit_speeds(
+            x, p, dt, (v, wf, wr, we), (f0, f1, f2, f3),
+            (dfxf, dkf_dv, dkf_dw, dfxr, dkr_dv, dkr_dw, dfa, dfrr, dtbff, dtbrf, dtax_dwt, dtax_dwe, dtp_we, dtp_wt,
+             dtlu, dte, i_tot), (mff, mfr, mrr))
+        v_n = v + dv
+        wf_n = wf + dwf
+        wr_n = wr + dwr
+        we_n = we + dwe
         # friction brakes stop a wheel, they never reverse it
-        acc_cont = bb[0] / dt  # acceleration before the standstill corrections below
+        acc_cont = dv / dt  # acceleration before the standstill corrections below
         if tbf > 0.0 and wf * wf_n < 0.0:
             wf_n = 0.0
         if tbr > 0.0 and wr * wr_n < 0.0:
@@ -583,15 +700,7 @@ def plant_step(x, p, u, dt, grade, wind):
     x[X_TAX] = tax
     x[X_FX] = fxf + fxr
     x[X_WT] = i_tot * (s * wf_n + (1.0 - s) * wr_n)
-
-    # CAN sensors: wheel-speed based speed, accelerometer (specific force), transport delay
-    wvm = p[P_VM_WF]
-    x[X_BUF_V + idx] = r * (wvm * wf_n + (1.0 - wvm) * wr_n)
-    x[X_BUF_A + idx] = acc + g * sth
-    nds = delay_steps(p[P_S_DELAY], dt, NBUF)
-    x[X_VM] = ring_read(x[X_BUF_V:X_BUF_V + NBUF], idx + 1, NBUF, nds)
-    x[X_AM] = ring_read(x[X_BUF_A:X_BUF_A + NBUF], idx + 1, NBUF, nds)
-    x[X_RIDX] = (idx + 1) % NBUF
+    _can_sensors(x, p, dt, idx, acc, wf_n, wr_n, sth)
 
 
 @njit(cache=True)
