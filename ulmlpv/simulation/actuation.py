@@ -35,6 +35,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ulmlpv.boundary import PEDAL_LIMIT_PCT
+
 A_ON, A_TAU, A_BRK_ON, A_BRK_OFF, A_THR_ON, A_THR_OFF, A_THR_UP, A_THR_DN, A_BRK_UP, A_BRK_DN = range(10)
 N_APARAMS = 10
 S_UF, S_UA, S_MODE = range(3)
@@ -126,7 +128,7 @@ def rate_limit(u_a, target, h, thr_up, thr_dn, brk_up, brk_dn):
 @njit(cache=True)
 def actuation_step(st, p, u_c, h):
     """Applied pedal (%) for command u_c (%); updates the state ``st`` = [u_f, u_a, mode] in place."""
-    u_c = min(max(u_c, -100.0), 100.0)
+    u_c = min(max(u_c, -PEDAL_LIMIT_PCT), PEDAL_LIMIT_PCT)
     if p[A_ON] <= 0.0:
         st[S_UF] = u_c
         st[S_UA] = u_c

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ulmlpv.errors import ConfigError
+from ulmlpv.vehicle.units import KMH_PER_MS
 
 MPH = 0.44704  # m/s
 
@@ -259,7 +260,7 @@ def load_cycle_csv(path) -> tuple[np.ndarray, np.ndarray]:
         vs.append(v)
     if len(ts) < 2:
         raise ConfigError(f"{path}: a drive cycle needs at least two samples")
-    return np.array(ts), np.array(vs) / 3.6
+    return np.array(ts), np.array(vs) / KMH_PER_MS
 
 
 def _box(sig: np.ndarray, m: int) -> np.ndarray:

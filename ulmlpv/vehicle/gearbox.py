@@ -22,13 +22,28 @@ from numba import njit
 
 from ulmlpv.errors import ConfigError
 from ulmlpv.vehicle.numerics import interp1
+from ulmlpv.vehicle.units import KMH_PER_MS
 
 RADS_PER_RPM = 2.0 * math.pi / 60.0
 
 
 @njit(cache=True)
 def shift_speed(tab, g, n_ped, ped_bp, pedal):
-    """Row g (1-based gear) of a (gear x pedal) speed table, interpolated at pedal (%)."""
+    """Row g (1-based gear) of a (gear x pedal) speed table, interpolated at pedal (%).
+
+    Parameters
+    ----------
+    tab : ndarray
+        Shift speeds, m/s, row-major (gear, pedal breakpoint).
+    g : int
+        Gear, 1-based.
+    n_ped : int
+        Number of pedal breakpoints (row length).
+    ped_bp : ndarray
+        Pedal breakpoints, %.
+    pedal : float
+        TCU pedal, %.
+    """
     off = (g - 1) * n_ped
     v, _ = interp1(ped_bp, tab[off:off + n_ped], n_ped, pedal)
     return v
@@ -39,6 +54,23 @@ def desired_gear(g, v_out, pedal, n_gears, up_tab, dn_tab, ped_bp, n_ped):
     """Gear the schedule asks for at output speed v_out (m/s) and TCU pedal (%).
 
     One gear up at a time; down-shifts may skip gears (kick-down, braking to a stop).
+
+    Parameters
+    ----------
+    g : int
+        Present gear, 1-based.
+    v_out : float
+        Gearbox output speed as ground speed, m/s.
+    pedal : float
+        TCU (filtered) pedal, %.
+    n_gears : int
+        Number of gears.
+    up_tab, dn_tab : ndarray
+        Up- and down-shift speeds, m/s, row-major (gear, pedal breakpoint).
+    ped_bp : ndarray
+        Pedal breakpoints of the tables, %.
+    n_ped : int
+        Number of pedal breakpoints.
     """
     if g < n_gears and v_out > shift_speed(up_tab, g, n_ped, ped_bp, pedal):
         return g + 1
@@ -52,7 +84,17 @@ def desired_gear(g, v_out, pedal, n_gears, up_tab, dn_tab, ped_bp, n_ped):
 
 @njit(cache=True)
 def shift_torque_factor(timer, shift_time, dip):
-    """Fraction of input torque passed to the output while a shift is in progress."""
+    """Fraction of input torque passed to the output while a shift is in progress.
+
+    Parameters
+    ----------
+    timer : float
+        Remaining shift time, s (<= 0: no shift).
+    shift_time : float
+        Duration of a shift, s.
+    dip : float
+        Torque fraction at the middle of the shift (the deepest point of the dip).
+    """
     if timer <= 0.0 or shift_time <= 0.0:
         return 1.0
     s = 1.0 - timer / shift_time
@@ -95,14 +137,25 @@ def check_schedule(up, dn, pedal_pct, margin=0.03, where="gearbox.schedule"):
     After an up-shift g -> g+1 at v_up[g] the down-shift speed of g+1 must lie below it
     by at least ``margin`` (relative), at every pedal breakpoint; likewise lines must rise
     with pedal (a later shift for more pedal).
+
+    Parameters
+    ----------
+    up, dn : ndarray, shape (n_gears, n_ped)
+        Up- and down-shift ground speeds (m/s) of :func:`schedule_tables`.
+    pedal_pct : sequence of float
+        Pedal breakpoints, %.
+    margin : float
+        Relative gap required between an up-shift and the next gear's down-shift.
+    where : str
+        Key path named in the error message.
     """
     n = up.shape[0]
     for g in range(n - 1):
         for j, ped in enumerate(pedal_pct):
             if not dn[g + 1, j] < (1.0 - margin) * up[g, j]:
                 raise ConfigError(
-                    f"{where}: gear {g + 2} down-shift speed {dn[g + 1, j] * 3.6:.1f} km/h is not below "
-                    f"the {g + 1}->{g + 2} up-shift speed {up[g, j] * 3.6:.1f} km/h by {margin:.0%} "
+                    f"{where}: gear {g + 2} down-shift speed {dn[g + 1, j] * KMH_PER_MS:.1f} km/h is not below "
+                    f"the {g + 1}->{g + 2} up-shift speed {up[g, j] * KMH_PER_MS:.1f} km/h by {margin:.0%} "
                     f"at pedal {ped:g} %: the gearbox would hunt",
                     hint="lower the down-shift rpm line or raise the up-shift line",
                 )

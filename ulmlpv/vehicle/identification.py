@@ -46,6 +46,7 @@ from ulmlpv.errors import ConfigError
 from ulmlpv.vehicle import kernel as K
 from ulmlpv.vehicle.bench import PlantBench, fit_drag, plant_mass
 from ulmlpv.vehicle.nominal import NominalModel
+from ulmlpv.vehicle.units import G_STD
 
 
 @njit(cache=True)
@@ -196,7 +197,7 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
     step_speed = min(float(step_speed), 0.5 * v_max)
     m = (vehicle.mass if mass is None else float(mass)) if builtin else plant_mass(vehicle, mass)
     steps = (step_speed, throttle_step, brake_step)
-    min_change = 5e-3 * m * 9.81  # N: a step that moves the force less than 0.5 % of the weight did nothing
+    min_change = 5e-3 * m * G_STD  # N: a step that moves the force less than 0.5 % of the weight did nothing
     if builtin:
         bench = KernelBench(vehicle, dt, progress)
         settle_s = 4.0 if settle_s is None else float(settle_s)
@@ -262,7 +263,7 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
     if not builtin:
         meta["plant_steps"] = bench.steps
     return NominalModel(m, rho, cd, area, 0.5 * (T_thr + T_brk), u_grid, v_grid, F_t_mono, u_b_grid, F_b_mono,
-                        crr, 9.81, meta)
+                        crr, G_STD, meta)
 
 
 @njit(cache=True)

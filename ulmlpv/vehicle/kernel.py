@@ -40,7 +40,6 @@ from ulmlpv.vehicle.brakes import abs_limit, axle_torques, pedal_to_pressure
 from ulmlpv.vehicle.brakes import friction_torque as brake_friction
 from ulmlpv.vehicle.driveline import efficiency_factor, input_inertia, mass_matrix, spin_loss
 from ulmlpv.vehicle.engine import (
-    RPM_PER_RADS,
     friction_torque,
     full_load_torque,
     idle_governor,
@@ -52,6 +51,7 @@ from ulmlpv.vehicle.numerics import clip, delay_steps, lag_factor, ring_read, so
 from ulmlpv.vehicle.resistance import aero_force, grade_force, rolling_force
 from ulmlpv.vehicle.torque_converter import fluid_torques, lockup_torque
 from ulmlpv.vehicle.tyre import magic_formula, normal_loads, slip_ratio
+from ulmlpv.vehicle.units import G_STD, KMH_PER_MS, RPM_PER_RADS
 
 NBUF = 256  # ring-buffer length: dead times up to (NBUF - 1) plant steps
 # table capacities of the parameter layout (a preset's table may be shorter: its count is stored beside it)
@@ -63,10 +63,6 @@ CAP_GEARS = 12     # gear ratios
 CAP_SCH_PED = 12   # shift-schedule pedal breakpoints
 CAP_SCH_TAB = CAP_GEARS * CAP_SCH_PED  # shift speeds, one row per gear
 CAP_BRK = 16       # brake pedal-to-pressure breakpoints
-#: km/h per m/s.
-KMH_PER_MS = 3.6
-#: Standard gravity, m/s^2.
-G_STD = 9.81
 #: Pedal (%) of the light cruise for which :func:`plant_reset` picks the starting gear.
 CRUISE_PEDAL_PCT = 15.0
 

@@ -36,7 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ulmlpv.boundary import PEDAL_LIMIT_PCT
 from ulmlpv.errors import ConfigError
+from ulmlpv.vehicle.units import G_STD
 
 GAIN_KINDS = ("secant", "slope")
 _U_EPS = 1.0  # % : below this the secant gain is taken as the slope over [0, _U_EPS]
@@ -86,7 +88,7 @@ class NominalModel:
     u_b: np.ndarray
     F_b_table: np.ndarray
     crr: float = 0.0
-    g: float = 9.81
+    g: float = G_STD
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -102,7 +104,7 @@ class NominalModel:
         if not (math.isfinite(self.crr) and 0 <= self.crr < 0.1):
             raise ConfigError(f"nominal model: crr must be in [0, 0.1), got {self.crr}")
         if self.u_t.ndim != 1 or len(self.u_t) < 2 or np.any(np.diff(self.u_t) <= 0) or self.u_t[0] != 0 \
-                or self.u_t[-1] != 100:
+                or self.u_t[-1] != PEDAL_LIMIT_PCT:
             raise ConfigError("nominal model: u_t must increase strictly from 0 to 100 %")
         if self.v.ndim != 1 or len(self.v) < 2 or np.any(np.diff(self.v) <= 0):
             raise ConfigError("nominal model: the speed grid v must increase strictly")
@@ -111,7 +113,7 @@ class NominalModel:
         if np.any(np.diff(self.F_t_table, axis=0) < 0):
             raise ConfigError("nominal model: F_t must not decrease with pedal (the inverse would be ambiguous)")
         if self.u_b.ndim != 1 or len(self.u_b) < 2 or np.any(np.diff(self.u_b) <= 0) or self.u_b[0] != 0 \
-                or self.u_b[-1] != 100:
+                or self.u_b[-1] != PEDAL_LIMIT_PCT:
             raise ConfigError("nominal model: u_b must increase strictly from 0 to 100 %")
         if self.F_b_table.shape != self.u_b.shape or self.F_b_table[0] != 0 or np.any(np.diff(self.F_b_table) > 0):
             raise ConfigError("nominal model: F_b_table must start at 0 and not increase with pedal")
@@ -148,7 +150,7 @@ class NominalModel:
         """Throttle characteristic F_t(u, v) (N); u clipped to [0, 100], v to the grid."""
         u, v = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float))
         cols = self._columns(v)
-        uc = np.clip(u, 0.0, 100.0)
+        uc = np.clip(u, 0.0, PEDAL_LIMIT_PCT)
         i = np.clip(np.searchsorted(self.u_t, uc, side="right") - 1, 0, len(self.u_t) - 2)
         fu = (uc - self.u_t[i]) / (self.u_t[i + 1] - self.u_t[i])
         lo = np.take_along_axis(cols, i[..., None], -1)[..., 0]
@@ -158,7 +160,7 @@ class NominalModel:
 
     def F_b(self, u_b):
         """Brake characteristic F_b(u_b) (N, <= 0) for brake pedal u_b in [0, 100] %."""
-        out = np.interp(np.clip(np.asarray(u_b, float), 0.0, 100.0), self.u_b, self.F_b_table)
+        out = np.interp(np.clip(np.asarray(u_b, float), 0.0, PEDAL_LIMIT_PCT), self.u_b, self.F_b_table)
         return out if np.ndim(out) else float(out)
 
     def force(self, u, v):
@@ -170,14 +172,14 @@ class NominalModel:
     def throttle_gain(self, u, v, kind: str = "secant"):
         """A_t(u, v) >= 0 in N/% (see the module docstring)."""
         _check_kind(kind)
-        u, v = np.broadcast_arrays(np.clip(np.asarray(u, float), 0.0, 100.0), np.asarray(v, float))
+        u, v = np.broadcast_arrays(np.clip(np.asarray(u, float), 0.0, PEDAL_LIMIT_PCT), np.asarray(v, float))
         if kind == "secant":
             ue = np.maximum(u, _U_EPS)
             out = (self.F_t(ue, v) - self.F_t(0.0 * ue, v)) / ue
         else:
             d = 0.5
-            lo = np.clip(u - d, 0.0, 100.0)
-            hi = np.clip(u + d, 0.0, 100.0)
+            lo = np.clip(u - d, 0.0, PEDAL_LIMIT_PCT)
+            hi = np.clip(u + d, 0.0, PEDAL_LIMIT_PCT)
             out = (self.F_t(hi, v) - self.F_t(lo, v)) / (hi - lo)
         out = np.maximum(out, 0.0)
         return out if out.ndim else float(out)
@@ -185,14 +187,14 @@ class NominalModel:
     def brake_gain(self, u_b, kind: str = "secant"):
         """A_b(u_b) >= 0 in N/% (see the module docstring)."""
         _check_kind(kind)
-        u_b = np.clip(np.asarray(u_b, float), 0.0, 100.0)
+        u_b = np.clip(np.asarray(u_b, float), 0.0, PEDAL_LIMIT_PCT)
         if kind == "secant":
             ue = np.maximum(u_b, _U_EPS)
             out = -self.F_b(ue) / ue
         else:
             d = 0.5
-            lo = np.clip(u_b - d, 0.0, 100.0)
-            hi = np.clip(u_b + d, 0.0, 100.0)
+            lo = np.clip(u_b - d, 0.0, PEDAL_LIMIT_PCT)
+            hi = np.clip(u_b + d, 0.0, PEDAL_LIMIT_PCT)
             out = -(self.F_b(hi) - self.F_b(lo)) / (hi - lo)
         out = np.maximum(out, 0.0)
         return out if np.ndim(out) else float(out)
@@ -208,9 +210,9 @@ class NominalModel:
         v_max = float(self.v[-1]) if v_max is None else float(v_max)
         if not v_min < v_max:
             raise ConfigError(f"gain_ranges needs v_min < v_max, got {v_min}, {v_max}")
-        uu, vv = np.meshgrid(np.linspace(u_min, 100.0, n), np.linspace(v_min, v_max, n), indexing="ij")
+        uu, vv = np.meshgrid(np.linspace(u_min, PEDAL_LIMIT_PCT, n), np.linspace(v_min, v_max, n), indexing="ij")
         at = self.throttle_gain(uu, vv, kind)
-        ab = self.brake_gain(np.linspace(u_min, 100.0, n), kind)
+        ab = self.brake_gain(np.linspace(u_min, PEDAL_LIMIT_PCT, n), kind)
         return {"A_t": (float(at.min()), float(at.max())), "A_b": (float(ab.min()), float(ab.max())),
                 "P_d": (v_min, v_max)}
 
@@ -229,8 +231,8 @@ class NominalModel:
         hi = np.take_along_axis(cols, (k + 1)[..., None], -1)[..., 0]
         span = hi - lo
         frac = np.where(span > 0, (F - lo) / np.where(span > 0, span, 1.0), 1.0)
-        u_thr = np.clip(self.u_t[k] + np.clip(frac, 0.0, 1.0) * (self.u_t[k + 1] - self.u_t[k]), 0.0, 100.0)
-        u_thr = np.where(F >= cols[..., -1], 100.0, u_thr)
+        u_thr = np.clip(self.u_t[k] + np.clip(frac, 0.0, 1.0) * (self.u_t[k + 1] - self.u_t[k]), 0.0, PEDAL_LIMIT_PCT)
+        u_thr = np.where(F >= cols[..., -1], PEDAL_LIMIT_PCT, u_thr)
         # brake: invert the non-increasing F_b
         fb = F - f0
         u_brk = np.interp(-fb, -self.F_b_table, self.u_b)  # -F_b is non-decreasing
@@ -303,7 +305,7 @@ class NominalModel:
             return cls(float(d["mass"]), float(d["rho_air"]), float(d["c_d"]), float(d["area"]), float(d["T"]),
                        np.asarray(d["u_t"], float), np.asarray(d["v"], float), np.asarray(d["F_t_table"], float),
                        np.asarray(d["u_b"], float), np.asarray(d["F_b_table"], float), float(d.get("crr", 0.0)),
-                       float(d.get("g", 9.81)), dict(d.get("meta", {})))
+                       float(d.get("g", G_STD)), dict(d.get("meta", {})))
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"nominal model: non-numeric entry ({exc})") from None
 

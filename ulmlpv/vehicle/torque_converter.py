@@ -28,6 +28,20 @@ _W_MIN = 1.0  # rad/s: below this the pump carries no torque (engine stopped)
 def fluid_torques(w_e, w_t, sr_tab, tr_tab, cap_tab, n, c_over):
     """Pump and turbine torques of the fluid path and their partial derivatives.
 
+    Parameters
+    ----------
+    w_e : float
+        Engine (pump) speed, rad/s.
+    w_t : float
+        Turbine speed, rad/s.
+    sr_tab, tr_tab, cap_tab : ndarray
+        Speed-ratio breakpoints w_t / w_e, torque ratios T_t / T_p and capacity factors
+        (N·m per (rad/s)^2); the first ``n`` entries are read.
+    n : int
+        Number of breakpoints.
+    c_over : float
+        Capacity factor on overrun (w_t > w_e) relative to the coupling point.
+
     Returns
     -------
     T_p, T_t, dTp_dwe, dTp_dwt, dTt_dwe, dTt_dwt : float
@@ -67,5 +81,15 @@ def fluid_torques(w_e, w_t, sr_tab, tr_tab, cap_tab, n, c_over):
 
 @njit(cache=True)
 def lockup_torque(slip, capacity, w_slip):
-    """Lock-up clutch torque (engine -> turbine) for slip w_e - w_t, and d/dslip."""
+    """Lock-up clutch torque (engine -> turbine) for slip w_e - w_t, and d/dslip.
+
+    Parameters
+    ----------
+    slip : float
+        w_e - w_t, rad/s.
+    capacity : float
+        Clutch torque capacity at the present engagement, N·m.
+    w_slip : float
+        Slip over which the torque rises smoothly to the capacity, rad/s.
+    """
     return smooth_coulomb(capacity, slip, w_slip)

@@ -21,7 +21,19 @@ from numba import njit
 
 @njit(cache=True)
 def slip_ratio(w, radius, v, v_low):
-    """Slip ratio and its partial derivatives (kappa, dk/dw, dk/dv)."""
+    """Slip ratio and its partial derivatives (kappa, dk/dw, dk/dv).
+
+    Parameters
+    ----------
+    w : float
+        Wheel speed, rad/s.
+    radius : float
+        Tyre rolling radius, m.
+    v : float
+        Vehicle speed, m/s.
+    v_low : float
+        Speed below which the slip is taken relative to v_low (no division by zero), m/s.
+    """
     av = abs(v)
     if av > v_low:
         d = av
@@ -34,7 +46,21 @@ def slip_ratio(w, radius, v, v_low):
 
 @njit(cache=True)
 def magic_formula(kappa, fz, mu, b, c, e):
-    """Longitudinal force Fx (N) and dFx/dkappa for normal load fz (N)."""
+    """Longitudinal force Fx (N) and dFx/dkappa for normal load fz (N).
+
+    Fx = mu fz sin(c atan(b kappa - e (b kappa - atan(b kappa)))) (Pacejka).
+
+    Parameters
+    ----------
+    kappa : float
+        Slip ratio (-).
+    fz : float
+        Normal load, N.
+    mu : float
+        Peak friction coefficient.
+    b, c, e : float
+        Stiffness, shape and curvature factors of the magic formula.
+    """
     if fz <= 0.0:
         return 0.0, 0.0
     bk = b * kappa
@@ -52,6 +78,23 @@ def normal_loads(mass, g, cos_th, specific_force, front_static, h_cg, wheelbase)
 
     ``specific_force`` is a_x + g sin(grade): what an accelerometer reads, and what
     shifts load to the front axle when braking or going downhill.
+
+    Parameters
+    ----------
+    mass : float
+        Vehicle mass, kg.
+    g : float
+        Gravity, m/s^2.
+    cos_th : float
+        Cosine of the road angle.
+    specific_force : float
+        a_x + g sin(grade), m/s^2.
+    front_static : float
+        Static share of the weight on the front axle (0..1).
+    h_cg : float
+        Height of the centre of gravity, m.
+    wheelbase : float
+        Wheelbase, m.
     """
     dz = mass * specific_force * h_cg / wheelbase
     w = mass * g * cos_th
