@@ -26,6 +26,13 @@ from ulmlpv.errors import ConfigError
 
 
 def plant_name(plant) -> str:
+    """The name a message gives a plant: its ``name`` attribute, else its class name.
+
+    Parameters
+    ----------
+    plant : object
+        A truth plant (:class:`~ulmlpv.vehicle.interface.TruthPlant`).
+    """
     return getattr(plant, "name", None) or type(plant).__name__
 
 
@@ -106,7 +113,15 @@ class PlantBench:
             ) from None
 
     def run(self, v0: float, u_seq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Measured (v, a) after each step of the pedal sequence ``u_seq`` from ``reset(v0)``."""
+        """Measured (v, a) after each step of the pedal sequence ``u_seq`` from ``reset(v0)``.
+
+        Parameters
+        ----------
+        v0 : float
+            Start speed, m/s.
+        u_seq : ndarray
+            Signed pedal (%) for each plant step of ``dt``.
+        """
         self._start(v0)
         n = len(u_seq)
         v = np.empty(n)
@@ -131,7 +146,19 @@ class PlantBench:
         return v, a
 
     def point(self, v0: float, u: float, n_steps: int, n_avg: int) -> tuple[float, float]:
-        """(F_net, v_bar) of one settled test point: pedal u held n_steps from reset(v0)."""
+        """(F_net, v_bar) of one settled test point: pedal u held n_steps from reset(v0).
+
+        Parameters
+        ----------
+        v0 : float
+            Start speed, m/s.
+        u : float
+            Signed pedal, %.
+        n_steps : int
+            Plant steps the pedal is held.
+        n_avg : int
+            Last steps averaged for the force (N) and the speed (m/s).
+        """
         v, a = self.run(v0, np.full(n_steps, float(u)))
         self.done += 1
         if self.progress is not None:
@@ -139,7 +166,19 @@ class PlantBench:
         return self.mass * float(np.mean(a[-n_avg:])), float(np.mean(v[-n_avg:]))
 
     def force_map(self, v_grid, pedals, settle_s: float, average_s: float) -> np.ndarray:
-        """F_net (N) on the grid, shape (len(pedals), len(v_grid)), each row re-gridded from v_bar."""
+        """F_net (N) on the grid, shape (len(pedals), len(v_grid)), each row re-gridded from v_bar.
+
+        Parameters
+        ----------
+        v_grid : array_like
+            Start speeds of the test points, m/s.
+        pedals : array_like
+            Signed pedals of the rows, %.
+        settle_s : float
+            Time each point is held, s.
+        average_s : float
+            Final part of it averaged, s (shorter than ``settle_s``).
+        """
         n_steps = int(round(settle_s / self.dt))
         n_avg = max(1, int(round(average_s / self.dt)))
         if n_avg >= n_steps:
@@ -156,7 +195,15 @@ class PlantBench:
         return out
 
     def step_trace(self, v0: float, u_seq) -> np.ndarray:
-        """Force trace m a (N) of a pedal sequence from reset(v0) (a step test)."""
+        """Force trace m a (N) of a pedal sequence from reset(v0) (a step test).
+
+        Parameters
+        ----------
+        v0 : float
+            Start speed, m/s.
+        u_seq : array_like
+            Signed pedal (%) for each plant step.
+        """
         with _Flat(self.plant):
             _, a = self.run(v0, np.ascontiguousarray(u_seq, dtype=float))
         return self.mass * a
@@ -165,7 +212,17 @@ class PlantBench:
 def fit_drag(v, f_coast) -> tuple[float, dict]:
     """k (N s^2/m^2) of a coast-down row: -F_net(0, v) = c0 + c1 v + k v^2, all >= 0 (least squares).
 
-    Returns k and the fit record (coefficients, rms residual, N).
+    Parameters
+    ----------
+    v : array_like
+        Speeds of the row, m/s.
+    f_coast : array_like
+        Net force at zero pedal at those speeds, N (negative: the car slows).
+
+    Returns
+    -------
+    k, record : float, dict
+        The drag coefficient and the fit record (coefficients, rms residual, N).
     """
     v = np.asarray(v, float)
     y = -np.asarray(f_coast, float)

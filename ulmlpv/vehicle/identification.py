@@ -51,7 +51,23 @@ from ulmlpv.vehicle.units import G_STD
 
 @njit(cache=True)
 def dyno_run(x, p, u, v_hold, dt, force):
-    """Run the plant on a speed-holding roller: pedal u[k] for step k; force[k] = m dv/dt."""
+    """Run the plant on a speed-holding roller: pedal u[k] for step k; force[k] = m dv/dt.
+
+    Parameters
+    ----------
+    x : ndarray
+        Plant state (:mod:`ulmlpv.vehicle.kernel` layout), updated in place.
+    p : ndarray
+        Plant parameters.
+    u : ndarray
+        Signed pedal per plant step, %.
+    v_hold : float
+        Speed the roller holds, m/s.
+    dt : float
+        Plant step, s.
+    force : ndarray
+        Output, same length as ``u``: the net longitudinal force of each step, N.
+    """
     for k in range(len(u)):
         K.plant_step(x, p, u[k], dt, 0.0, 0.0)
         force[k] = p[K.P_MASS] * x[K.X_A]
@@ -93,7 +109,23 @@ def _time_constant(f, k_step, dt, settle_avg, what="pedal", min_change=1e-6):
 
 
 def steady_state_map(vehicle, v_grid, pedals, settle_s=4.0, average_s=1.0, dt=1e-3) -> np.ndarray:
-    """Settled bench force F_net (N), shape (len(pedals), len(v_grid)); pedal signed (%)."""
+    """Settled bench force F_net (N), shape (len(pedals), len(v_grid)); pedal signed (%).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The built-in vehicle (its kernel data are used).
+    v_grid : array_like
+        Roller speeds, m/s.
+    pedals : array_like
+        Signed pedals, %.
+    settle_s : float
+        Time each point is held, s.
+    average_s : float
+        Final part of it averaged, s.
+    dt : float
+        Plant step, s.
+    """
     n_steps = int(round(settle_s / dt))
     n_avg = max(1, int(round(average_s / dt)))
     if n_avg >= n_steps:
@@ -112,6 +144,19 @@ class KernelBench:
         self.done, self.total = 0, 0
 
     def force_map(self, v_grid, pedals, settle_s: float, average_s: float) -> np.ndarray:
+        """Settled force map of :func:`steady_state_map`, shape (len(pedals), len(v_grid)), N.
+
+        Parameters
+        ----------
+        v_grid : array_like
+            Roller speeds, m/s.
+        pedals : array_like
+            Signed pedals, %.
+        settle_s : float
+            Time each point is held, s.
+        average_s : float
+            Final part of it averaged, s.
+        """
         out = steady_state_map(self.vehicle, v_grid, pedals, settle_s, average_s, self.dt)
         self.done += len(v_grid) * len(pedals)
         if self.progress is not None:
@@ -119,6 +164,15 @@ class KernelBench:
         return out
 
     def step_trace(self, v0: float, u_seq) -> np.ndarray:
+        """Force trace m a (N) of a pedal sequence on the roller held at ``v0``.
+
+        Parameters
+        ----------
+        v0 : float
+            Roller speed, m/s.
+        u_seq : array_like
+            Signed pedal (%) for each plant step.
+        """
         return _bench_force(self.vehicle, v0, u_seq, self.dt)
 
 
@@ -287,8 +341,28 @@ def run_open_loop(vehicle, u, duration: float, v0: float = 0.0, dt: float = 1e-3
                   wind: float = 0.0) -> dict:
     """Proving-ground run: pedal ``u`` (a constant, or an array per plant step) for ``duration`` s.
 
-    Returns a dict of arrays per plant step: t, v, a (true), gear, pos, engine_speed, a_m and
-    v_m (CAN signals before noise), n_shift (cumulative).
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The built-in vehicle.
+    u : float or ndarray
+        Signed pedal, %: one value, or one per plant step.
+    duration : float
+        Run length, s.
+    v0 : float
+        Start speed, m/s.
+    dt : float
+        Plant step, s.
+    grade : float
+        Road slope, rise/run.
+    wind : float
+        Head wind, m/s.
+
+    Returns
+    -------
+    dict of ndarray
+        Per plant step: t, v, a (true), gear, pos, engine_speed, a_m and v_m (CAN signals
+        before noise), n_shift (cumulative).
     """
     n = int(round(duration / dt))
     u = np.full(n, float(u)) if np.ndim(u) == 0 else np.ascontiguousarray(u, dtype=float)[:n]

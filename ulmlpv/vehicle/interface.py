@@ -61,9 +61,27 @@ class Measurement(Protocol):
 class TruthPlant(Protocol):
     """Truth plant as the simulator and the identification bench see it (see the module docstring)."""
 
-    def reset(self, v0: float = 0.0) -> Measurement | None: ...
+    def reset(self, v0: float = 0.0) -> Measurement | None:
+        """Start at speed ``v0`` (m/s) in a steady condition; may return the initial measurement.
 
-    def step(self, u: float, dt: float) -> Measurement: ...
+        Parameters
+        ----------
+        v0 : float
+            Start speed, m/s (the identification bench relies on it being set).
+        """
+        ...
+
+    def step(self, u: float, dt: float) -> Measurement:
+        """Advance ``dt`` seconds under the signed pedal ``u`` and return the signals at the end of the step.
+
+        Parameters
+        ----------
+        u : float
+            Signed pedal in [-100, 100] %, > 0 throttle, < 0 brake.
+        dt : float
+            Step, s.
+        """
+        ...
 
 
 def load_plant_class(spec: str) -> type:
@@ -113,7 +131,15 @@ def _describe(exc: BaseException) -> str:
 
 
 def check_measurement(m, where: str) -> None:
-    """Raise ValueError unless ``m`` has the :data:`MEASUREMENT_FIELDS` as numbers (v, a finite)."""
+    """Raise ValueError unless ``m`` has the :data:`MEASUREMENT_FIELDS` as numbers (v, a finite).
+
+    Parameters
+    ----------
+    m : object
+        What the plant's ``reset`` or ``step`` returned.
+    where : str
+        The call that returned it (for the caller's message).
+    """
     if m is None:
         raise ValueError("returned None instead of a measurement")
     for f in MEASUREMENT_FIELDS:
@@ -172,10 +198,26 @@ class GuardedPlant:
         return m
 
     def reset(self, v0: float = 0.0):
+        """The wrapped plant's ``reset(v0)``, its faults named as the user's (:class:`~ulmlpv.errors.PlantFault`).
+
+        Parameters
+        ----------
+        v0 : float
+            Start speed, m/s.
+        """
         object.__setattr__(self, "_t", 0.0)
         return self._call("reset", f"reset(v0={v0:g})", v0, optional=True)
 
     def step(self, u: float, dt: float):
+        """The wrapped plant's ``step(u, dt)``, its measurement checked and its faults named as the user's.
+
+        Parameters
+        ----------
+        u : float
+            Signed pedal, %.
+        dt : float
+            Step, s.
+        """
         m = self._call("step", f"step(u={u:g}, dt={dt:g})", u, dt, optional=False)
         object.__setattr__(self, "_t", self._t + dt)
         return m
@@ -183,6 +225,15 @@ class GuardedPlant:
 
 def probe_plant(spec: str, dt: float, v0: float = 0.0) -> None:
     """The pre-flight of a user plant: import, instantiate, ``reset(v0)`` and one ``step(0, dt)``.
+
+    Parameters
+    ----------
+    spec : str
+        ``"package.module:ClassName"`` of the plant.
+    dt : float
+        Plant step of the probe, s.
+    v0 : float
+        Start speed of the probe, m/s.
 
     Raises
     ------

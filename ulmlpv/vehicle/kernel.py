@@ -362,7 +362,19 @@ def _cruise_gear(p, v):
 
 @njit(cache=True)
 def plant_reset(x, p, v0, grade):
-    """Reset state ``x`` to steady motion at v0 (m/s) on ``grade`` (rise/run)."""
+    """Reset state ``x`` to steady motion at v0 (m/s) on ``grade`` (rise/run).
+
+    Parameters
+    ----------
+    x : ndarray
+        State, f8[NX] (layout ``X_*``), overwritten.
+    p : ndarray
+        Parameters of :func:`pack_plant_params`.
+    v0 : float
+        Start speed, m/s; the gear is the one the schedule gives for a light cruise pedal.
+    grade : float
+        Road slope, rise/run (sets the accelerometer's initial reading).
+    """
     x[:] = 0.0
     r = p[P_RADIUS]
     x[X_V] = v0
@@ -701,7 +713,17 @@ def plant_step(x, p, u, dt, grade, wind):
 
 @njit(cache=True)
 def plant_outputs(x, p, out):
-    """Write the plant signals (layout ``O_*``) of state ``x`` into ``out`` (len >= N_OUT)."""
+    """Write the plant signals (layout ``O_*``) of state ``x`` into ``out`` (len >= N_OUT).
+
+    Parameters
+    ----------
+    x : ndarray
+        State, f8[NX].
+    p : ndarray
+        Parameters of :func:`pack_plant_params` (the mass, for the net force).
+    out : ndarray
+        Output, f8[>= N_OUT].
+    """
     out[O_V] = x[X_V]
     out[O_A] = x[X_A]
     out[O_VM] = x[X_VM]
@@ -725,7 +747,15 @@ def plant_outputs(x, p, out):
 
 @njit(cache=True)
 def state_is_sane(x, v_lo, v_hi):
-    """0 if the core state is finite and v in [v_lo, v_hi]; 1 non-finite; 2 speed out of range."""
+    """0 if the core state is finite and v in [v_lo, v_hi]; 1 non-finite; 2 speed out of range.
+
+    Parameters
+    ----------
+    x : ndarray
+        State, f8[NX]; its first N_CORE entries are checked.
+    v_lo, v_hi : float
+        Admissible speed range, m/s.
+    """
     for k in range(N_CORE):
         if not math.isfinite(x[k]):
             return 1

@@ -120,17 +120,35 @@ class NominalModel:
 
     # ------------------------------------------------------------------ resistance
     def drag(self, v):
-        """Aerodynamic drag 0.5 rho c_d A P_d v with P_d = |v| (N)."""
+        """Aerodynamic drag 0.5 rho c_d A P_d v with P_d = |v| (N).
+
+        Parameters
+        ----------
+        v : float or ndarray
+            Speed, m/s.
+        """
         v = np.asarray(v, float)
         return 0.5 * self.rho_air * self.c_d * self.area * np.abs(v) * v
 
     def resistance(self, v):
-        """R(v): drag plus, if crr > 0, rolling resistance crr m g sign(v) (N)."""
+        """R(v): drag plus, if crr > 0, rolling resistance crr m g sign(v) (N).
+
+        Parameters
+        ----------
+        v : float or ndarray
+            Speed, m/s.
+        """
         v = np.asarray(v, float)
         return self.drag(v) + self.crr * self.mass * self.g * np.tanh(v / 0.1)
 
     def resistance_slope(self, v):
-        """dR/dv, N/(m/s) (the rolling term taken as constant in motion)."""
+        """dR/dv, N/(m/s) (the rolling term taken as constant in motion).
+
+        Parameters
+        ----------
+        v : float or ndarray
+            Speed, m/s.
+        """
         return self.rho_air * self.c_d * self.area * np.abs(np.asarray(v, float))
 
     # ------------------------------------------------------------------ characteristics
@@ -147,7 +165,15 @@ class NominalModel:
         return (1.0 - w)[..., None] * np.moveaxis(tab[:, j], 0, -1) + w[..., None] * np.moveaxis(tab[:, j + 1], 0, -1)
 
     def F_t(self, u, v):
-        """Throttle characteristic F_t(u, v) (N); u clipped to [0, 100], v to the grid."""
+        """Throttle characteristic F_t(u, v) (N); u clipped to [0, 100], v to the grid.
+
+        Parameters
+        ----------
+        u : float or ndarray
+            Throttle pedal, %.
+        v : float or ndarray
+            Speed, m/s (broadcast with ``u``).
+        """
         u, v = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float))
         cols = self._columns(v)
         uc = np.clip(u, 0.0, PEDAL_LIMIT_PCT)
@@ -159,18 +185,42 @@ class NominalModel:
         return out if out.ndim else float(out)
 
     def F_b(self, u_b):
-        """Brake characteristic F_b(u_b) (N, <= 0) for brake pedal u_b in [0, 100] %."""
+        """Brake characteristic F_b(u_b) (N, <= 0) for brake pedal u_b in [0, 100] %.
+
+        Parameters
+        ----------
+        u_b : float or ndarray
+            Brake pedal, %.
+        """
         out = np.interp(np.clip(np.asarray(u_b, float), 0.0, PEDAL_LIMIT_PCT), self.u_b, self.F_b_table)
         return out if np.ndim(out) else float(out)
 
     def force(self, u, v):
-        """F_char(u, v) for the signed pedal u (N)."""
+        """F_char(u, v) for the signed pedal u (N).
+
+        Parameters
+        ----------
+        u : float or ndarray
+            Signed pedal, % (> 0 throttle, < 0 brake).
+        v : float or ndarray
+            Speed, m/s.
+        """
         u = np.asarray(u, float)
         out = self.F_t(np.maximum(u, 0.0), v) + self.F_b(np.maximum(-u, 0.0))
         return out
 
     def throttle_gain(self, u, v, kind: str = "secant"):
-        """A_t(u, v) >= 0 in N/% (see the module docstring)."""
+        """A_t(u, v) >= 0 in N/% (see the module docstring).
+
+        Parameters
+        ----------
+        u : float or ndarray
+            Throttle pedal, %.
+        v : float or ndarray
+            Speed, m/s.
+        kind : str
+            "secant" (F_t(u, v) - F_t(0, v)) / u or "slope" dF_t/du.
+        """
         _check_kind(kind)
         u, v = np.broadcast_arrays(np.clip(np.asarray(u, float), 0.0, PEDAL_LIMIT_PCT), np.asarray(v, float))
         if kind == "secant":
@@ -185,7 +235,15 @@ class NominalModel:
         return out if out.ndim else float(out)
 
     def brake_gain(self, u_b, kind: str = "secant"):
-        """A_b(u_b) >= 0 in N/% (see the module docstring)."""
+        """A_b(u_b) >= 0 in N/% (see the module docstring).
+
+        Parameters
+        ----------
+        u_b : float or ndarray
+            Brake pedal, %.
+        kind : str
+            "secant" -F_b(u_b) / u_b or "slope" -dF_b/du_b.
+        """
         _check_kind(kind)
         u_b = np.clip(np.asarray(u_b, float), 0.0, PEDAL_LIMIT_PCT)
         if kind == "secant":
@@ -203,8 +261,22 @@ class NominalModel:
                     u_min: float = _U_EPS, n: int = 101) -> dict:
         """Box bounds of the scheduling signals over the operating envelope.
 
-        Returns ``{"A_t": (lo, hi), "A_b": (lo, hi), "P_d": (v_min, v_max)}`` with the
-        gains evaluated on a dense grid of pedal in [u_min, 100] and speed in [v_min, v_max].
+        Parameters
+        ----------
+        v_min, v_max : float or None
+            Speed range, m/s (None: the ends of the speed grid).
+        kind : str
+            Gain kind, "secant" or "slope".
+        u_min : float
+            Smallest pedal of the envelope, %.
+        n : int
+            Points per axis of the dense evaluation grid.
+
+        Returns
+        -------
+        dict
+            ``{"A_t": (lo, hi), "A_b": (lo, hi), "P_d": (v_min, v_max)}``, gains in N/% evaluated
+            on the grid of pedal in [u_min, 100] and speed in [v_min, v_max].
         """
         v_min = float(self.v[0]) if v_min is None else float(v_min)
         v_max = float(self.v[-1]) if v_max is None else float(v_max)
@@ -221,6 +293,13 @@ class NominalModel:
         """Signed pedal (%) whose characteristic gives force F (N) at speed v, saturating at +-100.
 
         Throttle if F >= F_t(0, v) (the coast force), brake otherwise.
+
+        Parameters
+        ----------
+        F : float or ndarray
+            Requested force, N.
+        v : float or ndarray
+            Speed, m/s.
         """
         F, v = np.broadcast_arrays(np.asarray(F, float), np.asarray(v, float))
         cols = self._columns(v)                      # (..., nu), non-decreasing
@@ -245,6 +324,15 @@ class NominalModel:
         F_req = m a_ref + R(v_ref); F_cmd = F_req + T dF_req/dt with
         dF_req/dt = m jerk_ref + dR/dv a_ref; u_nomref = pedal_for_force(F_cmd, v_ref).
         Uses the reference only (never the measured speed).
+
+        Parameters
+        ----------
+        v_ref : ndarray
+            Reference speed, m/s.
+        a_ref : ndarray
+            Reference acceleration, m/s^2.
+        jerk_ref : ndarray
+            Reference jerk, m/s^3.
         """
         v_ref, a_ref, jerk_ref = (np.asarray(s, float) for s in (v_ref, a_ref, jerk_ref))
         f_req = self.mass * a_ref + self.resistance(v_ref)
@@ -255,7 +343,19 @@ class NominalModel:
     def matrices(self, A_t: float, A_b: float, P_d: float):
         """Eq. 15 at one scheduling point: x = [v, p_x, F_t, F_b], input the signed pedal.
 
-        Returns (A_n (4, 4), B_n (4, 1), C_n (1, 4)).
+        Parameters
+        ----------
+        A_t : float
+            Throttle gain, N/% (0 on the brake side).
+        A_b : float
+            Brake gain, N/% (0 on the throttle side).
+        P_d : float
+            Drag scheduling parameter = speed, m/s.
+
+        Returns
+        -------
+        A_n, B_n, C_n : ndarray
+            Shapes (4, 4), (4, 1), (1, 4).
         """
         k = 0.5 * self.rho_air * self.c_d * self.area * P_d / self.mass
         a = np.array([[-k, 0, 1 / self.mass, 1 / self.mass], [1, 0, 0, 0], [0, 0, -1 / self.T, 0],
@@ -267,7 +367,23 @@ class NominalModel:
     def simulate(self, u, dt: float, v0: float, F0: float | None = None):
         """Open-loop response of the nonlinear nominal model to the pedal sequence u.
 
-        Exact-discretised actuator lag, explicit drag. Returns (v, F) arrays of len(u) + 1.
+        Exact-discretised actuator lag, explicit drag.
+
+        Parameters
+        ----------
+        u : array_like
+            Signed pedal per step, %.
+        dt : float
+            Step, s.
+        v0 : float
+            Start speed, m/s.
+        F0 : float or None
+            Start force, N (None: the resistance at v0, i.e. steady motion).
+
+        Returns
+        -------
+        v, F : ndarray
+            Speed (m/s) and force (N), len(u) + 1 each.
         """
         u = np.asarray(u, float)
         v = np.empty(len(u) + 1)
@@ -293,7 +409,13 @@ class NominalModel:
 
     @classmethod
     def from_dict(cls, d: dict) -> NominalModel:
-        """Build from :meth:`to_dict` output or a config section (same keys)."""
+        """Build from :meth:`to_dict` output or a config section (same keys).
+
+        Parameters
+        ----------
+        d : dict
+            mass, rho_air, c_d, area, T, u_t, v, F_t_table, u_b, F_b_table [, crr, g, meta].
+        """
         need = ("mass", "rho_air", "c_d", "area", "T", "u_t", "v", "F_t_table", "u_b", "F_b_table")
         missing = [k for k in need if k not in d]
         if missing:
@@ -310,7 +432,13 @@ class NominalModel:
             raise ConfigError(f"nominal model: non-numeric entry ({exc})") from None
 
     def save(self, path) -> Path:
-        """Write ``.json`` or ``.npz`` (no pickle)."""
+        """Write ``.json`` or ``.npz`` (no pickle).
+
+        Parameters
+        ----------
+        path : path-like
+            Target file; its suffix picks the format.
+        """
         path = Path(path)
         if path.suffix == ".json":
             path.write_text(json.dumps(self.to_dict(), indent=1))
@@ -324,7 +452,13 @@ class NominalModel:
 
     @classmethod
     def load(cls, path) -> NominalModel:
-        """Read what :meth:`save` wrote."""
+        """Read what :meth:`save` wrote.
+
+        Parameters
+        ----------
+        path : path-like
+            A ``.json`` or ``.npz`` file.
+        """
         path = Path(path)
         if path.suffix == ".json":
             try:

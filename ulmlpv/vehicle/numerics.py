@@ -76,6 +76,17 @@ def interp2(xs, nx, ys, ny, z, x, y):
     """Bilinear interpolation of a row-major table z[i*ny + j] over (xs[:nx], ys[:ny]).
 
     Clamped at the edges. Returns the value only.
+
+    Parameters
+    ----------
+    xs, ys : ndarray
+        Strictly increasing breakpoints of the first and second coordinate.
+    nx, ny : int
+        Number of breakpoints read from ``xs`` and ``ys``.
+    z : ndarray
+        Table values, row-major, at least nx * ny entries.
+    x, y : float
+        Query point (units of ``xs`` and ``ys``).
     """
     i, fx = bracket(xs, nx, x)
     if ny == 1:
@@ -102,12 +113,29 @@ def smooth_coulomb(t_max, x, x_eps):
 
 @njit(cache=True)
 def clip(x, lo, hi):
+    """``x`` limited to [lo, hi].
+
+    Parameters
+    ----------
+    x : float
+        Value.
+    lo, hi : float
+        Lower and upper limit (lo <= hi).
+    """
     return lo if x < lo else (hi if x > hi else x)
 
 
 @njit(cache=True)
 def lag_factor(dt, tau):
-    """Exact discrete first-order-lag blend factor 1 - exp(-dt/tau) (tau <= 0: no lag)."""
+    """Exact discrete first-order-lag blend factor 1 - exp(-dt/tau) (tau <= 0: no lag).
+
+    Parameters
+    ----------
+    dt : float
+        Step, s.
+    tau : float
+        Time constant of the lag, s.
+    """
     if tau <= 0.0:
         return 1.0
     return 1.0 - math.exp(-dt / tau)
@@ -115,7 +143,17 @@ def lag_factor(dt, tau):
 
 @njit(cache=True)
 def delay_steps(delay, dt, nbuf):
-    """Whole plant steps of a transport delay, limited to what a ring buffer of nbuf holds."""
+    """Whole plant steps of a transport delay, limited to what a ring buffer of nbuf holds.
+
+    Parameters
+    ----------
+    delay : float
+        Transport delay, s.
+    dt : float
+        Plant step, s.
+    nbuf : int
+        Length of the ring buffer.
+    """
     if delay <= 0.0 or dt <= 0.0:
         return 0
     k = int(delay / dt + 0.5)
@@ -124,7 +162,19 @@ def delay_steps(delay, dt, nbuf):
 
 @njit(cache=True)
 def ring_read(buf, idx, nbuf, k):
-    """Value written k pushes ago (k = 0: the latest) in a ring buffer whose next slot is idx."""
+    """Value written k pushes ago (k = 0: the latest) in a ring buffer whose next slot is idx.
+
+    Parameters
+    ----------
+    buf : ndarray
+        The ring buffer, length ``nbuf``.
+    idx : int
+        Index of the next slot to be written.
+    nbuf : int
+        Length of the buffer.
+    k : int
+        Age of the value read, in pushes (0 <= k < nbuf).
+    """
     j = idx - 1 - k
     while j < 0:
         j += nbuf
@@ -169,5 +219,11 @@ def solve4(a, b):
 
 
 def as_f8(values) -> np.ndarray:
-    """Contiguous float64 copy (what every kernel expects)."""
+    """Contiguous float64 copy (what every kernel expects).
+
+    Parameters
+    ----------
+    values : array_like
+        Any numeric array or sequence.
+    """
     return np.ascontiguousarray(np.asarray(values, dtype=np.float64))

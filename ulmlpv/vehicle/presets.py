@@ -172,7 +172,20 @@ def apply_overrides(cfg: dict, overrides: dict) -> dict:
 
 
 def validate(cfg: dict, where: str = "preset") -> dict:
-    """Check a preset dict (ranges, table shapes, shift schedule); return it unchanged."""
+    """Check a preset dict (ranges, table shapes, shift schedule); return it unchanged.
+
+    Parameters
+    ----------
+    cfg : dict
+        Nested preset (:func:`load_preset` layout).
+    where : str
+        What the messages call it (e.g. ``vehicle 'sedan'``).
+
+    Raises
+    ------
+    ConfigError
+        A value out of range, a malformed table or an inconsistent shift schedule.
+    """
     for path, lo, hi in _RANGES:
         val = _number(_get(cfg, path), ".".join(path))
         if not lo <= val <= hi:

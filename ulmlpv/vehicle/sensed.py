@@ -76,6 +76,7 @@ class SensedPlant:
             object.__setattr__(self, name, value)
 
     def reset_noise(self) -> None:
+        """Restart the noise stream from ``seed`` and empty the delay line."""
         self._rng = np.random.default_rng(self.seed)
         self._z = np.empty((0, 2))
         self._iz = 0
@@ -102,6 +103,13 @@ class SensedPlant:
             m.gear, m.engine_speed, float(getattr(m, "v_true", v)), float(getattr(m, "a_true", a)))
 
     def reset(self, v0: float = 0.0):
+        """Reset the wrapped plant at speed ``v0`` (m/s) and the sensor chain; returns its first measurement, exact.
+
+        Parameters
+        ----------
+        v0 : float
+            Start speed, m/s.
+        """
         self.reset_noise()
         m = self.plant.reset(v0)
         self._first = m
@@ -110,6 +118,15 @@ class SensedPlant:
                                                         float(getattr(m, "a_true", m.a)))
 
     def step(self, u: float, dt: float):
+        """Step the wrapped plant and return what the sensors report: delayed, noisy, quantised v and a.
+
+        Parameters
+        ----------
+        u : float
+            Signed pedal, %.
+        dt : float
+            Plant step, s.
+        """
         m = self.plant.step(u, dt)
         if self._buf is None and self._first is not None:
             self._sense(self._first, dt)  # the delay line starts at the reset measurement
