@@ -77,7 +77,13 @@ def actuation_params(enabled: bool = False, command_tau: float = 0.0, brake_on_p
 
 
 def from_config(cfg) -> np.ndarray:
-    """From :class:`ulmlpv.config.schema.ActuationConfig` (None: pass-through)."""
+    """The actuation-layer parameter vector of a scenario.
+
+    Parameters
+    ----------
+    cfg : ActuationConfig or None
+        :class:`ulmlpv.config.schema.ActuationConfig`; None or disabled: a pass-through.
+    """
     if cfg is None or not cfg.enabled:
         return actuation_params(False)
     return actuation_params(
@@ -93,7 +99,19 @@ def initial_state() -> np.ndarray:
 
 @njit(cache=True)
 def arbitrate(u_f, mode, brk_on, brk_off, thr_on, thr_off):
-    """New mode (-1 brake, 0 coast, +1 throttle) and target pedal (%) for the filtered command u_f."""
+    """New mode (-1 brake, 0 coast, +1 throttle) and target pedal (%) for the filtered command u_f.
+
+    Parameters
+    ----------
+    u_f : float
+        Filtered command, % (signed).
+    mode : float
+        Mode of the previous sample (-1, 0, +1).
+    brk_on, brk_off : float
+        Brake from u_f < -brk_on until u_f > -brk_off, % (brk_off <= brk_on).
+    thr_on, thr_off : float
+        Throttle from u_f > thr_on until u_f < thr_off, % (thr_off <= thr_on).
+    """
     if mode < 0.0:
         if u_f > -brk_off:
             mode = 1.0 if u_f > thr_on else 0.0
@@ -114,7 +132,21 @@ def arbitrate(u_f, mode, brk_on, brk_off, thr_on, thr_off):
 
 @njit(cache=True)
 def rate_limit(u_a, target, h, thr_up, thr_dn, brk_up, brk_dn):
-    """One sample of the pedal rate limits on the signed pedal; stops at zero when crossing it."""
+    """One sample of the pedal rate limits on the signed pedal; stops at zero when crossing it.
+
+    Parameters
+    ----------
+    u_a : float
+        Applied pedal of the previous sample, % (signed).
+    target : float
+        Target pedal of the arbitration, %.
+    h : float
+        Controller sample time, s.
+    thr_up, thr_dn : float
+        Throttle apply and release rates, %/s.
+    brk_up, brk_dn : float
+        Brake apply and release rates, %/s.
+    """
     if u_a > 0.0 or (u_a == 0.0 and target > 0.0):
         lo, hi = -thr_dn * h, thr_up * h
     else:
@@ -127,7 +159,19 @@ def rate_limit(u_a, target, h, thr_up, thr_dn, brk_up, brk_dn):
 
 @njit(cache=True)
 def actuation_step(st, p, u_c, h):
-    """Applied pedal (%) for command u_c (%); updates the state ``st`` = [u_f, u_a, mode] in place."""
+    """Applied pedal (%) for command u_c (%); updates the state ``st`` = [u_f, u_a, mode] in place.
+
+    Parameters
+    ----------
+    st : ndarray
+        Layer state f8[N_ASTATE] (:func:`initial_state`), updated in place.
+    p : ndarray
+        Layer parameters (:func:`actuation_params`, ``A_*`` slots).
+    u_c : float
+        Controller command, %; saturated to +-PEDAL_LIMIT_PCT first.
+    h : float
+        Controller sample time, s.
+    """
     u_c = min(max(u_c, -PEDAL_LIMIT_PCT), PEDAL_LIMIT_PCT)
     if p[A_ON] <= 0.0:
         st[S_UF] = u_c

@@ -80,6 +80,7 @@ class SimResult:
         return pd.DataFrame(self.data)
 
     def raise_if_diverged(self) -> SimResult:
+        """This result, or a :class:`~ulmlpv.errors.DivergenceError` naming the profile, controller, time and signal."""
         if self.diverged:
             raise DivergenceError(
                 f"simulation {self.meta.get('profile', '')!r} with {self.meta.get('controller', '')!r} "
@@ -357,6 +358,25 @@ def simulate_batch(plant, controller, profiles, seeds=None, dt: float = DEFAULT_
     ``parallel=True`` runs the compiled loop under ``numba.prange`` across the cores
     (built-in vehicle only); otherwise the runs go one after the other. Results are
     identical either way.
+
+    Parameters
+    ----------
+    plant : Vehicle or TruthPlant
+        The truth plant (the parallel loop needs the built-in vehicle).
+    controller : Controller
+        :class:`ulmlpv.boundary.Controller`, shared by every run.
+    profiles : sequence of Profile
+        References, each resampled at the controller's h if needed.
+    seeds : sequence of int, optional
+        Sensor-noise seed per profile (default 0, 1, 2, ...).
+    dt : float
+        Plant step, s.
+    parallel : bool
+        Use the ``numba.prange`` loop (built-in vehicle only).
+    grade, wind : float or ndarray, optional
+        As in :func:`simulate`.
+    actuation : ndarray, optional
+        Actuation-layer parameters, as in :func:`simulate`.
     """
     profiles = list(profiles)
     seeds = list(range(len(profiles))) if seeds is None else list(seeds)

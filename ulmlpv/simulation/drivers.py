@@ -22,7 +22,19 @@ _KP, _KI, _KAW, _KFF_ACC, _KFF_DEC, _KFF_V2, _USE_EXTRA, _H = range(8)
 
 @njit(cache=True)
 def pi_kernel(cs, cp, meas, out):
-    """cs = [integrator, last unsaturated command]."""
+    """The PI driver's controller kernel (:class:`ulmlpv.boundary.Controller` protocol).
+
+    Parameters
+    ----------
+    cs : ndarray
+        State [integrator, last unsaturated command], f8[2], updated in place.
+    cp : ndarray
+        Parameters (module-level ``_KP .. _H`` slots).
+    meas : ndarray
+        Measurement vector, :mod:`ulmlpv.boundary` layout (``meas[M_EXTRA]``: u_nomref when used).
+    out : ndarray
+        Output f8[3]: command (%), u_ff, u_int.
+    """
     e = meas[M_VREF] - meas[M_VM]
     if cp[_USE_EXTRA] > 0.5:
         uff = meas[M_EXTRA]
@@ -71,9 +83,23 @@ class PIDriver:
                                dtype=float)
 
     def initial_state(self, v0: float) -> np.ndarray:
+        """Zero integrator and command at the start of a run.
+
+        Parameters
+        ----------
+        v0 : float
+            Start speed, m/s (unused: the PI starts from rest).
+        """
         return np.zeros(2)
 
     def reference_extras(self, profile) -> np.ndarray:
+        """u_nomref of the nominal model as the one extra channel, or no channel without one.
+
+        Parameters
+        ----------
+        profile : Profile
+            The reference at the controller's h.
+        """
         if self.nominal is None:
             return np.zeros((len(profile.t), 0))
         return self.nominal.u_nomref(profile.v, profile.a, profile.jerk)[:, None]

@@ -18,7 +18,15 @@ import numpy as np
 
 
 def upshift_times(t, gear) -> np.ndarray:
-    """Times (s) of the samples at which the gear number increases."""
+    """Times (s) of the samples at which the gear number increases.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, s.
+    gear : array_like
+        Gear per sample.
+    """
     t = np.asarray(t, float)
     g = np.asarray(gear, float)
     idx = np.nonzero(np.diff(g) > 0.5)[0] + 1
@@ -28,6 +36,23 @@ def upshift_times(t, gear) -> np.ndarray:
 def brake_near_upshifts(t, gear, brake, a_ref, window: float = 1.0, a_min: float = 0.05,
                         threshold: float = 5.0) -> dict:
     """Brake (%) commanded within +-``window`` s of each upshift while a_ref > ``a_min`` (m/s^2).
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, s.
+    gear : array_like
+        Gear per sample.
+    brake : array_like
+        Brake pedal per sample, %.
+    a_ref : array_like
+        Reference acceleration per sample, m/s^2.
+    window : float
+        Half-width of the window around each upshift, s.
+    a_min : float
+        Only samples with a_ref above this count (accelerating), m/s^2.
+    threshold : float
+        Brake above this is an event, %.
 
     Returns
     -------
@@ -89,7 +114,15 @@ def pedal_turning_points(t, u, min_swing: float = 5.0) -> tuple[np.ndarray, np.n
 
 
 def moving_average(u, n: int) -> np.ndarray:
-    """Centred moving average over n samples (edges averaged over what exists)."""
+    """Centred moving average over n samples (edges averaged over what exists).
+
+    Parameters
+    ----------
+    u : array_like
+        Signal.
+    n : int
+        Window length in samples (<= 1: a copy).
+    """
     u = np.asarray(u, float)
     if n <= 1 or u.size == 0:
         return u.copy()
@@ -104,6 +137,19 @@ def fastest_reversal_hz(t, u, t0: float = 0.0, span: float = 5.0, min_swing: flo
     The pedal is first averaged over ``smooth_s`` (sensor dither is not a reversal); two
     successive reversals (a peak and a trough at least ``min_swing`` % apart) are half a period
     apart. A pedal that goes 5 -> 50 -> 5 % at 1.6 Hz gives about 1.6.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, s.
+    u : array_like
+        Signed pedal per sample, %.
+    t0, span : float
+        Start and length of the window looked at, s.
+    min_swing : float
+        Smallest move back that makes a reversal, %.
+    smooth_s : float
+        Averaging width, s.
     """
     t = np.asarray(t, float)
     sel = (t >= t0) & (t <= t0 + span)
@@ -118,7 +164,17 @@ def fastest_reversal_hz(t, u, t0: float = 0.0, span: float = 5.0, min_swing: flo
 
 
 def gear_changes_per_minute(t, gear, t_settle: float = 0.0) -> float:
-    """Gear changes per minute after ``t_settle`` s."""
+    """Gear changes per minute after ``t_settle`` s.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, s.
+    gear : array_like
+        Gear per sample.
+    t_settle : float
+        Changes before this time are not counted, s.
+    """
     t = np.asarray(t, float)
     g = np.asarray(gear, float)
     sel = t >= t_settle

@@ -23,7 +23,19 @@ from ulmlpv.design.scheduled import controller_kernel
 
 @njit(cache=True)
 def biased_accel_kernel(cstate, p, meas, out):
-    """The controller kernel with a_m offset by p[-1] (m/s^2)."""
+    """The controller kernel with a_m offset by p[-1] (m/s^2).
+
+    Parameters
+    ----------
+    cstate : ndarray
+        Controller state, updated in place.
+    p : ndarray
+        Controller parameters with the bias appended.
+    meas : ndarray
+        Measurement vector (:mod:`ulmlpv.boundary` layout); ``meas[M_AM]`` is offset in place.
+    out : ndarray
+        Controller output.
+    """
     meas[M_AM] += p[p.shape[0] - 1]
     controller_kernel(cstate, p, meas, out)
 

@@ -12,23 +12,51 @@ import numpy as np
 
 
 def mae(e) -> float:
-    """Mean absolute value."""
+    """Mean absolute value.
+
+    Parameters
+    ----------
+    e : array_like
+        Signal, e.g. the tracking error in m/s.
+    """
     return float(np.mean(np.abs(np.asarray(e, float))))
 
 
 def rms(e) -> float:
-    """Root mean square."""
+    """Root mean square.
+
+    Parameters
+    ----------
+    e : array_like
+        Signal, e.g. the tracking error in m/s.
+    """
     e = np.asarray(e, float)
     return float(np.sqrt(np.mean(e * e)))
 
 
 def max_abs(e) -> float:
-    """Largest absolute value."""
+    """Largest absolute value.
+
+    Parameters
+    ----------
+    e : array_like
+        Signal, e.g. the tracking error in m/s.
+    """
     return float(np.max(np.abs(np.asarray(e, float))))
 
 
 def band_limits(t, t_ref, v_ref, dt: float = 1.0):
-    """Lowest and highest trace speed over [t - dt, t + dt] for each t (shape of t)."""
+    """Lowest and highest trace speed over [t - dt, t + dt] for each t (shape of t).
+
+    Parameters
+    ----------
+    t : array_like
+        Times at which the band is wanted, s.
+    t_ref, v_ref : array_like
+        The drive-cycle trace: times (s) and speeds (m/s).
+    dt : float
+        Half-width of the time window, s.
+    """
     t = np.asarray(t, float)
     t_ref = np.asarray(t_ref, float)
     v_ref = np.asarray(v_ref, float)
@@ -57,7 +85,17 @@ def time_outside_band(t, v, t_ref, v_ref, dv: float = 0.894, dt: float = 1.0) ->
 
 
 def switch_times(t, u, band: float = 1.0) -> np.ndarray:
-    """Times (s) at which the pedal changes between throttle and brake outside a +-band (%) dead zone."""
+    """Times (s) at which the pedal changes between throttle and brake outside a +-band (%) dead zone.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, s.
+    u : array_like
+        Signed pedal per sample, %.
+    band : float
+        Half-width of the dead zone around zero pedal, %.
+    """
     t = np.asarray(t, float)
     s = np.where(np.asarray(u, float) > band, 1, np.where(np.asarray(u, float) < -band, -1, 0))
     idx = np.flatnonzero(s)

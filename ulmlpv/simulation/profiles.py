@@ -142,6 +142,8 @@ def random_profile(seed: int, duration: float = 120.0, dt: float = 0.01, v_min: 
         Range of the hold time at each target (s).
     v0 : float, optional
         Start speed (m/s); default a random target.
+    name : str, optional
+        Profile name (default ``random-<seed>``).
     """
     _check_positive(duration=duration, dt=dt, v_max=v_max, a_max=a_max, jerk_max=jerk_max,
                     hold_min=hold_min, hold_max=hold_max)
@@ -168,7 +170,19 @@ def random_profile(seed: int, duration: float = 120.0, dt: float = 0.01, v_min: 
 
 
 def constant_profile(v: float, duration: float, dt: float = 0.01, name: str | None = None) -> Profile:
-    """Constant speed v (m/s)."""
+    """Constant speed v (m/s).
+
+    Parameters
+    ----------
+    v : float
+        Speed, m/s.
+    duration : float
+        Length, s.
+    dt : float
+        Sample time, s.
+    name : str, optional
+        Profile name (default ``constant-<v>``).
+    """
     _check_positive(duration=duration, dt=dt)
     n = int(math.floor(duration / dt + 1e-9)) + 1
     t = dt * np.arange(n)
@@ -178,7 +192,23 @@ def constant_profile(v: float, duration: float, dt: float = 0.01, name: str | No
 
 def step_profile(v0: float, v1: float, t_step: float, duration: float, dt: float = 0.01,
                  a_max: float = 2.0, jerk_max: float = 5.0, name: str | None = None) -> Profile:
-    """Hold v0 until t_step, then a jerk-limited change to v1 (m/s)."""
+    """Hold v0 until t_step, then a jerk-limited change to v1 (m/s).
+
+    Parameters
+    ----------
+    v0, v1 : float
+        Speeds before and after the step, m/s.
+    t_step : float
+        Start of the change, s.
+    duration : float
+        Length, s.
+    dt : float
+        Sample time, s.
+    a_max, jerk_max : float
+        Acceleration (m/s^2) and jerk (m/s^3) limits of the change.
+    name : str, optional
+        Profile name (default ``step-<v0>-<v1>``).
+    """
     _check_positive(duration=duration, dt=dt, a_max=a_max, jerk_max=jerk_max)
     segs = [(float(t_step), 0.0), *_move_segments(float(v0), float(v1), a_max, jerk_max)]
     n = int(math.floor(duration / dt + 1e-9)) + 1
@@ -206,6 +236,11 @@ MAX_SPEED_KMH = 320.0
 
 def load_cycle_csv(path) -> tuple[np.ndarray, np.ndarray]:
     """Read a ``t_s,v_kmh`` CSV (UTF-8, a leading BOM ignored). Returns (t in s, v in m/s).
+
+    Parameters
+    ----------
+    path : path-like
+        The CSV file: a ``t_s,v_kmh`` header, then one sample a row.
 
     Raises
     ------
@@ -272,7 +307,17 @@ def _box(sig: np.ndarray, m: int) -> np.ndarray:
 
 
 def smooth_trace(t_src: np.ndarray, v_src: np.ndarray, dt: float = 0.01, smooth_s: float = 1.0):
-    """Jerk-limited reference from samples: (t, v, a, jerk), see the module docstring."""
+    """Jerk-limited reference from samples: (t, v, a, jerk), see the module docstring.
+
+    Parameters
+    ----------
+    t_src, v_src : ndarray
+        The trace: times (s) and speeds (m/s).
+    dt : float
+        Sample time of the reference, s.
+    smooth_s : float
+        Width of each of the three moving-average passes, s.
+    """
     _check_positive(dt=dt, smooth_s=smooth_s)
     n = int(math.floor((t_src[-1] - t_src[0]) / dt + 1e-9)) + 1
     t = t_src[0] + dt * np.arange(n)
@@ -288,7 +333,17 @@ def smooth_trace(t_src: np.ndarray, v_src: np.ndarray, dt: float = 0.01, smooth_
 
 
 def drive_cycle(name_or_path: str, dt: float = 0.01, smooth_s: float = 1.0) -> Profile:
-    """A shipped cycle by name (:func:`cycle_names`) or any ``t_s,v_kmh`` CSV path."""
+    """A shipped cycle by name (:func:`cycle_names`) or any ``t_s,v_kmh`` CSV path.
+
+    Parameters
+    ----------
+    name_or_path : str
+        A shipped cycle's name or a CSV path.
+    dt : float
+        Sample time of the reference, s.
+    smooth_s : float
+        Smoothing width of :func:`smooth_trace`, s.
+    """
     p = Path(name_or_path)
     if p.suffix.lower() != ".csv":
         p = _cycle_dir() / f"{name_or_path}.csv"
