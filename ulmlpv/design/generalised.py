@@ -69,7 +69,18 @@ class Weights:
 
     @classmethod
     def from_config(cls, cfg) -> Weights:
-        """From :class:`ulmlpv.config.schema.WeightsConfig`. Checks the shapes docs/design.md §5 requires."""
+        """From :class:`ulmlpv.config.schema.WeightsConfig`. Checks the shapes docs/design.md §5 requires.
+
+        Parameters
+        ----------
+        cfg : WeightsConfig
+            The scenario's ``design.weights`` (num/den of each weight).
+
+        Raises
+        ------
+        ConfigError
+            W_ref of relative degree < 3, or a static weight given as a dynamic one.
+        """
         if relative_degree(cfg.W_ref.num, cfg.W_ref.den) < 3:
             raise ConfigError(
                 "design.weights.W_ref: relative degree must be >= 3 so that a_ref and the jerk exist",

@@ -92,8 +92,16 @@ class DesignSpec:
         return names
 
     def plant_at(self, rho, raw_measurement: bool = False) -> GeneralisedPlant:
-        """The synthesis plant at rho; ``raw_measurement``: the 2-DOF plant without the
-        acceleration-measurement filter (for a controller that contains it, as at run time)."""
+        """The synthesis plant at rho.
+
+        Parameters
+        ----------
+        rho : array_like, shape (npar,)
+            (b in N/%, P_d in m/s [, 1/alpha]).
+        raw_measurement : bool
+            The 2-DOF plant without the acceleration-measurement filter (for a controller that
+            contains it, as at run time).
+        """
         ulm = self.ulm
         if ulm is not None and self.alpha_range is not None:
             ulm = replace(ulm, alpha=1.0 / rho[2])
@@ -102,7 +110,13 @@ class DesignSpec:
                                  tau_af)
 
     def plant_for_analysis(self, rho) -> GeneralisedPlant:
-        """The plant that the run-time controller (filters included, input filter excepted) closes."""
+        """The plant that the run-time controller (filters included, input filter excepted) closes.
+
+        Parameters
+        ----------
+        rho : array_like, shape (npar,)
+            (b in N/%, P_d in m/s [, 1/alpha]).
+        """
         return self.plant_at(rho, raw_measurement=True)
 
     @property
@@ -133,6 +147,13 @@ def with_measurement_filter(A, B, C, D, tau: float):
     """2-DOF controller: its second input is x_af, x_af' = (y_2 - x_af)/tau; the result takes the raw y_2.
 
     x' = A x + B[:, 0] y_1 + B[:, 1] x_af, u = C x + D[0, 0] y_1 + D[0, 1] x_af.
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        The synthesised controller, shapes (n, n), (n, 2), (1, n), (1, 2).
+    tau : float
+        Time constant of the acceleration-measurement filter, s.
     """
     n = A.shape[0]
     Aa = np.zeros((n + 1, n + 1))
@@ -148,7 +169,20 @@ def with_measurement_filter(A, B, C, D, tau: float):
 
 
 def with_input_filter(A, B, C, D, tau_in: float):
-    """Controller u_c = K y followed by u_f' = (u_c - u_f)/tau_in; output u_f (no feedthrough)."""
+    """Controller u_c = K y followed by u_f' = (u_c - u_f)/tau_in; output u_f (no feedthrough).
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        The controller K, shapes (n, n), (n, ny), (1, n), (1, ny).
+    tau_in : float
+        Input-filter time constant, s.
+
+    Returns
+    -------
+    A, B, C, D : ndarray
+        Shapes (n + 1, n + 1), (n + 1, ny), (1, n + 1), (1, ny); the filter state last.
+    """
     n = A.shape[0]
     Aa = np.zeros((n + 1, n + 1))
     Aa[:n, :n] = A
@@ -202,7 +236,22 @@ def precheck(spec: DesignSpec, name: str) -> dict:
        all vertices (necessary blocks of the synthesis LMIs). The message names the modes
        outside the region with their PBH margins, and the changes that pass the check.
 
-    Returns the record of the checks; raises :class:`~ulmlpv.errors.InfeasibleError`.
+    Parameters
+    ----------
+    spec : DesignSpec
+        The design to check.
+    name : str
+        Design name, first in every message.
+
+    Returns
+    -------
+    dict
+        The record of the checks (placement verdicts, region).
+
+    Raises
+    ------
+    InfeasibleError
+        A fixed mode outside the region, or infeasible placement LMIs.
     """
     region = dict(max_modulus=spec.pole_bound, min_decay=spec.alpha_min, min_damping=spec.zeta_min)
     region_text = f"|s| < {spec.pole_bound:g} rad/s" + (f", Re s < -{spec.alpha_min:g}" if spec.alpha_min else "") + (
@@ -254,7 +303,18 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
            checks: dict | None = None) -> DesignResult:
     """Synthesise and verify one vehicle controller.
 
-    ``checks`` is the record of a :func:`precheck` already passed (it is then not repeated).
+    Parameters
+    ----------
+    spec : DesignSpec
+        Everything the synthesis depends on.
+    name : str
+        Design name ("lpv_ulm", "lpv_only", ...), first in every message.
+    log : callable, optional
+        ``log(line)`` receives a one-line summary.
+    extra_options : dict, optional
+        Keyword arguments passed on to :func:`ulmlpv.synthesis.hinfsyn_polytopic` (tolerances, ...).
+    checks : dict, optional
+        The record of a :func:`precheck` already passed (it is then not repeated).
 
     Raises
     ------
@@ -334,7 +394,15 @@ def _result(spec: DesignSpec, name: str, res, verts, t0: float, log, extra: dict
 
 
 def save_controller(path, r: DesignResult) -> None:
-    """``controller.npz``: AK, BK, CK, DK stacked over vertices, rho_vertices, rho_names, alpha, gamma, Ts."""
+    """``controller.npz``: AK, BK, CK, DK stacked over vertices, rho_vertices, rho_names, alpha, gamma, Ts.
+
+    Parameters
+    ----------
+    path : path-like
+        Target file.
+    r : DesignResult
+        The design to store.
+    """
     save_npz(
         path,
         AK=r.AK, BK=r.BK, CK=r.CK, DK=r.DK,
@@ -350,6 +418,13 @@ def save_controller(path, r: DesignResult) -> None:
 
 
 def load_controller(path) -> DesignResult:
+    """The :class:`DesignResult` that :func:`save_controller` stored (without the synthesis record ``info``).
+
+    Parameters
+    ----------
+    path : path-like
+        A ``controller.npz``.
+    """
     z = load_npz(path)
     return DesignResult(
         name=str(z["name"]),
@@ -457,7 +532,15 @@ def closed_loop_at(r: DesignResult, plant: GeneralisedPlant, rho) -> FrozenLoop:
 
 
 def export_mat(path, r: DesignResult) -> None:
-    """MATLAB .mat for Simulink users (same arrays as the npz, vertices along the first axis)."""
+    """MATLAB .mat for Simulink users (same arrays as the npz, vertices along the first axis).
+
+    Parameters
+    ----------
+    path : path-like
+        Target ``.mat`` file.
+    r : DesignResult
+        The design to export.
+    """
     savemat(
         path,
         {

@@ -333,14 +333,52 @@ def pack_params(
     shift_hold: float | None = None, alpha_gain_ratio: float | None = None, mass: float = 0.0,
     ulm_filter=None, acceleration: str = "raw",
 ) -> np.ndarray:
-    """Flatten a controller into the kernel's parameter vector.
+    """Flatten a controller into the kernel's parameter vector (header ``H_*``, blocks ``O_*``).
 
-    ``shift_hold`` (s): hold Delta_hat during shifts and this long after (None: no shift
-    handling). ``alpha_gain_ratio`` r with ``mass`` (kg): alpha_pct = r b / m at run time
-    instead of the fixed ``alpha`` (None: fixed). ``ulm_filter``: the filter G as
-    (A_d, B_d, C_lp, C_der) of :meth:`ulmlpv.ulm.filters.UlmFilter.discrete` (None: the
-    first-order recursion of pole ``phi``); ``acceleration``: "raw" (a_m as measured),
-    "filtered" (a_m through G) or "estimated" (G_f on the measured speed).
+    Parameters
+    ----------
+    vertices_A, vertices_B, vertices_C, vertices_D : array_like
+        Vertex controllers (input filter included), shapes (nv, nx, nx), (nv, nx, ny),
+        (nv, 1, nx), (nv, 1, ny); ny = 1, or 2 for the 2-DOF baseline; nv = 2**npar.
+    bounds : array_like, shape (npar, 2)
+        Scheduling box, vertex order of :func:`ulmlpv.synthesis.box_vertices`.
+    tables : GainTables
+        Pedal-to-force gains for the run-time scheduling, N/%.
+    h : float
+        Controller sample time, s.
+    use_ulm : bool
+        Run the ULM (u_ULM) beside the LPV part.
+    form : str
+        ULM law form, "feedforward" or "disturbance".
+    add_ff : bool
+        Add u_nomref to the command.
+    phi : float
+        Pole of the first-order ULM filter recursion (used when ``ulm_filter`` is None).
+    alpha : float
+        ULM alpha, paper units (m/s^2 per full pedal).
+    band : float
+        Hysteresis half-width of the throttle / brake side, %.
+    u_floor : float
+        Pedal floor of the gain lookups, %.
+    rho_extra : float or None
+        Frozen third scheduling value (1/alpha of a design scheduled over alpha); None: none.
+    shift_hold : float or None
+        Hold Delta_hat during shifts and this long after, s (None: no shift handling).
+    alpha_gain_ratio : float or None
+        r: alpha_pct = r b / m at run time instead of the fixed ``alpha`` (None: fixed).
+    mass : float
+        Vehicle mass for ``alpha_gain_ratio``, kg.
+    ulm_filter : tuple of ndarray or None
+        The filter G as (A_d, B_d, C_lp, C_der) of :meth:`ulmlpv.ulm.filters.UlmFilter.discrete`
+        (None: the first-order recursion of pole ``phi``).
+    acceleration : str
+        The ULM's acceleration: "raw" (a_m as measured), "filtered" (a_m through G) or
+        "estimated" (G_f on the measured speed).
+
+    Raises
+    ------
+    ValueError
+        A vertex count that is not 2**npar, a filter of order > 2, or a non-positive ratio or mass.
     """
     Av = np.ascontiguousarray(vertices_A, float)
     nv, nx, _ = Av.shape
@@ -435,6 +473,13 @@ class KernelController:
         return int(self.params[H_NX])
 
     def initial_state(self, v0: float) -> np.ndarray:
+        """The kernel state at the start of a run: LPV and filter states at rest, throttle side.
+
+        Parameters
+        ----------
+        v0 : float
+            Start speed, m/s (with the "estimated" acceleration, G_f's speed filter starts at rest at v0).
+        """
         nx = self.nx
         s = np.zeros(nx + N_CSTATE_EXTRA)
         s[nx + S_MODE] = 1.0  # start in throttle mode
@@ -447,6 +492,13 @@ class KernelController:
         return s
 
     def reference_extras(self, profile) -> np.ndarray:
+        """u_nomref (%) as the one extra channel, shape (n, 1); zeros without a nominal inverse.
+
+        Parameters
+        ----------
+        profile : Profile
+            The reference at the controller's h.
+        """
         n = len(profile.t)
         if self._u_nomref is None:
             return np.zeros((n, 1))

@@ -32,6 +32,11 @@ class SSBlock:
 def tf_block(num, den) -> SSBlock:
     """Controllable canonical realisation of num(s)/den(s) (coefficients in descending powers).
 
+    Parameters
+    ----------
+    num, den : array_like
+        Numerator and denominator coefficients, highest power first.
+
     Raises
     ------
     ValueError
@@ -63,12 +68,27 @@ def tf_block(num, den) -> SSBlock:
 
 
 def tf_eval(num, den, w: np.ndarray) -> np.ndarray:
-    """Frequency response num(jw)/den(jw)."""
+    """Frequency response num(jw)/den(jw).
+
+    Parameters
+    ----------
+    num, den : array_like
+        Coefficients, highest power first.
+    w : ndarray
+        Frequencies, rad/s.
+    """
     s = 1j * np.asarray(w, float)
     return np.polyval(num, s) / np.polyval(den, s)
 
 
 def relative_degree(num, den) -> int:
+    """deg den - deg num of num(s)/den(s) (a very large number for a zero numerator).
+
+    Parameters
+    ----------
+    num, den : array_like
+        Coefficients, highest power first.
+    """
     num = np.trim_zeros(np.asarray(num, float), "f")
     den = np.trim_zeros(np.asarray(den, float), "f")
     return (den.size - 1) - (num.size - 1) if num.size else 10**6
