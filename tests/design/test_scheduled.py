@@ -1,7 +1,8 @@
-"""The run-time controller kernel: shift-aware ULM, alpha following the pedal gain, meas layout."""
+"""The run-time controller kernel: scheduling from measurements, shift-aware ULM, alpha following the pedal gain."""
 
 import numpy as np
 
+from ulmlpv.boundary import M_AM, M_EXTRA, M_GEAR, M_SHIFT, M_UPREV, M_VM, M_VREF, M_WE
 from ulmlpv.design import scheduled as S
 from ulmlpv.design.scheduled import GainTables, KernelController, pack_params
 
@@ -19,7 +20,9 @@ def _ctrl(b=30.0, **kw):
 
 def _step(c, cs, a_m, gear=3.0, shift=0.0, u_prev=10.0, u_nom=10.0):
     out = np.zeros(1 + len(c.out_names))
-    meas = np.array([0.0, 10.0, 0.0, 10.0, a_m, gear, 200.0, u_prev, shift, u_nom])
+    meas = np.zeros(M_EXTRA + 1)
+    meas[M_VREF], meas[M_VM], meas[M_AM], meas[M_GEAR], meas[M_WE] = 10.0, 10.0, a_m, gear, 200.0
+    meas[M_UPREV], meas[M_SHIFT], meas[M_EXTRA] = u_prev, shift, u_nom
     c.kernel(cs, c.params, meas, out)
     return dict(zip(("u",) + c.out_names, out))
 

@@ -2,17 +2,11 @@
 
 import numpy as np
 
+from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_UPREV, M_VM, M_VREF
 from ulmlpv.config.schema import WeightsConfig
 from ulmlpv.design.generalised import W_NAMES, Weights, generalised_plant
 from ulmlpv.design.lpv import with_input_filter, with_measurement_filter
 from ulmlpv.design.scheduled import (
-    M_AM,
-    M_AREF,
-    M_EXTRA,
-    M_GEAR,
-    M_UPREV,
-    M_VM,
-    M_VREF,
     N_CSTATE_EXTRA,
     OUT_NAMES,
     GainTables,

@@ -323,7 +323,9 @@ def _run_python(plant, ctrl, s, dt, v_lo, v_hi, log, aparams):
     v_true = s["v0"] if m is None else getattr(m, "v_true", m.v)
     a_true = 0.0 if m is None else getattr(m, "a_true", m.a)
     for k in range(n):
-        meas[:M_EXTRA] = (prof.t[k], prof.v[k], prof.a[k], v_m, a_m, gear, we, u_prev, shift)
+        meas[M_T], meas[M_VREF], meas[M_AREF] = prof.t[k], prof.v[k], prof.a[k]
+        meas[M_VM], meas[M_AM], meas[M_GEAR], meas[M_WE] = v_m, a_m, gear, we
+        meas[M_UPREV], meas[M_SHIFT] = u_prev, shift
         meas[M_EXTRA:] = extras[k]
         ctrl.kernel(cs, cp, meas, out)
         if not math.isfinite(out[0]):
