@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from ulmlpv.boundary import Controller
 from ulmlpv.design.lpv import DesignResult
 from ulmlpv.design.runtime import UlmRuntime, alpha_range, ip_design, runtime_controller
 from ulmlpv.design.scheduled import H_ALPHA_RATIO, H_AP, H_H, H_OFF, H_USE_ULM, O_RHO_EXTRA, GainTables
@@ -66,3 +67,8 @@ def test_lpv_only_ignores_alpha_and_ip_is_a_fixed_alpha_design():
     ip = ip_design(kp=2.0, ki=0.5, alpha=5.0, h=0.01)
     c = runtime_controller(ip, TABLES, ulm=UlmRuntime(form="disturbance", phi=0.9), alpha=5.0)
     assert c.name == "ip" and c.params[H_AP] == alpha_pct(5.0)
+
+
+def test_the_runtime_controller_is_a_boundary_controller():
+    c = runtime_controller(_design(), TABLES, ulm=UlmRuntime(phi=0.9))
+    assert isinstance(c, Controller) and c.out_names and c.initial_state(10.0).ndim == 1
