@@ -30,7 +30,11 @@ Fliess-Join iP/iPI) is the same law with different data::
   the LPV state is held (conditional integration). The ULM filter sees the
   applied (saturated) pedal, so it cannot wind up.
 
-Kernel layout (the simulator's controller protocol): ``kernel(cstate, cparams, meas, out)``.
+Kernel layout (the simulator's controller protocol, :class:`ulmlpv.boundary.Controller`):
+``kernel(cstate, cparams, meas, out)``, in named steps: :func:`scheduling_point`, the frozen
+controller at rho (:func:`vertex_weights`), the ULM step, the anti-windup state update.
+Build a controller from a design with :func:`ulmlpv.design.runtime.runtime_controller`
+(h and alpha come from the design); :func:`pack_params` is the packing underneath.
 """
 
 from __future__ import annotations
@@ -455,6 +459,7 @@ class KernelController:
     Parameters
     ----------
     name : str
+        Label in logs, tables and figures.
     h : float
         Controller sample time, s.
     params : ndarray
