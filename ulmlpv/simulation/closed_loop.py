@@ -26,6 +26,7 @@ the remaining log rows are NaN. :meth:`SimResult.raise_if_diverged` turns it int
 from __future__ import annotations
 
 import math
+import pickle
 import time
 from dataclasses import dataclass, field
 
@@ -165,12 +166,20 @@ def _call_compiled(fn, *args):
     cache index then stores signatures that refer to those kernels. If an index entry
     refers to a kernel that does not exist in this process (one defined ad hoc by another
     program sharing the cache, e.g. a test), numba fails while *saving* a new overload
-    with ReferenceError("underlying object has vanished"). The index is only a cache:
-    empty it and compile again.
+    with ReferenceError("underlying object has vanished"). An index left truncated (a
+    process that died or raced while writing it) fails to load with UnpicklingError or
+    EOFError. The index is only a cache: empty it and compile again.
+
+    Parameters
+    ----------
+    fn : numba dispatcher
+        ``_run_core`` or ``_run_batch_parallel`` (anything with ``_cache.flush()``).
+    *args
+        Its arguments.
     """
     try:
         return fn(*args)
-    except ReferenceError:
+    except (ReferenceError, pickle.UnpicklingError, EOFError):
         fn._cache.flush()
         return fn(*args)
 
