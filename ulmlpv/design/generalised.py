@@ -43,10 +43,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ulmlpv.design.weights import SSBlock, relative_degree, tf_block
+from ulmlpv.errors import ConfigError
 from ulmlpv.synthesis.plant import Plant
+from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter
 from ulmlpv.ulm.law import FORMS, alpha_pct
-from ulmlpv.ulm.extended import DesignModel
 
 FORCE_SCALE = 1e-3  # forces carried in kN inside the generalised plant (conditioning)
 W_NAMES = ("w_r", "w_n", "w_d", "w_u", "w_a", "w_g", "w_na")
@@ -67,10 +68,19 @@ class Weights:
     W_na: float = 0.05
 
     @classmethod
-    def from_config(cls, cfg) -> "Weights":
-        """From :class:`ulmlpv.config.schema.WeightsConfig`. Checks the shapes docs/design.md §5 requires."""
-        from ulmlpv.errors import ConfigError
+    def from_config(cls, cfg) -> Weights:
+        """From :class:`ulmlpv.config.schema.WeightsConfig`. Checks the shapes docs/design.md §5 requires.
 
+        Parameters
+        ----------
+        cfg : WeightsConfig
+            The scenario's ``design.weights`` (num/den of each weight).
+
+        Raises
+        ------
+        ConfigError
+            W_ref of relative degree < 3, or a static weight given as a dynamic one.
+        """
         if relative_degree(cfg.W_ref.num, cfg.W_ref.den) < 3:
             raise ConfigError(
                 "design.weights.W_ref: relative degree must be >= 3 so that a_ref and the jerk exist",

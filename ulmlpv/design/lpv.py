@@ -13,10 +13,18 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field, replace
 
+import control
 import numpy as np
+from scipy.io import savemat
 
 from ulmlpv.design.generalised import GeneralisedPlant, UlmSetup, Weights, generalised_plant
+from ulmlpv.design.scheduled import vertex_weights
 from ulmlpv.errors import InfeasibleError, UlmlpvError, VerificationError
+from ulmlpv.io import load_npz, save_npz
+from ulmlpv.synthesis.plant import Controller
+from ulmlpv.synthesis.polytope import box_vertices, hinfsyn_polytopic
+from ulmlpv.synthesis.precheck import fixed_modes, open_loop_modes_outside, pbh_margin, region_placeable
+from ulmlpv.synthesis.verify import closed_loop
 from ulmlpv.ulm.extended import DesignModel
 
 
@@ -84,8 +92,16 @@ class DesignSpec:
         return names
 
     def plant_at(self, rho, raw_measurement: bool = False) -> GeneralisedPlant:
-        """The synthesis plant at rho; ``raw_measurement``: the 2-DOF plant without the
-        acceleration-measurement filter (for a controller that contains it, as at run time)."""
+        """The synthesis plant at rho.
+
+        Parameters
+        ----------
+        rho : array_like, shape (npar,)
+            (b in N/%, P_d in m/s [, 1/alpha]).
+        raw_measurement : bool
+            The 2-DOF plant without the acceleration-measurement filter (for a controller that
+            contains it, as at run time).
+        """
         ulm = self.ulm
         if ulm is not None and self.alpha_range is not None:
             ulm = replace(ulm, alpha=1.0 / rho[2])
@@ -94,7 +110,13 @@ class DesignSpec:
                                  tau_af)
 
     def plant_for_analysis(self, rho) -> GeneralisedPlant:
-        """The plant that the run-time controller (filters included, input filter excepted) closes."""
+        """The plant that the run-time controller (filters included, input filter excepted) closes.
+
+        Parameters
+        ----------
+        rho : array_like, shape (npar,)
+            (b in N/%, P_d in m/s [, 1/alpha]).
+        """
         return self.plant_at(rho, raw_measurement=True)
 
     @property
@@ -125,6 +147,13 @@ def with_measurement_filter(A, B, C, D, tau: float):
     """2-DOF controller: its second input is x_af, x_af' = (y_2 - x_af)/tau; the result takes the raw y_2.
 
     x' = A x + B[:, 0] y_1 + B[:, 1] x_af, u = C x + D[0, 0] y_1 + D[0, 1] x_af.
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        The synthesised controller, shapes (n, n), (n, 2), (1, n), (1, 2).
+    tau : float
+        Time constant of the acceleration-measurement filter, s.
     """
     n = A.shape[0]
     Aa = np.zeros((n + 1, n + 1))
@@ -140,7 +169,20 @@ def with_measurement_filter(A, B, C, D, tau: float):
 
 
 def with_input_filter(A, B, C, D, tau_in: float):
-    """Controller u_c = K y followed by u_f' = (u_c - u_f)/tau_in; output u_f (no feedthrough)."""
+    """Controller u_c = K y followed by u_f' = (u_c - u_f)/tau_in; output u_f (no feedthrough).
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        The controller K, shapes (n, n), (n, ny), (1, n), (1, ny).
+    tau_in : float
+        Input-filter time constant, s.
+
+    Returns
+    -------
+    A, B, C, D : ndarray
+        Shapes (n + 1, n + 1), (n + 1, ny), (1, n + 1), (1, ny); the filter state last.
+    """
     n = A.shape[0]
     Aa = np.zeros((n + 1, n + 1))
     Aa[:n, :n] = A
@@ -157,16 +199,11 @@ def _vertex_text(spec: DesignSpec, rho) -> str:
 
 
 def _with_alpha(spec: DesignSpec, alpha: float) -> DesignSpec:
-    from dataclasses import replace
-
     return replace(spec, ulm=UlmSetup(alpha, spec.ulm.form, spec.ulm.kind, spec.ulm.tau, spec.ulm.h))
 
 
 def _placeable(spec: DesignSpec, r_max: float | None = None) -> dict:
     """Verdict of :func:`~ulmlpv.synthesis.precheck.region_placeable` on the control (X) and measurement (Y) sides."""
-    from ulmlpv.synthesis import box_vertices
-    from ulmlpv.synthesis.precheck import region_placeable
-
     plants = [spec.plant_at(r) for r in box_vertices(spec.bounds)]
     region = (r_max or spec.pole_bound, spec.alpha_min, spec.zeta_min)
     return {"control input": region_placeable([P.A for P in plants], [P.B2 for P in plants], *region),
@@ -199,11 +236,23 @@ def precheck(spec: DesignSpec, name: str) -> dict:
        all vertices (necessary blocks of the synthesis LMIs). The message names the modes
        outside the region with their PBH margins, and the changes that pass the check.
 
-    Returns the record of the checks; raises :class:`~ulmlpv.errors.InfeasibleError`.
-    """
-    from ulmlpv.synthesis import box_vertices
-    from ulmlpv.synthesis.precheck import fixed_modes, open_loop_modes_outside, pbh_margin
+    Parameters
+    ----------
+    spec : DesignSpec
+        The design to check.
+    name : str
+        Design name, first in every message.
 
+    Returns
+    -------
+    dict
+        The record of the checks (placement verdicts, region).
+
+    Raises
+    ------
+    InfeasibleError
+        A fixed mode outside the region, or infeasible placement LMIs.
+    """
     region = dict(max_modulus=spec.pole_bound, min_decay=spec.alpha_min, min_damping=spec.zeta_min)
     region_text = f"|s| < {spec.pole_bound:g} rad/s" + (f", Re s < -{spec.alpha_min:g}" if spec.alpha_min else "") + (
         f", damping >= {spec.zeta_min:g}" if spec.zeta_min else "")
@@ -254,7 +303,18 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
            checks: dict | None = None) -> DesignResult:
     """Synthesise and verify one vehicle controller.
 
-    ``checks`` is the record of a :func:`precheck` already passed (it is then not repeated).
+    Parameters
+    ----------
+    spec : DesignSpec
+        Everything the synthesis depends on.
+    name : str
+        Design name ("lpv_ulm", "lpv_only", ...), first in every message.
+    log : callable, optional
+        ``log(line)`` receives a one-line summary.
+    extra_options : dict, optional
+        Keyword arguments passed on to :func:`ulmlpv.synthesis.hinfsyn_polytopic` (tolerances, ...).
+    checks : dict, optional
+        The record of a :func:`precheck` already passed (it is then not repeated).
 
     Raises
     ------
@@ -262,8 +322,6 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
         From :func:`precheck` (before any solve) or the synthesis; the grid check inside
         the box is a hard gate. Every message starts with the design name.
     """
-    from ulmlpv.synthesis import box_vertices
-
     t0 = time.perf_counter()
     checks = precheck(spec, name) if checks is None else checks
     t_check = time.perf_counter() - t0
@@ -287,8 +345,6 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
 
 
 def _synthesise(spec: DesignSpec, name: str, plants, bounds, extra_options):
-    from ulmlpv.synthesis import hinfsyn_polytopic
-
     return hinfsyn_polytopic(
         plants,
         nmeas=spec.nmeas,
@@ -338,9 +394,15 @@ def _result(spec: DesignSpec, name: str, res, verts, t0: float, log, extra: dict
 
 
 def save_controller(path, r: DesignResult) -> None:
-    """``controller.npz``: AK, BK, CK, DK stacked over vertices, rho_vertices, rho_names, alpha, gamma, Ts."""
-    from ulmlpv.io import save_npz
+    """``controller.npz``: AK, BK, CK, DK stacked over vertices, rho_vertices, rho_names, alpha, gamma, Ts.
 
+    Parameters
+    ----------
+    path : path-like
+        Target file.
+    r : DesignResult
+        The design to store.
+    """
     save_npz(
         path,
         AK=r.AK, BK=r.BK, CK=r.CK, DK=r.DK,
@@ -356,8 +418,13 @@ def save_controller(path, r: DesignResult) -> None:
 
 
 def load_controller(path) -> DesignResult:
-    from ulmlpv.io import load_npz
+    """The :class:`DesignResult` that :func:`save_controller` stored (without the synthesis record ``info``).
 
+    Parameters
+    ----------
+    path : path-like
+        A ``controller.npz``.
+    """
     z = load_npz(path)
     return DesignResult(
         name=str(z["name"]),
@@ -372,14 +439,35 @@ def load_controller(path) -> DesignResult:
     )
 
 
-def controller_at(r: DesignResult, rho, discrete: bool = False):
-    """The frozen controller at ``rho`` as ``control.StateSpace`` (continuous, or as run at h)."""
-    import control
+def weights_at(r: DesignResult, rho) -> np.ndarray:
+    """Vertex weights of ``rho`` in the design's box (:func:`ulmlpv.design.scheduled.vertex_weights`).
 
-    from ulmlpv.design.scheduled import multilinear_weights
-
+    Parameters
+    ----------
+    r : DesignResult
+        The design (its ``bounds``).
+    rho : array_like, shape (npar,)
+        Scheduling point; clipped to the box.
+    """
     lam = np.zeros(r.AK.shape[0])
-    multilinear_weights(np.asarray(rho, float), np.asarray(r.bounds, float), lam)
+    vertex_weights(np.asarray(rho, float), np.asarray(r.bounds, float), lam)
+    return lam
+
+
+def controller_at(r: DesignResult, rho, discrete: bool = False):
+    """The frozen run-time controller at ``rho`` as ``control.StateSpace`` (input filter included).
+
+    Parameters
+    ----------
+    r : DesignResult
+        The design.
+    rho : array_like, shape (npar,)
+        Scheduling point (b in N/%, P_d in m/s [, 1/alpha]).
+    discrete : bool
+        False: continuous time; True: as the kernel runs it at h (trapezoidal in the state,
+        input held over the sample).
+    """
+    lam = weights_at(r, rho)
     A, B, C, D = (np.tensordot(lam, M, axes=1) for M in (r.AK, r.BK, r.CK, r.DK))
     if not discrete:
         return control.ss(A, B, C, D)
@@ -388,10 +476,71 @@ def controller_at(r: DesignResult, rho, discrete: bool = False):
     return control.ss(Minv @ (np.eye(A.shape[0]) + 0.5 * r.h * A), r.h * Minv @ B, C, D, r.h)
 
 
-def export_mat(path, r: DesignResult) -> None:
-    """MATLAB .mat for Simulink users (same arrays as the npz, vertices along the first axis)."""
-    from scipy.io import savemat
+def synthesised_matrices(r: DesignResult) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The vertex controllers as synthesised: the run-time matrices without the input filter.
 
+    Parameters
+    ----------
+    r : DesignResult
+        The design (input filter of time constant ``tau_in`` last in the run-time state).
+
+    Returns
+    -------
+    AK, BK, CK, DK : ndarray
+        Shapes (nv, n, n), (nv, n, ny), (nv, 1, n), (nv, 1, ny), n = nx - 1.
+    """
+    n = r.AK.shape[1] - 1
+    tau = r.tau_in
+    return r.AK[:, :n, :n], r.BK[:, :n], r.AK[:, n:, :n] * tau, r.BK[:, n:] * tau
+
+
+@dataclass(frozen=True)
+class FrozenLoop:
+    """The closed loop of the synthesis plant and the synthesised controller at one frozen rho.
+
+    State [x; x_K], input w, output z (as :func:`ulmlpv.synthesis.verify.closed_loop`);
+    ``e_row`` and ``u_row`` read the tracking error e = v_ref - v (m/s) and the controller
+    output u_c (%) from that state.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    e_row: np.ndarray
+    u_row: np.ndarray
+
+
+def closed_loop_at(r: DesignResult, plant: GeneralisedPlant, rho) -> FrozenLoop:
+    """The frozen closed loop at ``rho``: ``plant`` closed by the interpolated synthesised controller.
+
+    Parameters
+    ----------
+    r : DesignResult
+        The design; its vertex controllers (:func:`synthesised_matrices`) are weighted by :func:`weights_at`.
+    plant : GeneralisedPlant
+        The synthesis plant at the same rho (``DesignSpec.plant_at(rho)``), D22 = 0.
+    rho : array_like, shape (npar,)
+        The frozen scheduling point.
+    """
+    lam = weights_at(r, rho)
+    K = Controller(*(np.tensordot(lam, M, axes=1) for M in synthesised_matrices(r)))
+    A, B, C, D = closed_loop(plant, K)
+    e = np.concatenate([plant.e_row, np.zeros(K.A.shape[0])])
+    u = np.hstack([K.D @ plant.C2, K.C])[0]
+    return FrozenLoop(A, B, C, D, e, u)
+
+
+def export_mat(path, r: DesignResult) -> None:
+    """MATLAB .mat for Simulink users (same arrays as the npz, vertices along the first axis).
+
+    Parameters
+    ----------
+    path : path-like
+        Target ``.mat`` file.
+    r : DesignResult
+        The design to export.
+    """
     savemat(
         path,
         {

@@ -6,7 +6,8 @@ reads is laid out as :mod:`ulmlpv.boundary` defines (``M_*``).
 Timing: at t_k = k h the controller sees the measurements, its command is saturated to
 [-100, 100], passed through the actuation layer (:mod:`ulmlpv.simulation.actuation`: command
 filter, coasting band, rate limits; a pass-through unless configured), held (ZOH) over
-[t_k, t_k + h) and split into throttle (u > 0) and brake (u < 0) by the plant. Row k of the log is the state at t_k and the pedal applied from t_k.
+[t_k, t_k + h) and split into throttle (u > 0) and brake (u < 0) by the plant. Row k of the
+log is the state at t_k and the pedal applied from t_k.
 
 Paths
 -----
@@ -25,6 +26,7 @@ the remaining log rows are NaN. :meth:`SimResult.raise_if_diverged` turns it int
 from __future__ import annotations
 
 import math
+import pickle
 import time
 from dataclasses import dataclass, field
 
@@ -32,12 +34,12 @@ import numpy as np
 from numba import njit, prange
 
 from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_T, M_UPREV, M_VM, M_VREF, M_WE, PEDAL_LIMIT_PCT
-from ..errors import ConfigError, DivergenceError
-from ..vehicle import kernel as K
-from ..vehicle.sensors import measure
-from .actuation import actuation_params, actuation_step
-from .actuation import initial_state as actuation_state
-from .profiles import Profile
+from ulmlpv.errors import ConfigError, DivergenceError
+from ulmlpv.simulation.actuation import actuation_params, actuation_step
+from ulmlpv.simulation.actuation import initial_state as actuation_state
+from ulmlpv.simulation.profiles import Profile
+from ulmlpv.vehicle import kernel as K
+from ulmlpv.vehicle.sensors import measure
 
 BASE_COLUMNS = ("t", "v_ref", "v", "v_m", "e", "a_m", "u", "throttle", "brake", "gear", "engine_speed", "a",
                 "u_cmd", "shift")
@@ -78,7 +80,8 @@ class SimResult:
 
         return pd.DataFrame(self.data)
 
-    def raise_if_diverged(self) -> "SimResult":
+    def raise_if_diverged(self) -> SimResult:
+        """This result, or a :class:`~ulmlpv.errors.DivergenceError` naming the profile, controller, time and signal."""
         if self.diverged:
             raise DivergenceError(
                 f"simulation {self.meta.get('profile', '')!r} with {self.meta.get('controller', '')!r} "
@@ -163,12 +166,20 @@ def _call_compiled(fn, *args):
     cache index then stores signatures that refer to those kernels. If an index entry
     refers to a kernel that does not exist in this process (one defined ad hoc by another
     program sharing the cache, e.g. a test), numba fails while *saving* a new overload
-    with ReferenceError("underlying object has vanished"). The index is only a cache:
-    empty it and compile again.
+    with ReferenceError("underlying object has vanished"). An index left truncated (a
+    process that died or raced while writing it) fails to load with UnpicklingError or
+    EOFError. The index is only a cache: empty it and compile again.
+
+    Parameters
+    ----------
+    fn : numba dispatcher
+        ``_run_core`` or ``_run_batch_parallel`` (anything with ``_cache.flush()``).
+    *args
+        Its arguments.
     """
     try:
         return fn(*args)
-    except ReferenceError:
+    except (ReferenceError, pickle.UnpicklingError, EOFError):
         fn._cache.flush()
         return fn(*args)
 
@@ -263,7 +274,7 @@ def simulate(plant, controller, profile: Profile, seed: int = 0, dt: float = DEF
 
     Parameters
     ----------
-    plant : Vehicle or Plant
+    plant : Vehicle or TruthPlant
         Built-in vehicle (compiled path) or any object with reset/step (Python path).
     controller : Controller
         See the module docstring.
@@ -294,9 +305,10 @@ def simulate(plant, controller, profile: Profile, seed: int = 0, dt: float = DEF
     if _is_builtin(plant) and not force_python:
         x, p = plant.kernel_data()
         K.plant_reset(x, p, s["v0"], float(s["grade"][0]))
-        nd, code, t_stop = _call_compiled(_run_core, x, p, controller.kernel, s["cs"], s["cparams"], float(dt), s["n_sub"], n,
-                                     prof.t, prof.v, prof.a, s["extras"], s["grade"], s["wind"], s["nz"],
-                                     s["n_out"], v_lo, v_hi, log, _aparams(actuation), actuation_state())
+        nd, code, t_stop = _call_compiled(_run_core, x, p, controller.kernel, s["cs"], s["cparams"], float(dt),
+                                          s["n_sub"], n, prof.t, prof.v, prof.a, s["extras"], s["grade"], s["wind"],
+                                          s["nz"], s["n_out"], v_lo, v_hi, log, _aparams(actuation),
+                                          actuation_state())
     else:
         nd, code, t_stop = _run_python(plant, controller, s, float(dt), v_lo, v_hi, log, _aparams(actuation))
     meta["wall_s"] = time.perf_counter() - t0
@@ -320,7 +332,9 @@ def _run_python(plant, ctrl, s, dt, v_lo, v_hi, log, aparams):
     v_true = s["v0"] if m is None else getattr(m, "v_true", m.v)
     a_true = 0.0 if m is None else getattr(m, "a_true", m.a)
     for k in range(n):
-        meas[:M_EXTRA] = (prof.t[k], prof.v[k], prof.a[k], v_m, a_m, gear, we, u_prev, shift)
+        meas[M_T], meas[M_VREF], meas[M_AREF] = prof.t[k], prof.v[k], prof.a[k]
+        meas[M_VM], meas[M_AM], meas[M_GEAR], meas[M_WE] = v_m, a_m, gear, we
+        meas[M_UPREV], meas[M_SHIFT] = u_prev, shift
         meas[M_EXTRA:] = extras[k]
         ctrl.kernel(cs, cp, meas, out)
         if not math.isfinite(out[0]):
@@ -355,6 +369,25 @@ def simulate_batch(plant, controller, profiles, seeds=None, dt: float = DEFAULT_
     ``parallel=True`` runs the compiled loop under ``numba.prange`` across the cores
     (built-in vehicle only); otherwise the runs go one after the other. Results are
     identical either way.
+
+    Parameters
+    ----------
+    plant : Vehicle or TruthPlant
+        The truth plant (the parallel loop needs the built-in vehicle).
+    controller : Controller
+        :class:`ulmlpv.boundary.Controller`, shared by every run.
+    profiles : sequence of Profile
+        References, each resampled at the controller's h if needed.
+    seeds : sequence of int, optional
+        Sensor-noise seed per profile (default 0, 1, 2, ...).
+    dt : float
+        Plant step, s.
+    parallel : bool
+        Use the ``numba.prange`` loop (built-in vehicle only).
+    grade, wind : float or ndarray, optional
+        As in :func:`simulate`.
+    actuation : ndarray, optional
+        Actuation-layer parameters, as in :func:`simulate`.
     """
     profiles = list(profiles)
     seeds = list(range(len(profiles))) if seeds is None else list(seeds)
@@ -391,9 +424,9 @@ def simulate_batch(plant, controller, profiles, seeds=None, dt: float = DEFAULT_
     LOGS = np.full((nr, nmax, len(names)), np.nan)
     RES = np.zeros((nr, 3))
     t0 = time.perf_counter()
-    _call_compiled(_run_batch_parallel, X, p, controller.kernel, CS, preps[0]["cparams"], float(dt), preps[0]["n_sub"], NS, T,
-                        VREF, AREF, EXTRAS, GRADE, WIND, NZ, preps[0]["n_out"], -1.0, vhi, LOGS, RES,
-                        _aparams(actuation))
+    _call_compiled(_run_batch_parallel, X, p, controller.kernel, CS, preps[0]["cparams"], float(dt),
+                   preps[0]["n_sub"], NS, T, VREF, AREF, EXTRAS, GRADE, WIND, NZ, preps[0]["n_out"], -1.0, vhi, LOGS,
+                   RES, _aparams(actuation))
     wall = time.perf_counter() - t0
     out = []
     for i, s in enumerate(preps):

@@ -26,7 +26,7 @@ speed, time); mass and drag coefficients are the nominal's own (known) data.
 
 **Any plant.** The same procedure (grids, maps, clean-up, step tests) runs on every
 plant; only the roller differs. The built-in vehicle has a compiled one that holds the
-speed (:class:`KernelBench`); any other :class:`~ulmlpv.vehicle.interface.Plant` is
+speed (:class:`KernelBench`); any other :class:`~ulmlpv.vehicle.interface.TruthPlant` is
 restarted by ``reset(v)`` at each test speed and measured by its own ``a``
 (:class:`~ulmlpv.vehicle.bench.PlantBench`), which lets the speed drift during a test, so
 there the step tests come first and set a short hold, ``settle_s = clip(10 T_max, 0.3, 4)``
@@ -42,14 +42,32 @@ import math
 import numpy as np
 from numba import njit
 
-from ..errors import ConfigError
-from . import kernel as K
-from .nominal import NominalModel
+from ulmlpv.errors import ConfigError
+from ulmlpv.vehicle import kernel as K
+from ulmlpv.vehicle.bench import PlantBench, fit_drag, plant_mass
+from ulmlpv.vehicle.nominal import NominalModel
+from ulmlpv.vehicle.units import G_STD
 
 
 @njit(cache=True)
 def dyno_run(x, p, u, v_hold, dt, force):
-    """Run the plant on a speed-holding roller: pedal u[k] for step k; force[k] = m dv/dt."""
+    """Run the plant on a speed-holding roller: pedal u[k] for step k; force[k] = m dv/dt.
+
+    Parameters
+    ----------
+    x : ndarray
+        Plant state (:mod:`ulmlpv.vehicle.kernel` layout), updated in place.
+    p : ndarray
+        Plant parameters.
+    u : ndarray
+        Signed pedal per plant step, %.
+    v_hold : float
+        Speed the roller holds, m/s.
+    dt : float
+        Plant step, s.
+    force : ndarray
+        Output, same length as ``u``: the net longitudinal force of each step, N.
+    """
     for k in range(len(u)):
         K.plant_step(x, p, u[k], dt, 0.0, 0.0)
         force[k] = p[K.P_MASS] * x[K.X_A]
@@ -91,7 +109,23 @@ def _time_constant(f, k_step, dt, settle_avg, what="pedal", min_change=1e-6):
 
 
 def steady_state_map(vehicle, v_grid, pedals, settle_s=4.0, average_s=1.0, dt=1e-3) -> np.ndarray:
-    """Settled bench force F_net (N), shape (len(pedals), len(v_grid)); pedal signed (%)."""
+    """Settled bench force F_net (N), shape (len(pedals), len(v_grid)); pedal signed (%).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The built-in vehicle (its kernel data are used).
+    v_grid : array_like
+        Roller speeds, m/s.
+    pedals : array_like
+        Signed pedals, %.
+    settle_s : float
+        Time each point is held, s.
+    average_s : float
+        Final part of it averaged, s.
+    dt : float
+        Plant step, s.
+    """
     n_steps = int(round(settle_s / dt))
     n_avg = max(1, int(round(average_s / dt)))
     if n_avg >= n_steps:
@@ -110,6 +144,19 @@ class KernelBench:
         self.done, self.total = 0, 0
 
     def force_map(self, v_grid, pedals, settle_s: float, average_s: float) -> np.ndarray:
+        """Settled force map of :func:`steady_state_map`, shape (len(pedals), len(v_grid)), N.
+
+        Parameters
+        ----------
+        v_grid : array_like
+            Roller speeds, m/s.
+        pedals : array_like
+            Signed pedals, %.
+        settle_s : float
+            Time each point is held, s.
+        average_s : float
+            Final part of it averaged, s.
+        """
         out = steady_state_map(self.vehicle, v_grid, pedals, settle_s, average_s, self.dt)
         self.done += len(v_grid) * len(pedals)
         if self.progress is not None:
@@ -117,6 +164,15 @@ class KernelBench:
         return out
 
     def step_trace(self, v0: float, u_seq) -> np.ndarray:
+        """Force trace m a (N) of a pedal sequence on the roller held at ``v0``.
+
+        Parameters
+        ----------
+        v0 : float
+            Roller speed, m/s.
+        u_seq : array_like
+            Signed pedal (%) for each plant step.
+        """
         return _bench_force(self.vehicle, v0, u_seq, self.dt)
 
 
@@ -147,14 +203,14 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
     """Identify a :class:`NominalModel` on any plant by the one bench procedure (module docstring).
 
     The built-in :class:`~ulmlpv.vehicle.Vehicle` runs on its compiled speed-holding roller
-    (:class:`KernelBench`); any other :class:`~ulmlpv.vehicle.interface.Plant` on
+    (:class:`KernelBench`); any other :class:`~ulmlpv.vehicle.interface.TruthPlant` on
     :class:`~ulmlpv.vehicle.bench.PlantBench` (``reset(v)`` as the roller). For a plant the
     step tests run first and set the settle time: ``settle_s = clip(10 T_max, 0.3, 4)`` s,
     ``average_s = settle_s / 3``, so a fast actuator identifies in a fraction of the time.
 
     Parameters
     ----------
-    vehicle : Vehicle or Plant
+    vehicle : Vehicle or TruthPlant
     v_grid : array_like, optional
         Bench speeds, m/s (default 0..8 m/s by 1, 8..14 by 1.5, then by 2.5 up to
         min(40, 0.8 v_max)).
@@ -183,8 +239,6 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
         naming what the plant lacks (mass, a speed-setting reset, a measurement field,
         a pedal that moves the force).
     """
-    from ulmlpv.vehicle.bench import PlantBench, fit_drag, plant_mass
-
     builtin = _is_builtin(vehicle)
     v_max = float(getattr(vehicle, "v_max", None) or 50.0)
     v_top = min(40.0, 0.8 * v_max)
@@ -197,7 +251,7 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
     step_speed = min(float(step_speed), 0.5 * v_max)
     m = (vehicle.mass if mass is None else float(mass)) if builtin else plant_mass(vehicle, mass)
     steps = (step_speed, throttle_step, brake_step)
-    min_change = 5e-3 * m * 9.81  # N: a step that moves the force less than 0.5 % of the weight did nothing
+    min_change = 5e-3 * m * G_STD  # N: a step that moves the force less than 0.5 % of the weight did nothing
     if builtin:
         bench = KernelBench(vehicle, dt, progress)
         settle_s = 4.0 if settle_s is None else float(settle_s)
@@ -263,7 +317,7 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
     if not builtin:
         meta["plant_steps"] = bench.steps
     return NominalModel(m, rho, cd, area, 0.5 * (T_thr + T_brk), u_grid, v_grid, F_t_mono, u_b_grid, F_b_mono,
-                        crr, 9.81, meta)
+                        crr, G_STD, meta)
 
 
 @njit(cache=True)
@@ -287,8 +341,28 @@ def run_open_loop(vehicle, u, duration: float, v0: float = 0.0, dt: float = 1e-3
                   wind: float = 0.0) -> dict:
     """Proving-ground run: pedal ``u`` (a constant, or an array per plant step) for ``duration`` s.
 
-    Returns a dict of arrays per plant step: t, v, a (true), gear, pos, engine_speed, a_m and
-    v_m (CAN signals before noise), n_shift (cumulative).
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The built-in vehicle.
+    u : float or ndarray
+        Signed pedal, %: one value, or one per plant step.
+    duration : float
+        Run length, s.
+    v0 : float
+        Start speed, m/s.
+    dt : float
+        Plant step, s.
+    grade : float
+        Road slope, rise/run.
+    wind : float
+        Head wind, m/s.
+
+    Returns
+    -------
+    dict of ndarray
+        Per plant step: t, v, a (true), gear, pos, engine_speed, a_m and v_m (CAN signals
+        before noise), n_shift (cumulative).
     """
     n = int(round(duration / dt))
     u = np.full(n, float(u)) if np.ndim(u) == 0 else np.ascontiguousarray(u, dtype=float)[:n]

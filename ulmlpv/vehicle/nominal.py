@@ -19,14 +19,12 @@ Scheduling gains (paper's A_t, A_b; always >= 0):
   (the limit u -> 0 is the slope at 0);
 * ``kind="slope"``: A_t = dF_t/du, A_b = -dF_b/du_b.
 
-They are computed from measured signals only (:meth:`NominalModel.scheduling`): the
-measured speed and the pedal applied in the previous sample, with a hysteresis band
-around zero pedal selecting throttle or brake.
+At run time they are looked up from measured signals only (the measured speed and the
+pedal applied in the previous sample, with a hysteresis band around zero pedal selecting
+throttle or brake): :func:`ulmlpv.design.scheduled.scheduling_point`, on tables of these gains.
 
 The state-space form of eq. 15 is :meth:`NominalModel.matrices` (note: the drag entry is
-divided by m, which eq. 15 as printed leaves out). This module does not import numba;
-compiled twins of the lookups for controller kernels are in
-:mod:`ulmlpv.vehicle.nominal_kernel`.
+divided by m, which eq. 15 as printed leaves out). This module does not import numba.
 """
 
 from __future__ import annotations
@@ -38,7 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ulmlpv.boundary import PEDAL_LIMIT_PCT
+from ulmlpv.errors import ConfigError
+from ulmlpv.vehicle.units import G_STD
 
 GAIN_KINDS = ("secant", "slope")
 _U_EPS = 1.0  # % : below this the secant gain is taken as the slope over [0, _U_EPS]
@@ -88,7 +88,7 @@ class NominalModel:
     u_b: np.ndarray
     F_b_table: np.ndarray
     crr: float = 0.0
-    g: float = 9.81
+    g: float = G_STD
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -104,7 +104,7 @@ class NominalModel:
         if not (math.isfinite(self.crr) and 0 <= self.crr < 0.1):
             raise ConfigError(f"nominal model: crr must be in [0, 0.1), got {self.crr}")
         if self.u_t.ndim != 1 or len(self.u_t) < 2 or np.any(np.diff(self.u_t) <= 0) or self.u_t[0] != 0 \
-                or self.u_t[-1] != 100:
+                or self.u_t[-1] != PEDAL_LIMIT_PCT:
             raise ConfigError("nominal model: u_t must increase strictly from 0 to 100 %")
         if self.v.ndim != 1 or len(self.v) < 2 or np.any(np.diff(self.v) <= 0):
             raise ConfigError("nominal model: the speed grid v must increase strictly")
@@ -113,24 +113,42 @@ class NominalModel:
         if np.any(np.diff(self.F_t_table, axis=0) < 0):
             raise ConfigError("nominal model: F_t must not decrease with pedal (the inverse would be ambiguous)")
         if self.u_b.ndim != 1 or len(self.u_b) < 2 or np.any(np.diff(self.u_b) <= 0) or self.u_b[0] != 0 \
-                or self.u_b[-1] != 100:
+                or self.u_b[-1] != PEDAL_LIMIT_PCT:
             raise ConfigError("nominal model: u_b must increase strictly from 0 to 100 %")
         if self.F_b_table.shape != self.u_b.shape or self.F_b_table[0] != 0 or np.any(np.diff(self.F_b_table) > 0):
             raise ConfigError("nominal model: F_b_table must start at 0 and not increase with pedal")
 
     # ------------------------------------------------------------------ resistance
     def drag(self, v):
-        """Aerodynamic drag 0.5 rho c_d A P_d v with P_d = |v| (N)."""
+        """Aerodynamic drag 0.5 rho c_d A P_d v with P_d = |v| (N).
+
+        Parameters
+        ----------
+        v : float or ndarray
+            Speed, m/s.
+        """
         v = np.asarray(v, float)
         return 0.5 * self.rho_air * self.c_d * self.area * np.abs(v) * v
 
     def resistance(self, v):
-        """R(v): drag plus, if crr > 0, rolling resistance crr m g sign(v) (N)."""
+        """R(v): drag plus, if crr > 0, rolling resistance crr m g sign(v) (N).
+
+        Parameters
+        ----------
+        v : float or ndarray
+            Speed, m/s.
+        """
         v = np.asarray(v, float)
         return self.drag(v) + self.crr * self.mass * self.g * np.tanh(v / 0.1)
 
     def resistance_slope(self, v):
-        """dR/dv, N/(m/s) (the rolling term taken as constant in motion)."""
+        """dR/dv, N/(m/s) (the rolling term taken as constant in motion).
+
+        Parameters
+        ----------
+        v : float or ndarray
+            Speed, m/s.
+        """
         return self.rho_air * self.c_d * self.area * np.abs(np.asarray(v, float))
 
     # ------------------------------------------------------------------ characteristics
@@ -147,10 +165,18 @@ class NominalModel:
         return (1.0 - w)[..., None] * np.moveaxis(tab[:, j], 0, -1) + w[..., None] * np.moveaxis(tab[:, j + 1], 0, -1)
 
     def F_t(self, u, v):
-        """Throttle characteristic F_t(u, v) (N); u clipped to [0, 100], v to the grid."""
+        """Throttle characteristic F_t(u, v) (N); u clipped to [0, 100], v to the grid.
+
+        Parameters
+        ----------
+        u : float or ndarray
+            Throttle pedal, %.
+        v : float or ndarray
+            Speed, m/s (broadcast with ``u``).
+        """
         u, v = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float))
         cols = self._columns(v)
-        uc = np.clip(u, 0.0, 100.0)
+        uc = np.clip(u, 0.0, PEDAL_LIMIT_PCT)
         i = np.clip(np.searchsorted(self.u_t, uc, side="right") - 1, 0, len(self.u_t) - 2)
         fu = (uc - self.u_t[i]) / (self.u_t[i + 1] - self.u_t[i])
         lo = np.take_along_axis(cols, i[..., None], -1)[..., 0]
@@ -159,42 +185,74 @@ class NominalModel:
         return out if out.ndim else float(out)
 
     def F_b(self, u_b):
-        """Brake characteristic F_b(u_b) (N, <= 0) for brake pedal u_b in [0, 100] %."""
-        out = np.interp(np.clip(np.asarray(u_b, float), 0.0, 100.0), self.u_b, self.F_b_table)
+        """Brake characteristic F_b(u_b) (N, <= 0) for brake pedal u_b in [0, 100] %.
+
+        Parameters
+        ----------
+        u_b : float or ndarray
+            Brake pedal, %.
+        """
+        out = np.interp(np.clip(np.asarray(u_b, float), 0.0, PEDAL_LIMIT_PCT), self.u_b, self.F_b_table)
         return out if np.ndim(out) else float(out)
 
     def force(self, u, v):
-        """F_char(u, v) for the signed pedal u (N)."""
+        """F_char(u, v) for the signed pedal u (N).
+
+        Parameters
+        ----------
+        u : float or ndarray
+            Signed pedal, % (> 0 throttle, < 0 brake).
+        v : float or ndarray
+            Speed, m/s.
+        """
         u = np.asarray(u, float)
         out = self.F_t(np.maximum(u, 0.0), v) + self.F_b(np.maximum(-u, 0.0))
         return out
 
     def throttle_gain(self, u, v, kind: str = "secant"):
-        """A_t(u, v) >= 0 in N/% (see the module docstring)."""
+        """A_t(u, v) >= 0 in N/% (see the module docstring).
+
+        Parameters
+        ----------
+        u : float or ndarray
+            Throttle pedal, %.
+        v : float or ndarray
+            Speed, m/s.
+        kind : str
+            "secant" (F_t(u, v) - F_t(0, v)) / u or "slope" dF_t/du.
+        """
         _check_kind(kind)
-        u, v = np.broadcast_arrays(np.clip(np.asarray(u, float), 0.0, 100.0), np.asarray(v, float))
+        u, v = np.broadcast_arrays(np.clip(np.asarray(u, float), 0.0, PEDAL_LIMIT_PCT), np.asarray(v, float))
         if kind == "secant":
             ue = np.maximum(u, _U_EPS)
             out = (self.F_t(ue, v) - self.F_t(0.0 * ue, v)) / ue
         else:
             d = 0.5
-            lo = np.clip(u - d, 0.0, 100.0)
-            hi = np.clip(u + d, 0.0, 100.0)
+            lo = np.clip(u - d, 0.0, PEDAL_LIMIT_PCT)
+            hi = np.clip(u + d, 0.0, PEDAL_LIMIT_PCT)
             out = (self.F_t(hi, v) - self.F_t(lo, v)) / (hi - lo)
         out = np.maximum(out, 0.0)
         return out if out.ndim else float(out)
 
     def brake_gain(self, u_b, kind: str = "secant"):
-        """A_b(u_b) >= 0 in N/% (see the module docstring)."""
+        """A_b(u_b) >= 0 in N/% (see the module docstring).
+
+        Parameters
+        ----------
+        u_b : float or ndarray
+            Brake pedal, %.
+        kind : str
+            "secant" -F_b(u_b) / u_b or "slope" -dF_b/du_b.
+        """
         _check_kind(kind)
-        u_b = np.clip(np.asarray(u_b, float), 0.0, 100.0)
+        u_b = np.clip(np.asarray(u_b, float), 0.0, PEDAL_LIMIT_PCT)
         if kind == "secant":
             ue = np.maximum(u_b, _U_EPS)
             out = -self.F_b(ue) / ue
         else:
             d = 0.5
-            lo = np.clip(u_b - d, 0.0, 100.0)
-            hi = np.clip(u_b + d, 0.0, 100.0)
+            lo = np.clip(u_b - d, 0.0, PEDAL_LIMIT_PCT)
+            hi = np.clip(u_b + d, 0.0, PEDAL_LIMIT_PCT)
             out = -(self.F_b(hi) - self.F_b(lo)) / (hi - lo)
         out = np.maximum(out, 0.0)
         return out if np.ndim(out) else float(out)
@@ -203,16 +261,30 @@ class NominalModel:
                     u_min: float = _U_EPS, n: int = 101) -> dict:
         """Box bounds of the scheduling signals over the operating envelope.
 
-        Returns ``{"A_t": (lo, hi), "A_b": (lo, hi), "P_d": (v_min, v_max)}`` with the
-        gains evaluated on a dense grid of pedal in [u_min, 100] and speed in [v_min, v_max].
+        Parameters
+        ----------
+        v_min, v_max : float or None
+            Speed range, m/s (None: the ends of the speed grid).
+        kind : str
+            Gain kind, "secant" or "slope".
+        u_min : float
+            Smallest pedal of the envelope, %.
+        n : int
+            Points per axis of the dense evaluation grid.
+
+        Returns
+        -------
+        dict
+            ``{"A_t": (lo, hi), "A_b": (lo, hi), "P_d": (v_min, v_max)}``, gains in N/% evaluated
+            on the grid of pedal in [u_min, 100] and speed in [v_min, v_max].
         """
         v_min = float(self.v[0]) if v_min is None else float(v_min)
         v_max = float(self.v[-1]) if v_max is None else float(v_max)
         if not v_min < v_max:
             raise ConfigError(f"gain_ranges needs v_min < v_max, got {v_min}, {v_max}")
-        uu, vv = np.meshgrid(np.linspace(u_min, 100.0, n), np.linspace(v_min, v_max, n), indexing="ij")
+        uu, vv = np.meshgrid(np.linspace(u_min, PEDAL_LIMIT_PCT, n), np.linspace(v_min, v_max, n), indexing="ij")
         at = self.throttle_gain(uu, vv, kind)
-        ab = self.brake_gain(np.linspace(u_min, 100.0, n), kind)
+        ab = self.brake_gain(np.linspace(u_min, PEDAL_LIMIT_PCT, n), kind)
         return {"A_t": (float(at.min()), float(at.max())), "A_b": (float(ab.min()), float(ab.max())),
                 "P_d": (v_min, v_max)}
 
@@ -221,6 +293,13 @@ class NominalModel:
         """Signed pedal (%) whose characteristic gives force F (N) at speed v, saturating at +-100.
 
         Throttle if F >= F_t(0, v) (the coast force), brake otherwise.
+
+        Parameters
+        ----------
+        F : float or ndarray
+            Requested force, N.
+        v : float or ndarray
+            Speed, m/s.
         """
         F, v = np.broadcast_arrays(np.asarray(F, float), np.asarray(v, float))
         cols = self._columns(v)                      # (..., nu), non-decreasing
@@ -231,8 +310,8 @@ class NominalModel:
         hi = np.take_along_axis(cols, (k + 1)[..., None], -1)[..., 0]
         span = hi - lo
         frac = np.where(span > 0, (F - lo) / np.where(span > 0, span, 1.0), 1.0)
-        u_thr = np.clip(self.u_t[k] + np.clip(frac, 0.0, 1.0) * (self.u_t[k + 1] - self.u_t[k]), 0.0, 100.0)
-        u_thr = np.where(F >= cols[..., -1], 100.0, u_thr)
+        u_thr = np.clip(self.u_t[k] + np.clip(frac, 0.0, 1.0) * (self.u_t[k + 1] - self.u_t[k]), 0.0, PEDAL_LIMIT_PCT)
+        u_thr = np.where(F >= cols[..., -1], PEDAL_LIMIT_PCT, u_thr)
         # brake: invert the non-increasing F_b
         fb = F - f0
         u_brk = np.interp(-fb, -self.F_b_table, self.u_b)  # -F_b is non-decreasing
@@ -245,42 +324,38 @@ class NominalModel:
         F_req = m a_ref + R(v_ref); F_cmd = F_req + T dF_req/dt with
         dF_req/dt = m jerk_ref + dR/dv a_ref; u_nomref = pedal_for_force(F_cmd, v_ref).
         Uses the reference only (never the measured speed).
+
+        Parameters
+        ----------
+        v_ref : ndarray
+            Reference speed, m/s.
+        a_ref : ndarray
+            Reference acceleration, m/s^2.
+        jerk_ref : ndarray
+            Reference jerk, m/s^3.
         """
         v_ref, a_ref, jerk_ref = (np.asarray(s, float) for s in (v_ref, a_ref, jerk_ref))
         f_req = self.mass * a_ref + self.resistance(v_ref)
         df = self.mass * jerk_ref + self.resistance_slope(v_ref) * a_ref
         return self.pedal_for_force(f_req + self.T * df, v_ref)
 
-    def scheduling(self, v_m, u_prev, kind: str = "secant", mode_prev: int = 1, band: float = 0.5):
-        """Scheduling signals from measured signals only.
-
-        Parameters
-        ----------
-        v_m : float
-            Measured speed, m/s.
-        u_prev : float
-            Pedal applied in the previous controller sample, %.
-        mode_prev : int
-            +1 throttle or -1 brake side selected last time.
-        band : float
-            Hysteresis half-width around zero pedal, %.
-
-        Returns
-        -------
-        A_t, A_b, P_d, mode : float, float, float, int
-            Following eq. 15's merging: A_b = 0 on the throttle side, A_t = 0 on the brake side.
-        """
-        mode = 1 if u_prev > band else (-1 if u_prev < -band else int(mode_prev))
-        p_d = max(float(v_m), 0.0)
-        if mode > 0:
-            return float(self.throttle_gain(max(u_prev, 0.0), p_d, kind)), 0.0, p_d, mode
-        return 0.0, float(self.brake_gain(max(-u_prev, 0.0), kind)), p_d, mode
-
     # ------------------------------------------------------------------ state space and simulation
     def matrices(self, A_t: float, A_b: float, P_d: float):
         """Eq. 15 at one scheduling point: x = [v, p_x, F_t, F_b], input the signed pedal.
 
-        Returns (A_n (4, 4), B_n (4, 1), C_n (1, 4)).
+        Parameters
+        ----------
+        A_t : float
+            Throttle gain, N/% (0 on the brake side).
+        A_b : float
+            Brake gain, N/% (0 on the throttle side).
+        P_d : float
+            Drag scheduling parameter = speed, m/s.
+
+        Returns
+        -------
+        A_n, B_n, C_n : ndarray
+            Shapes (4, 4), (4, 1), (1, 4).
         """
         k = 0.5 * self.rho_air * self.c_d * self.area * P_d / self.mass
         a = np.array([[-k, 0, 1 / self.mass, 1 / self.mass], [1, 0, 0, 0], [0, 0, -1 / self.T, 0],
@@ -292,7 +367,23 @@ class NominalModel:
     def simulate(self, u, dt: float, v0: float, F0: float | None = None):
         """Open-loop response of the nonlinear nominal model to the pedal sequence u.
 
-        Exact-discretised actuator lag, explicit drag. Returns (v, F) arrays of len(u) + 1.
+        Exact-discretised actuator lag, explicit drag.
+
+        Parameters
+        ----------
+        u : array_like
+            Signed pedal per step, %.
+        dt : float
+            Step, s.
+        v0 : float
+            Start speed, m/s.
+        F0 : float or None
+            Start force, N (None: the resistance at v0, i.e. steady motion).
+
+        Returns
+        -------
+        v, F : ndarray
+            Speed (m/s) and force (N), len(u) + 1 each.
         """
         u = np.asarray(u, float)
         v = np.empty(len(u) + 1)
@@ -317,8 +408,14 @@ class NominalModel:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "NominalModel":
-        """Build from :meth:`to_dict` output or a config section (same keys)."""
+    def from_dict(cls, d: dict) -> NominalModel:
+        """Build from :meth:`to_dict` output or a config section (same keys).
+
+        Parameters
+        ----------
+        d : dict
+            mass, rho_air, c_d, area, T, u_t, v, F_t_table, u_b, F_b_table [, crr, g, meta].
+        """
         need = ("mass", "rho_air", "c_d", "area", "T", "u_t", "v", "F_t_table", "u_b", "F_b_table")
         missing = [k for k in need if k not in d]
         if missing:
@@ -330,12 +427,18 @@ class NominalModel:
             return cls(float(d["mass"]), float(d["rho_air"]), float(d["c_d"]), float(d["area"]), float(d["T"]),
                        np.asarray(d["u_t"], float), np.asarray(d["v"], float), np.asarray(d["F_t_table"], float),
                        np.asarray(d["u_b"], float), np.asarray(d["F_b_table"], float), float(d.get("crr", 0.0)),
-                       float(d.get("g", 9.81)), dict(d.get("meta", {})))
+                       float(d.get("g", G_STD)), dict(d.get("meta", {})))
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"nominal model: non-numeric entry ({exc})") from None
 
     def save(self, path) -> Path:
-        """Write ``.json`` or ``.npz`` (no pickle)."""
+        """Write ``.json`` or ``.npz`` (no pickle).
+
+        Parameters
+        ----------
+        path : path-like
+            Target file; its suffix picks the format.
+        """
         path = Path(path)
         if path.suffix == ".json":
             path.write_text(json.dumps(self.to_dict(), indent=1))
@@ -348,8 +451,14 @@ class NominalModel:
         return path
 
     @classmethod
-    def load(cls, path) -> "NominalModel":
-        """Read what :meth:`save` wrote."""
+    def load(cls, path) -> NominalModel:
+        """Read what :meth:`save` wrote.
+
+        Parameters
+        ----------
+        path : path-like
+            A ``.json`` or ``.npz`` file.
+        """
         path = Path(path)
         if path.suffix == ".json":
             try:
@@ -364,14 +473,3 @@ class NominalModel:
             d["meta"] = meta
             return cls.from_dict(d)
         raise ConfigError(f"nominal model: load .json or .npz, not {path.suffix!r}")
-
-    def pack(self) -> np.ndarray:
-        """Flat float64 array for :mod:`ulmlpv.vehicle.nominal_kernel`.
-
-        Layout: [mass, rho_air, c_d, area, T, crr, g, nu, nv, nb, u_t (nu), v (nv),
-        F_t_table row-major (nu*nv), u_b (nb), F_b_table (nb)].
-        """
-        head = [self.mass, self.rho_air, self.c_d, self.area, self.T, self.crr, self.g,
-                len(self.u_t), len(self.v), len(self.u_b)]
-        return np.ascontiguousarray(np.concatenate([np.asarray(head, float), self.u_t, self.v,
-                                                    self.F_t_table.ravel(), self.u_b, self.F_b_table]))
