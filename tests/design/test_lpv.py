@@ -5,8 +5,8 @@ import numpy as np
 from ulmlpv.config.schema import WeightsConfig
 from ulmlpv.design.generalised import Weights, generalised_plant
 from ulmlpv.design.lpv import DesignResult, closed_loop_at, controller_at, synthesised_matrices, with_input_filter
-from ulmlpv.synthesis.plant import Controller
-from ulmlpv.synthesis.verify import closed_loop
+from ulmlpv.synthesis.plant import ControllerMatrices
+from ulmlpv.synthesis.verify import closed_loop_matrices
 from ulmlpv.ulm.extended import DesignModel
 
 BOUNDS = np.array([[20.0, 80.0], [1.0, 40.0]])
@@ -34,7 +34,7 @@ def test_closed_loop_at_a_vertex_is_that_vertex_loop():
     plant = generalised_plant(DesignModel(1500.0, 0.4, 0.3), Weights.from_config(WeightsConfig()), TAU_IN,
                               *d.rho_vertices[2], None)
     loop = closed_loop_at(d, plant, d.rho_vertices[2])
-    A, B, C, D = closed_loop(plant, Controller(*raw[2]))
+    A, B, C, D = closed_loop_matrices(plant, ControllerMatrices(*raw[2]))
     for got, ref in zip((loop.A, loop.B, loop.C, loop.D), (A, B, C, D)):
         np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
     assert loop.e_row.shape == loop.u_row.shape == (A.shape[0],)

@@ -21,10 +21,10 @@ from ulmlpv.design.generalised import GeneralisedPlant, UlmSetup, Weights, gener
 from ulmlpv.design.scheduled import vertex_weights
 from ulmlpv.errors import InfeasibleError, UlmlpvError, VerificationError
 from ulmlpv.io import load_npz, save_npz
-from ulmlpv.synthesis.plant import Controller
+from ulmlpv.synthesis.plant import ControllerMatrices
 from ulmlpv.synthesis.polytope import box_vertices, hinfsyn_polytopic
 from ulmlpv.synthesis.precheck import fixed_modes, open_loop_modes_outside, pbh_margin, region_placeable
-from ulmlpv.synthesis.verify import closed_loop
+from ulmlpv.synthesis.verify import closed_loop_matrices
 from ulmlpv.ulm.extended import DesignModel
 
 
@@ -498,7 +498,7 @@ def synthesised_matrices(r: DesignResult) -> tuple[np.ndarray, np.ndarray, np.nd
 class FrozenLoop:
     """The closed loop of the synthesis plant and the synthesised controller at one frozen rho.
 
-    State [x; x_K], input w, output z (as :func:`ulmlpv.synthesis.verify.closed_loop`);
+    State [x; x_K], input w, output z (as :func:`ulmlpv.synthesis.verify.closed_loop_matrices`);
     ``e_row`` and ``u_row`` read the tracking error e = v_ref - v (m/s) and the controller
     output u_c (%) from that state.
     """
@@ -524,8 +524,8 @@ def closed_loop_at(r: DesignResult, plant: GeneralisedPlant, rho) -> FrozenLoop:
         The frozen scheduling point.
     """
     lam = weights_at(r, rho)
-    K = Controller(*(np.tensordot(lam, M, axes=1) for M in synthesised_matrices(r)))
-    A, B, C, D = closed_loop(plant, K)
+    K = ControllerMatrices(*(np.tensordot(lam, M, axes=1) for M in synthesised_matrices(r)))
+    A, B, C, D = closed_loop_matrices(plant, K)
     e = np.concatenate([plant.e_row, np.zeros(K.A.shape[0])])
     u = np.hstack([K.D @ plant.C2, K.C])[0]
     return FrozenLoop(A, B, C, D, e, u)
