@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -63,10 +62,9 @@ def kernel_reference(scenario: str, sets: list[str], results: str, controllers: 
                      jobs: int) -> float:
     """Seconds of the compiled closed loop alone on the same driving (designs from the cache)."""
     from ulmlpv.config.loader import load_scenario
-    from ulmlpv.experiments import build
-    from ulmlpv.experiments.batch import _batch
     from ulmlpv.design.lpv import load_controller
-    from ulmlpv.simulation.closed_loop import simulate_batch
+    from ulmlpv.experiments import build
+    from ulmlpv.experiments.batch import batch_runs
     from ulmlpv.vehicle.nominal import NominalModel
 
     sc = load_scenario(scenario, sets).scenario
@@ -79,10 +77,10 @@ def kernel_reference(scenario: str, sets: list[str], results: str, controllers: 
     ctrls = build.runtime_controllers(sc, designs, nm, controllers)
     veh = build.build_vehicle(sc)
     seeds = list(range(len(profiles)))
-    _batch(simulate_batch, veh, ctrls[controllers[0]], profiles[:1], seeds[:1], sc.simulation.plant_dt, jobs)  # warm
+    batch_runs(veh, ctrls[controllers[0]], profiles[:1], seeds[:1], sc.simulation.plant_dt, jobs)  # warm
     t0 = time.perf_counter()
     for name in controllers:
-        _batch(simulate_batch, veh, ctrls[name], profiles, seeds, sc.simulation.plant_dt, jobs)
+        batch_runs(veh, ctrls[name], profiles, seeds, sc.simulation.plant_dt, jobs)
     return time.perf_counter() - t0
 
 
@@ -100,7 +98,7 @@ def main() -> None:
     a = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     from ulmlpv.config.loader import load_scenario
-    from ulmlpv.experiments import build
+    from ulmlpv.experiments.profiles import make_profile, profile_specs, with_random_count
     from ulmlpv.simulation.profiles import drive_cycle
 
     rows: list[tuple[str, str, str]] = []
@@ -129,9 +127,8 @@ def main() -> None:
 
         runs = 20
         cmp_sc = load_scenario(a.scenario, [*a.sets, f"compare.runs={runs}"]).scenario
-        specs = build.profile_specs(cmp_sc.model_copy(update={"simulation": cmp_sc.simulation.model_copy(
-            update={"random": cmp_sc.simulation.random.model_copy(update={"count": runs}), "files": []})}))
-        profs = [build.make_profile(cmp_sc, sp) for sp in specs]
+        specs = profile_specs(with_random_count(cmp_sc, runs, []))
+        profs = [make_profile(cmp_sc, sp) for sp in specs]
         cmp_ctrl = ["lpv_ulm", *cmp_sc.compare.baselines]
         ref = kernel_reference(a.scenario, a.sets, tmp, cmp_ctrl, profs, a.jobs)
         driven = sum(float(p.t[-1] - p.t[0]) for p in profs) * len(cmp_ctrl)

@@ -1,12 +1,14 @@
 """ulmlpv: polytopic LPV H-infinity control with an error-based ultra-local model.
 
-The package is laid out as the pipeline it implements::
+The package is laid out as the pipeline it implements, one way (each layer imports only
+from the layers to its left; ``python tests/architecture/import_graph.py`` checks it)::
 
-    config -> synthesis -> vehicle -> ulm -> design -> simulation -> experiments -> cli
+    errors, io, boundary -> config -> synthesis -> vehicle -> ulm -> design -> simulation
+        -> report -> experiments -> cli
 
-Each layer imports only from the layers to its left. Heavy dependencies
-(cvxpy, control, matplotlib, pandas, numba) are imported inside the
-functions that need them, so that ``ulmlpv --help`` starts quickly.
+Every import sits at the top of its module, except in :mod:`ulmlpv.cli` (each command
+imports its stage when it runs, so that ``ulmlpv --help`` starts quickly) and for the heavy
+optional packages (matplotlib, pandas, pyarrow, dask).
 """
 
 __version__ = "0.1.0"

@@ -12,7 +12,8 @@ CASES = {
     "alpha_zero": (GOOD_HEAD + "ulm:\n  alpha: 0\n", ["ulm.alpha", "greater than 0", ":4"]),
     "alpha_negative": (GOOD_HEAD + "ulm:\n  alpha: -5\n", ["ulm.alpha", "greater than 0"]),
     "filter_tau_zero": (GOOD_HEAD + "ulm:\n  filter:\n    tau: 0\n", ["ulm.filter.tau", "greater than 0", ":5"]),
-    "input_filter_negative": (GOOD_HEAD + "design:\n  input_filter_tau: -0.1\n", ["design.input_filter_tau", "greater than 0"]),
+    "input_filter_negative": (GOOD_HEAD + "design:\n  input_filter_tau: -0.1\n",
+                              ["design.input_filter_tau", "greater than 0"]),
     "vmin_ge_vmax": (
         GOOD_HEAD + "simulation:\n  random:\n    v_min: 30\n    v_max: 10\n",
         ["simulation.random", "v_min must be below v_max", "v_min=30"],

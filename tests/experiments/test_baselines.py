@@ -7,7 +7,14 @@ import pytest
 from ulmlpv.config.loader import load_scenario
 from ulmlpv.errors import ConfigError, NumericalError
 from ulmlpv.experiments.baselines import (
-    _check_disjoint, choose, grid_points, loaded_with_weights, tuning_config, tuning_scenario, z1_weight)
+    _check_disjoint,
+    choose,
+    grid_points,
+    loaded_with_weights,
+    tuning_config,
+    tuning_scenario,
+    z1_weight,
+)
 from ulmlpv.experiments.cache import cache_key
 from ulmlpv.experiments.stages import synth_config
 

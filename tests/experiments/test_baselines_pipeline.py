@@ -14,7 +14,12 @@ import pytest
 from ulmlpv.config.loader import load_scenario
 from ulmlpv.design.lpv import DesignResult, with_input_filter
 from ulmlpv.experiments import stages
+from ulmlpv.experiments.baselines import tune_baseline
+from ulmlpv.experiments.compare import compare
 from ulmlpv.experiments.runs import Context
+from ulmlpv.report.compare import table_text
+from ulmlpv.report.robustness import robustness_markdown
+from ulmlpv.report.tuning import tune_baseline_text
 
 FAST = Path(__file__).resolve().parents[1] / "data" / "fast.yaml"
 OVERRIDES = [
@@ -49,17 +54,18 @@ def _fake_design(task):
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
     mp = pytest.MonkeyPatch()
-    mp.setattr(stages, "_design_task", _fake_design)
-    mp.setattr("ulmlpv.design.lpv.precheck", lambda spec, name: {"placement": "not checked (test double)"})
+    mp.setattr(stages, "design_task", _fake_design)
+    mp.setattr(stages, "precheck", lambda spec, name: {"placement": "not checked (test double)"})
     try:
         ctx = Context(tmp_path_factory.mktemp("res"), quiet=True)
         loaded = load_scenario(FAST, OVERRIDES)
-        res = stages.compare(ctx, loaded, robustness=True)
+        r = compare(ctx, loaded, robustness=True)
+        res = r.to_dict()
+        res["text"] = table_text(res)
+        res["markdown"] = r.report + "\n\n" + robustness_markdown(r.robustness)
         again = Context(ctx.results_dir, quiet=True)
-        stages.compare(again, loaded, robustness=True)
-        from ulmlpv.experiments.baselines import tune_baseline
-
-        res["tune_text"] = tune_baseline(Context(ctx.results_dir, quiet=True), loaded)["text"]
+        compare(again, loaded, robustness=True)
+        res["tune_text"] = tune_baseline_text(tune_baseline(Context(ctx.results_dir, quiet=True), loaded).summary)
         yield res, ctx, again
     finally:
         mp.undo()

@@ -7,7 +7,8 @@ import pytest
 from ulmlpv.config.loader import load_scenario
 from ulmlpv.experiments import build
 from ulmlpv.experiments.batch import run_simulations
-from ulmlpv.experiments.stages import simulate_task
+from ulmlpv.experiments.profiles import profile_specs
+from ulmlpv.experiments.tasks import simulate_task, tasks_for
 
 SCENARIO = "tests/data/ip_only.yaml"
 
@@ -17,9 +18,7 @@ def tasks(tmp_path_factory):
     sc = load_scenario(SCENARIO, ["simulation.random.count=5", "simulation.random.duration_s=30"]).scenario
     nominal = tmp_path_factory.mktemp("nominal") / "nominal.json"
     build.nominal_model(sc).save(nominal)
-    specs = build.profile_specs(sc)
-    sc_json = sc.model_dump(mode="json")
-    return [(sc_json, str(nominal), {}, "ip", sp, build.noise_seed(sp), k == 0) for k, sp in enumerate(specs)]
+    return tasks_for(sc, nominal, {}, ["ip"], profile_specs(sc), keep=lambda k: k == 0)
 
 
 @pytest.mark.parametrize("jobs", [1, 2])

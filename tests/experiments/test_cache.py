@@ -5,9 +5,9 @@ import time
 import numpy as np
 import pytest
 
+from ulmlpv.errors import CacheError
 from ulmlpv.experiments.cache import Cache, cache_key
 from ulmlpv.io import load_npz, save_npz
-from ulmlpv.errors import CacheError
 
 
 def test_key_stable_and_order_independent():

@@ -1,6 +1,7 @@
 import numpy as np
 
-from ulmlpv.experiments.compare import rich_table, summarise, table_text
+from ulmlpv.experiments.summary import summarise
+from ulmlpv.report.compare import rich_table, table_text
 
 
 def _runs():
@@ -29,7 +30,7 @@ def test_summary_reductions_and_tables():
 def _with_cycles(n_rep):
     rng = np.random.default_rng(1)
     out = _runs()
-    for j in range(n_rep):
+    for _ in range(n_rep):
         for name, f, pa in (("lpv_ulm", 0.5, 100.0), ("lpv_only", 1.0, 50.0), ("lpv_ff", 0.6, 50.0),
                             ("ip", 0.55, 90.0)):
             e = f * rng.uniform(0.009, 0.011)

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ulmlpv.experiments.figures import event_figures
+from ulmlpv.report.figures import event_figures
 
 
 def _series(v0):

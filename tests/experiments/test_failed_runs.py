@@ -3,12 +3,13 @@
 import json
 
 import pandas as pd
-
 from plants.shiftcar import ShiftCar
+
 from ulmlpv.config.schema import Scenario
-from ulmlpv.experiments import build
+from ulmlpv.experiments.failures import divergence_error, keep_failed_runs
+from ulmlpv.experiments.profiles import profile_specs
 from ulmlpv.experiments.runs import Context, RunRecord
-from ulmlpv.experiments.stages import _divergence, keep_failed_runs, simulate_task
+from ulmlpv.experiments.tasks import simulate_task, tasks_for
 from ulmlpv.vehicle import identify_nominal
 
 
@@ -21,11 +22,9 @@ def test_failing_runs_are_rerun_with_logging_and_kept(tmp_path):
     nom = identify_nominal(ShiftCar(), v_grid=[0, 5, 10, 20, 30, 40], u_grid=[0, 25, 50, 75, 100],
                            u_b_grid=[0, 50, 100])
     nom.save(tmp_path / "nominal.json")
-    sc_json = sc.model_dump(mode="json")
-    specs = build.profile_specs(sc)
-    tasks = [(sc_json, str(tmp_path / "nominal.json"), {}, "ip", sp, build.noise_seed(sp), False) for sp in specs]
+    tasks = tasks_for(sc, tmp_path / "nominal.json", {}, ["ip"], profile_specs(sc))
     runs = [simulate_task(t) for t in tasks]
-    err = _divergence(runs)
+    err = divergence_error(runs)
     assert err is not None and all("series" not in r for r in runs)
     record = RunRecord(tmp_path / "results", "compare", [])
     record.save()

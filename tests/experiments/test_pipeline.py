@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, run_cli
+
 from ulmlpv.experiments.stages import read_series_table
 
 FAST = ROOT / "tests" / "data" / "fast.yaml"
@@ -138,16 +138,14 @@ def test_compare_machine_interface_and_gate(synth_out, results):
 def test_backends_give_identical_metrics(synth_out, results):
     """--jobs 1, --jobs 2 and a real dask LocalCluster: the same numbers, in the same order."""
     from ulmlpv.config import load_scenario
-    from ulmlpv.experiments import build
     from ulmlpv.experiments.parallel import run_tasks
-    from ulmlpv.experiments.stages import simulate_task
+    from ulmlpv.experiments.profiles import profile_specs
+    from ulmlpv.experiments.tasks import simulate_task, tasks_for
 
     sc = load_scenario(FAST).scenario
     ident = Path(_stage(synth_out, "identify")["path"]) / "nominal.json"
     paths = {"lpv_ulm": _stage(synth_out, "synth")["path"], "lpv_only": _stage(synth_out, "synth-lpv_only")["path"]}
-    specs = build.profile_specs(sc)
-    tasks = [(sc.model_dump(mode="json"), str(ident), paths, n, sp, build.noise_seed(sp), False)
-             for sp in specs for n in ("lpv_ulm", "lpv_ff")]
+    tasks = tasks_for(sc, ident, paths, ("lpv_ulm", "lpv_ff"), profile_specs(sc))
     one = run_tasks(simulate_task, tasks, jobs=1, quiet=True)
     two = run_tasks(simulate_task, tasks, jobs=2, quiet=True)
     pytest.importorskip("dask.distributed")

@@ -58,7 +58,8 @@ def test_rare_event_metric_has_no_interval_instead_of_a_warning():
 
 def test_interval_needs_five_runs():
     """Below five runs the interval is undefined and printed as n/a with the run count."""
-    from ulmlpv.experiments.statistics import MIN_CI_RUNS, ci_text
+    from ulmlpv.report.fields import MIN_CI_RUNS
+    from ulmlpv.report.format import ci_text
 
     assert MIN_CI_RUNS == 5
     base = np.array([1.0, 1.2, 0.9, 1.1, 1.3])

@@ -2,7 +2,6 @@
 
 import json
 
-
 from conftest import ROOT, run_cli
 
 from ulmlpv.config.loader import load_scenario
@@ -85,7 +84,7 @@ def test_set_override_is_blamed_not_the_file_line():
 
 
 def test_alpha_hint_only_for_an_oscillating_ulm_loop():
-    from ulmlpv.experiments.stages import _divergence
+    from ulmlpv.experiments.failures import divergence_error as _divergence
 
     base = {"profile": "p", "diverged_at": None, "divergence_signal": None, "switch_rate": 0.1,
             "saturated_fraction": 0.0, "oscillating": False, "diverged": False}

@@ -1,7 +1,6 @@
 """Issue #10.10: ``extends:`` stays inside the allowed folders and never echoes a foreign file."""
 
 import pytest
-
 from conftest import run_cli
 
 from ulmlpv.config.loader import load_scenario

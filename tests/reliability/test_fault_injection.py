@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT, run_cli
 
 SCEN = ROOT / "tests" / "data" / "ip_only.yaml"

@@ -6,7 +6,6 @@ import sys
 import textwrap
 
 import pytest
-
 from conftest import ROOT, run_cli
 from userplant import env, scenario, write_plant
 

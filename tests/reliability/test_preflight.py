@@ -3,7 +3,6 @@
 import json
 
 import pytest
-
 from conftest import ROOT, run_cli
 from userplant import scenario, write_plant
 
@@ -28,7 +27,8 @@ CASES = {
                                "--set", "nominal.source=config",
                                "--set", f"nominal.file={ROOT / 'tests' / 'data' / 'nominal_sedan.json'}"),
     "controller_dt": lambda t: ("synth", PAPER, "--set", "simulation.controller_dt=0.02"),
-    "nominal_file": lambda t: ("synth", PAPER, "--set", "nominal.source=config", "--set", f"nominal.file={t / 'n.json'}"),
+    "nominal_file": lambda t: ("synth", PAPER, "--set", "nominal.source=config",
+                               "--set", f"nominal.file={t / 'n.json'}"),
 }
 EXPECT = {
     "bad_profile": "bad.csv:3", "missing_profile": "nope.csv", "no_profiles": "no profiles",
@@ -70,9 +70,10 @@ def test_preflight_accepts_what_the_simulator_accepts():
 
 
 def test_user_plant_scenario_passes_preflight_quickly(tmp_path):
+    import sys
+
     from ulmlpv.config.loader import load_scenario
     from ulmlpv.experiments.preflight import preflight
-    import sys
 
     write_plant(tmp_path, name="pfplant")
     sc = scenario(tmp_path)

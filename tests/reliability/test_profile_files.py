@@ -1,7 +1,6 @@
 """Issue #10.7: profile CSVs: encoding, BOM, size limits, plausible speeds, spans, with file and line."""
 
 import pytest
-
 from conftest import ROOT, run_cli
 
 from ulmlpv.errors import ConfigError

@@ -6,7 +6,6 @@ import os
 import resource
 
 import pytest
-
 from conftest import ROOT, run_cli
 from userplant import env, scenario, write_plant
 

@@ -63,7 +63,7 @@ def _cli(*args, cwd, env=None, timeout=60):
     )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _bases() -> dict[str, dict]:
     expanded = _cli("config", "show", ROOT / "scenarios" / "paper.yaml", cwd=ROOT)
     assert expanded.returncode == 0, expanded.stderr

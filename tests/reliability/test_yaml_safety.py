@@ -95,7 +95,8 @@ def test_python_and_unknown_tags_are_refused_and_run_nothing(tmp_path, tag):
 def test_tag_directive_cannot_smuggle_a_python_tag(tmp_path):
     canary = tmp_path / "CANARY"
     f = tmp_path / "s.yaml"
-    f.write_text(f"%TAG !p! tag:yaml.org,2002:python/\n---\nextends: default\nulm: !p!object/apply:os.system ['touch {canary}']\n")
+    f.write_text(f"%TAG !p! tag:yaml.org,2002:python/\n---\nextends: default\n"
+                 f"ulm: !p!object/apply:os.system ['touch {canary}']\n")
     _refused(f, "not valid YAML")
     assert not canary.exists()
 
@@ -135,7 +136,8 @@ def _logical_lines(src: str) -> list[tuple[int, list[tokenize.TokenInfo]]]:
     """Code tokens per logical line, without comments and string literals (prose never matches)."""
     out, cur = [], []
     skip = (tokenize.COMMENT, tokenize.STRING, tokenize.NL, tokenize.INDENT, tokenize.DEDENT, tokenize.ENCODING)
-    fstring = tuple(getattr(tokenize, n) for n in ("FSTRING_START", "FSTRING_MIDDLE", "FSTRING_END") if hasattr(tokenize, n))
+    fstring = tuple(getattr(tokenize, n) for n in ("FSTRING_START", "FSTRING_MIDDLE", "FSTRING_END")
+                    if hasattr(tokenize, n))
     for tok in tokenize.generate_tokens(io.StringIO(src).readline):
         if tok.type in (tokenize.NEWLINE, tokenize.ENDMARKER):
             if cur:
@@ -156,7 +158,8 @@ def unsafe_uses(src: str) -> list[tuple[int, str]]:
         if _YAML_LOAD.search(code) and "SafeLoader" not in code:
             found.append((lineno, "yaml.load without SafeLoader"))
         for i, t in enumerate(toks):  # bare eval( / exec( builtins, not obj.eval( or tf_eval(
-            if t.type == tokenize.NAME and t.string in ("eval", "exec") and i + 1 < len(toks) and toks[i + 1].string == "(":
+            if (t.type == tokenize.NAME and t.string in ("eval", "exec") and i + 1 < len(toks)
+                    and toks[i + 1].string == "("):
                 if not (i > 0 and toks[i - 1].string == "."):
                     found.append((lineno, f"{t.string}("))
     return found
@@ -259,7 +262,8 @@ def test_recursive_alias_is_refused(tmp_path, text):
 
 @pytest.mark.parametrize(
     "value",
-    ["[" * 100_000 + "]" * 100_000, "{a: " * 20_000 + "1" + "}" * 20_000, "\n".join("  " * i + "-" for i in range(300)) + " 1"],
+    ["[" * 100_000 + "]" * 100_000, "{a: " * 20_000 + "1" + "}" * 20_000,
+     "\n".join("  " * i + "-" for i in range(300)) + " 1"],
     ids=["flow_list", "flow_map", "block_list"],
 )
 def test_deep_nesting_is_refused_fast(tmp_path, value):

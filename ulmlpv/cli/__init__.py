@@ -18,6 +18,7 @@ def _interrupted_early(signum, frame) -> None:
 
 
 def main() -> None:
+    """The console entry point: install the early interrupt handler, then run the typer app."""
     import signal
 
     for sig in (signal.SIGINT, signal.SIGTERM):

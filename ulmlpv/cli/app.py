@@ -1,8 +1,10 @@
-"""The ``ulmlpv`` command line: a thin, typed shell over :mod:`ulmlpv.experiments`.
+"""The ``ulmlpv`` command line: a thin, typed shell over :mod:`ulmlpv.experiments` and :mod:`ulmlpv.report`.
 
-Only the standard library, typer and ulmlpv's light modules are imported at
-start-up; every stage imports its numerical dependencies when it runs.
-stdout carries the requested output alone (table, JSON or markdown); logs and
+Only the standard library, typer and :mod:`ulmlpv.errors` are imported at start-up; each
+command imports its stage (:mod:`ulmlpv.experiments`) and its renderers (:mod:`ulmlpv.report`)
+inside its function, the one place in the package where imports are lazy. A command's body
+returns the stage's typed result as JSON fields plus its renderings (text, markdown, rich
+table); stdout carries the requested output alone (table, JSON or markdown); logs and
 progress go to stderr.
 """
 
@@ -12,9 +14,10 @@ import json
 import signal
 import sys
 import traceback
-from enum import Enum
+from collections.abc import Callable
+from enum import StrEnum
 from pathlib import Path
-from typing import Annotated, Callable, Optional
+from typing import Annotated
 
 import typer
 
@@ -30,13 +33,13 @@ from ulmlpv.errors import (
 )
 
 
-class Format(str, Enum):
+class Format(StrEnum):
     table = "table"
     json = "json"
     md = "md"
 
 
-class Backend(str, Enum):
+class Backend(StrEnum):
     process = "process"
     dask = "dask"
 
@@ -57,26 +60,26 @@ app.add_typer(cache_app, name="cache")
 # ----------------------------------------------------------------------------- options
 ScenarioArg = Annotated[Path, typer.Argument(help="scenario YAML file, e.g. scenarios/paper.yaml")]
 SetOpt = Annotated[
-    Optional[list[str]],
+    list[str] | None,
     typer.Option("--set", help="override dotted.key=value (value parsed as YAML); repeatable"),
 ]
-SeedOpt = Annotated[Optional[int], typer.Option("--seed", help="root seed (overrides the scenario's)")]
+SeedOpt = Annotated[int | None, typer.Option("--seed", help="root seed (overrides the scenario's)")]
 JobsOpt = Annotated[int, typer.Option("--jobs", "-j", min=1, max=256, help="parallel workers")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="recompute, ignore cached artefacts")]
 NoCacheOpt = Annotated[bool, typer.Option("--no-cache", help="neither read nor write the cache")]
 ResultsOpt = Annotated[
-    Optional[Path],
+    Path | None,
     typer.Option("--results-dir", help="results folder (default results/, or $ULMLPV_RESULTS_DIR)"),
 ]
 FormatOpt = Annotated[Format, typer.Option("--format", help="output on stdout")]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress on stderr")]
 ProfileOpt = Annotated[
-    Optional[list[Path]],
+    list[Path] | None,
     typer.Option("--profile", help="t_s,v_kmh CSV to run on instead of the scenario's profiles; repeatable"),
 ]
 BackendOpt = Annotated[Backend, typer.Option("--backend", help="parallel engine")]
 SchedulerOpt = Annotated[
-    Optional[str], typer.Option("--scheduler", help="Dask scheduler address tcp://host:port (default: local cluster)")
+    str | None, typer.Option("--scheduler", help="Dask scheduler address tcp://host:port (default: local cluster)")
 ]
 
 
@@ -101,7 +104,7 @@ class _Common:
 
 
 # ----------------------------------------------------------------------------- runner
-def _interrupt_handler(state: dict, fmt: "Format"):
+def _interrupt_handler(state: dict, fmt: Format):
     """SIGINT/SIGTERM: record the interruption, stop the workers, exit 130/143.
 
     The handler exits from wherever the main thread is (also from inside a compiled
@@ -258,7 +261,19 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
         raise typer.Exit(code)
 
 
+def _rendered(data: dict, text: str, markdown: str, table: dict | None = None) -> dict:
+    """A command's result for :func:`_print_result`: its JSON fields plus its renderings."""
+    out = {**data, "text": text, "markdown": markdown}
+    if table is not None:
+        out["table"] = table
+    return out
+
+
 def _print_result(command: str, fmt: Format, ctx, record, result: dict) -> None:
+    """Print a command's result on stdout in the requested format."""
+    from ulmlpv.report.rich import print_rich
+    from ulmlpv.report.stages import stages_markdown, stages_text
+
     stages = [o.as_json() for o in ctx.outcomes]
     if fmt is Format.json:
         out = {
@@ -271,46 +286,16 @@ def _print_result(command: str, fmt: Format, ctx, record, result: dict) -> None:
         print(json.dumps(out, allow_nan=False, default=str))
         return
     if fmt is Format.md:
-        print(result.get("markdown") or _stages_markdown(stages))
+        print(result.get("markdown") or stages_markdown(stages))
         return
     if result.get("table") and sys.stdout.isatty():
-        _print_rich(result["table"])
+        print_rich(result["table"])
         return
-    print(result.get("text") or _stages_table(stages))
-
-
-def _print_rich(table: dict) -> None:
-    """A rich table on a terminal; ``table`` = {title, columns, rows, footer}."""
-    from rich.console import Console
-    from rich.table import Table
-
-    t = Table(title=table.get("title"))
-    for i, c in enumerate(table["columns"]):
-        t.add_column(c, justify="left" if i == 0 else "right")
-    for row in table["rows"]:
-        t.add_row(*[str(x) for x in row])
-    console = Console()
-    console.print(t)
-    for line in table.get("footer", []):
-        console.print(line)
-
-
-def _stages_table(stages: list[dict]) -> str:
-    rows = [f"{'stage':<12} {'cache':<6} {'seconds':>8}  path"]
-    for s in stages:
-        rows.append(f"{s['stage']:<12} {'hit' if s['cache_hit'] else 'miss':<6} {s['seconds']:>8.2f}  {s['path']}")
-    return "\n".join(rows)
-
-
-def _stages_markdown(stages: list[dict]) -> str:
-    rows = ["| stage | cache | seconds | path |", "|---|---|---|---|"]
-    for s in stages:
-        rows.append(f"| {s['stage']} | {'hit' if s['cache_hit'] else 'miss'} | {s['seconds']:.2f} | `{s['path']}` |")
-    return "\n".join(rows)
+    print(result.get("text") or stages_text(stages))
 
 
 # ----------------------------------------------------------------------------- commands
-@app.command()
+@app.command(help="Synthesise and verify the LPV+ULM and LPV-only controllers of a scenario.")
 def synth(
     scenario: ScenarioArg,
     set_: SetOpt = None,
@@ -322,17 +307,45 @@ def synth(
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
-    """Synthesise and verify the LPV+ULM and LPV-only controllers of a scenario."""
-    from ulmlpv.experiments import stages
+    """``ulmlpv synth``: the identify and synth stages of a scenario.
+
+    Parameters
+    ----------
+    scenario : Path
+        The scenario YAML file.
+    jobs : int
+        ``--jobs``: parallel workers.
+    set_ : list of str, optional
+        ``--set dotted.key=value`` overrides (values parsed as YAML).
+    seed : int, optional
+        ``--seed``: the root seed instead of the scenario's.
+    force : bool
+        ``--force``: recompute, ignore cached artefacts.
+    no_cache : bool
+        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
+    results_dir : Path, optional
+        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    fmt : Format
+        ``--format``: table, json or md on stdout.
+    quiet : bool
+        ``--quiet``: no progress on stderr.
+    """
+    from ulmlpv.experiments.stages import synth_stage
+    from ulmlpv.report.stages import synth_markdown, synth_text
+
+    def body(ctx, loaded):
+        syn = synth_stage(ctx, loaded)
+        return _rendered(syn.to_dict(), synth_text(syn.summary, syn.paths), synth_markdown(syn.summary))
 
     c = _Common(set_, seed, jobs, force, no_cache, results_dir, fmt, quiet)
-    _run_stage_command("synth", scenario, c, stages.synth)
+    _run_stage_command("synth", scenario, c, body)
 
 
-@app.command()
+@app.command(help="Identify the nominal model on the scenario's plant (bench tests, cached); "
+                  "write it for inspection.")
 def identify(
     scenario: ScenarioArg,
-    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="also write the nominal JSON here")] = None,
+    output: Annotated[Path | None, typer.Option("--output", "-o", help="also write the nominal JSON here")] = None,
     set_: SetOpt = None,
     seed: SeedOpt = None,
     force: ForceOpt = False,
@@ -341,14 +354,42 @@ def identify(
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
-    """Identify the nominal model on the scenario's plant (bench tests, cached); write it for inspection."""
-    from ulmlpv.experiments import stages
+    """``ulmlpv identify``: the identify stage, its nominal file copied to ``--output``.
+
+    Parameters
+    ----------
+    scenario : Path
+        The scenario YAML file.
+    output : Path, optional
+        ``--output``: a file or folder to copy ``nominal.json`` to.
+    set_ : list of str, optional
+        ``--set dotted.key=value`` overrides (values parsed as YAML).
+    seed : int, optional
+        ``--seed``: the root seed instead of the scenario's.
+    force : bool
+        ``--force``: recompute, ignore cached artefacts.
+    no_cache : bool
+        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
+    results_dir : Path, optional
+        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    fmt : Format
+        ``--format``: table, json or md on stdout.
+    quiet : bool
+        ``--quiet``: no progress on stderr.
+    """
+    from ulmlpv.experiments.stages import identify_command
+    from ulmlpv.report.stages import identify_markdown, identify_text
+
+    def body(ctx, loaded):
+        r = identify_command(ctx, loaded, output)
+        return _rendered(r.to_dict(), identify_text(r.summary, r.nominal_file),
+                         identify_markdown(r.summary, r.nominal_file))
 
     c = _Common(set_, seed, 1, force, no_cache, results_dir, fmt, quiet)
-    _run_stage_command("identify", scenario, c, lambda ctx, loaded: stages.identify_command(ctx, loaded, output))
+    _run_stage_command("identify", scenario, c, body)
 
 
-@app.command()
+@app.command(help="Run the scenario's controllers on its reference profiles (or on --profile files).")
 def simulate(
     scenario: ScenarioArg,
     profile: ProfileOpt = None,
@@ -361,19 +402,49 @@ def simulate(
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
-    """Run the scenario's controllers on its reference profiles (or on --profile files)."""
-    from ulmlpv.experiments import stages
+    """``ulmlpv simulate``: the simulate stage (and the stages it builds on).
+
+    Parameters
+    ----------
+    scenario : Path
+        The scenario YAML file.
+    profile : list of Path, optional
+        ``--profile``: ``t_s,v_kmh`` CSV files to run on instead of the scenario's profiles.
+    jobs : int
+        ``--jobs``: parallel workers.
+    set_ : list of str, optional
+        ``--set dotted.key=value`` overrides (values parsed as YAML).
+    seed : int, optional
+        ``--seed``: the root seed instead of the scenario's.
+    force : bool
+        ``--force``: recompute, ignore cached artefacts.
+    no_cache : bool
+        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
+    results_dir : Path, optional
+        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    fmt : Format
+        ``--format``: table, json or md on stdout.
+    quiet : bool
+        ``--quiet``: no progress on stderr.
+    """
+    from ulmlpv.experiments.stages import simulate_stage
+    from ulmlpv.report.stages import simulate_markdown, simulate_text
+
+    def body(ctx, loaded):
+        sim = simulate_stage(ctx, loaded)
+        return _rendered(sim.to_dict(), simulate_text(sim.runs, str(sim.simulate.path)), simulate_markdown(sim.runs))
 
     overrides = _with_profiles(set_, profile)
-    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, labels=_profile_labels(overrides, profile))
-    _run_stage_command("simulate", scenario, c, stages.simulate)
+    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet,
+                labels=_profile_labels(overrides, profile))
+    _run_stage_command("simulate", scenario, c, body)
 
 
-@app.command("tune-alpha")
+@app.command("tune-alpha", help="Tune alpha (paper Algorithm 1, a bounded minimiser, or a sweep drawing Fig. 2).")
 def tune_alpha(
     scenario: ScenarioArg,
     method: Annotated[
-        Optional[str], typer.Option("--method", help="algorithm1 | bounded | grid (default: the scenario's)")
+        str | None, typer.Option("--method", help="algorithm1 | bounded | grid (default: the scenario's)")
     ] = None,
     grid: Annotated[bool, typer.Option("--grid", help="plain sweep over tune_alpha.grid (paper Fig. 2)")] = False,
     set_: SetOpt = None,
@@ -387,8 +458,43 @@ def tune_alpha(
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
-    """Tune alpha (paper Algorithm 1, a bounded minimiser, or a sweep drawing Fig. 2)."""
-    from ulmlpv.experiments import stages
+    """``ulmlpv tune-alpha``: :func:`ulmlpv.experiments.tuning.tune_alpha`.
+
+    Parameters
+    ----------
+    scenario : Path
+        The scenario YAML file.
+    method : str, optional
+        ``--method``: algorithm1, bounded or grid instead of ``tune_alpha.method``.
+    grid : bool
+        ``--grid``: the plain sweep over ``tune_alpha.grid`` (wins over ``--method``).
+    jobs : int
+        ``--jobs``: parallel workers.
+    backend : Backend
+        ``--backend``: the parallel engine (process pool or Dask).
+    scheduler : str, optional
+        ``--scheduler``: a Dask scheduler address (default: a local cluster).
+    set_ : list of str, optional
+        ``--set dotted.key=value`` overrides (values parsed as YAML).
+    seed : int, optional
+        ``--seed``: the root seed instead of the scenario's.
+    force : bool
+        ``--force``: recompute, ignore cached artefacts.
+    no_cache : bool
+        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
+    results_dir : Path, optional
+        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    fmt : Format
+        ``--format``: table, json or md on stdout.
+    quiet : bool
+        ``--quiet``: no progress on stderr.
+    """
+    from ulmlpv.experiments.tuning import tune_alpha as run_tune_alpha
+    from ulmlpv.report.tuning import tune_alpha_markdown, tune_alpha_text
+
+    def body(ctx, loaded):
+        r = run_tune_alpha(ctx, loaded)
+        return _rendered(r.to_dict(), tune_alpha_text(r.summary), tune_alpha_markdown(r.summary))
 
     overrides = list(set_ or [])
     if grid:
@@ -396,16 +502,17 @@ def tune_alpha(
     elif method:
         overrides.append(f"tune_alpha.method={method}")
     c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler)
-    _run_stage_command("tune-alpha", scenario, c, stages.tune_alpha)
+    _run_stage_command("tune-alpha", scenario, c, body)
 
 
-@app.command()
+@app.command(help="Compare LPV+ULM with its LPV baselines (tuned if compare.tuned_baselines) and iP on the same "
+                  "profiles; --runs N random profiles, and each drive cycle N times over noise seeds.")
 def compare(
     scenario: ScenarioArg,
-    runs: Annotated[Optional[int], typer.Option("--runs", min=1, help="number of seeded random profiles")] = None,
+    runs: Annotated[int | None, typer.Option("--runs", min=1, help="number of seeded random profiles")] = None,
     profile: ProfileOpt = None,
     fail_below: Annotated[
-        Optional[float], typer.Option("--fail-below", help="exit 1 if the MAE reduction vs LPV-only is below PCT")
+        float | None, typer.Option("--fail-below", help="exit 1 if the MAE reduction vs LPV-only is below PCT")
     ] = None,
     robustness: Annotated[
         bool, typer.Option("--robustness", help="also run the robustness cases (truth plant changed, models fixed)")
@@ -421,9 +528,53 @@ def compare(
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
-    """Compare LPV+ULM with its LPV baselines (tuned if compare.tuned_baselines) and iP on the same profiles;
-    --runs N random profiles, and each drive cycle N times over noise seeds."""
-    from ulmlpv.experiments import stages
+    """``ulmlpv compare``: :func:`ulmlpv.experiments.compare.compare`.
+
+    Parameters
+    ----------
+    scenario : Path
+        The scenario YAML file.
+    runs : int, optional
+        ``--runs``: seeded random profiles (``compare.runs``), and repeats of each drive cycle.
+    profile : list of Path, optional
+        ``--profile``: ``t_s,v_kmh`` CSV files to run on instead of the scenario's profiles.
+    fail_below : float, optional
+        ``--fail-below``: exit 1 when the MAE reduction against LPV-only (%) is below it.
+    robustness : bool
+        ``--robustness``: also run the robustness cases.
+    jobs : int
+        ``--jobs``: parallel workers.
+    backend : Backend
+        ``--backend``: the parallel engine (process pool or Dask).
+    scheduler : str, optional
+        ``--scheduler``: a Dask scheduler address (default: a local cluster).
+    set_ : list of str, optional
+        ``--set dotted.key=value`` overrides (values parsed as YAML).
+    seed : int, optional
+        ``--seed``: the root seed instead of the scenario's.
+    force : bool
+        ``--force``: recompute, ignore cached artefacts.
+    no_cache : bool
+        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
+    results_dir : Path, optional
+        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    fmt : Format
+        ``--format``: table, json or md on stdout.
+    quiet : bool
+        ``--quiet``: no progress on stderr.
+    """
+    from ulmlpv.experiments.compare import compare as run_compare
+    from ulmlpv.report.compare import rich_table, table_text
+    from ulmlpv.report.robustness import robustness_markdown
+
+    def body(ctx, loaded):
+        r = run_compare(ctx, loaded, fail_below=fail_below, robustness=robustness)
+        data = r.to_dict()
+        text, markdown = table_text(data), r.report
+        if r.robustness is not None:
+            text += "\n\n" + robustness_markdown(r.robustness)
+            markdown += "\n\n" + robustness_markdown(r.robustness)
+        return _rendered(data, text, markdown, rich_table(data))
 
     overrides = _with_profiles(set_, profile)
     if profile and runs is None:
@@ -433,10 +584,6 @@ def compare(
         overrides.append(f"compare.runs={runs}")
         labels[f"compare.runs={runs}"] = f"--runs {runs}"
     c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler, labels)
-
-    def body(ctx, loaded):
-        return stages.compare(ctx, loaded, fail_below=fail_below, robustness=robustness)
-
     _run_stage_command("compare", scenario, c, body)
 
 
@@ -445,10 +592,13 @@ def _profile_labels(overrides: list[str], profile: list[Path] | None) -> dict[st
     if not profile:
         return {}
     label = " ".join(f"--profile {p}" for p in profile)
-    return {o: label for o in overrides if o.startswith(("simulation.files=", "simulation.random.count=", "compare.runs=0"))}
+    made = ("simulation.files=", "simulation.random.count=", "compare.runs=0")
+    return {o: label for o in overrides if o.startswith(made)}
 
 
-@app.command("tune-baseline")
+@app.command("tune-baseline", help="Tune each LPV baseline's weights (W_z1 corner, W_z2 level) for its own MAE under "
+                                   "a pedal-activity cap, on the tuning profiles (tune_baseline section); every grid "
+                                   "point a cached synthesis.")
 def tune_baseline(
     scenario: ScenarioArg,
     set_: SetOpt = None,
@@ -462,19 +612,46 @@ def tune_baseline(
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
-    """Tune each LPV baseline's weights (W_z1 corner, W_z2 level) for its own MAE under a pedal-activity cap,
-    on the tuning profiles (tune_baseline section); every grid point a cached synthesis."""
-    c = _Common(list(set_ or []), seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler)
+    """``ulmlpv tune-baseline``: :func:`ulmlpv.experiments.baselines.tune_baseline`.
+
+    Parameters
+    ----------
+    scenario : Path
+        The scenario YAML file.
+    jobs : int
+        ``--jobs``: parallel workers.
+    backend : Backend
+        ``--backend``: the parallel engine (process pool or Dask).
+    scheduler : str, optional
+        ``--scheduler``: a Dask scheduler address (default: a local cluster).
+    set_ : list of str, optional
+        ``--set dotted.key=value`` overrides (values parsed as YAML).
+    seed : int, optional
+        ``--seed``: the root seed instead of the scenario's.
+    force : bool
+        ``--force``: recompute, ignore cached artefacts.
+    no_cache : bool
+        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
+    results_dir : Path, optional
+        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    fmt : Format
+        ``--format``: table, json or md on stdout.
+    quiet : bool
+        ``--quiet``: no progress on stderr.
+    """
+    from ulmlpv.experiments.baselines import tune_baseline as run_tune_baseline
+    from ulmlpv.report.tuning import tune_baseline_markdown, tune_baseline_text
 
     def body(ctx, loaded):
-        from ulmlpv.experiments.baselines import tune_baseline as run_tune
+        r = run_tune_baseline(ctx, loaded)
+        return _rendered(r.to_dict(), tune_baseline_text(r.summary), tune_baseline_markdown(r.summary))
 
-        return run_tune(ctx, loaded)
-
+    c = _Common(list(set_ or []), seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler)
     _run_stage_command("tune-baseline", scenario, c, body)
 
 
 def _with_profiles(set_: list[str] | None, profile: list[Path] | None) -> list[str]:
+    """The overrides of ``--profile``: the files as ``simulation.files``, no random profiles."""
     out = list(set_ or [])
     if profile:
         out.append("simulation.files=" + json.dumps([str(p) for p in profile]))
@@ -483,14 +660,26 @@ def _with_profiles(set_: list[str] | None, profile: list[Path] | None) -> list[s
 
 
 # ----------------------------------------------------------------------------- config
-@config_app.command("show")
+@config_app.command("show", help="Print the fully resolved scenario (defaults, extends and overrides applied).")
 def config_show(
     scenario: ScenarioArg,
     set_: SetOpt = None,
     seed: SeedOpt = None,
     fmt: Annotated[str, typer.Option("--format", help="yaml | json")] = "yaml",
 ):
-    """Print the fully resolved scenario (defaults, extends and overrides applied)."""
+    """``ulmlpv config show``.
+
+    Parameters
+    ----------
+    scenario : Path
+        The scenario YAML file.
+    set_ : list of str, optional
+        ``--set dotted.key=value`` overrides.
+    seed : int, optional
+        ``--seed``: the root seed instead of the scenario's.
+    fmt : str
+        ``--format``: yaml or json.
+    """
     from ulmlpv.config.loader import load_scenario
 
     overrides = list(set_ or []) + ([f"seed={seed}"] if seed is not None else [])
@@ -524,9 +713,19 @@ def _cache(results_dir: Path | None, fmt: Format = Format.table):
     return Cache(root / "cache", required=STAGE_FILES)
 
 
-@cache_app.command("ls")
+@cache_app.command("ls", help="List cache entries: stage, key, created, size.")
 def cache_ls(results_dir: ResultsOpt = None, fmt: FormatOpt = Format.table):
-    """List cache entries: stage, key, created, size."""
+    """``ulmlpv cache ls``.
+
+    Parameters
+    ----------
+    results_dir : Path, optional
+        ``--results-dir``: the results folder whose cache to list.
+    fmt : Format
+        ``--format``: a table, or JSON.
+    """
+    from ulmlpv.report.stages import columns
+
     entries = _cache(results_dir, fmt).entries()
     rows = []
     for e in entries:
@@ -536,27 +735,29 @@ def cache_ls(results_dir: ResultsOpt = None, fmt: FormatOpt = Format.table):
     if fmt is Format.json:
         print(json.dumps({"status": "ok", "entries": rows}))
     else:
-        print(_columns(["stage", "key", "created", "bytes"],
+        print(columns(["stage", "key", "created", "bytes"],
                        [[r["stage"], r["key"][:12], r["created"] or "?", r["bytes"]] for r in rows]))
         print(f"{len(rows)} entries", file=sys.stderr)
 
 
-def _columns(header: list[str], rows: list[list]) -> str:
-    """A plain-text table: every column as wide as its widest cell; numbers right-aligned."""
-    cells = [header] + [[str(c) for c in r] for r in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
-    numeric = [bool(rows) and all(isinstance(r[i], (int, float)) for r in rows) for i in range(len(header))]
-    return "\n".join("  ".join(c.rjust(w) if num else c.ljust(w) for c, w, num in zip(r, widths, numeric)).rstrip()
-                     for r in cells)
-
-
-@cache_app.command("verify")
+@cache_app.command("verify", help="Re-hash every entry against its meta.json and the files its stage writes "
+                                   "(exit 1 if any are corrupt).")
 def cache_verify(
     results_dir: ResultsOpt = None,
     fmt: FormatOpt = Format.table,
     remove: Annotated[bool, typer.Option("--remove", help="move corrupt entries aside")] = False,
 ):
-    """Re-hash every entry against its meta.json and the files its stage writes (exit 1 if any are corrupt)."""
+    """``ulmlpv cache verify``.
+
+    Parameters
+    ----------
+    results_dir : Path, optional
+        ``--results-dir``: the results folder whose cache to verify.
+    fmt : Format
+        ``--format``: a summary, or JSON.
+    remove : bool
+        ``--remove``: move the corrupt entries aside (``cache/.corrupt``).
+    """
     cache = _cache(results_dir, fmt)
     rep = cache.verify()
     if remove:
@@ -585,15 +786,25 @@ def cache_verify(
         raise typer.Exit(1)
 
 
-@cache_app.command("clear")
+@cache_app.command("clear", help="Remove cache entries (all, or one stage's); entries a running command uses are kept.")
 def cache_clear(
     results_dir: ResultsOpt = None,
     stage: Annotated[
-        Optional[str], typer.Option("--stage", help="only this stage's entries (synth: both syntheses)")
+        str | None, typer.Option("--stage", help="only this stage's entries (synth: both syntheses)")
     ] = None,
     fmt: FormatOpt = Format.table,
 ):
-    """Remove cache entries (all, or one stage's); entries a running command uses are kept."""
+    """``ulmlpv cache clear``.
+
+    Parameters
+    ----------
+    results_dir : Path, optional
+        ``--results-dir``: the results folder whose cache to clear.
+    stage : str, optional
+        ``--stage``: only this stage's entries (:func:`ulmlpv.experiments.artefacts.stages_matching`).
+    fmt : Format
+        ``--format``: a line, or JSON.
+    """
     from ulmlpv.experiments.artefacts import STAGE_FILES, stages_matching
 
     stages = None
@@ -611,6 +822,13 @@ def cache_clear(
 
 
 def version_callback(value: bool):
+    """``--version``: print the version and exit.
+
+    Parameters
+    ----------
+    value : bool
+        Whether ``--version`` was given.
+    """
     if value:
         print(f"ulmlpv {__version__}")
         raise typer.Exit()
@@ -651,21 +869,18 @@ def main() -> None:
         if as_json:
             print(json.dumps({"status": "error", "exit_code": EXIT_INTERRUPTED, "error": "interrupted"}))
         sys.exit(EXIT_INTERRUPTED)
-    except Exception as exc:
-        if not _is_click_error(exc):
-            raise
-        exc.show()  # --runs 0, --jobs 0, an unknown option, ...: usage on stderr as click prints it
-        if as_json:
-            print(json.dumps({"status": "error", "exit_code": exc.exit_code, "error": exc.format_message()}))
-        sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         if as_json:
             print(json.dumps({"status": "error", "exit_code": EXIT_INTERRUPTED, "error": "interrupted"}))
         sys.exit(EXIT_INTERRUPTED)
-    except SystemExit:
-        raise
-    except Exception as exc:  # last resort: never a traceback on the terminal
+    except Exception as exc:
+        if _is_click_error(exc):
+            exc.show()  # --runs 0, --jobs 0, an unknown option, ...: usage on stderr as click prints it
+            if as_json:
+                print(json.dumps({"status": "error", "exit_code": exc.exit_code, "error": exc.format_message()}))
+            sys.exit(exc.exit_code)
+        # last resort: never a traceback on the terminal
         print(f"error: internal error ({type(exc).__name__}: {exc})", file=sys.stderr)
         if as_json:
             print(json.dumps({"status": "error", "exit_code": EXIT_INTERNAL, "error": f"internal error: {exc}"}))

@@ -28,7 +28,9 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from pydantic import ValidationError
 
+from ulmlpv.config.schema import Scenario
 from ulmlpv.errors import ConfigError
 
 MAX_FILE_BYTES = 1_000_000
@@ -105,7 +107,8 @@ def _read_text(path: Path) -> str:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
-        raise ConfigError(f"{path}:{line}: not valid UTF-8 (byte 0x{data[exc.start]:02x} at offset {exc.start})") from None
+        raise ConfigError(f"{path}:{line}: not valid UTF-8 (byte 0x{data[exc.start]:02x} "
+                          f"at offset {exc.start})") from None
 
 
 class _GuardedSafeLoader(yaml.SafeLoader):
@@ -195,6 +198,13 @@ def parse_yaml(text: str, name: str) -> tuple[Any, dict[tuple, Source]]:
     a key given twice in one mapping is an error (PyYAML would silently keep the
     last). The node graph is walked once, before construction (which rewrites
     merge keys in place), to record the line of every key.
+
+    Parameters
+    ----------
+    text : str
+        The YAML document.
+    name : str
+        The file name (or ``--set``) for messages and sources.
     """
     lines: dict[tuple, Source] = {}
 
@@ -383,7 +393,13 @@ def _kind(v: Any) -> str:
 
 # --------------------------------------------------------------------------- overrides
 def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
-    """Parse ``dotted.key=value``; the value is YAML (``alpha=5``, ``files=[a.csv]``)."""
+    """Parse ``dotted.key=value``; the value is YAML (``alpha=5``, ``files=[a.csv]``).
+
+    Parameters
+    ----------
+    text : str
+        One ``--set`` argument.
+    """
     if "=" not in text:
         raise ConfigError(f"--set {text!r}: expected dotted.key=value")
     key, _, value = text.partition("=")
@@ -402,9 +418,19 @@ def parse_override(text: str) -> tuple[tuple[str, ...], Any]:
 
 
 def apply_override(data: dict, parts: tuple[str, ...], value: Any, raw: str) -> None:
-    """Set ``data[parts] = value``. Unknown keys are caught by validation afterwards."""
-    from ulmlpv.config.schema import Scenario
+    """Set ``data[parts] = value``. Unknown keys are caught by validation afterwards.
 
+    Parameters
+    ----------
+    data : dict
+        The merged scenario mapping (changed in place).
+    parts : tuple of str
+        The dotted key's parts.
+    value : Any
+        The parsed value.
+    raw : str
+        The ``--set`` argument as typed, for messages.
+    """
     model: Any = Scenario
     node = data
     for i, p in enumerate(parts):
@@ -476,6 +502,17 @@ def resolve_paths(data: dict, sources: dict[tuple, Source], override_src: dict[t
     A value set by an override is relative to ``cwd`` (default: the working directory);
     a value from a file is relative to that file's folder. Names without a ``.csv``
     suffix in ``simulation.files`` are shipped drive cycles and stay names.
+
+    Parameters
+    ----------
+    data : dict
+        The merged scenario mapping (changed in place).
+    sources : dict
+        Key path -> the :class:`Source` (file, line) that set it.
+    override_src : dict
+        Key path -> the override that set it.
+    cwd : str, optional
+        The folder relative override paths start from.
     """
     cwd = cwd or os.getcwd()
 
@@ -526,10 +563,6 @@ def load_scenario(
     ConfigError
         For any problem, with file, line, key path, expected and found.
     """
-    from pydantic import ValidationError
-
-    from ulmlpv.config.schema import Scenario
-
     p = Path(path)
     files: list[Path] = []
     data, sources = _load_mapping(p, 0, config_dir or default_config_dir(), files)
@@ -553,7 +586,15 @@ def load_scenario(
 
 
 def section(scenario, dotted: str) -> Any:
-    """The JSON-able value of one section (``"ulm"``, ``"simulation.controller_dt"``)."""
+    """The JSON-able value of one section (``"ulm"``, ``"simulation.controller_dt"``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The validated scenario.
+    dotted : str
+        A section or a dotted key (a :data:`~ulmlpv.config.schema.STAGE_SECTIONS` entry).
+    """
     node: Any = scenario.model_dump(mode="json")
     for part in dotted.split("."):
         node = node[part]

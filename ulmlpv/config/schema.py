@@ -18,6 +18,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ulmlpv.errors import ConfigError
+
 SCHEMA_VERSION = 1
 
 PositiveTime = Annotated[float, Field(gt=0.0, le=1.0e4)]
@@ -181,6 +183,40 @@ class WeightsConfig(_Strict):
     W_grade: TransferFunction = TransferFunction(num=[0.0], den=[1.0])
     W_na: TransferFunction = TransferFunction(num=[0.05], den=[1.0])
 
+    def check_shapes(self) -> None:
+        """The shapes docs/design.md §5 requires beyond each weight being proper: W_ref of relative
+        degree >= :data:`MIN_REF_RELATIVE_DEGREE` (so that a_ref and the jerk exist), and the
+        weights of :data:`STATIC_WEIGHTS` static gains.
+
+        Raises
+        ------
+        ConfigError
+            (exit 2) naming the weight.
+        """
+        if _relative_degree(self.W_ref) < MIN_REF_RELATIVE_DEGREE:
+            raise ConfigError(
+                "design.weights.W_ref: relative degree must be >= 3 so that a_ref and the jerk exist",
+                hint="for example num: [1], den: [0.125, 0.75, 1.5, 1] = 1/(0.5 s + 1)^3",
+            )
+        for name in STATIC_WEIGHTS:
+            if len(_strip(getattr(self, name).den)) > 1:
+                raise ConfigError(f"design.weights.{name}: must be a static gain (num: [k], den: [1])")
+
+
+#: W_ref's least relative degree: v_ref, a_ref and the jerk come out of its states.
+MIN_REF_RELATIVE_DEGREE = 3
+#: The weights that must be static gains (the generalised plant has no states for them).
+STATIC_WEIGHTS = ("W_d", "W_unomref", "W_ydotref", "W_grade", "W_na")
+#: The relative degree of a zero weight (it has no output at all).
+ZERO_WEIGHT_DEGREE = 10**6
+
+
+def _relative_degree(tf: TransferFunction) -> int:
+    """deg den - deg num of a weight; :data:`ZERO_WEIGHT_DEGREE` for a zero numerator."""
+    if all(c == 0.0 for c in tf.num):
+        return ZERO_WEIGHT_DEGREE
+    return len(_strip(tf.den)) - len(_strip(tf.num))
+
 
 class DesignConfig(_Strict):
     """Generalised plant and scheduling box. Read by: synth."""
@@ -315,7 +351,8 @@ class TuneBaselineConfig(_Strict):
         None, gt=0.0, le=1.0e4, description="%/s; None = LPV+ULM's own pedal activity on the tuning runs"
     )
     runs: int = Field(5, ge=1, le=1000, description="tuning random profiles")
-    seed: int = Field(424242, ge=0, le=2**63 - 1, description="root seed of the tuning profiles (not the scenario's seed)")
+    seed: int = Field(424242, ge=0, le=2**63 - 1,
+                      description="root seed of the tuning profiles (not the scenario's seed)")
     ulm_alphas: list[float] = Field(
         default_factory=list, max_length=20, description="extra alphas for LPV+ULM's effort curve (Pareto figure)"
     )

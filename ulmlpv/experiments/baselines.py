@@ -21,36 +21,72 @@ for the effort (Pareto) picture.
 
 from __future__ import annotations
 
-import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ulmlpv.errors import NumericalError
-from ulmlpv.experiments.runs import Context
+from ulmlpv.config.loader import LoadedScenario
+from ulmlpv.config.schema import Scenario, TransferFunction
+from ulmlpv.errors import ConfigError, NumericalError
+from ulmlpv.experiments.build import DESIGN_OF
+from ulmlpv.experiments.cache import cache_key
+from ulmlpv.experiments.parallel import run_tasks
+from ulmlpv.experiments.profiles import RandomSpec, compare_scenario, profile_specs, with_random_count
+from ulmlpv.experiments.runs import Context, StageOutcome, StageResult
+from ulmlpv.experiments.stages import SYNTH_STAGES, identify, stage_config, synth_config, synth_stage
+from ulmlpv.experiments.tasks import simulate_task, tasks_for
+from ulmlpv.io import to_jsonable, write_json
+from ulmlpv.report.figures import pareto_figure
 
-TUNABLE = ("lpv_only", "lpv_ff", "lpv_2dof")
+#: W_z1's high-frequency gain and its DC gain over it (the corner k moves, these stay).
+Z1_HF_GAIN = 0.5
+Z1_DC_OVER_CORNER = 100.0
 
 
 def z1_weight(k: float) -> dict:
-    """W_z1 = (0.5 s + k)/(s + k/100): high-frequency gain 0.5, DC gain 100, corner near k rad/s."""
-    return {"num": [0.5, float(k)], "den": [1.0, float(k) / 100.0]}
+    """W_z1 = (0.5 s + k)/(s + k/100): high-frequency gain 0.5, DC gain 100, corner near k rad/s.
+
+    Parameters
+    ----------
+    k : float
+        The corner (rad/s).
+    """
+    return {"num": [Z1_HF_GAIN, float(k)], "den": [1.0, float(k) / Z1_DC_OVER_CORNER]}
 
 
 def z2_weight(level: float) -> dict:
+    """W_z2 = level, a static weight on u_LPV.
+
+    Parameters
+    ----------
+    level : float
+        The weight's gain (1/%).
+    """
     return {"num": [float(level)], "den": [1.0]}
 
 
 def grid_points(t) -> list[dict]:
-    """The tuning grid as (k, level) dicts, in a fixed order."""
+    """The tuning grid as (k, level) dicts, in a fixed order.
+
+    Parameters
+    ----------
+    t : TuneBaselineConfig
+        The ``tune_baseline`` section (``z1_corner``, ``z2_level``).
+    """
     return [{"z1_corner": float(k), "z2_level": float(lv)} for k in t.z1_corner for lv in t.z2_level]
 
 
-def loaded_with_weights(loaded, point: dict):
-    """The scenario with W_z1, W_z2 of a grid point (everything else unchanged)."""
-    from ulmlpv.config.loader import LoadedScenario
-    from ulmlpv.config.schema import TransferFunction
+def loaded_with_weights(loaded: LoadedScenario, point: dict) -> LoadedScenario:
+    """The scenario with W_z1, W_z2 of a grid point (everything else unchanged).
 
+    Parameters
+    ----------
+    loaded : LoadedScenario
+        The scenario.
+    point : dict
+        A grid point ``{z1_corner, z2_level}``.
+    """
     sc = loaded.scenario
     w = sc.design.weights.model_copy(update={"W_z1": TransferFunction(**z1_weight(point["z1_corner"])),
                                              "W_z2": TransferFunction(**z2_weight(point["z2_level"]))})
@@ -58,39 +94,69 @@ def loaded_with_weights(loaded, point: dict):
     return LoadedScenario(sc, loaded.path, loaded.raw, loaded.overrides, loaded.sources)
 
 
-def loaded_with_alpha(loaded, alpha: float):
-    from ulmlpv.config.loader import LoadedScenario
+def loaded_with_alpha(loaded: LoadedScenario, alpha: float) -> LoadedScenario:
+    """The scenario with another ``ulm.alpha`` (everything else unchanged).
 
+    Parameters
+    ----------
+    loaded : LoadedScenario
+        The scenario.
+    alpha : float
+        The new alpha (m/s^2 per full pedal).
+    """
     sc = loaded.scenario
     sc = sc.model_copy(update={"ulm": sc.ulm.model_copy(update={"alpha": float(alpha)})})
     return LoadedScenario(sc, loaded.path, loaded.raw, loaded.overrides, loaded.sources)
 
 
-def tuning_scenario(sc):
+def tuning_scenario(sc: Scenario) -> Scenario:
     """The scenario the tuning runs on: tune_baseline.runs random profiles from tune_baseline.seed.
 
     The copy's ``tune_baseline.seed`` holds the evaluation seed (the two seeds swap places), so it
     stays a valid scenario (they must differ) and nothing in it points back at the evaluation runs.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The evaluation scenario.
     """
     t = sc.tune_baseline
-    sim = sc.simulation.model_copy(update={"random": sc.simulation.random.model_copy(update={"count": t.runs}),
-                                           "files": []})
+    sim = with_random_count(sc, t.runs, []).simulation
     return sc.model_copy(update={"seed": t.seed, "simulation": sim,
                                  "tune_baseline": t.model_copy(update={"seed": sc.seed})})
 
 
 def design_structures(controllers) -> tuple[str, ...]:
-    from ulmlpv.experiments.build import DESIGN_OF
+    """The design structures (syntheses) the controllers run on, each once, in order.
 
+    Parameters
+    ----------
+    controllers : iterable of str
+        LPV controller names (keys of :data:`ulmlpv.experiments.build.DESIGN_OF`).
+    """
     return tuple(dict.fromkeys(DESIGN_OF[c] for c in controllers))
 
 
 def choose(points: list[dict], controller: str, cap: float) -> dict:
     """The admissible point of least MAE for one controller (see the module docstring).
 
-    ``points[i][controller]`` holds ``mae``, ``pedal_activity``, ``ok`` (verified synthesis and
-    no diverged or oscillating run). Returns the chosen point with ``cap_met``; when no point
-    meets the cap, the admissible point of least pedal activity, with ``cap_met`` False.
+    When no point meets the cap, the admissible point of least pedal activity, with
+    ``cap_met`` False.
+
+    Parameters
+    ----------
+    points : list of dict
+        Grid points; ``points[i][controller]`` holds ``mae``, ``pedal_activity``, ``ok``
+        (verified synthesis and no diverged or oscillating run).
+    controller : str
+        The baseline.
+    cap : float
+        The pedal-activity cap (%/s).
+
+    Returns
+    -------
+    dict
+        The chosen point with ``cap_met``.
     """
     ok = [p for p in points if p.get(controller) and p[controller]["ok"]]
     if not ok:
@@ -104,17 +170,10 @@ def choose(points: list[dict], controller: str, cap: float) -> dict:
     return {**best, "cap_met": False}
 
 
-def _evaluate(ctx: Context, loaded_sc, ident, synth_paths: dict, names: list[str]) -> dict:
+def _evaluate(ctx: Context, loaded_sc: Scenario, nominal: Path, synth_paths: dict, names: list[str]) -> dict:
     """Mean MAE, pedal activity and switches of each controller on the tuning runs."""
-    from ulmlpv.experiments import build
-    from ulmlpv.experiments.parallel import run_tasks
-    from ulmlpv.experiments.stages import simulate_task
-
     sc = tuning_scenario(loaded_sc)
-    specs = build.profile_specs(sc)
-    sc_json = sc.model_dump(mode="json")
-    tasks = [(sc_json, str(ident.path / "nominal.json"), synth_paths, n, sp, build.noise_seed(sp), False)
-             for sp in specs for n in names]
+    tasks = tasks_for(sc, nominal, synth_paths, names, profile_specs(sc))
     runs = run_tasks(simulate_task, tasks, backend=ctx.backend, jobs=ctx.jobs, scheduler=ctx.scheduler,
                      label="tune-baseline", quiet=True)
     out = {}
@@ -133,10 +192,6 @@ def _evaluate(ctx: Context, loaded_sc, ident, synth_paths: dict, names: list[str
 
 def _synth_task(task):
     """Worker: one cached synthesis (the cache's per-key lock makes concurrent writers safe)."""
-    from ulmlpv.config.loader import LoadedScenario
-    from ulmlpv.config.schema import Scenario
-    from ulmlpv.experiments.stages import synth_stage
-
     results_dir, force, sc_json, path, name = task
     ctx = Context(Path(results_dir), force=force, quiet=True)
     loaded = LoadedScenario(Scenario.model_validate(sc_json), Path(path), {})
@@ -150,15 +205,21 @@ def _synth_task(task):
 def presynthesise(ctx: Context, jobs: list[tuple]) -> Context:
     """Compute the uncached designs of ``[(loaded, name), ...]`` on ``ctx.jobs`` workers.
 
-    Returns the context to publish and read them with afterwards (``force`` then off, so that
-    what was just computed is not computed again). Serial when the cache is off.
+    Serial when the cache is off.
+
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how (``jobs`` workers).
+    jobs : list of (LoadedScenario, str)
+        Scenario and design structure of each design.
+
+    Returns
+    -------
+    Context
+        The context to publish and read the designs with afterwards (``force`` then off, so
+        that what was just computed is not computed again).
     """
-    from dataclasses import replace
-
-    from ulmlpv.experiments.cache import cache_key
-    from ulmlpv.experiments.parallel import run_tasks
-    from ulmlpv.experiments.stages import SYNTH_STAGES, identify, synth_config
-
     if not ctx.use_cache or ctx.jobs <= 1 or not jobs:
         return ctx
     ident = identify(ctx, jobs[0][0])
@@ -173,17 +234,29 @@ def presynthesise(ctx: Context, jobs: list[tuple]) -> Context:
     return replace(ctx, force=False, outcomes=ctx.outcomes) if ctx.force else ctx
 
 
-def tune_baseline_stage(ctx: Context, loaded):
-    """Run (or reuse) the tuning; returns (identify outcome, stage outcome)."""
-    from ulmlpv.experiments import build
-    from ulmlpv.experiments.stages import identify, synth_stage
-    from ulmlpv.io import to_jsonable, write_json
+def tune_baseline_stage(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
+    """Run (or reuse) the tuning of the module docstring.
 
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The evaluation scenario.
+
+    Raises
+    ------
+    ConfigError
+        The tuning profiles overlap the evaluation profiles.
+    NumericalError
+        LPV+ULM fails on the tuning runs, or no grid point works for a baseline.
+    """
     sc = loaded.scenario
     t = sc.tune_baseline
     controllers = list(t.controllers)
     structures = design_structures(controllers)
     ident = identify(ctx, loaded)
+    nominal = ident.path / "nominal.json"
     _check_disjoint(sc)
     alphas = list(dict.fromkeys([float(sc.ulm.alpha), *map(float, t.ulm_alphas)]))
     sctx = presynthesise(ctx, [(loaded_with_weights(loaded, pt), s) for pt in grid_points(t) for s in structures]
@@ -194,7 +267,7 @@ def tune_baseline_stage(ctx: Context, loaded):
         entry = {**pt, "synth": {}}
         for s in structures:
             try:
-                _, syn = synth_stage(sctx, lp, names=(s,))
+                syn = synth_stage(sctx, lp, names=(s,))
             except NumericalError as exc:
                 entry["synth"][s] = {"verified": False, "note": exc.message}
                 continue
@@ -205,7 +278,7 @@ def tune_baseline_stage(ctx: Context, loaded):
     ulm_designs = {}
     for a in alphas:
         try:
-            _, syn = synth_stage(sctx, loaded_with_alpha(loaded, a), names=("lpv_ulm",))
+            syn = synth_stage(sctx, loaded_with_alpha(loaded, a), names=("lpv_ulm",))
         except NumericalError as exc:
             ulm_designs[a] = {"note": exc.message}
             continue
@@ -218,7 +291,7 @@ def tune_baseline_stage(ctx: Context, loaded):
             if "path" not in d:
                 ulm_curve.append({"alpha": a, "ok": False, "note": d["note"]})
                 continue
-            ev = _evaluate(ctx, loaded_with_alpha(loaded, a).scenario, ident, {"lpv_ulm": d["path"]}, ["lpv_ulm"])
+            ev = _evaluate(ctx, loaded_with_alpha(loaded, a).scenario, nominal, {"lpv_ulm": d["path"]}, ["lpv_ulm"])
             ulm_curve.append({"alpha": a, **ev["lpv_ulm"]})
         ref = ulm_curve[0]
         if not ref["ok"]:
@@ -227,10 +300,10 @@ def tune_baseline_stage(ctx: Context, loaded):
         cap = float(t.pedal_cap) if t.pedal_cap is not None else float(ref["pedal_activity"])
         for p in points:
             paths = {s: v["path"] for s, v in p["synth"].items() if v.get("verified")}
-            names = [c for c in controllers if build.DESIGN_OF[c] in paths]
-            ev = _evaluate(ctx, sc, ident, paths, names) if names else {}
+            names = [c for c in controllers if DESIGN_OF[c] in paths]
+            ev = _evaluate(ctx, sc, nominal, paths, names) if names else {}
             for c in controllers:
-                syn_ok = build.DESIGN_OF[c] in paths
+                syn_ok = DESIGN_OF[c] in paths
                 p[c] = ev.get(c, {"ok": False, "mae": None, "pedal_activity": None, "switches": None,
                                   "note": "synthesis failed or not verified"})
                 p[c]["ok"] = bool(p[c]["ok"] and syn_ok)
@@ -255,22 +328,23 @@ def tune_baseline_stage(ctx: Context, loaded):
 
         summary = to_jsonable(summary)
         write_json(folder / "tune_baseline.json", summary)
-        from ulmlpv.experiments.figures import pareto_figure
-
         pareto_figure(folder / "pareto.png", summary, title=f"{sc.name}: MAE against pedal activity "
                       f"({t.runs} tuning runs, seed {t.seed})")
         return summary
 
-    out = ctx.run_stage("tune-baseline", tuning_config(loaded), write, upstream=upstream)
-    return ident, out
+    return ctx.run_stage("tune-baseline", tuning_config(loaded), write, upstream=upstream)
 
 
-def tuning_config(loaded) -> dict:
+def tuning_config(loaded: LoadedScenario) -> dict:
     """The tuning's cache-key input: its sections, with the simulation section as the tuning runs use
     it (no drive-cycle files, tune_baseline.runs profiles, no controller list), so that a compare
-    with other evaluation profiles or controllers reuses the tuning."""
-    from ulmlpv.experiments.stages import stage_config
+    with other evaluation profiles or controllers reuses the tuning.
 
+    Parameters
+    ----------
+    loaded : LoadedScenario
+        The evaluation scenario.
+    """
     cfg = stage_config(loaded, "tune-baseline")
     sim = tuning_scenario(loaded.scenario).simulation.model_dump(mode="json")
     sim.pop("controllers", None)
@@ -278,50 +352,40 @@ def tuning_config(loaded) -> dict:
     return cfg
 
 
-def _check_disjoint(sc) -> None:
+def _check_disjoint(sc: Scenario) -> None:
     """The tuning profiles share no seed with the evaluation profiles."""
-    from ulmlpv.experiments import build
-    from ulmlpv.experiments.compare import _scenario_for_compare
-    from ulmlpv.errors import ConfigError
-
-    ev = {s[2] for s in build.profile_specs(_scenario_for_compare(sc)) if s[0] == "random"}
-    tu = {s[2] for s in build.profile_specs(tuning_scenario(sc)) if s[0] == "random"}
+    ev = {s.profile_seed for s in profile_specs(compare_scenario(sc)) if isinstance(s, RandomSpec)}
+    tu = {s.profile_seed for s in profile_specs(tuning_scenario(sc)) if isinstance(s, RandomSpec)}
     if ev & tu:
         raise ConfigError("tune_baseline.seed: the tuning profiles overlap the evaluation profiles",
                           hint="choose another tune_baseline.seed")
 
 
-def tuned_loaded(loaded, tuned_summary: dict, controller: str):
-    """The scenario with the weights tune-baseline chose for ``controller``."""
+def tuned_loaded(loaded: LoadedScenario, tuned_summary: dict, controller: str) -> LoadedScenario:
+    """The scenario with the weights tune-baseline chose for ``controller``.
+
+    Parameters
+    ----------
+    loaded : LoadedScenario
+        The evaluation scenario.
+    tuned_summary : dict
+        The tune-baseline summary (its ``chosen`` points).
+    controller : str
+        The baseline.
+    """
     c = tuned_summary["chosen"][controller]
     return loaded_with_weights(loaded, {"z1_corner": c["z1_corner"], "z2_level": c["z2_level"]})
 
 
-def tune_baseline(ctx: Context, loaded) -> dict:
-    """The CLI command: run the tuning and print the grid and the choice per baseline."""
-    _, out = tune_baseline_stage(ctx, loaded)
-    s = dict(out.summary)
-    ctrl = list(s["chosen"])
-    rows = [f"{'k':>6} {'W_z2':>7} " + "".join(f"{c + ' MAE':>14}{'PA %/s':>8}" for c in ctrl)]
-    for p in s["points"]:
-        cells = "".join(f"{p[c]['mae']:>14.4f}{p[c]['pedal_activity']:>8.0f}" if p[c]["ok"] else f"{'failed':>22}"
-                        for c in ctrl)
-        rows.append(f"{p['z1_corner']:>6g} {p['z2_level']:>7g} {cells}")
-    rows.append("")
-    for r in s["lpv_ulm"]:
-        rows.append(f"lpv_ulm alpha {r['alpha']:g}: " + (f"MAE {r['mae']:.4f}, PA {r['pedal_activity']:.0f} %/s"
-                                                         if r["ok"] else f"failed ({r.get('note')})"))
-    rows.append(f"pedal cap {s['pedal_cap']:.1f} %/s ({s['pedal_cap_source']}); {s['tuning_runs']} tuning runs, "
-                f"seed {s['tuning_seed']}")
-    for c, v in s["chosen"].items():
-        rows.append(f"chosen for {c}: k = {v['z1_corner']:g}, W_z2 = {v['z2_level']:g} (MAE {v['mae']:.4f}, "
-                    f"PA {v['pedal_activity']:.0f} %/s{'' if v['cap_met'] else ', NO point met the cap'})")
-    s["text"] = "\n".join(rows)
-    md = ["| k | W_z2 | " + " | ".join(f"{c} MAE (m/s) / PA (%/s)" for c in ctrl) + " |",
-          "|---|---|" + "---|" * len(ctrl)]
-    for p in s["points"]:
-        md.append(f"| {p['z1_corner']:g} | {p['z2_level']:g} | " + " | ".join(
-            f"{p[c]['mae']:.4f} / {p[c]['pedal_activity']:.0f}" if p[c]["ok"] else "failed" for c in ctrl) + " |")
-    s["markdown"] = "\n".join(md) + "\n\n" + "\n".join(rows[-len(s["chosen"]) - 1:])
-    s["artefacts"] = str(out.path)
-    return s
+def tune_baseline(ctx: Context, loaded: LoadedScenario) -> StageResult:
+    """``ulmlpv tune-baseline``: run (or reuse) the tuning.
+
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The evaluation scenario.
+    """
+    out = tune_baseline_stage(ctx, loaded)
+    return StageResult.of(out)

@@ -1,7 +1,7 @@
 """The closed-loop runs of a stage, batched where the plant allows it.
 
-A stage's runs are tasks ``(scenario JSON, nominal path, synth folders, controller,
-profile spec, noise seed, keep series)`` (see :func:`ulmlpv.experiments.stages.simulate_task`).
+A stage's runs are :class:`~ulmlpv.experiments.tasks.SimTask` values (see
+:func:`ulmlpv.experiments.tasks.simulate_task`).
 On the built-in vehicle with the local backend, the runs of one controller go through
 :func:`ulmlpv.simulation.simulate_batch` in chunks: the scenario is validated, the designs
 loaded and the controller packed once per chunk instead of once per run, and the chunks are
@@ -15,33 +15,46 @@ noise seed), and the batched loop is the same compiled code as a single run (tes
 from __future__ import annotations
 
 import time
-from typing import Sequence
+from collections.abc import Sequence
+
+import numba
+
+from ulmlpv.experiments.build import build_vehicle
+from ulmlpv.experiments.parallel import run_tasks
+from ulmlpv.experiments.profiles import make_profile
+from ulmlpv.experiments.tasks import SimTask, simulate_task, summarise_run, task_setup
+from ulmlpv.simulation.closed_loop import simulate_batch
 
 #: Runs per chunk at most: one set-up serves them all, and the logged arrays of a chunk stay
 #: small (16 x 120 s x 100 Hz x 18 columns = 28 MB).
 CHUNK = 16
 
 
-def run_simulations(tasks: Sequence[tuple], *, backend: str = "process", jobs: int = 1,
+def run_simulations(tasks: Sequence[SimTask], *, backend: str = "process", jobs: int = 1,
                     scheduler: str | None = None, label: str = "runs", quiet: bool = False) -> list[dict]:
     """Summaries of ``tasks``, in task order, batched where possible.
 
     Parameters
     ----------
-    tasks : sequence of tuple
-        :func:`~ulmlpv.experiments.stages.simulate_task` tasks.
-    backend, jobs, scheduler, label, quiet
-        As :func:`~ulmlpv.experiments.parallel.run_tasks`; with the local backend and the
-        built-in vehicle the chunks (not the single runs) are spread over ``jobs`` workers.
+    tasks : sequence of SimTask
+        The runs.
+    backend : {"process", "dask"}
+        The parallel engine (:func:`~ulmlpv.experiments.parallel.run_tasks`); batching needs "process".
+    jobs : int
+        Worker processes; with the local backend and the built-in vehicle the chunks (not
+        the single runs) are spread over them.
+    scheduler : str, optional
+        Dask scheduler address (``tcp://host:port``).
+    label : str
+        Name of the progress line.
+    quiet : bool
+        No progress on stderr.
 
     Returns
     -------
     list of dict
-        One :func:`~ulmlpv.experiments.stages.summarise_run` summary per task.
+        One :func:`~ulmlpv.experiments.tasks.summarise_run` summary per task.
     """
-    from ulmlpv.experiments.parallel import run_tasks
-    from ulmlpv.experiments.stages import simulate_task
-
     tasks = list(tasks)
     if backend != "process" or not tasks or not all(_batchable(t) for t in tasks):
         return run_tasks(simulate_task, tasks, backend=backend, jobs=jobs, scheduler=scheduler,
@@ -60,31 +73,52 @@ def run_simulations(tasks: Sequence[tuple], *, backend: str = "process", jobs: i
     return out
 
 
-def _chunk_task(chunk: list[tuple]) -> list[dict]:
+def _chunk_task(chunk: list[SimTask]) -> list[dict]:
     """One chunk in one worker (module-level: it crosses process boundaries)."""
     return simulate_chunk(chunk)
 
 
-def simulate_chunk(tasks: Sequence[tuple], threads: int = 1) -> list[dict]:
-    # threads > 1 runs the chunk under numba.prange: measured slower end to end (the parallel
-    # loop is compiled again in every process: 11.2 s against 6.7 s sequential for 2 x 1800 s)
-    """Run tasks that share scenario, nominal model, designs and controller as one batch."""
-    from ulmlpv.experiments import build
-    from ulmlpv.experiments.stages import summarise_run, task_setup
-    from ulmlpv.simulation.closed_loop import simulate_batch
+def simulate_chunk(tasks: Sequence[SimTask], threads: int = 1) -> list[dict]:
+    """Run tasks that share scenario, nominal model, designs and controller as one batch.
 
-    name = tasks[0][3]
+    Parameters
+    ----------
+    tasks : sequence of SimTask
+        Tasks of one controller on one scenario (same scenario JSON, nominal and designs).
+    threads : int
+        numba threads for the batch; > 1 runs it under ``numba.prange``, measured slower end to
+        end (the parallel loop is compiled again in every process: 11.2 s against 6.7 s
+        sequential for 2 x 1800 s).
+    """
+    name = tasks[0].controller
     sc, ctrl, actuation = task_setup(tasks[0])
-    profiles = [build.make_profile(sc, t[4]) for t in tasks]
-    seeds = [t[5] for t in tasks]
-    veh = build.build_vehicle(sc, seed=seeds[0])  # compiled path: noise comes from each run's seed
-    results = _batch(simulate_batch, veh, ctrl, profiles, seeds, sc.simulation.plant_dt, threads, actuation)
-    return [summarise_run(r, p, name, bool(t[6])) for r, p, t in zip(results, profiles, tasks)]
+    profiles = [make_profile(sc, t.profile) for t in tasks]
+    seeds = [t.noise_seed for t in tasks]
+    veh = build_vehicle(sc, seed=seeds[0])  # compiled path: noise comes from each run's seed
+    results = batch_runs(veh, ctrl, profiles, seeds, sc.simulation.plant_dt, threads, actuation)
+    return [summarise_run(r, p, name, t.keep_series) for r, p, t in zip(results, profiles, tasks)]
 
 
-def _batch(simulate_batch, veh, ctrl, profiles, seeds, dt, threads, actuation=None):
-    import numba
+def batch_runs(veh, ctrl, profiles, seeds, dt: float, threads: int = 1, actuation=None):
+    """:func:`ulmlpv.simulation.closed_loop.simulate_batch` on ``threads`` numba threads (1: the sequential loop).
 
+    Parameters
+    ----------
+    veh : Vehicle
+        The built-in truth plant.
+    ctrl : KernelController
+        The run-time controller.
+    profiles : list of Profile
+        One reference profile per run.
+    seeds : list of int
+        One noise seed per run.
+    dt : float
+        Plant time step (s).
+    threads : int
+        numba threads; the thread count is restored afterwards.
+    actuation : ndarray, optional
+        The actuation layer's parameter vector.
+    """
     if threads <= 1:
         return simulate_batch(veh, ctrl, profiles, seeds=seeds, dt=dt, actuation=actuation)
     before = numba.get_num_threads()
@@ -95,15 +129,15 @@ def _batch(simulate_batch, veh, ctrl, profiles, seeds, dt, threads, actuation=No
         numba.set_num_threads(before)
 
 
-def _batchable(task: tuple) -> bool:
+def _batchable(task: SimTask) -> bool:
     """The compiled batch needs the built-in vehicle, unchanged (no robustness ``truth`` case)."""
-    vehicle = task[0].get("vehicle", {})
-    return not vehicle.get("plant") and not (len(task) > 7 and task[7])
+    vehicle = task.scenario.get("vehicle", {})
+    return not vehicle.get("plant") and not task.truth
 
 
-def _group_key(task: tuple):
-    sc_json, nominal_path, synth_dirs, name = task[:4]
-    return (id(sc_json), nominal_path, tuple(sorted(synth_dirs.items())), name)
+def _group_key(task: SimTask):
+    """Tasks with the same key share one set-up (the same scenario object, nominal, designs and controller)."""
+    return (id(task.scenario), task.nominal, tuple(sorted(task.synth_dirs.items())), task.controller)
 
 
 class Stopwatch:
@@ -114,6 +148,28 @@ class Stopwatch:
         self._t = time.perf_counter()
 
     def lap(self, name: str) -> None:
+        """Add the time since the last lap to the phase ``name``.
+
+        Parameters
+        ----------
+        name : str
+            The phase (``runs``, ``write``, ``figures``, ...); laps of one name add up.
+        """
         now = time.perf_counter()
         self.seconds[name] = round(self.seconds.get(name, 0.0) + now - self._t, 4)
         self._t = now
+
+    def timings(self, runs: list[dict]) -> dict:
+        """The phase timings (s) with the cost per run and the real-time factor of the runs.
+
+        Parameters
+        ----------
+        runs : list of dict
+            The stage's run summaries (their ``duration_s``).
+        """
+        t = dict(self.seconds)
+        simulated = sum(float(r.get("duration_s", 0.0)) for r in runs)
+        t["per_run"] = round(t.get("runs", 0.0) / max(len(runs), 1), 4)
+        if simulated > 0:
+            t["real_time_factor"] = round(simulated / max(t.get("runs", 0.0), 1e-9), 1)
+        return t

@@ -8,21 +8,25 @@ range, ...) is a :class:`~ulmlpv.errors.ConfigError` naming the keys.
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 
 import numpy as np
 
+from ulmlpv.config.schema import VehicleConfig
+from ulmlpv.design.generalised import UlmSetup, Weights
+from ulmlpv.design.lpv import DesignSpec
+from ulmlpv.design.scheduled import GainTables
 from ulmlpv.errors import ConfigError
+from ulmlpv.ulm.extended import DesignModel
+from ulmlpv.ulm.filters import UlmFilter
+from ulmlpv.vehicle import Vehicle, presets
+from ulmlpv.vehicle.identification import identify_nominal
+from ulmlpv.vehicle.interface import GuardedPlant, load_plant_class
+from ulmlpv.vehicle.nominal import NominalModel
+from ulmlpv.vehicle.sensed import SensedPlant
 
 CONTROLLERS = ("lpv_ulm", "lpv_only", "lpv_ff", "lpv_2dof", "ip", "lpv_only_untuned")
-DESCRIPTIONS = {
-    "lpv_ulm": "LPV + error-based ULM (synthesised on the extended plant)",
-    "lpv_only": "LPV-only (no ULM: the paper's baseline)",
-    "lpv_ff": "LPV-only + nominal feedforward u_nomref",
-    "lpv_2dof": "2-DOF LPV measuring v_ref - v_m and a_ref - a_m, + nominal feedforward u_nomref",
-    "ip": "Fliess-Join iPI (no LPV part, no nominal model)",
-    "lpv_only_untuned": "LPV-only with LPV+ULM's weights (untuned, the earlier baseline)",
-}
 #: The synthesis (design structure) each controller runs on.
 DESIGN_OF = {"lpv_ulm": "lpv_ulm", "lpv_only": "lpv_only", "lpv_ff": "lpv_only", "lpv_2dof": "lpv_2dof",
              "lpv_only_untuned": "lpv_only"}
@@ -38,12 +42,20 @@ def build_vehicle(sc, seed: int = 0, sensed: bool = True, **preset_overrides):
     the identification bench uses it unsensed. ``preset_overrides`` (nested ``section__key``
     paths of :mod:`ulmlpv.vehicle.presets`) change the built-in preset further, e.g.
     ``brakes__max_torque_nm`` for a brake-fade case.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    seed : int
+        Seed of the sensor noise.
+    sensed : bool
+        Wrap a user plant in the scenario's sensor chain.
+    preset_overrides : float
+        Nested ``section__key`` values of the built-in preset (keywords).
     """
     v = sc.vehicle
     if v.plant:
-        from ulmlpv.vehicle.interface import GuardedPlant, load_plant_class
-        from ulmlpv.vehicle.sensed import SensedPlant
-
         cls = load_plant_class(v.plant)
         kwargs = user_plant_kwargs(sc, cls)
         try:
@@ -55,8 +67,6 @@ def build_vehicle(sc, seed: int = 0, sensed: bool = True, **preset_overrides):
         s = v.sensors
         return SensedPlant(plant, s.speed_noise_std, s.accel_noise_std, s.speed_quantum, s.accel_quantum,
                            s.delay_s, seed=seed)
-    from ulmlpv.vehicle import Vehicle, presets
-
     if v.preset not in presets():
         raise ConfigError(f"vehicle.preset: unknown preset {v.preset!r}", hint=f"known: {', '.join(presets())}")
     s = v.sensors
@@ -87,11 +97,14 @@ def user_plant_kwargs(sc, cls) -> dict:
     A value the class does not declare is refused (:class:`ConfigError` naming the key and
     the class) unless it has its default, so a scenario never silently loses its payload,
     grade, wind or friction.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    cls : type
+        The user plant class (``vehicle.plant``).
     """
-    import inspect
-
-    from ulmlpv.config.schema import VehicleConfig
-
     try:
         params = inspect.signature(cls).parameters
     except (TypeError, ValueError):
@@ -118,14 +131,18 @@ def user_plant_kwargs(sc, cls) -> dict:
 
 
 def plant_description(sc) -> str:
-    """One line naming the truth plant actually used (for reports)."""
+    """One line naming the truth plant actually used (for reports).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    """
     v = sc.vehicle
     s = v.sensors
     sensors = (f"sensors: speed noise {s.speed_noise_std} m/s, acceleration noise {s.accel_noise_std} m/s^2, "
                f"quantum {s.speed_quantum} m/s / {s.accel_quantum} m/s^2, delay {s.delay_s} s")
     if v.plant:
-        from ulmlpv.vehicle.interface import load_plant_class
-
         try:
             passed = user_plant_kwargs(sc, load_plant_class(v.plant))
         except ConfigError:
@@ -141,9 +158,16 @@ def nominal_model(sc, vehicle=None, progress=None):
     :mod:`ulmlpv.vehicle.identification`), or read it from ``nominal.file``.
 
     ``progress(done, total)`` is called as the bench's test points complete.
-    """
-    from ulmlpv.vehicle.nominal import NominalModel
 
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    vehicle : plant, optional
+        The plant to run the bench on (default: the scenario's, unsensed).
+    progress : callable, optional
+        ``progress(done, total)`` as the bench's test points complete.
+    """
     n = sc.nominal
     if n.source == "config":
         p = Path(n.file)
@@ -151,8 +175,6 @@ def nominal_model(sc, vehicle=None, progress=None):
             raise ConfigError(f"nominal.file: {p} not found")
         nm = NominalModel.load(p)
     else:
-        from ulmlpv.vehicle.identification import identify_nominal
-
         plant = vehicle or build_vehicle(sc, sensed=False)
         nm = identify_nominal(plant, include_rolling=n.include_rolling_resistance, mass=n.mass_kg,
                               progress=progress)
@@ -164,24 +186,40 @@ def nominal_model(sc, vehicle=None, progress=None):
 
 
 # ----------------------------------------------------------------------------- design
+#: The gain box's lower edge is at least this fraction of its upper edge.
+MIN_GAIN_FRACTION = 0.05
+
+
 def gain_box(sc, nm) -> tuple[float, float]:
-    """The box of b (N per % pedal): throttle and brake gains over the design speed range."""
+    """The box of b (N per % pedal): throttle and brake gains over the design speed range.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    nm : NominalModel
+        The identified nominal model.
+    """
     lo_v, hi_v = sc.design.speed_range
     r = nm.gain_ranges(lo_v, hi_v, sc.nominal.gain_kind, u_min=sc.nominal.gain_floor_pct)
     lo = min(r["A_t"][0], r["A_b"][0])
     hi = max(r["A_t"][1], r["A_b"][1])
     # a slope characteristic can be flat (gain ~ 0): the plant would lose its input there
-    lo = max(lo, 0.05 * hi)
+    lo = max(lo, MIN_GAIN_FRACTION * hi)
     return float(lo), float(hi)
 
 
 def design_specs(sc, nm) -> dict:
     """DesignSpec of the LPV+ULM, LPV-only and 2-DOF LPV designs (same weights and box; the
-    2-DOF design measures a_ref - a_m as well)."""
-    from ulmlpv.design.generalised import UlmSetup, Weights
-    from ulmlpv.design.lpv import DesignSpec
-    from ulmlpv.ulm.extended import DesignModel
+    2-DOF design measures a_ref - a_m as well).
 
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    nm : NominalModel
+        The identified nominal model.
+    """
     h = sc.simulation.controller_dt
     k_drag = 0.5 * nm.rho_air * nm.c_d * nm.area
     model = DesignModel(nm.mass, k_drag, nm.T)
@@ -204,6 +242,13 @@ def design_specs(sc, nm) -> dict:
 
 
 def synthesis_options(sc) -> dict:
+    """The solver options of the scenario's ``synthesis`` section (tolerances, Lyapunov bound).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    """
     t = sc.synthesis.tolerance
     opts = {"tolerances": {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t}}
     if sc.synthesis.lyapunov_bound is not None:
@@ -213,23 +258,40 @@ def synthesis_options(sc) -> dict:
 
 # ----------------------------------------------------------------------------- run time
 def acceleration_mode(u) -> str:
-    """The ULM's acceleration signal: "raw" a_m, "filtered" a_m through G, or "estimated" G_f[v_m]."""
+    """The ULM's acceleration signal: "raw" a_m, "filtered" a_m through G, or "estimated" G_f[v_m].
+
+    Parameters
+    ----------
+    u : UlmConfig
+        The scenario's ``ulm`` section.
+    """
     if u.acceleration == "estimated":
         return "estimated"
     return "filtered" if u.filter.acceleration else "raw"
 
 
 def ulm_filter(sc):
-    """The scenario's filter G (:class:`ulmlpv.ulm.filters.UlmFilter`) at the controller sample time."""
-    from ulmlpv.ulm.filters import UlmFilter
+    """The scenario's filter G (:class:`ulmlpv.ulm.filters.UlmFilter`) at the controller sample time.
 
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    """
     f = sc.ulm.filter
     return UlmFilter(f.kind, f.tau, f.T, sc.simulation.controller_dt)
 
 
 def gain_tables(nm, kind: str):
-    from ulmlpv.design.scheduled import GainTables
+    """The nominal model's throttle and brake gain tables (N per % pedal) for the run-time kernel.
 
+    Parameters
+    ----------
+    nm : NominalModel
+        The identified nominal model.
+    kind : str
+        The gain characteristic (``nominal.gain_kind``).
+    """
     U, V = np.meshgrid(nm.u_t, nm.v, indexing="ij")
     return GainTables(
         pedal=nm.u_t.copy(), speed=nm.v.copy(), throttle=np.asarray(nm.throttle_gain(U, V, kind), float),
@@ -308,47 +370,3 @@ def ip_controller(sc, tables, phi: float):
                     phi=phi, alpha=u.alpha, band=sc.design.brake_hysteresis_pct, shift_hold=u.shift_hold_s,
                     ulm_filter=ulm_filter(sc).discrete(), acceleration=acceleration_mode(u))
     return KernelController("ip", sc.simulation.controller_dt, p, None)
-
-
-# ----------------------------------------------------------------------------- profiles
-def profile_specs(sc, count: int | None = None, cycle_repeats: int = 1) -> list[tuple]:
-    """What to run on, with the seeds of each run.
-
-    ``("random", index, profile_seed, noise_seed)`` for the seeded random profiles and
-    ``("file", path, noise_seed)`` for drive cycles; with ``cycle_repeats`` r > 1 each cycle
-    runs r times, ``("file", path, repeat, noise_seed)``, each repeat with its own noise seed
-    (the first repeat's seed is the one a single run gets). Seeds come from the root seed by
-    position (:func:`~ulmlpv.experiments.parallel.run_seeds`); a run's noise seed is a child
-    of its own seed, so the profile and the noise are independent streams, and every
-    controller of a comparison sees the same profile and the same noise.
-    """
-    from ulmlpv.experiments.parallel import run_seeds
-
-    n = sc.simulation.random.count if count is None else count
-    files = list(sc.simulation.files)
-    seeds = run_seeds(sc.seed, n + len(files))
-    specs = [("random", i, s, run_seeds(s, 1)[0]) for i, s in enumerate(seeds[:n])]
-    if cycle_repeats <= 1:
-        specs += [("file", f, run_seeds(s, 1)[0]) for f, s in zip(files, seeds[n:])]
-    else:
-        specs += [("file", f, j, z) for f, s in zip(files, seeds[n:])
-                  for j, z in enumerate(run_seeds(s, cycle_repeats))]
-    if not specs:
-        raise ConfigError("no profiles: no random profiles requested and simulation.files is empty")
-    return specs
-
-
-def noise_seed(spec) -> int:
-    return int(spec[-1])
-
-
-def make_profile(sc, spec):
-    from ulmlpv.simulation.profiles import drive_cycle, random_profile
-
-    h = sc.simulation.controller_dt
-    if spec[0] == "random":
-        r = sc.simulation.random
-        return random_profile(spec[2], duration=r.duration_s, dt=h, v_min=r.v_min, v_max=r.v_max, a_max=r.a_max,
-                              jerk_max=r.jerk_max, hold_min=r.hold_min_s, hold_max=r.hold_max_s,
-                              name=f"random-{spec[1]}")
-    return drive_cycle(spec[1], dt=h)

@@ -32,11 +32,13 @@ import os
 import shutil
 import time
 import uuid
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 from ulmlpv import __version__
+from ulmlpv.config.schema import SCHEMA_VERSION
 from ulmlpv.errors import CacheError
 from ulmlpv.io import canonical_json, write_json
 
@@ -61,9 +63,17 @@ def package_source_hash() -> str:
 
 
 def cache_key(stage: str, config: Any, upstream: dict[str, str] | None = None) -> str:
-    """The content hash of everything a stage's output depends on."""
-    from ulmlpv.config.schema import SCHEMA_VERSION
+    """The content hash of everything a stage's output depends on.
 
+    Parameters
+    ----------
+    stage : str
+        The stage name.
+    config : JSON-able
+        The scenario values the stage reads (:func:`ulmlpv.experiments.stages.stage_config`).
+    upstream : dict, optional
+        Name -> key of the entries the stage builds on.
+    """
     payload = {
         "stage": stage,
         "schema": SCHEMA_VERSION,
@@ -76,6 +86,13 @@ def cache_key(stage: str, config: Any, upstream: dict[str, str] | None = None) -
 
 
 def file_sha256(path: Path) -> str:
+    """The sha256 (hex) of a file's content.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    """
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -96,6 +113,13 @@ class Entry:
         return self.meta.get("stage", "?")
 
     def file(self, name: str) -> Path:
+        """The path of one of the entry's files.
+
+        Parameters
+        ----------
+        name : str
+            The file's name inside the entry.
+        """
         return self.path / name
 
 
@@ -233,6 +257,17 @@ class Cache:
         and ours discarded: identical work is stored once. With ``replace`` (``--force``)
         ours replaces it by one atomic exchange; the old entry is removed only then, so a
         failed or interrupted recompute leaves it intact.
+
+        Parameters
+        ----------
+        key : str
+            The entry's key.
+        stage : str
+            The stage that writes it (recorded in ``meta.json``).
+        write : callable
+            ``write(folder) -> extra meta``: fills the temporary folder.
+        replace : bool
+            Replace an existing entry (``--force``).
         """
         self._ensure()
         tmp = self.root / ".tmp" / f"{key}.{uuid.uuid4().hex[:12]}"
@@ -290,7 +325,21 @@ class Cache:
         force: bool = False,
         warn: Callable[[str], None] | None = None,
     ) -> tuple[Entry, bool]:
-        """Return (entry, cache_hit). Concurrent callers of one key compute it once."""
+        """Return (entry, cache_hit). Concurrent callers of one key compute it once.
+
+        Parameters
+        ----------
+        key : str
+            The entry's key.
+        stage : str
+            The stage that writes it.
+        write : callable
+            ``write(folder) -> extra meta``, called only on a miss.
+        force : bool
+            Recompute even if the entry exists (published by atomic exchange).
+        warn : callable, optional
+            ``warn(message)`` for a corrupt entry found on the way.
+        """
         if not force:
             e = self.get(key, warn=warn)
             if e is not None:
@@ -325,6 +374,7 @@ class Cache:
 
     # ------------------------------------------------------------------ maintenance
     def entries(self) -> list[Entry]:
+        """Every published entry, sorted by key."""
         out = []
         if not self.root.is_dir():
             return out
@@ -339,6 +389,7 @@ class Cache:
         return out
 
     def verify(self) -> VerifyReport:
+        """Re-hash every entry against its ``meta.json`` and its stage's required files."""
         rep = VerifyReport([], [], [])
         if not self.root.is_dir():
             return rep
@@ -358,7 +409,13 @@ class Cache:
         return rep
 
     def remove(self, key: str) -> bool:
-        """Remove an entry unless another running process uses it (then False, entry kept)."""
+        """Remove an entry unless another running process uses it (then False, entry kept).
+
+        Parameters
+        ----------
+        key : str
+            The entry's key.
+        """
         self._ensure()
         own = _IN_USE.pop(str(self.root / ".locks" / f"{key}.use"), None)
         if own is not None:  # this process's own hold does not protect the entry from itself

@@ -21,7 +21,15 @@ import numpy as np
 
 
 def frontier(pedal, mae) -> tuple[np.ndarray, np.ndarray]:
-    """The non-dominated points, sorted by pedal activity (%/s, m/s; shapes (n,) -> (m,))."""
+    """The non-dominated points, sorted by pedal activity (%/s, m/s; shapes (n,) -> (m,)).
+
+    Parameters
+    ----------
+    pedal : array_like, shape (n,)
+        Pedal activity of each point (%/s).
+    mae : array_like, shape (n,)
+        MAE of each point (m/s).
+    """
     pts = sorted(zip(np.asarray(pedal, float), np.asarray(mae, float)))
     fx, fy = [], []
     for x, y in pts:
@@ -32,7 +40,17 @@ def frontier(pedal, mae) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mae_at_effort(pedal, mae, effort: float) -> float | None:
-    """The frontier's MAE at pedal activity ``effort`` (%/s), or None outside its range."""
+    """The frontier's MAE at pedal activity ``effort`` (%/s), or None outside its range.
+
+    Parameters
+    ----------
+    pedal : array_like, shape (n,)
+        Pedal activity of each point (%/s).
+    mae : array_like, shape (n,)
+        MAE of each point (m/s).
+    effort : float
+        The pedal activity to read the frontier at (%/s).
+    """
     fx, fy = frontier(pedal, mae)
     if fx.size == 0 or effort < fx[0] or effort > fx[-1]:
         return None
@@ -44,6 +62,17 @@ def matched_reduction(pedal, mae, ulm_pedal: float, ulm_mae: float) -> dict:
 
     Returns ``{"mae_baseline_at_effort", "reduction", "pedal_range"}``; the first two None when
     LPV+ULM's activity is outside the range the baseline's sweep covers.
+
+    Parameters
+    ----------
+    pedal : array_like, shape (n,)
+        The baseline's pedal activity over its sweep (%/s).
+    mae : array_like, shape (n,)
+        The baseline's MAE over its sweep (m/s).
+    ulm_pedal : float
+        LPV+ULM's pedal activity (%/s).
+    ulm_mae : float
+        LPV+ULM's MAE (m/s).
     """
     fx, _ = frontier(pedal, mae)
     m = mae_at_effort(pedal, mae, ulm_pedal)
@@ -56,6 +85,17 @@ def matched_at_baseline(ulm_pedal, ulm_mae, base_pedal: float, base_mae: float) 
     """Reduction of LPV+ULM's frontier (over alpha) against one baseline point, at the baseline's activity.
 
     Returns ``{"mae_ulm_at_effort", "reduction", "pedal_range"}`` (None outside LPV+ULM's range).
+
+    Parameters
+    ----------
+    ulm_pedal : array_like, shape (n,)
+        LPV+ULM's pedal activity over alpha (%/s).
+    ulm_mae : array_like, shape (n,)
+        LPV+ULM's MAE over alpha (m/s).
+    base_pedal : float
+        The baseline's pedal activity (%/s).
+    base_mae : float
+        The baseline's MAE (m/s).
     """
     fx, _ = frontier(ulm_pedal, ulm_mae)
     m = mae_at_effort(ulm_pedal, ulm_mae, base_pedal)

@@ -31,6 +31,8 @@ import sys
 from pathlib import Path
 
 from ulmlpv.errors import ConfigError
+from ulmlpv.simulation.profiles import _cycle_dir
+from ulmlpv.vehicle.interface import load_plant_class
 
 #: A plant's package larger than this is refused rather than hashed at every run.
 MAX_PLANT_FILES = 20_000
@@ -38,7 +40,13 @@ MAX_PLANT_BYTES = 500_000_000
 
 
 def file_digest(path: str | os.PathLike) -> tuple[str, int]:
-    """(sha256 hex, size in bytes) of a file's content."""
+    """(sha256 hex, size in bytes) of a file's content.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    """
     h = hashlib.sha256()
     n = 0
     with open(path, "rb") as f:
@@ -60,15 +68,19 @@ def profile_path(entry: str) -> Path:
     """The file behind a ``simulation.files`` entry (a CSV path or a shipped cycle name)."""
     if entry.lower().endswith(".csv"):
         return Path(entry)
-    from ulmlpv.simulation.profiles import _cycle_dir
-
     return _cycle_dir() / f"{entry}.csv"
 
 
 def plant_files(spec: str) -> list[Path]:
     """The files a user plant ``module:Class`` is made of: its module and, if the module is
     part of a package, every file under the top-level package's folder (``__pycache__`` and
-    hidden folders skipped). The module must already be imported."""
+    hidden folders skipped). The module must already be imported.
+
+    Parameters
+    ----------
+    spec : str
+        The ``vehicle.plant`` entry, ``module:Class``.
+    """
     mod_name = spec.split(":", 1)[0]
     module = sys.modules.get(mod_name)
     if module is None or not getattr(module, "__file__", None):
@@ -102,8 +114,6 @@ def collect(loaded) -> dict[str, list[dict]]:
     if sc.nominal.source == "config" and sc.nominal.file:
         out["nominal"].append(_record("nominal", Path(sc.nominal.file)))
     if sc.vehicle.plant:
-        from ulmlpv.vehicle.interface import load_plant_class
-
         load_plant_class(sc.vehicle.plant)  # imported, so that its files can be found
         total = 0
         for f in plant_files(sc.vehicle.plant):
@@ -111,7 +121,8 @@ def collect(loaded) -> dict[str, list[dict]]:
             total += rec["bytes"]
             if total > MAX_PLANT_BYTES:
                 raise ConfigError(f"vehicle.plant: {sc.vehicle.plant}: its package holds more than "
-                                  f"{MAX_PLANT_BYTES // 1_000_000} MB to hash", hint="put the plant in a package of its own")
+                                  f"{MAX_PLANT_BYTES // 1_000_000} MB to hash",
+                                  hint="put the plant in a package of its own")
             out["plant"].append(rec)
     return out
 
@@ -128,6 +139,13 @@ def keyed(loaded, cfg: dict) -> dict:
 
     ``simulation.files`` -> [{name, sha256}], ``nominal.file`` -> {sha256}, and the user
     plant's files as one ``vehicle.plant_sha256`` over (path relative to the package, sha256).
+
+    Parameters
+    ----------
+    loaded : LoadedScenario
+        The loaded scenario (its input files hashed once, into ``loaded.inputs``).
+    cfg : dict
+        A stage's sections, as :func:`ulmlpv.config.loader.section` gives them.
     """
     if not loaded.inputs:
         loaded.inputs = collect(loaded)

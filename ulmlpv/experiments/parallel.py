@@ -13,13 +13,21 @@ thread that polls the parent pid (every other OS, and a parent thread that exits
 
 from __future__ import annotations
 
+import ctypes
+import multiprocessing as mp
 import os
+import signal
 import sys
 import threading
 import time
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any
 
 import numpy as np
+from rich.progress import Progress
+
+from ulmlpv.errors import UsageError
 
 BACKENDS = ("process", "dask")
 #: How often a worker's watchdog checks that its parent is alive (s).
@@ -34,12 +42,8 @@ def _worker_init(parent_pid: int) -> None:
     worker is busy in compiled code; the watchdog thread is the portable fallback
     (it needs the GIL, so it acts between compiled calls).
     """
-    import signal
-
     if sys.platform.startswith("linux"):
         try:
-            import ctypes
-
             ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
         except (OSError, AttributeError):
             pass
@@ -71,8 +75,6 @@ class _Progress:
         self._last = 0.0
         self._rich = None
         if not quiet and sys.stderr.isatty():
-            from rich.progress import Progress
-
             self._rich = Progress(transient=True)
             self._rich.start()
             self._task = self._rich.add_task(label, total=total)
@@ -112,10 +114,23 @@ def run_tasks(
         ``process``: serial for ``jobs == 1``, else a spawn-context process pool.
         ``dask``: a ``dask.distributed`` client on ``scheduler`` (``tcp://host:port``),
         or a local cluster of ``jobs`` single-threaded worker processes.
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function of one task.
+    tasks : sequence
+        Plain-data tasks.
+    jobs : int
+        Workers (1: serial in this process).
+    scheduler : str, optional
+        Dask scheduler address (``tcp://host:port``).
+    label : str
+        Name of the progress line.
+    quiet : bool
+        No progress on stderr.
     """
     if backend not in BACKENDS:
-        from ulmlpv.errors import UsageError
-
         raise UsageError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
     tasks = list(tasks)
     prog = _Progress(len(tasks), label, quiet)
@@ -134,9 +149,6 @@ def run_tasks(
 
 
 def _run_pool(fn, tasks, jobs, prog):
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
     out: list[Any] = [None] * len(tasks)
     with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=mp.get_context("spawn"),
                              initializer=_worker_init, initargs=(os.getpid(),)) as ex:
@@ -154,10 +166,9 @@ def _run_pool(fn, tasks, jobs, prog):
 
 def _run_dask(fn, tasks, jobs, scheduler, prog):
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_completed
     except ImportError:
-        from ulmlpv.errors import UsageError
-
         raise UsageError(
             "the dask backend needs the optional extra: pip install 'ulmlpv[dask]'"
         ) from None
@@ -172,7 +183,7 @@ def _run_dask(fn, tasks, jobs, scheduler, prog):
         futs = client.map(fn, tasks, pure=False)
         index = {f.key: i for i, f in enumerate(futs)}
         out: list[Any] = [None] * len(tasks)
-        for f in as_completed(futs):
+        for f in dask_completed(futs):
             out[index[f.key]] = f.result()
             prog.step()
         return out

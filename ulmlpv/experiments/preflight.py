@@ -11,7 +11,8 @@ first problem as an exit-2 error; only then is anything written:
    built-in vehicle;
 3. timing: ``simulation.controller_dt`` inside what the simulator accepts
    (:data:`CONTROLLER_DT_RANGE`; the schema alone allows up to 1 s);
-4. the weights (``W_ref`` relative degree >= 3, static gains static);
+4. the weights (``W_ref`` relative degree >= 3, static gains static:
+   :meth:`ulmlpv.config.schema.WeightsConfig.check_shapes`);
 5. the profiles the command will run: at least one, every CSV parsed (limits, BOM,
    plausibility) on the controller grid, the first random profile generated;
 6. every input file hashed (:mod:`ulmlpv.experiments.inputs`, for the keys and the record);
@@ -23,7 +24,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from ulmlpv.config.loader import LoadedScenario
+from ulmlpv.config.schema import Scenario
 from ulmlpv.errors import ConfigError, UsageError
+from ulmlpv.experiments.inputs import collect
+from ulmlpv.experiments.profiles import make_profile, profile_specs, with_random_count
+from ulmlpv.vehicle import presets
+from ulmlpv.vehicle.interface import probe_plant
+from ulmlpv.vehicle.nominal import NominalModel
 
 #: The controller sample times the closed-loop simulator accepts (s): 1 kHz .. 100 Hz
 #: (``ulmlpv.simulation.closed_loop._check_controller``; a test keeps the two equal).
@@ -37,24 +45,36 @@ RANDOM_COUNT = {
 }
 
 
-def check_vehicle(sc) -> None:
+#: Slack of the sample-time range check (s), for values typed in decimal.
+DT_TOLERANCE = 1e-12
+
+
+def check_vehicle(sc: Scenario) -> None:
+    """A known preset, or the user plant imported, instantiated, reset and stepped once.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    """
     v = sc.vehicle
     if v.plant:
-        from ulmlpv.vehicle.interface import probe_plant
-
         probe_plant(v.plant, sc.simulation.plant_dt)
         return
-    from ulmlpv.vehicle import presets
-
     if v.preset not in presets():
         raise ConfigError(f"vehicle.preset: unknown preset {v.preset!r}", hint=f"known: {', '.join(presets())}")
 
 
-def check_nominal(sc) -> None:
+def check_nominal(sc: Scenario) -> None:
+    """``nominal.file`` read and parsed (``source: config``).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    """
     n = sc.nominal
     if n.source == "config":
-        from ulmlpv.vehicle.nominal import NominalModel
-
         p = Path(n.file)
         if not p.is_file():
             raise ConfigError(f"nominal.file: {p} not found (a relative path is relative to the scenario file)")
@@ -67,40 +87,42 @@ def check_nominal(sc) -> None:
                               f"{str(exc)[:200]})") from None
 
 
-def check_timing(sc) -> None:
+def check_timing(sc: Scenario) -> None:
+    """``simulation.controller_dt`` inside :data:`CONTROLLER_DT_RANGE`.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    """
     h = sc.simulation.controller_dt
     lo, hi = CONTROLLER_DT_RANGE
-    if not (lo - 1e-12 <= h <= hi + 1e-12):
+    if not (lo - DT_TOLERANCE <= h <= hi + DT_TOLERANCE):
         raise ConfigError(f"simulation.controller_dt: {h} s is outside what the simulator runs "
                           f"({lo * 1e3:g} ms .. {hi * 1e3:g} ms, 1 kHz .. 100 Hz)")
 
 
-def check_weights(sc) -> None:
-    """The checks of ``Weights.from_config`` (docs/design.md §5) on the numpy-only primitives of
-    :mod:`ulmlpv.design.weights` (the generalised-plant module loads numba and scipy: seconds)."""
-    from ulmlpv.design.weights import relative_degree, tf_block
+def check_weights(sc: Scenario) -> None:
+    """The weights' shapes (:meth:`ulmlpv.config.schema.WeightsConfig.check_shapes`).
 
-    w = sc.design.weights
-    if relative_degree(w.W_ref.num, w.W_ref.den) < 3:
-        raise ConfigError(
-            "design.weights.W_ref: relative degree must be >= 3 so that a_ref and the jerk exist",
-            hint="for example num: [1], den: [0.125, 0.75, 1.5, 1] = 1/(0.5 s + 1)^3",
-        )
-    blocks = {}
-    for name in ("W_ref", "W_z1", "W_z2", "W_n", "W_d", "W_unomref", "W_ydotref"):
-        tf = getattr(w, name)
-        try:
-            blocks[name] = tf_block(tf.num, tf.den)
-        except ValueError as exc:  # a zero denominator, an improper weight
-            raise ConfigError(f"design.weights.{name}: {exc}") from None
-    for name in ("W_d", "W_unomref", "W_ydotref"):
-        if blocks[name].n:
-            raise ConfigError(f"design.weights.{name}: must be a static gain (num: [k], den: [1])")
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    """
+    sc.design.weights.check_shapes()
 
 
-def check_profiles(sc, command: str) -> None:
-    from ulmlpv.experiments import build
+def check_profiles(sc: Scenario, command: str) -> None:
+    """The profiles the command will run: at least one, every file parsed, the first random profile made.
 
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    command : str
+        The CLI command (``simulate``, ``compare``, ``tune-alpha``; others run no profile here).
+    """
     count = RANDOM_COUNT.get(command)
     if count is None:
         return
@@ -111,14 +133,19 @@ def check_profiles(sc, command: str) -> None:
                  "tune-alpha": "tune_alpha.runs"}[command]
         raise ConfigError(f"no profiles to run: {where} is 0 and simulation.files is empty",
                           hint="ask for random profiles or give --profile FILE")
-    view = sc.model_copy(update={"simulation": sc.simulation.model_copy(update={
-        "files": files, "random": sc.simulation.random.model_copy(update={"count": min(n, 1)})})})
-    for spec in build.profile_specs(view):
-        build.make_profile(view, spec)
+    view = with_random_count(sc, min(n, 1), files)
+    for spec in profile_specs(view):
+        make_profile(view, spec)
 
 
 def check_results_dir(results_dir: Path) -> None:
-    """The results folder is (or can be made) a writable folder; names the path and the cause."""
+    """The results folder is (or can be made) a writable folder; names the path and the cause.
+
+    Parameters
+    ----------
+    results_dir : Path
+        The results folder.
+    """
     p = Path(results_dir)
     if p.exists() and not p.is_dir():
         raise UsageError(f"results folder {p} exists and is not a folder", hint="give --results-dir a folder")
@@ -130,16 +157,23 @@ def check_results_dir(results_dir: Path) -> None:
         raise UsageError(f"results folder {p} is not writable (permission denied or a read-only file system)")
 
 
-def preflight(loaded, command: str, results_dir: Path | None = None) -> None:
+def preflight(loaded: LoadedScenario, command: str, results_dir: Path | None = None) -> None:
     """Run every check of the module docstring for ``command`` (``synth``, ``simulate``, ...).
+
+    Parameters
+    ----------
+    loaded : LoadedScenario
+        The loaded scenario; its input files are hashed into ``loaded.inputs``.
+    command : str
+        The CLI command.
+    results_dir : Path, optional
+        The results folder to check.
 
     Raises
     ------
     ConfigError, UsageError
         (exit 2) the first problem found; nothing has been written.
     """
-    from ulmlpv.experiments.inputs import collect
-
     sc = loaded.scenario
     check_vehicle(sc)
     check_nominal(sc)

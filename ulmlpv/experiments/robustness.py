@@ -7,23 +7,41 @@ on the scenario's vehicle and every controller keeps its synthesis (no re-identi
 re-design: a ``--set vehicle.payload_kg=400`` compare re-identifies and so is not a robustness
 test). Every case runs on ``robustness.runs`` random profiles from the evaluation seed, the
 same profiles and noise for every controller, plus the unchanged plant as the ``nominal`` row.
-The reductions are those of :mod:`.compare` within each case.
+The reductions are those of :mod:`ulmlpv.experiments.summary` within each case; the
+truth changes that the vehicle section cannot express are :mod:`ulmlpv.experiments.truth`'s.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
+from ulmlpv.config.loader import LoadedScenario
+from ulmlpv.config.schema import RobustnessCase, Scenario
+from ulmlpv.errors import ConfigError
+from ulmlpv.experiments.parallel import run_tasks
+from ulmlpv.experiments.profiles import profile_specs, with_random_count
+from ulmlpv.experiments.runs import Context, StageOutcome
+from ulmlpv.experiments.stages import stage_config
+from ulmlpv.experiments.summary import group
+from ulmlpv.experiments.tasks import simulate_task, tasks_for
+from ulmlpv.experiments.truth import truth_changes
+from ulmlpv.io import to_jsonable, write_json
+from ulmlpv.report.robustness import robustness_markdown
 
-from ulmlpv.experiments.runs import Context
-
+#: The case fields that change the scenario's vehicle section, in the order a case is described.
 VEHICLE_KEYS = ("preset", "payload_kg", "grade_pct", "mu", "accel_noise_std")
-TRUTH_KEYS = ("grade_step", "brake_fade", "accel_bias")
 
 
-def case_scenario(sc, case):
-    """The scenario whose *vehicle* section is the case's truth plant (nothing else changes)."""
+def case_scenario(sc: Scenario, case: RobustnessCase) -> Scenario:
+    """The scenario whose *vehicle* section is the case's truth plant (nothing else changes).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario of the comparison.
+    case : RobustnessCase
+        One robustness case.
+    """
     v = sc.vehicle
     upd = {}
     if case.preset is not None:
@@ -38,50 +56,14 @@ def case_scenario(sc, case):
     return sc.model_copy(update={"vehicle": v.model_copy(update=upd)})
 
 
-def truth_changes(case) -> dict:
-    """The changes that the vehicle section cannot express (passed to :func:`truth_run`)."""
-    out = {}
-    if case.grade_step is not None:
-        out["grade_step"] = case.grade_step.model_dump()
-    if case.brake_fade is not None:
-        out["brake_fade"] = float(case.brake_fade)
-    if case.accel_bias is not None:
-        out["accel_bias"] = float(case.accel_bias)
-    return out
+def describe(case: RobustnessCase) -> str:
+    """What a case changes, in words (``unchanged`` for the nominal row).
 
-
-def grade_signal(t: np.ndarray, grade_pct: float, step: dict | None) -> np.ndarray:
-    """Grade (rise/run) per controller sample: grade_pct, then step['to_pct'] from step['at_s'] on."""
-    g = np.full(np.shape(t), grade_pct / 100.0)
-    if step:
-        g[np.asarray(t) >= step["at_s"]] = step["to_pct"] / 100.0
-    return g
-
-
-def truth_run(sc, ctrl, prof, seed: int, truth: dict, actuation=None):
-    """One closed-loop run on the changed truth plant (``sc.vehicle`` already the case's), through
-    the same actuation layer as every run (``actuation``: its parameter vector)."""
-    from ulmlpv.experiments import build
-    from ulmlpv.simulation.closed_loop import simulate
-
-    over = {}
-    if "brake_fade" in truth:
-        from ulmlpv.vehicle.presets import load_preset
-
-        base = load_preset(sc.vehicle.preset)["brakes"]["max_torque_nm"]
-        over["brakes__max_torque_nm"] = truth["brake_fade"] * base
-    veh = build.build_vehicle(sc, seed=seed, **over)
-    if "accel_bias" in truth:
-        from ulmlpv.simulation.faults import with_accel_bias
-
-        ctrl = with_accel_bias(ctrl, truth["accel_bias"])
-    grade = None
-    if "grade_step" in truth:
-        grade = grade_signal(prof.t, sc.vehicle.road.grade_pct, truth["grade_step"])
-    return simulate(veh, ctrl, prof, seed=seed, dt=sc.simulation.plant_dt, grade=grade, actuation=actuation)
-
-
-def describe(case) -> str:
+    Parameters
+    ----------
+    case : RobustnessCase
+        One robustness case.
+    """
     parts = [f"{k} {getattr(case, k)}" for k in VEHICLE_KEYS if getattr(case, k) is not None]
     if case.grade_step is not None:
         parts.append(f"grade step to {case.grade_step.to_pct} % at {case.grade_step.at_s} s")
@@ -92,16 +74,30 @@ def describe(case) -> str:
     return ", ".join(parts) or "unchanged"
 
 
-def robustness_stage(ctx: Context, loaded, ident, paths: dict, names: list[str], upstream: dict):
-    """Run (or reuse) every case; the summary maps case -> {what, n_runs, metrics, reduction_vs_<b>}."""
-    from ulmlpv.config.schema import RobustnessCase
-    from ulmlpv.errors import ConfigError
-    from ulmlpv.experiments import build
-    from ulmlpv.experiments.compare import _group
-    from ulmlpv.io import to_jsonable, write_json
-    from ulmlpv.experiments.parallel import run_tasks
-    from ulmlpv.experiments.stages import simulate_task, stage_config
+def robustness_stage(ctx: Context, loaded: LoadedScenario, nominal: Path, paths: dict, names: list[str],
+                     upstream: dict) -> StageOutcome:
+    """Run (or reuse) every case; the summary maps case -> {what, n_runs, metrics, reduction_vs_<b>}.
 
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The scenario of the comparison.
+    nominal : Path
+        The nominal model file the controllers were designed on.
+    paths : dict
+        Synthesis folder per controller (as compare ran them).
+    names : list of str
+        Controllers, LPV+ULM first.
+    upstream : dict
+        The comparison's upstream keys (identify and every synthesis).
+
+    Raises
+    ------
+    ConfigError
+        No cases, or a user plant (the cases change the built-in vehicle).
+    """
     sc0 = loaded.scenario
     rb = sc0.robustness
     if not rb.cases:
@@ -109,22 +105,18 @@ def robustness_stage(ctx: Context, loaded, ident, paths: dict, names: list[str],
                           hint="see scenarios/paper.yaml for an example section")
     if sc0.vehicle.plant:
         raise ConfigError("compare --robustness needs the built-in vehicle (vehicle.preset), not a user plant")
-    sim = sc0.simulation.model_copy(update={"random": sc0.simulation.random.model_copy(update={"count": rb.runs}),
-                                            "files": []})
-    sc = sc0.model_copy(update={"simulation": sim})
+    sc = with_random_count(sc0, rb.runs, [])
     cases = {"nominal": RobustnessCase(), **rb.cases}
 
     def write(folder: Path) -> dict:
-        specs = build.profile_specs(sc)
+        specs = profile_specs(sc)
         tasks, index = [], []
         for cname, case in cases.items():
-            sj = case_scenario(sc, case).model_dump(mode="json")
-            tc = truth_changes(case)
-            for sp in specs:
-                for n in names:
-                    tasks.append((sj, str(ident.path / "nominal.json"), paths, n, sp, build.noise_seed(sp), False, tc))
-                    index.append(cname)
-        ctx.log(f"robustness: {len(cases)} cases x {len(specs)} profiles x {len(names)} controllers = {len(tasks)} runs")
+            more = tasks_for(case_scenario(sc, case), nominal, paths, names, specs, truth=truth_changes(case))
+            tasks += more
+            index += [cname] * len(more)
+        ctx.log(f"robustness: {len(cases)} cases x {len(specs)} profiles x {len(names)} controllers "
+                f"= {len(tasks)} runs")
         runs = run_tasks(simulate_task, tasks, backend=ctx.backend, jobs=ctx.jobs, scheduler=ctx.scheduler,
                          label="robustness", quiet=ctx.quiet)
         res = {"controllers": names, "runs_per_case": rb.runs, "seed": sc.seed, "case_order": list(cases),
@@ -132,7 +124,7 @@ def robustness_stage(ctx: Context, loaded, ident, paths: dict, names: list[str],
         bs = sc.compare.bootstrap
         for cname, case in cases.items():
             rs = [r for r, c in zip(runs, index) if c == cname]
-            g = _group(rs, names, bs.resamples, bs.confidence, sc.seed)
+            g = group(rs, names, bs.resamples, bs.confidence, sc.seed)
             res["cases"][cname] = {"what": describe(case), **g}
         res = to_jsonable(res)
         write_json(folder / "robustness.json", res)
@@ -140,28 +132,3 @@ def robustness_stage(ctx: Context, loaded, ident, paths: dict, names: list[str],
         return res
 
     return ctx.run_stage("robustness", stage_config(loaded, "robustness"), write, upstream=upstream)
-
-
-def robustness_markdown(res: dict) -> str:
-    """Every controller's MAE and LPV+ULM's MAE reductions per case."""
-    from ulmlpv.experiments.compare import _fmt_red, reduction_key
-
-    names = res["controllers"]
-    bases = names[1:]
-    out = [f"## Robustness: truth plant changed, nominal model and controllers fixed ({res['runs_per_case']} runs "
-           f"per case, seed {res['seed']})", "",
-           "| case | what | " + " | ".join(f"MAE {n}" for n in names) + " | "
-           + " | ".join(f"vs {b}" for b in bases) + " |",
-           "|---|---|" + "---|" * (len(names) + len(bases))]
-    for cname in res.get("case_order") or res["cases"]:
-        c = res["cases"][cname]
-        maes = []
-        for n in names:
-            m = c["metrics"][n]
-            v = m["mae"]
-            flag = (" (div. %d)" % m["diverged_runs"]) if m["diverged_runs"] else (
-                " (osc. %d)" % m["oscillating_runs"] if m["oscillating_runs"] else "")
-            maes.append(("-" if v is None else f"{v:.4f}") + flag)
-        reds = [_fmt_red(c.get(reduction_key(b)), "mae") for b in bases]
-        out.append(f"| {cname} | {c['what']} | " + " | ".join(maes) + " | " + " | ".join(reds) + " |")
-    return "\n".join(out)

@@ -15,11 +15,14 @@ import subprocess
 import sys
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from importlib import metadata
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from ulmlpv import __version__
+from ulmlpv.experiments.artefacts import STAGE_FILES
 from ulmlpv.experiments.cache import Cache, cache_key
 from ulmlpv.io import write_json
 
@@ -27,6 +30,7 @@ RESULTS_ENV = "ULMLPV_RESULTS_DIR"
 
 
 def default_results_dir() -> Path:
+    """The results folder: ``$ULMLPV_RESULTS_DIR``, else ``results/``."""
     return Path(os.environ.get(RESULTS_ENV, "results"))
 
 
@@ -42,8 +46,6 @@ def _git_commit() -> str | None:
 
 
 def _versions() -> dict[str, str]:
-    from importlib import metadata
-
     out = {"python": platform.python_version(), "ulmlpv": __version__}
     for name in ("numpy", "scipy", "cvxpy", "clarabel", "control", "numba", "pydantic", "pandas"):
         try:
@@ -65,6 +67,7 @@ class StageOutcome:
     summary: dict = field(default_factory=dict)
 
     def as_json(self) -> dict:
+        """The outcome as JSON-ready data (the run record's and the CLI's ``stages`` entries)."""
         return {
             "stage": self.stage,
             "key": self.key,
@@ -73,6 +76,37 @@ class StageOutcome:
             "seconds": round(self.seconds, 4),
             "summary": self.summary,
         }
+
+
+@dataclass(frozen=True)
+class StageResult:
+    """What a command that ends in one stage produced: that stage's summary and its folder.
+
+    Parameters
+    ----------
+    summary : dict
+        The stage's summary (its JSON document).
+    artefacts : str
+        The stage's folder.
+    """
+
+    summary: dict
+    artefacts: str
+
+    @classmethod
+    def of(cls, outcome: StageOutcome) -> StageResult:
+        """The result of a stage's outcome.
+
+        Parameters
+        ----------
+        outcome : StageOutcome
+            The stage's outcome.
+        """
+        return cls(dict(outcome.summary), str(outcome.path))
+
+    def to_dict(self) -> dict:
+        """The result as JSON-ready data (the CLI's ``--format json`` fields)."""
+        return {**self.summary, "artefacts": self.artefacts}
 
 
 class RunRecord:
@@ -98,14 +132,39 @@ class RunRecord:
         }
 
     def set(self, **kw) -> None:
+        """Update fields of the record and save it.
+
+        Parameters
+        ----------
+        kw : Any
+            Field -> value (keywords).
+        """
         self.data.update(kw)
         self.save()
 
     def add_stage(self, outcome: StageOutcome) -> None:
+        """Append a stage's outcome to the record and save it.
+
+        Parameters
+        ----------
+        outcome : StageOutcome
+            The stage's outcome.
+        """
         self.data["stages"].append(outcome.as_json())
         self.save()
 
     def finish(self, status: str, reason: str | None = None, exit_code: int = 0) -> None:
+        """Close the record with its status, reason and exit code, and save it.
+
+        Parameters
+        ----------
+        status : str
+            ``ok``, ``failed`` or ``interrupted``.
+        reason : str, optional
+            Why it failed or was interrupted.
+        exit_code : int
+            The command's exit code.
+        """
         self.data.update(
             status=status,
             reason=reason,
@@ -116,6 +175,7 @@ class RunRecord:
         self.save()
 
     def save(self) -> None:
+        """Write ``run.json`` atomically."""
         write_json(self.path, self.data)
 
 
@@ -136,15 +196,27 @@ class Context:
 
     @property
     def cache(self) -> Cache:
-        from ulmlpv.experiments.artefacts import STAGE_FILES
-
         return Cache(self.results_dir / "cache", required=STAGE_FILES)
 
     def log(self, msg: str) -> None:
+        """A progress line on stderr (nothing when quiet).
+
+        Parameters
+        ----------
+        msg : str
+            The line.
+        """
         if not self.quiet:
             print(msg, file=sys.stderr, flush=True)
 
     def warn(self, msg: str) -> None:
+        """A warning on stderr (also when quiet).
+
+        Parameters
+        ----------
+        msg : str
+            The warning.
+        """
         print(f"warning: {msg}", file=sys.stderr, flush=True)
 
     def run_stage(
@@ -161,6 +233,19 @@ class Context:
         With ``use_cache=False`` nothing is read from or written to the cache;
         the artefacts go to the run folder instead. ``prior_seconds`` is work done for
         this stage before the call (the syntheses run together, then publish one by one).
+
+        Parameters
+        ----------
+        stage : str
+            The stage name.
+        config : JSON-able
+            The stage's cache-key input.
+        write : callable
+            ``write(folder) -> summary``: fills the folder.
+        upstream : dict, optional
+            Name -> key of the entries the stage builds on.
+        prior_seconds : float
+            Work done for this stage before the call (s).
         """
         key = cache_key(stage, config, upstream)
         t0 = time.perf_counter()

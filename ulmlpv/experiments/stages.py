@@ -1,56 +1,117 @@
-"""The pipeline's stages, as functions of (context, scenario).
+"""The pipeline's stages, as functions of (context, scenario): identify -> synth -> simulate.
 
-identify -> synth -> simulate; compare and tune-alpha build on synth (see
-:mod:`.compare` and :mod:`.tuning`). Each stage reads only the scenario sections listed
-in :data:`ulmlpv.config.schema.STAGE_SECTIONS`, keys its cache entry on them and on its
-upstream keys, writes its artefacts into the folder it is given, and returns a summary.
-A stage that fails raises (nothing is published); a stage whose library part has not
-landed raises :class:`~ulmlpv.errors.NotAvailableError` (exit 2).
+``compare`` (:mod:`ulmlpv.experiments.compare`), ``tune-alpha``
+(:mod:`ulmlpv.experiments.tuning`) and ``tune-baseline`` (:mod:`ulmlpv.experiments.baselines`)
+build on these. Each stage reads only the scenario sections listed in
+:data:`ulmlpv.config.schema.STAGE_SECTIONS` (:func:`stage_config`), keys its cache entry on
+them and on its upstream keys, writes its artefacts into the folder it is given, and returns
+a typed result. A stage that fails raises (nothing is published).
 """
 
 from __future__ import annotations
 
-import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+import ulmlpv.errors as errors
 from ulmlpv.config.loader import LoadedScenario, section
-from ulmlpv.config.schema import STAGE_SECTIONS
-from ulmlpv.errors import DivergenceError, NumericalError
+from ulmlpv.config.schema import STAGE_SECTIONS, Scenario
+from ulmlpv.design.lpv import DesignResult, DesignSpec, design, export_mat, precheck, save_controller
+from ulmlpv.errors import NumericalError
+from ulmlpv.experiments.batch import Stopwatch, run_simulations
+from ulmlpv.experiments.build import design_specs, gain_box, nominal_model, synthesis_options
+from ulmlpv.experiments.cache import cache_key
+from ulmlpv.experiments.failures import divergence_error, keep_failed_runs
+from ulmlpv.experiments.inputs import keyed
+from ulmlpv.experiments.parallel import run_tasks
+from ulmlpv.experiments.profiles import profile_specs
 from ulmlpv.experiments.runs import Context, StageOutcome
+from ulmlpv.experiments.tasks import tasks_for
 from ulmlpv.io import to_jsonable, write_json
+from ulmlpv.report.figures import design_plot, paper_figures
+from ulmlpv.vehicle.nominal import NominalModel
+
+#: How often the identification bench reports its progress on stderr (s).
+BENCH_PROGRESS_PERIOD_S = 2.0
+#: A design with this many vertices schedules 1/alpha besides (b, P_d).
+ALPHA_SCHEDULED_VERTICES = 8
+#: Grid of the design plot: this many points along each of b and P_d.
+DESIGN_PLOT_POINTS = 3
 
 
 def stage_config(loaded: LoadedScenario, stage: str) -> dict:
     """The part of the scenario a stage depends on (its cache-key input), with every input
-    file as its content hash (:func:`ulmlpv.experiments.inputs.keyed`)."""
-    from ulmlpv.experiments.inputs import keyed
+    file as its content hash (:func:`ulmlpv.experiments.inputs.keyed`).
 
+    Parameters
+    ----------
+    loaded : LoadedScenario
+        The loaded scenario (its input files hashed once).
+    stage : str
+        A key of :data:`ulmlpv.config.schema.STAGE_SECTIONS`.
+    """
     return keyed(loaded, {name: section(loaded.scenario, name) for name in STAGE_SECTIONS[stage]})
 
 
 # ----------------------------------------------------------------------------- identify
 def identify(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
-    """Steady-state and step tests on the truth plant -> nominal model (paper Fig. 1, eqs. 10-15)."""
-    from ulmlpv.experiments import build
+    """Steady-state and step tests on the truth plant -> nominal model (paper Fig. 1, eqs. 10-15).
 
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The scenario.
+    """
     sc = loaded.scenario
 
     def write(folder: Path) -> dict:
-        nm = build.nominal_model(sc, progress=_bench_progress(ctx))
+        nm = nominal_model(sc, progress=_bench_progress(ctx))
         nm.save(folder / "nominal.json")
-        lo, hi = build.gain_box(sc, nm)
+        lo, hi = gain_box(sc, nm)
         return {"mass_kg": nm.mass, "T_s": nm.T, "b_range": [lo, hi], "meta": to_jsonable(nm.meta)}
 
     return ctx.run_stage("identify", stage_config(loaded, "identify"), write)
 
 
-def identify_command(ctx: Context, loaded: LoadedScenario, output: Path | None = None) -> dict:
-    """``ulmlpv identify``: the identify stage (cached), its nominal file copied to ``output`` if given."""
-    import os
-    import shutil
+@dataclass(frozen=True)
+class IdentifyResult:
+    """What ``ulmlpv identify`` produced: the identify stage's summary and where the nominal file is.
 
+    Parameters
+    ----------
+    summary : dict
+        The identify stage's summary (mass, lag, gain box, bench metadata).
+    nominal_file : str
+        The nominal model file (the copy at ``--output`` if one was asked for).
+    """
+
+    summary: dict
+    nominal_file: str
+
+    def to_dict(self) -> dict:
+        """The result as JSON-ready data (the CLI's ``--format json`` fields)."""
+        return {"identify": self.summary, "nominal_file": self.nominal_file}
+
+
+def identify_command(ctx: Context, loaded: LoadedScenario, output: Path | None = None) -> IdentifyResult:
+    """``ulmlpv identify``: the identify stage (cached), its nominal file copied to ``output`` if given.
+
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The scenario.
+    output : Path, optional
+        A file or folder to copy ``nominal.json`` to (atomically: never a half-written file).
+    """
     out = identify(ctx, loaded)
     src = out.path / "nominal.json"
     dest = None
@@ -60,53 +121,57 @@ def identify_command(ctx: Context, loaded: LoadedScenario, output: Path | None =
             dest = dest / "nominal.json"
         tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
         shutil.copyfile(src, tmp)
-        os.replace(tmp, dest)  # never a half-written nominal file
-    s = out.summary
-    meta = s.get("meta", {})
-    lines = [f"plant      {meta.get('vehicle')}  ({meta.get('bench')})",
-             f"mass       {s['mass_kg']:.1f} kg",
-             f"lag T      {s['T_s']:.4g} s  (throttle {meta.get('T_throttle')}, brake {meta.get('T_brake')})",
-             f"gain box b [{s['b_range'][0]:.4g}, {s['b_range'][1]:.4g}] N/%",
-             f"bench      {meta.get('test_points')} points, settle {meta.get('settle_s'):.3g} s, "
-             f"average {meta.get('average_s'):.3g} s",
-             f"nominal    {dest or src}"]
-    return {"identify": s, "nominal_file": str(dest or src), "text": "\n".join(lines),
-            "markdown": "\n".join(f"    {x}" for x in lines)}
+        os.replace(tmp, dest)
+    return IdentifyResult(out.summary, str(dest or src))
 
 
 def _bench_progress(ctx: Context):
     """progress(done, total) of the identification bench: a line on stderr at most every 2 s."""
-    import time
-
     t0 = time.perf_counter()
     last = [t0]
 
     def progress(done: int, total: int) -> None:
         now = time.perf_counter()
-        if now - last[0] >= 2.0 or done == total:
+        if now - last[0] >= BENCH_PROGRESS_PERIOD_S or done == total:
             last[0] = now
             ctx.log(f"identify: {done}/{total} bench points ({now - t0:.1f} s)")
 
     return progress
 
 
-def load_nominal(outcome: StageOutcome):
-    from ulmlpv.vehicle.nominal import NominalModel
+def load_nominal(outcome: StageOutcome) -> NominalModel:
+    """The nominal model an identify stage wrote.
 
+    Parameters
+    ----------
+    outcome : StageOutcome
+        The identify stage's outcome.
+    """
     return NominalModel.load(outcome.path / "nominal.json")
 
 
 # ----------------------------------------------------------------------------- synth
+#: The cache stage of each design structure.
 SYNTH_STAGES = {"lpv_ulm": "synth", "lpv_only": "synth-lpv_only", "lpv_2dof": "synth-lpv_2dof"}
+#: ULM keys that only the run time reads (not part of a design's key).
+RUNTIME_ULM_KEYS = ("ip_kp", "ip_ki", "shift_hold_s")
 
 
 def synth_config(loaded: LoadedScenario, name: str) -> dict:
     """Cache-key input of one design: the LPV-only design does not read the ULM section, and
-    with alpha scheduled the value of alpha is a run-time input, not a design input."""
+    with alpha scheduled the value of alpha is a run-time input, not a design input.
+
+    Parameters
+    ----------
+    loaded : LoadedScenario
+        The scenario.
+    name : str
+        The design structure (a key of :data:`SYNTH_STAGES`).
+    """
     cfg = stage_config(loaded, SYNTH_STAGES[name])
     if "ulm" in cfg:
         ulm = dict(cfg["ulm"])
-        for k in ("ip_kp", "ip_ki", "shift_hold_s"):  # run-time only
+        for k in RUNTIME_ULM_KEYS:
             ulm.pop(k, None)
         if ulm.get("schedule_alpha") or ulm.get("alpha_gain_ratio") is not None:
             ulm.pop("alpha", None)
@@ -114,75 +179,147 @@ def synth_config(loaded: LoadedScenario, name: str) -> dict:
     return cfg
 
 
+@dataclass(frozen=True)
 class SynthOutcome:
-    """The two synthesis entries (one per controller) of a scenario."""
+    """The synthesis entries of a scenario: one cached stage per design, and the identify stage they build on.
 
-    def __init__(self, outcomes: dict[str, StageOutcome]):
-        self.outcomes = outcomes
+    Parameters
+    ----------
+    identify : StageOutcome
+        The identify stage.
+    outcomes : dict
+        Design name -> its synthesis stage outcome.
+    """
+
+    identify: StageOutcome
+    outcomes: dict[str, StageOutcome]
 
     @property
     def summary(self) -> dict:
+        """Design name -> its synthesis summary (gamma, vertices, verification)."""
         return {n: o.summary for n, o in self.outcomes.items()}
 
     @property
     def keys(self) -> dict:
-        return {f"synth_{n}": o.key for n, o in self.outcomes.items()}
+        """The upstream keys a later stage records: ``identify`` and ``synth_<design>``."""
+        return {"identify": self.identify.key, **{f"synth_{n}": o.key for n, o in self.outcomes.items()}}
 
     @property
     def paths(self) -> dict:
+        """Design name -> its synthesis folder."""
         return {n: str(o.path) for n, o in self.outcomes.items()}
 
+    @property
+    def nominal_file(self) -> Path:
+        """The identified nominal model file."""
+        return self.identify.path / "nominal.json"
 
-def _design_task(task):
+    def to_dict(self) -> dict:
+        """The result as JSON-ready data (the CLI's ``--format json`` fields)."""
+        return {"synth": self.summary}
+
+
+@dataclass(frozen=True)
+class DesignFailure:
+    """A design that failed numerically, as a value (so that the other designs of a batch still finish).
+
+    Parameters
+    ----------
+    error : str
+        The :mod:`ulmlpv.errors` class name.
+    message : str
+        The error's message.
+    hint : str or None
+        The error's hint.
+    details : dict
+        The error's details.
+    """
+
+    error: str
+    message: str
+    hint: str | None
+    details: dict
+
+    @classmethod
+    def of(cls, exc: NumericalError) -> DesignFailure:
+        """The failure of a raised error.
+
+        Parameters
+        ----------
+        exc : NumericalError
+            The error a design or its pre-check raised.
+        """
+        return cls(type(exc).__name__, exc.message, exc.hint, exc.details)
+
+    def raise_error(self) -> None:
+        """Raise the error again, as its own class."""
+        raise getattr(errors, self.error, NumericalError)(self.message, hint=self.hint, details=self.details)
+
+
+def design_task(task: tuple) -> DesignResult | DesignFailure:
     """One controller synthesis (module-level: it may run in a worker process).
 
-    A numerical failure comes back as a value, not raised, so that the other designs of a
-    parallel batch still finish: ``("failed", error class name, message, hint, details)``.
+    Parameters
+    ----------
+    task : tuple
+        ``(design name, DesignSpec, synthesis options, pre-check result or None)``.
     """
-    from ulmlpv.design.lpv import design
-
     name, spec, opts, checks = task
     try:
         return design(spec, name, extra_options=opts, checks=checks)
     except NumericalError as exc:
-        return _failure(exc)
+        return DesignFailure.of(exc)
 
 
-def _failure(exc) -> tuple:
-    return ("failed", type(exc).__name__, exc.message, exc.hint, exc.details)
-
-
-def _raise_failed(failed: tuple):
-    import ulmlpv.errors as errors
-
-    _, cls, message, hint, details = failed
-    raise getattr(errors, cls, NumericalError)(message, hint=hint, details=details)
-
-
-def synth_stage(ctx: Context, loaded: LoadedScenario, names=("lpv_ulm", "lpv_only")):
-    """Synthesise and verify the designs (each its own cache entry); returns (identify, SynthOutcome).
+def synth_stage(ctx: Context, loaded: LoadedScenario, names=("lpv_ulm", "lpv_only")) -> SynthOutcome:
+    """Synthesise and verify the designs (each its own cache entry).
 
     The designs that are not cached yet are synthesised together (in parallel with
     ``--jobs 2``), then each is published under its own key.
+
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The scenario.
+    names : sequence of str
+        Design structures (keys of :data:`SYNTH_STAGES`).
+
+    Raises
+    ------
+    NumericalError
+        A design failed (its own subclass).
     """
-    (ident, syn), = synth_many(ctx, [loaded], names)
-    if isinstance(syn, tuple):
-        _raise_failed(syn)
-    return ident, syn
+    (syn,) = synth_many(ctx, [loaded], names)
+    if isinstance(syn, DesignFailure):
+        syn.raise_error()
+    assert isinstance(syn, SynthOutcome)
+    return syn
 
 
-def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "lpv_only")) -> list[tuple]:
+def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "lpv_only")) -> list:
     """:func:`synth_stage` for several scenarios at once (e.g. the alphas of a tuning grid).
 
     Every missing design of every scenario is synthesised in one parallel batch (``--jobs``),
-    then published under its own key. Returns ``(identify outcome, SynthOutcome)`` per
-    scenario, in order; where a design failed numerically, the second item is the failure
-    ``("failed", error class, message, hint, details)`` instead, and the other scenarios are unaffected.
-    """
-    from ulmlpv.experiments import build
-    from ulmlpv.experiments.cache import cache_key
-    from ulmlpv.experiments.parallel import run_tasks
+    then published under its own key; a scenario with a design refused by its pre-check
+    stops before any solve.
 
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loadeds : list of LoadedScenario
+        The scenarios.
+    names : sequence of str
+        Design structures of every scenario.
+
+    Returns
+    -------
+    list of SynthOutcome or DesignFailure
+        Per scenario, in order; a :class:`DesignFailure` where one of its designs failed
+        numerically (the other scenarios are unaffected).
+    """
     idents = [identify(ctx, ld) for ld in loadeds]
     plan = [(i, n, synth_config(ld, n), {"identify": idents[i].key})
             for i, ld in enumerate(loadeds) for n in names]
@@ -191,58 +328,62 @@ def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "l
                or ctx.cache.get(cache_key(SYNTH_STAGES[n], cfg, up), warn=ctx.warn) is None]
     specs: dict[int, dict] = {}
 
-    def spec_of(i: int, n: str):
+    def spec_of(i: int, n: str) -> DesignSpec:
         if i not in specs:
-            specs[i] = build.design_specs(loadeds[i].scenario, load_nominal(idents[i]))
+            specs[i] = design_specs(loadeds[i].scenario, load_nominal(idents[i]))
         return specs[i][n]
 
-    computed: dict[tuple, object] = {}
+    computed: dict[tuple, DesignResult | DesignFailure] = {}
     if missing:
-        spec0 = spec_of(missing[0][0], "lpv_only")
-        ctx.log(f"synth: {len(missing)} design(s) ({', '.join(sorted({n for _, n in missing}))}); box b in "
-                f"[{spec0.b_range[0]:.4g}, {spec0.b_range[1]:.4g}] N/%, P_d in {list(spec0.speed_range)} m/s")
-        from ulmlpv.design.lpv import precheck
-
-        checks = {}
-        for i, n in missing:  # every design refused before any long solve
-            try:
-                checks[(i, n)] = precheck(spec_of(i, n), n)
-            except NumericalError as exc:
-                computed[(i, n)] = _failure(exc)
-        refused = {i for i, _ in computed}  # a scenario with a refused design stops before any solve
-        todo = [m for m in missing if m[0] not in refused]
-        tasks = [(n, spec_of(i, n), build.synthesis_options(loadeds[i].scenario), checks[(i, n)]) for i, n in todo]
-        results = run_tasks(_design_task, tasks, jobs=max(1, min(ctx.jobs, len(tasks))), label="synth",
-                            quiet=ctx.quiet)
-        computed.update(zip(todo, results))
+        computed.update(_solve_missing(ctx, loadeds, missing, spec_of))
     outcomes: dict[int, dict] = {i: {} for i in range(len(loadeds))}
-    failed: dict[int, tuple] = {}
+    failed: dict[int, DesignFailure] = {}
     for i, n, cfg, up in plan:
-        if isinstance(computed.get((i, n)), tuple):
+        if isinstance(computed.get((i, n)), DesignFailure):
             failed.setdefault(i, computed[(i, n)])
         if i in failed or (i, n) in missing and (i, n) not in computed:
             continue
 
         def write(folder: Path, i=i, n=n) -> dict:
             if (i, n) not in computed:  # the entry vanished or was corrupt since the check: compute it now
-                computed[(i, n)] = _design_task((n, spec_of(i, n), build.synthesis_options(loadeds[i].scenario),
-                                                 None))
-                if isinstance(computed[(i, n)], tuple):
-                    _raise_failed(computed[(i, n)])
-            return _write_design(folder, loadeds[i].scenario, computed[(i, n)], spec_of(i, n))
+                computed[(i, n)] = design_task((n, spec_of(i, n), synthesis_options(loadeds[i].scenario), None))
+            r = computed[(i, n)]
+            if isinstance(r, DesignFailure):
+                r.raise_error()
+            return _write_design(folder, loadeds[i].scenario, r, spec_of(i, n))
 
-        prior = float(computed[(i, n)].info.get("seconds", 0.0)) if (i, n) in computed else 0.0
+        done = computed.get((i, n))
+        prior = float(done.info.get("seconds", 0.0)) if isinstance(done, DesignResult) else 0.0
         outcomes[i][n] = ctx.run_stage(SYNTH_STAGES[n], cfg, write, upstream=up, prior_seconds=prior)
-    return [(idents[i], failed[i] if i in failed else SynthOutcome(outcomes[i])) for i in range(len(loadeds))]
+    return [failed[i] if i in failed else SynthOutcome(idents[i], outcomes[i]) for i in range(len(loadeds))]
 
 
-def _write_design(folder: Path, sc, r, spec) -> dict:
-    from ulmlpv.design.lpv import export_mat, save_controller
-    from ulmlpv.experiments.figures import design_plot
+def _solve_missing(ctx: Context, loadeds: list[LoadedScenario], missing: list[tuple], spec_of) -> dict:
+    """Pre-check every missing design, then solve those of the scenarios with none refused, in one batch."""
+    spec0 = spec_of(missing[0][0], "lpv_only")
+    ctx.log(f"synth: {len(missing)} design(s) ({', '.join(sorted({n for _, n in missing}))}); box b in "
+            f"[{spec0.b_range[0]:.4g}, {spec0.b_range[1]:.4g}] N/%, P_d in {list(spec0.speed_range)} m/s")
+    computed: dict[tuple, DesignResult | DesignFailure] = {}
+    checks = {}
+    for i, n in missing:  # every design refused before any long solve
+        try:
+            checks[(i, n)] = precheck(spec_of(i, n), n)
+        except NumericalError as exc:
+            computed[(i, n)] = DesignFailure.of(exc)
+    refused = {i for i, _ in computed}  # a scenario with a refused design stops before any solve
+    todo = [m for m in missing if m[0] not in refused]
+    tasks = [(n, spec_of(i, n), synthesis_options(loadeds[i].scenario), checks[(i, n)]) for i, n in todo]
+    results = run_tasks(design_task, tasks, jobs=max(1, min(ctx.jobs, len(tasks))), label="synth", quiet=ctx.quiet)
+    computed.update(zip(todo, results))
+    return computed
 
+
+def _write_design(folder: Path, sc: Scenario, r: DesignResult, spec: DesignSpec) -> dict:
+    """A design's artefacts: the controller (npz, mat), its verification, summary and design plot."""
     save_controller(folder / "controller.npz", r)
     export_mat(folder / "controller.mat", r)
     grid = r.info.get("grid") or {}
+    alpha_scheduled = bool(r.AK.shape[0] == ALPHA_SCHEDULED_VERTICES)
     summary = {
         "gamma": r.gamma,
         "vertices": int(r.AK.shape[0]),
@@ -257,209 +398,27 @@ def _write_design(folder: Path, sc, r, spec) -> dict:
         "seconds": r.info.get("seconds"),
         "z2_weights": "u_LPV (the LPV controller output)",
         "ulm_form": sc.ulm.form if r.name == "lpv_ulm" else None,
-        "alpha_scheduled": bool(r.AK.shape[0] == 8),
+        "alpha_scheduled": alpha_scheduled,
     }
     write_json(folder / "verification.json", r.info)
     write_json(folder / "summary.json", summary)
-    rows = [[b, v] for b in np.linspace(*spec.b_range, 3) for v in np.linspace(*spec.speed_range, 3)]
-    if r.AK.shape[0] == 8:  # alpha scheduled: plot at the configured alpha
+    rows = [[b, v] for b in np.linspace(*spec.b_range, DESIGN_PLOT_POINTS)
+            for v in np.linspace(*spec.speed_range, DESIGN_PLOT_POINTS)]
+    if alpha_scheduled:  # plot at the configured alpha
         rows = [row + [1.0 / sc.ulm.alpha] for row in rows]
     design_plot(folder / "design.png", {r.name: (r, spec.plant_for_analysis, np.array(rows))}, sc.design.weights)
     return summary
 
 
-def synth(ctx: Context, loaded: LoadedScenario) -> dict:
-    ident, syn = synth_stage(ctx, loaded)
-    s = syn.summary
-    rows = [f"{'controller':<10} {'gamma':>9} {'vertices':>8} {'verified':>8}  step"]
-    for name, r in s.items():
-        rows.append(f"{name:<10} {r['gamma']:>9.4g} {r['vertices']:>8} {str(r['verified']):>8}  {r.get('step')}")
-    md = ["| controller | gamma | vertices | verified | step |", "|---|---|---|---|---|"]
-    md += [f"| {n} | {r['gamma']:.4g} | {r['vertices']} | {r['verified']} | {r.get('step')} |" for n, r in s.items()]
-    paths = "\n".join(f"artefacts {n}: {p}" for n, p in syn.paths.items())
-    return {"synth": s, "text": "\n".join(rows) + "\n" + paths, "markdown": "\n".join(md)}
-
-
 # ----------------------------------------------------------------------------- simulate
-def simulate_task(task) -> dict:
-    """One (controller, profile) run; module-level so that it can run in a worker process.
-
-    ``task`` = (scenario JSON, nominal path, synth folders (by design or controller name),
-    controller name, profile spec, noise seed, keep_series[, truth]). ``truth`` (robustness
-    cases) changes only the truth plant and its sensors: ``grade_step`` {at_s, to_pct},
-    ``brake_fade`` (brake torque scale), ``accel_bias`` (m/s^2). Returns metrics and, if
-    asked, the logged series.
-    """
-    from ulmlpv.experiments import build
-    from ulmlpv.simulation.closed_loop import simulate
-
-    name, spec, seed, keep = task[3:7]
-    truth = task[7] if len(task) > 7 else None
-    sc, ctrl, actuation = task_setup(task)
-    prof = build.make_profile(sc, spec)
-    if not truth:
-        veh = build.build_vehicle(sc, seed=seed)
-        res = simulate(veh, ctrl, prof, seed=seed, dt=sc.simulation.plant_dt, actuation=actuation)
-        return summarise_run(res, prof, name, keep)
-    from ulmlpv.experiments.robustness import truth_run
-
-    return summarise_run(truth_run(sc, ctrl, prof, seed, truth, actuation), prof, name, keep)
-
-
-def task_setup(task):
-    """(scenario, run-time controller, actuation parameters) of a simulate task: what every run
-    of one controller in a stage shares."""
-    from ulmlpv.config.schema import Scenario
-    from ulmlpv.experiments import build
-    from ulmlpv.simulation.actuation import from_config
-    from ulmlpv.vehicle.nominal import NominalModel
-
-    sc_json, nominal_path, synth_dirs, name = task[:4]
-    sc = Scenario.model_validate(sc_json)
-    nm = NominalModel.load(nominal_path)
-    designs = {}
-    if name != "ip":
-        from ulmlpv.design.lpv import load_controller
-
-        designs = {n: load_controller(Path(p) / "controller.npz") for n, p in synth_dirs.items()}
-    ctrl = build.runtime_controllers(sc, designs, nm, [name])[name]
-    return sc, ctrl, from_config(sc.simulation.actuation)
-
-
-#: A closed loop that switches between throttle and brake more than this often (per second, on
-#: average) or keeps the pedal saturated more than this fraction of the time is a limit cycle:
-#: the "too small alpha" oscillation of paper §2.3. Normal runs here: 0.1-0.25 switches/s.
-OSCILLATION_SWITCH_RATE = 1.0
-OSCILLATION_SATURATION = 0.3
-
-
-def summarise_run(res, prof, name: str, keep: bool) -> dict:
-    from ulmlpv.experiments.statistics import pedal_activity, pedal_switches
-    from ulmlpv.simulation.metrics import mae, max_abs, rms, time_outside_band
-
-    d = res.data
-    ok = np.isfinite(d["e"])
-    e = d["e"][ok]
-    out = {
-        "controller": name,
-        "profile": prof.name,
-        "diverged": bool(res.diverged),
-        "diverged_at": res.diverged_at,
-        "divergence_signal": res.divergence_signal,
-        "mae": mae(e) if e.size else float("nan"),
-        "rms": rms(e) if e.size else float("nan"),
-        "max": max_abs(e) if e.size else float("nan"),
-        "pedal_activity": pedal_activity(d["u"][ok], float(prof.dt)),
-        "mean_abs_u": float(np.mean(np.abs(d["u"][ok]))) / 100.0 if ok.any() else float("nan"),
-        "switches": pedal_switches(d["u"][ok]),
-    }
-    duration = max(float(d["t"][ok][-1] - d["t"][0]), 1e-9) if ok.any() else 1e-9
-    out["duration_s"] = duration
-    out["switch_rate"] = out["switches"] / duration
-    out["saturated_fraction"] = float(np.mean(np.abs(d["u"][ok]) >= 99.9)) if ok.any() else 1.0
-    out["oscillating"] = bool(out["switch_rate"] > OSCILLATION_SWITCH_RATE
-                              or out["saturated_fraction"] > OSCILLATION_SATURATION)
-    out["switches_after_shift"], out["time_after_shift"] = _switches_after_shift(d, ok)
-    # drivability: brake > 5 % while the reference accelerates within +-1 s of an upshift
-    from ulmlpv.simulation.events import brake_near_upshifts
-
-    n_ok = min(len(d["t"]), len(prof.a))
-    ev = brake_near_upshifts(d["t"][:n_ok], d["gear"][:n_ok], d["brake"][:n_ok], prof.a[:n_ok])
-    out["upshifts"] = ev["upshifts"]
-    out["shift_brake_events"] = ev["events"]
-    if prof.source is not None and not res.diverged:
-        t_src, v_src = prof.source
-        out["outside_band"] = time_outside_band(d["t"], d["v"], t_src, v_src)
-    else:
-        # random profiles: the same +-2 mph / +-1 s band around the reference itself
-        out["outside_band"] = time_outside_band(d["t"][ok], d["v"][ok], prof.t, prof.v) if not res.diverged else 1.0
-    if keep:
-        out["series"] = {k: np.asarray(v) for k, v in d.items()}
-    return out
-
-
-#: a throttle/brake switch this soon after a gear change (s) is counted as following the shift
-SHIFT_WINDOW_S = 0.5
-
-
-def _switches_after_shift(d: dict, ok) -> tuple[float | None, float]:
-    """Fractions of the throttle/brake switches, and of the time, within SHIFT_WINDOW_S after a gear change.
-
-    The second is the chance level: with shifts every 0.25 s every switch follows one.
-    The first is None when there is no switch.
-    """
-    from ulmlpv.simulation.metrics import fraction_after_events, switch_times
-
-    t, gear = d["t"][ok], d["gear"][ok]
-    shifts = t[1:][np.diff(gear) != 0]
-    f = fraction_after_events(switch_times(t, d["u"][ok]), shifts, SHIFT_WINDOW_S)
-    chance = fraction_after_events(t, shifts, SHIFT_WINDOW_S) if t.size else 0.0
-    return (None if not np.isfinite(f) else f), float(chance)
-
-
-def _shift_excited(r: dict) -> bool:
-    """Most switches follow a gear change, at least twice as often as chance."""
-    f, chance = r.get("switches_after_shift"), r.get("time_after_shift") or 0.0
-    return f is not None and f >= 0.5 and f >= 2.0 * chance
-
-
-def describe_failure(r: dict) -> str:
-    if r["diverged"]:
-        return f"diverged at t = {r['diverged_at']:.3f} s ({r['divergence_signal']})"
-    text = (f"oscillates: {r['switch_rate']:.2f} throttle/brake switches per second, pedal saturated "
-            f"{100 * r['saturated_fraction']:.0f} % of the time")
-    if _shift_excited(r):
-        text += (f"; {100 * r['switches_after_shift']:.0f} % of the switches come within {SHIFT_WINDOW_S} s after a "
-                 f"gear change (against {100 * r['time_after_shift']:.0f} % of the time): the shifts excite it")
-    return text
-
-
-def unstable_runs(runs: list[dict], controllers=None) -> list[dict]:
-    return [r for r in runs if (r["diverged"] or r["oscillating"])
-            and (controllers is None or r["controller"] in controllers)]
-
-
-#: Controllers with a ULM loop (the only ones whose oscillation alpha explains).
-ULM_CONTROLLERS = ("lpv_ulm", "ip")
-
-
-def _failure_hint(bad: list[dict]) -> str | None:
-    """The hint that fits the failures: the "too small alpha" one only for an oscillating
-    ULM loop (paper §2.3), not for a non-finite signal or a reference the car cannot follow."""
-    if any(b["oscillating"] and not b["diverged"] and b["controller"] in ULM_CONTROLLERS
-           and b["switch_rate"] > OSCILLATION_SWITCH_RATE for b in bad):
-        return "a too small ulm.alpha makes the ULM loop oscillate (paper §2.3); try a larger alpha"
-    if any(b["oscillating"] and not b["diverged"] for b in bad):
-        return "the pedal stays saturated: the reference asks for more than the vehicle can do"
-    if any(b["diverged"] and "finite" in str(b.get("divergence_signal")) for b in bad):
-        return "a signal became NaN or infinite: check the plant's measurements and the controller's inputs"
-    if any(b["diverged"] for b in bad):
-        return "the speed left the physical range: check that the reference is one the vehicle can follow"
-    return None
-
-
-def _divergence(runs: list[dict], controllers=None) -> DivergenceError | None:
-    bad = unstable_runs(runs, controllers)
-    if not bad:
-        return None
-    r = bad[0]
-    shifty = [b for b in bad if _shift_excited(b)]
-    hint = None  # the general hint comes from _failure_hint
-    if shifty and len(shifty) * 2 >= len(bad):
-        hint = (f"{len(shifty)} of the {len(bad)} failing runs switch mostly right after gear changes: the loop "
-                "answers each shift's torque interruption with the pedal (a_m drops during the shift and the ULM "
-                "passes it through 1/alpha); a larger ulm.alpha damps that answer")
-    return DivergenceError(
-        f"{len(bad)} of {len(runs)} runs failed; first: controller {r['controller']!r} on {r['profile']!r} "
-        f"{describe_failure(r)}",
-        hint=hint or _failure_hint(bad),
-        details={"runs": [{"controller": b["controller"], "profile": b["profile"], "failure": describe_failure(b)}
-                          for b in bad]},
-    )
-
-
 def designs_needed(controllers) -> tuple[str, ...]:
-    """Which syntheses the controllers use (iP needs none)."""
+    """Which syntheses the controllers use (iP needs none).
+
+    Parameters
+    ----------
+    controllers : collection of str
+        Controller names.
+    """
     need = []
     if "lpv_ulm" in controllers:
         need.append("lpv_ulm")
@@ -470,27 +429,57 @@ def designs_needed(controllers) -> tuple[str, ...]:
     return tuple(need)
 
 
-def simulate_stage(ctx: Context, loaded: LoadedScenario):
-    from ulmlpv.experiments import build
-    from ulmlpv.experiments.batch import run_simulations
+@dataclass(frozen=True)
+class Simulated:
+    """What ``ulmlpv simulate`` produced: the designs it ran on and its simulate stage.
 
+    Parameters
+    ----------
+    designs : SynthOutcome
+        The syntheses (and the identify stage).
+    simulate : StageOutcome
+        The simulate stage (its summary holds ``runs`` and ``timings``).
+    """
+
+    designs: SynthOutcome
+    simulate: StageOutcome
+
+    @property
+    def runs(self) -> list[dict]:
+        """The run summaries, in task order."""
+        return self.simulate.summary["runs"]
+
+    def to_dict(self) -> dict:
+        """The result as JSON-ready data (the CLI's ``--format json`` fields)."""
+        return {"runs": self.runs}
+
+
+def simulate_stage(ctx: Context, loaded: LoadedScenario) -> Simulated:
+    """Every controller of ``simulation.controllers`` on every profile, logged.
+
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The scenario.
+
+    Raises
+    ------
+    DivergenceError
+        A run diverged or oscillated (its evidence kept in the run folder).
+    """
     sc = loaded.scenario
     names = list(sc.simulation.controllers)
-    ident, syn = synth_stage(ctx, loaded, names=designs_needed(names))
+    syn = synth_stage(ctx, loaded, names=designs_needed(names))
 
     def write(folder: Path) -> dict:
-        from ulmlpv.experiments.batch import Stopwatch
-        from ulmlpv.experiments.figures import paper_figures
-
         clock = Stopwatch()
-        specs = build.profile_specs(sc)
-        sc_json = sc.model_dump(mode="json")
-        tasks = [(sc_json, str(ident.path / "nominal.json"), syn.paths, n, sp, build.noise_seed(sp), True)
-                 for sp in specs for n in names]
+        tasks = tasks_for(sc, syn.nominal_file, syn.paths, names, profile_specs(sc), keep=True)
         runs = run_simulations(tasks, backend=ctx.backend, jobs=ctx.jobs, scheduler=ctx.scheduler,
                                label="simulate", quiet=ctx.quiet)
         clock.lap("runs")
-        err = _divergence(runs)
+        err = divergence_error(runs)
         if err is not None:
             keep_failed_runs(ctx, runs, tasks, err)
             raise err
@@ -503,11 +492,10 @@ def simulate_stage(ctx: Context, loaded: LoadedScenario):
         clock.lap("figures")
         write_json(folder / "runs.json", runs)
         clock.lap("write")
-        return {"runs": runs, "timings": _timings(clock, runs)}
+        return {"runs": runs, "timings": clock.timings(runs)}
 
-    sim = ctx.run_stage("simulate", stage_config(loaded, "simulate"), write,
-                        upstream={"identify": ident.key, **syn.keys})
-    return ident, syn, sim
+    sim = ctx.run_stage("simulate", stage_config(loaded, "simulate"), write, upstream=syn.keys)
+    return Simulated(syn, sim)
 
 
 #: The logged series of a simulate stage: one Parquet table, one row per controller sample,
@@ -520,6 +508,13 @@ def write_series_table(path: Path, series: list[tuple[str, str, dict]]) -> None:
 
     Each signal is concatenated once into its column (no per-run frames), and the controller
     and profile columns are dictionary-encoded, so the table costs one copy of the series.
+
+    Parameters
+    ----------
+    path : Path
+        The Parquet file.
+    series : list of (str, str, dict)
+        Controller, profile and logged columns (arrays of one length) of every run.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -536,96 +531,18 @@ def write_series_table(path: Path, series: list[tuple[str, str, dict]]) -> None:
 
 
 def read_series_table(path: Path, controller: str, profile: str) -> dict:
-    """One run's logged signals from a :data:`SERIES_FILE` table."""
+    """One run's logged signals from a :data:`SERIES_FILE` table.
+
+    Parameters
+    ----------
+    path : Path
+        The Parquet file.
+    controller : str
+        The run's controller.
+    profile : str
+        The run's profile name.
+    """
     import pandas as pd
 
     df = pd.read_parquet(path, filters=[("controller", "==", controller), ("profile", "==", profile)])
     return {c: df[c].to_numpy() for c in df.columns if c not in ("controller", "profile")}
-
-
-def _timings(clock, runs: list[dict]) -> dict:
-    """Stage phase timings (s) with the cost per run and per simulated second."""
-    t = dict(clock.seconds)
-    simulated = sum(float(r.get("duration_s", 0.0)) for r in runs)
-    t["per_run"] = round(t.get("runs", 0.0) / max(len(runs), 1), 4)
-    if simulated > 0:
-        t["real_time_factor"] = round(simulated / max(t.get("runs", 0.0), 1e-9), 1)
-    return t
-
-
-def _write_series(stem: Path, series: dict) -> None:
-    """One diagnostic run as CSV (diverged runs kept in the run folder)."""
-    import pandas as pd
-
-    pd.DataFrame(series).to_csv(stem.with_suffix(".csv"), index=False, float_format="%.6g")
-
-
-#: at most this many failing runs are re-run to keep their logs (the first ones, in task order)
-MAX_FAILED_LOGS = 10
-
-
-def keep_failed_runs(ctx: Context, runs: list[dict], tasks: list | None = None, err=None) -> Path | None:
-    """A failed run stage keeps its evidence in the run folder (never in the cache).
-
-    ``<run>/runs.csv``: the metrics of every completed run; ``<run>/diverged/``: the logged
-    series of the diverged or oscillating runs. A run that was not logged (``compare`` logs
-    only the first profile) is re-run with logging from its ``task``: runs are bit-for-bit
-    reproducible from their seeds, so the log is the failing run's own. At most
-    :data:`MAX_FAILED_LOGS` are re-run. ``err`` (the stage's error) gets the folder in its
-    message.
-    """
-    if ctx.record is None:
-        return None
-    import pandas as pd
-
-    from ulmlpv.experiments.parallel import run_tasks
-
-    folder = ctx.record.path.parent
-    cols = ("controller", "profile", "diverged", "diverged_at", "divergence_signal", "oscillating", "switch_rate",
-            "saturated_fraction", "switches_after_shift", "time_after_shift", "mae", "rms", "max", "outside_band", "pedal_activity",
-            "switches")
-    pd.DataFrame([{k: r.get(k) for k in cols} for r in runs]).to_csv(folder / "runs.csv", index=False,
-                                                                     float_format="%.6g")
-    d = folder / "diverged"
-    d.mkdir(parents=True, exist_ok=True)
-    bad = [i for i, r in enumerate(runs) if r["diverged"] or r["oscillating"]]
-    redo = [i for i in bad if "series" not in runs[i]][:MAX_FAILED_LOGS] if tasks is not None else []
-    if redo:
-        ctx.log(f"keeping the logs of {len(redo)} failing runs: re-running them with logging")
-        again = run_tasks(simulate_task, [(*tasks[i][:6], True) for i in redo], jobs=ctx.jobs, label="logs",
-                          quiet=ctx.quiet)
-        for i, r in zip(redo, again):
-            runs[i]["series"] = r["series"]
-    for i in bad:
-        if "series" in runs[i]:
-            _write_series(d / f"{runs[i]['controller']}__{runs[i]['profile']}", runs[i]["series"])
-    if err is not None:
-        err.message += f" (logs of the failing runs in {d}, metrics of all {len(runs)} runs in {folder / 'runs.csv'})"
-        err.args = (err.message,)
-    return d
-
-
-def simulate(ctx: Context, loaded: LoadedScenario) -> dict:
-    ident, syn, sim = simulate_stage(ctx, loaded)
-    runs = sim.summary["runs"]
-    rows = [f"{'controller':<9} {'profile':<14} {'MAE m/s':>8} {'max m/s':>8} {'outside band':>12}"]
-    for r in runs:
-        rows.append(f"{r['controller']:<9} {r['profile']:<14} {r['mae']:>8.4f} {r['max']:>8.3f} "
-                    f"{100 * r['outside_band']:>11.2f}%")
-    md = ["| controller | profile | MAE (m/s) | max (m/s) | outside band |", "|---|---|---|---|---|"]
-    md += [f"| {r['controller']} | {r['profile']} | {r['mae']:.4f} | {r['max']:.3f} | {100 * r['outside_band']:.2f} % |"
-           for r in runs]
-    return {"runs": runs, "text": "\n".join(rows) + f"\nartefacts: {sim.path}", "markdown": "\n".join(md)}
-
-
-# ----------------------------------------------------------------------------- compare, tune
-def compare(ctx: Context, loaded: LoadedScenario, fail_below: float | None = None, robustness: bool = False) -> dict:
-    from ulmlpv.experiments.compare import compare as run_compare
-
-    return run_compare(ctx, loaded, fail_below=fail_below, robustness=robustness)
-
-
-def tune_alpha(ctx: Context, loaded: LoadedScenario) -> dict:
-    from ulmlpv.experiments.tuning import tune_alpha as run_tune
-
-    return run_tune(ctx, loaded)

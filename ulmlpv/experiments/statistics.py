@@ -16,9 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-#: Fewest runs for which a confidence interval is reported.
-MIN_CI_RUNS = 5
+from ulmlpv.report.fields import MIN_CI_RUNS
 
 
 @dataclass(frozen=True)
@@ -31,6 +29,13 @@ class Reduction:
     n: int
 
     def as_json(self, prefix: str) -> dict:
+        """The reduction as JSON fields named after the metric.
+
+        Parameters
+        ----------
+        prefix : str
+            The metric name: ``<m>``, ``<m>_ci_low``, ``<m>_ci_high``, ``<m>_n``.
+        """
         return {prefix: self.value, f"{prefix}_ci_low": self.ci_low, f"{prefix}_ci_high": self.ci_high,
                 f"{prefix}_n": self.n}
 
@@ -78,7 +83,15 @@ def reduction(ours: np.ndarray, base: np.ndarray, *, resamples: int = 2000, conf
 
 
 def pedal_activity(u: np.ndarray, dt: float) -> float:
-    """Mean absolute pedal rate, % per second."""
+    """Mean absolute pedal rate, % per second.
+
+    Parameters
+    ----------
+    u : ndarray, shape (n,)
+        The pedal (%) at each controller sample.
+    dt : float
+        The controller sample time (s).
+    """
     u = np.asarray(u, float)
     if u.size < 2:
         return 0.0
@@ -86,7 +99,15 @@ def pedal_activity(u: np.ndarray, dt: float) -> float:
 
 
 def pedal_switches(u: np.ndarray, band: float = 1.0) -> int:
-    """Throttle/brake switches: sign changes of the pedal outside a +-band (%) dead zone."""
+    """Throttle/brake switches: sign changes of the pedal outside a +-band (%) dead zone.
+
+    Parameters
+    ----------
+    u : ndarray, shape (n,)
+        The pedal (%) at each controller sample.
+    band : float
+        The dead zone (%) around zero pedal.
+    """
     state = 0
     n = 0
     for x in np.asarray(u, float):
@@ -96,12 +117,3 @@ def pedal_switches(u: np.ndarray, band: float = 1.0) -> int:
         if s:
             state = s
     return n
-
-
-def ci_text(lo, hi, n: int) -> str:
-    """An interval for a table: "[lo, hi]", "n/a (n runs)" below MIN_CI_RUNS, else "undefined"."""
-    if n is not None and n < MIN_CI_RUNS:
-        return f"n/a ({n} run{'s' if n != 1 else ''})"
-    if lo is None or hi is None or not (np.isfinite(lo) and np.isfinite(hi)):
-        return "[CI undefined: too few events]"
-    return f"[{lo:+.1f}, {hi:+.1f}]"

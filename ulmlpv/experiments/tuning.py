@@ -17,19 +17,43 @@ cached set of simulations. A diverged or failed evaluation has J = inf and is ma
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 
+from ulmlpv.config.loader import LoadedScenario
 from ulmlpv.errors import NumericalError
-from ulmlpv.experiments.runs import Context
+from ulmlpv.experiments.batch import run_simulations
+from ulmlpv.experiments.profiles import profile_specs, with_random_count
+from ulmlpv.experiments.runs import Context, StageResult
+from ulmlpv.experiments.stages import DesignFailure, stage_config, synth_many, synth_stage
+from ulmlpv.experiments.tasks import tasks_for
+from ulmlpv.io import write_json
+from ulmlpv.report.figures import alpha_curve
+
+#: The paper's alpha, reported beside the chosen one when it was evaluated.
+PAPER_ALPHA = 5.0
+#: Decimal places alpha is rounded to (so that nearby evaluations share a cache entry).
+ALPHA_DECIMALS = 6
+#: J of a diverged evaluation as the bounded minimiser sees it (a finite "very bad").
+DIVERGED_J = 1e6
 
 
-class _Evaluator:
+class Evaluator:
     """J(alpha) with every alpha's synthesis and runs cached; :meth:`prefetch` synthesises the
-    designs of several alphas in one parallel batch before they are evaluated."""
+    designs of several alphas in one parallel batch before they are evaluated.
 
-    def __init__(self, ctx: Context, loaded):
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The scenario (its ``tune_alpha`` section).
+    """
+
+    def __init__(self, ctx: Context, loaded: LoadedScenario):
         self.ctx = ctx
         self.loaded = loaded
         self.sc = loaded.scenario
@@ -37,28 +61,37 @@ class _Evaluator:
         self.failed: dict[float, str] = {}
 
     def clamp(self, alpha: float) -> float:
+        """alpha rounded and clamped to ``tune_alpha.bounds`` (and to ``ulm.alpha_range`` when scheduled).
+
+        Parameters
+        ----------
+        alpha : float
+            A candidate alpha (m/s^2 per full pedal).
+        """
         t = self.sc.tune_alpha
         lo, hi = t.bounds
         if self.sc.ulm.schedule_alpha:
             lo, hi = max(lo, self.sc.ulm.alpha_range[0]), min(hi, self.sc.ulm.alpha_range[1])
-        return min(max(float(round(alpha, 6)), lo), hi)
+        return min(max(float(round(alpha, ALPHA_DECIMALS)), lo), hi)
 
-    def _loaded_at(self, alpha: float):
-        import dataclasses
-
+    def _loaded_at(self, alpha: float) -> LoadedScenario:
         sc = self.sc.model_copy(update={"ulm": self.sc.ulm.model_copy(update={"alpha": float(alpha)})})
-        return dataclasses.replace(self.loaded, scenario=sc)  # keeps the input files' hashes
+        return replace(self.loaded, scenario=sc)  # keeps the input files' hashes
 
     def prefetch(self, alphas) -> None:
-        """Synthesise every design the alphas need that is not cached, in parallel (``--jobs``)."""
-        from ulmlpv.experiments.stages import synth_many
+        """Synthesise every design the alphas need that is not cached, in parallel (``--jobs``).
 
+        Parameters
+        ----------
+        alphas : iterable of float
+            The alphas about to be evaluated.
+        """
         todo = sorted({self.clamp(a) for a in alphas} - set(self.cache) - set(self.failed))
         if len(todo) < 2 or self.sc.ulm.schedule_alpha:  # scheduled: one design serves every alpha
             return
-        for a, (_, syn) in zip(todo, synth_many(self.ctx, [self._loaded_at(a) for a in todo], ("lpv_ulm",))):
-            if isinstance(syn, tuple):
-                self.failed[a] = syn[2]
+        for a, syn in zip(todo, synth_many(self.ctx, [self._loaded_at(a) for a in todo], ("lpv_ulm",))):
+            if isinstance(syn, DesignFailure):
+                self.failed[a] = syn.message
 
     @property
     def syntheses(self) -> int:
@@ -66,20 +99,23 @@ class _Evaluator:
         return 1 if self.sc.ulm.schedule_alpha else len(self.cache)
 
     def __call__(self, alpha: float) -> dict:
+        """The evaluation at alpha: ``{alpha, J, mae, pedal_activity, diverged, oscillating, note, order}``.
+
+        Parameters
+        ----------
+        alpha : float
+            The alpha (clamped first).
+        """
         alpha = self.clamp(alpha)
         if alpha in self.cache:
             return self.cache[alpha]
-        from ulmlpv.experiments import build
-        from ulmlpv.experiments.batch import run_simulations
-        from ulmlpv.experiments.stages import synth_stage
-
         t = self.sc.tune_alpha
         loaded = self._loaded_at(alpha)
         sc = loaded.scenario
         try:
             if alpha in self.failed:
                 raise NumericalError(self.failed[alpha])
-            ident, syn = synth_stage(self.ctx, loaded, names=("lpv_ulm",))
+            syn = synth_stage(self.ctx, loaded, names=("lpv_ulm",))
         except NumericalError as exc:
             res = {"alpha": alpha, "J": math.inf, "mae": None, "diverged": True, "note": f"synthesis: {exc.message}",
                    "order": len(self.cache)}
@@ -90,12 +126,8 @@ class _Evaluator:
                "simulation": sc.simulation.model_dump(mode="json")}
 
         def write(folder: Path) -> dict:
-            sim_sc = sc.model_copy(update={"simulation": sc.simulation.model_copy(update={
-                "random": sc.simulation.random.model_copy(update={"count": t.runs}), "files": []})})
-            specs = build.profile_specs(sim_sc)
-            sc_json = sim_sc.model_dump(mode="json")
-            tasks = [(sc_json, str(ident.path / "nominal.json"), syn.paths, "lpv_ulm", sp, build.noise_seed(sp), False)
-                     for sp in specs]
+            sim_sc = with_random_count(sc, t.runs, [])
+            tasks = tasks_for(sim_sc, syn.nominal_file, syn.paths, ["lpv_ulm"], profile_specs(sim_sc))
             runs = run_simulations(tasks, backend=self.ctx.backend, jobs=self.ctx.jobs,
                                    scheduler=self.ctx.scheduler, label=f"alpha={alpha:g}", quiet=True)
             div = [r for r in runs if r["diverged"]]
@@ -112,7 +144,7 @@ class _Evaluator:
                          if div else (f"{len(osc)} of {len(runs)} runs oscillate" if osc else "")),
             }
 
-        out = self.ctx.run_stage("tune-eval", cfg, write, upstream={"identify": ident.key, **syn.keys})
+        out = self.ctx.run_stage("tune-eval", cfg, write, upstream=syn.keys)
         res = dict(out.summary)
         if res.get("J") is None:
             res["J"] = math.inf
@@ -137,11 +169,25 @@ DOWNHILL_LOG_STEP = math.log(1.5)
 def algorithm1_step(alpha: float, h: float, J: float, Jp: float, Jm: float, delta_alpha: float | None) -> float:
     """One step of paper Algorithm 1 with descent, ``alpha - delta * dJ/dalpha``.
 
-    ``Jp, Jm`` are J at ``alpha + h`` and ``alpha - h``. With ``delta_alpha`` given it is the
-    paper's fixed step (eq. 17). With ``None`` ("auto") the step is sized to the problem: the
-    same three points give the curvature too, and the step is the Newton step on log(alpha)
-    (J is far flatter in alpha than in log alpha), at most a factor of 3, and a factor of 1.5
-    downhill where the curvature is not positive.
+    With ``delta_alpha`` given it is the paper's fixed step (eq. 17). With ``None`` ("auto")
+    the step is sized to the problem: the same three points give the curvature too, and the
+    step is the Newton step on log(alpha) (J is far flatter in alpha than in log alpha), at
+    most a factor of 3, and a factor of 1.5 downhill where the curvature is not positive.
+
+    Parameters
+    ----------
+    alpha : float
+        The current alpha.
+    h : float
+        The finite-difference step (alpha units).
+    J : float
+        J at alpha.
+    Jp : float
+        J at ``alpha + h``.
+    Jm : float
+        J at ``alpha - h``.
+    delta_alpha : float or None
+        The paper's fixed step size, or None for the Newton step on log(alpha).
     """
     grad = (Jp - Jm) / (2.0 * h)
     if delta_alpha is not None:
@@ -157,7 +203,7 @@ def algorithm1_step(alpha: float, h: float, J: float, Jp: float, Jm: float, delt
     return math.exp(x + step)
 
 
-def algorithm1(ev: _Evaluator, alpha0: float, delta_alpha: float | None, fd_step: float, max_steps: int,
+def algorithm1(ev: Evaluator, alpha0: float, delta_alpha: float | None, fd_step: float, max_steps: int,
                log) -> float:
     """Paper Algorithm 1 with descent. Returns the best alpha evaluated.
 
@@ -165,6 +211,21 @@ def algorithm1(ev: _Evaluator, alpha0: float, delta_alpha: float | None, fd_step
     each cached) and stops when J stops decreasing, when the step falls below half the
     finite-difference step (converged to the resolution of the difference; "auto" step only),
     or after max_steps.
+
+    Parameters
+    ----------
+    ev : Evaluator
+        J(alpha), cached.
+    alpha0 : float
+        The start.
+    delta_alpha : float or None
+        The step size (:func:`algorithm1_step`).
+    fd_step : float
+        The relative finite-difference step.
+    max_steps : int
+        At most this many steps.
+    log : callable
+        ``log(message)`` for the per-step progress.
     """
     alpha = ev.clamp(alpha0)
     J_prev = math.inf
@@ -200,12 +261,22 @@ def algorithm1(ev: _Evaluator, alpha0: float, delta_alpha: float | None, fd_step
 BOUNDED_XATOL = 0.05
 
 
-def bounded(ev: _Evaluator, lo: float, hi: float, max_steps: int) -> float:
-    from scipy.optimize import minimize_scalar
+def bounded(ev: Evaluator, lo: float, hi: float, max_steps: int) -> float:
+    """The bounded scalar minimiser of J over log(alpha); returns the best alpha evaluated.
+
+    Parameters
+    ----------
+    ev : Evaluator
+        J(alpha), cached.
+    lo, hi : float
+        The alpha bounds.
+    max_steps : int
+        At most this many minimiser iterations.
+    """
 
     def f(la):
         J = ev(math.exp(la))["J"]
-        return J if math.isfinite(J) else 1e6
+        return J if math.isfinite(J) else DIVERGED_J
 
     r = minimize_scalar(f, bounds=(math.log(lo), math.log(hi)), method="bounded",
                         options={"maxiter": max_steps, "xatol": BOUNDED_XATOL})
@@ -213,13 +284,24 @@ def bounded(ev: _Evaluator, lo: float, hi: float, max_steps: int) -> float:
     return min(cands, key=lambda a: ev.cache[a]["J"]) if cands else math.exp(r.x)
 
 
-def tune_alpha(ctx: Context, loaded) -> dict:
-    from ulmlpv.experiments.stages import stage_config
-    from ulmlpv.io import write_json
+def tune_alpha(ctx: Context, loaded: LoadedScenario) -> StageResult:
+    """``ulmlpv tune-alpha``: the method of ``tune_alpha.method`` (module docstring), the cost curve, the choice.
 
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The scenario.
+
+    Raises
+    ------
+    NumericalError
+        Every evaluated alpha diverged or failed.
+    """
     sc = loaded.scenario
     t = sc.tune_alpha
-    ev = _Evaluator(ctx, loaded)
+    ev = Evaluator(ctx, loaded)
     if t.method == "grid":
         ev.prefetch(t.grid)
         for a in t.grid:
@@ -234,13 +316,10 @@ def tune_alpha(ctx: Context, loaded) -> dict:
     if chosen is None or not math.isfinite(ev(chosen)["J"]):
         raise NumericalError("tune-alpha: every evaluated alpha diverged or failed",
                              hint="widen tune_alpha.bounds or check the weights")
-    ref_alpha = 5.0
-    reference = ev.cache.get(ref_alpha)
+    reference = ev.cache.get(PAPER_ALPHA)
     evals = sorted(ev.cache.values(), key=lambda r: r["alpha"])
 
     def write(folder: Path) -> dict:
-        from ulmlpv.experiments.figures import alpha_curve
-
         finite = [r for r in evals if r["mae"] is not None]
         if finite:
             alpha_curve(folder / "alpha_curve.png", [r["alpha"] for r in evals],
@@ -258,17 +337,4 @@ def tune_alpha(ctx: Context, loaded) -> dict:
 
     keys = {f"eval_{i}": o.key for i, o in enumerate(ctx.outcomes) if o.stage == "tune-eval"}
     out = ctx.run_stage("tune-alpha", stage_config(loaded, "tune-alpha"), write, upstream=keys)
-    s = dict(out.summary)
-    rows = [f"{'alpha':>8} {'J':>10} {'MAE m/s':>9}  note"]
-    for r in s["evaluations"]:
-        J = "inf" if r["J"] is None else f"{r['J']:.5g}"
-        mae = "-" if r["mae"] is None else f"{r['mae']:.4f}"
-        rows.append(f"{r['alpha']:>8.4g} {J:>10} {mae:>9}  {r.get('note', '')}")
-    rows.append(f"chosen alpha: {s['chosen_alpha']:.4g} (J = {s['J_chosen']:.5g}); next: {s['next']}")
-    s["text"] = "\n".join(rows)
-    md = ["| alpha | J | MAE (m/s) | note |", "|---|---|---|---|"]
-    md += [f"| {r['alpha']:.4g} | {'inf' if r['J'] is None else format(r['J'], '.5g')} | "
-           f"{'-' if r['mae'] is None else format(r['mae'], '.4f')} | {r.get('note', '')} |" for r in s["evaluations"]]
-    s["markdown"] = "\n".join(md) + f"\n\nchosen alpha: **{s['chosen_alpha']:.4g}**"
-    s["artefacts"] = str(out.path)
-    return s
+    return StageResult.of(out)

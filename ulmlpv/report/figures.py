@@ -1,7 +1,10 @@
-"""Figures: the design plots (weights against achieved closed-loop maps) and the paper's Figs. 5-8.
+"""Figures: the design plots (weights against achieved closed-loop maps), the paper's Figs. 2 and 5-8,
+event zooms and the tuning's Pareto picture.
 
-Every function takes plain arrays / result objects, writes one PNG and returns its path;
-matplotlib is imported here only (Agg backend, no display needed).
+Every function takes plain arrays, logged series or result objects, writes one PNG and returns
+its path; matplotlib is imported only when a figure is drawn (Agg backend, no display needed).
+The design plot takes its frozen controllers from :func:`ulmlpv.design.lpv.controller_at` and
+its closed loops from :func:`ulmlpv.synthesis.verify.closed_loop`: nothing is recomputed here.
 """
 
 from __future__ import annotations
@@ -10,10 +13,22 @@ from pathlib import Path
 
 import numpy as np
 
+from ulmlpv.config.schema import WeightsConfig
+from ulmlpv.design.lpv import DesignResult, controller_at
 from ulmlpv.design.weights import tf_eval
+from ulmlpv.simulation.events import upshift_times
+from ulmlpv.synthesis.plant import Controller
+from ulmlpv.synthesis.verify import closed_loop
+
+#: Magnitudes below this are drawn at it (exact zeros: the ULM's feedforward inverts the reference exactly).
+MAGNITUDE_FLOOR = 1e-8
+#: Frequency grid of the design plot (rad/s): decades and points.
+FREQ_DECADES = (-3, 3)
+FREQ_POINTS = 160
 
 
 def _plt():
+    """matplotlib.pyplot on the Agg backend (imported on first use: it costs about a second)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -22,18 +37,8 @@ def _plt():
     return plt
 
 
-def closed_loop(P, AK, BK, CK, DK):
-    """Closed loop of a generalised plant P with u = K y (D22 = 0). Returns (A, B, C, D, e_row)."""
-    A = np.block([[P.A + P.B2 @ DK @ P.C2, P.B2 @ CK], [BK @ P.C2, AK]])
-    B = np.vstack([P.B1 + P.B2 @ DK @ P.D21, BK @ P.D21])
-    C = np.hstack([P.C1 + P.D12 @ DK @ P.C2, P.D12 @ CK])
-    D = P.D11 + P.D12 @ DK @ P.D21
-    e = np.concatenate([P.e_row, np.zeros(AK.shape[0])])
-    uc = np.hstack([DK @ P.C2, CK])[0]
-    return A, B, C, D, e, uc
-
-
 def _freqresp(A, B, C, D, w):
+    """Frequency response C (jw I - A)^-1 B + D, shape (len(w), ny, nu)."""
     n = A.shape[0]
     out = np.empty((len(w), C.shape[0], B.shape[1]), complex)
     for i, wi in enumerate(w):
@@ -41,25 +46,44 @@ def _freqresp(A, B, C, D, w):
     return out
 
 
-def raw_controller(design, i):
-    """The synthesised vertex controller (without the input filter) from the run-time matrices."""
-    n = design.AK.shape[1] - 1
+def synthesised_controller(design: DesignResult, rho) -> Controller:
+    """The synthesised controller frozen at ``rho``, without the run-time input filter.
+
+    The run-time matrices (:func:`ulmlpv.design.lpv.controller_at`) carry the input filter
+    ``tau_in`` as their last state; the synthesised controller is what precedes it.
+
+    Parameters
+    ----------
+    design : DesignResult
+        The design.
+    rho : array_like, shape (npar,)
+        A frozen scheduling point inside ``design.bounds``.
+    """
+    k = controller_at(design, rho)
+    A, B = np.asarray(k.A), np.asarray(k.B)
+    n = A.shape[0] - 1
     tau = design.tau_in
-    return (design.AK[i, :n, :n], design.BK[i, :n], design.AK[i, n:, :n] * tau, design.BK[i, n:] * tau)
+    return Controller(A[:n, :n], B[:n], A[n:, :n] * tau, B[n:] * tau)
 
 
-def design_plot(path: Path, designs: dict, weights_cfg) -> Path:
+def design_plot(path: Path, designs: dict, weights_cfg: WeightsConfig) -> Path:
     """Weights as Bode magnitude against the achieved closed-loop maps over a grid of rho.
 
     Panels: |e / w| (w the reference and the disturbance inputs) against gamma/|W_z1|;
-    |u_LPV / w| (noise, disturbance) against gamma/|W_z2|;
-    sigma_max(T_zw) against gamma. ``designs`` maps a name to (DesignResult, plant_at(rho), grid),
-    grid an (n, npar) array of frozen scheduling points.
-    """
-    from ulmlpv.design.scheduled import multilinear_weights
+    |u_LPV / w| (noise, disturbance) against gamma/|W_z2|; sigma_max(T_zw) against gamma.
 
+    Parameters
+    ----------
+    path : Path
+        The PNG file.
+    designs : dict
+        Name -> (DesignResult, plant_at(rho) -> GeneralisedPlant, grid), grid an (n, npar)
+        array of frozen scheduling points.
+    weights_cfg : WeightsConfig
+        The scenario's weights (W_z1, W_z2 are drawn).
+    """
     plt = _plt()
-    w = np.logspace(-3, 3, 160)
+    w = np.logspace(*FREQ_DECADES, FREQ_POINTS)
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     W1 = np.abs(tf_eval(weights_cfg.W_z1.num, weights_cfg.W_z1.den, w))
     W2 = np.abs(tf_eval(weights_cfg.W_z2.num, weights_cfg.W_z2.den, w))
@@ -67,22 +91,23 @@ def design_plot(path: Path, designs: dict, weights_cfg) -> Path:
     for name, (d, pa, grid) in designs.items():
         c = colors.get(name, "k")
         for k, rho in enumerate(grid):
-            lam = np.zeros(d.AK.shape[0])
-            multilinear_weights(np.asarray(rho, float), d.bounds, lam)
-            mats = [raw_controller(d, i) for i in range(d.AK.shape[0])]
-            AK, BK, CK, DK = (sum(l * m[j] for l, m in zip(lam, mats)) for j in range(4))
+            K = synthesised_controller(d, rho)
             P = pa(rho)
-            A, B, C, D, e, uc = closed_loop(P, AK, BK, CK, DK)
+            A, B, C, D = closed_loop(P, K)
+            e = np.concatenate([P.e_row, np.zeros(K.A.shape[0])])  # the tracking error over [x; xk]
+            uc = np.hstack([K.D @ P.C2, K.C])[0]  # u_LPV over [x; xk] (D22 = 0)
             G = _freqresp(A, B, C, D, w)
             sv = np.linalg.svd(G, compute_uv=False)[:, 0]
-            floor = 1e-8  # exact zeros (the ULM's feedforward inverts the reference exactly) drawn at the floor
+            floor = MAGNITUDE_FLOOR
             lab = name if k == 0 else None
             for col, ls, what in ((0, "-", "w_r"), (2, ":", "w_d")):
                 ge = np.abs(_freqresp(A, B[:, col:col + 1], e[None, :], np.zeros((1, 1)), w)[:, 0, 0])
-                axes[0].loglog(w, np.maximum(ge, floor), c, ls=ls, alpha=0.35, label=f"{name} from {what}" if k == 0 else None)
+                axes[0].loglog(w, np.maximum(ge, floor), c, ls=ls, alpha=0.35,
+                               label=f"{name} from {what}" if k == 0 else None)
             for col, ls, what in ((1, "-", "w_n"), (2, ":", "w_d")):
                 gu = np.abs(_freqresp(A, B[:, col:col + 1], uc[None, :], np.zeros((1, 1)), w)[:, 0, 0])
-                axes[1].loglog(w, np.maximum(gu, floor), c, ls=ls, alpha=0.35, label=f"{name} from {what}" if k == 0 else None)
+                axes[1].loglog(w, np.maximum(gu, floor), c, ls=ls, alpha=0.35,
+                               label=f"{name} from {what}" if k == 0 else None)
             axes[2].semilogx(w, sv, c, alpha=0.35, label=lab)
         axes[0].loglog(w, d.gamma / W1, c, ls="--", lw=2, label=f"gamma/|W_z1| ({name})")
         axes[1].loglog(w, d.gamma / W2, c, ls="--", lw=2, label=f"gamma/|W_z2| ({name})")
@@ -106,6 +131,15 @@ def paper_figures(path: Path, runs: dict[str, dict], title: str = "") -> Path:
     ``runs`` maps a controller name to its logged arrays (t, v_ref, v, e, u, u_lpv, u_ulm, u_ff).
     Fig. 5: throttle, LPV part vs ULM part; Fig. 6: brake, the same; Fig. 7: total inputs
     normalised to 1; Fig. 8: tracking error of every controller.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG file.
+    runs : dict
+        Controller -> its logged arrays.
+    title : str
+        The figure's title.
     """
     plt = _plt()
     fig, axes = plt.subplots(5, 1, figsize=(11, 13), sharex=True)
@@ -149,7 +183,23 @@ def paper_figures(path: Path, runs: dict[str, dict], title: str = "") -> Path:
 
 
 def alpha_curve(path: Path, alphas, mae, cost, chosen: float | None = None, oscillating=None) -> Path:
-    """Paper Fig. 2: tracking error and cost against alpha."""
+    """Paper Fig. 2: tracking error and cost against alpha.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG file.
+    alphas : array_like
+        The evaluated alphas.
+    mae : array_like
+        MAE at each (m/s; NaN for a failed one).
+    cost : array_like
+        J at each (NaN for a failed one).
+    chosen : float, optional
+        The chosen alpha (a dotted line).
+    oscillating : array_like of bool, optional
+        Which evaluations oscillated or diverged (crosses).
+    """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4))
     order = np.argsort(alphas)
@@ -184,6 +234,19 @@ def event_zoom(path: Path, series: dict, t0: float, t1: float, title: str = "") 
     layer, applied pedal, u_LPV, u_ULM, %) and the applied pedal of the others; gear with the
     TCU's shift flag; the ULM estimate Delta_hat (m/s^2) with the hold flag. ``series`` maps a
     controller name to its logged columns (:class:`ulmlpv.simulation.closed_loop.SimResult` data).
+
+    Parameters
+    ----------
+    path : Path
+        The PNG file.
+    series : dict
+        Controller -> its logged columns.
+    t0 : float
+        Start of the window (s).
+    t1 : float
+        End of the window (s).
+    title : str
+        The figure's title.
     """
     plt = _plt()
     fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
@@ -228,19 +291,29 @@ def pareto_figure(path: Path, tuned: dict, title: str = "") -> Path:
 
     ``tuned`` is the tune-baseline summary (``points``, ``lpv_ulm``, ``chosen``, ``pedal_cap``).
     The chosen point of each baseline is circled; the dashed line is the pedal-activity cap.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG file.
+    tuned : dict
+        The tune-baseline summary.
+    title : str
+        The figure's title.
     """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.8))
     colors = {"lpv_only": "tab:blue", "lpv_ff": "tab:green", "lpv_2dof": "tab:purple"}
     for c, ch in tuned["chosen"].items():
-        pts = sorted(((p[c]["pedal_activity"], p[c]["mae"], p["z1_corner"], p["z2_level"])
-                      for p in tuned["points"] if p[c]["ok"]))
+        pts = sorted((p[c]["pedal_activity"], p[c]["mae"], p["z1_corner"], p["z2_level"])
+                      for p in tuned["points"] if p[c]["ok"])
         if not pts:
             continue
         x, y = [q[0] for q in pts], [q[1] for q in pts]
         ax.plot(x, y, "o-", color=colors.get(c, "k"), label=f"{c} (W_z1 corner k, W_z2 grid)", ms=4)
         for q in pts:
-            ax.annotate(f"k={q[2]:g}" + (f", W_z2={q[3]:g}" if len({p["z2_level"] for p in tuned["points"]}) > 1 else ""),
+            several_z2 = len({p["z2_level"] for p in tuned["points"]}) > 1
+            ax.annotate(f"k={q[2]:g}" + (f", W_z2={q[3]:g}" if several_z2 else ""),
                         (q[0], q[1]), fontsize=6, textcoords="offset points", xytext=(3, 3))
         ax.plot([ch["pedal_activity"]], [ch["mae"]], "o", mfc="none", ms=12, color=colors.get(c, "k"))
     u = sorted((r["pedal_activity"], r["mae"], r["alpha"]) for r in tuned["lpv_ulm"] if r["ok"])
@@ -263,9 +336,17 @@ def pareto_figure(path: Path, tuned: dict, title: str = "") -> Path:
 
 def event_figures(folder: Path, series: dict, title: str) -> list[Path]:
     """``shift.png`` (the first upshift of the LPV+ULM run, -2 .. +3 s) and, when the run starts
-    from standstill, ``launch.png`` (its first 8 s), for the controllers in ``series``."""
-    from ulmlpv.simulation.events import upshift_times
+    from standstill, ``launch.png`` (its first 8 s), for the controllers in ``series``.
 
+    Parameters
+    ----------
+    folder : Path
+        Where to write the PNGs.
+    series : dict
+        Controller -> its logged columns.
+    title : str
+        Title stem of the figures.
+    """
     out = []
     d = series.get("lpv_ulm") or next(iter(series.values()))
     ups = upshift_times(d["t"], d["gear"])

@@ -1,0 +1,90 @@
+"""The tunings' renderings: ``tune-alpha``'s evaluations and choice, ``tune-baseline``'s grid and choices.
+
+Each takes the stage's plain summary (``tune.json``, ``tune_baseline.json``) and returns text.
+"""
+
+from __future__ import annotations
+
+from ulmlpv.report.format import md_table
+
+
+def _J(r: dict) -> str:
+    """An evaluation's cost J ("inf" for a diverged or failed one)."""
+    return "inf" if r["J"] is None else f"{r['J']:.5g}"
+
+
+def tune_alpha_text(s: dict) -> str:
+    """The evaluated alphas (J, MAE, note) and the choice, as fixed-width text.
+
+    Parameters
+    ----------
+    s : dict
+        The tune-alpha summary (``evaluations``, ``chosen_alpha``, ``J_chosen``, ``next``).
+    """
+    rows = [f"{'alpha':>8} {'J':>10} {'MAE m/s':>9}  note"]
+    for r in s["evaluations"]:
+        mae = "-" if r["mae"] is None else f"{r['mae']:.4f}"
+        rows.append(f"{r['alpha']:>8.4g} {_J(r):>10} {mae:>9}  {r.get('note', '')}")
+    rows.append(f"chosen alpha: {s['chosen_alpha']:.4g} (J = {s['J_chosen']:.5g}); next: {s['next']}")
+    return "\n".join(rows)
+
+
+def tune_alpha_markdown(s: dict) -> str:
+    """The evaluated alphas and the choice, as a markdown table.
+
+    Parameters
+    ----------
+    s : dict
+        The tune-alpha summary.
+    """
+    md = md_table(["alpha", "J", "MAE (m/s)", "note"],
+                  [[f"{r['alpha']:.4g}", _J(r), "-" if r["mae"] is None else format(r["mae"], ".4f"),
+                    r.get("note", "")] for r in s["evaluations"]])
+    return "\n".join(md) + f"\n\nchosen alpha: **{s['chosen_alpha']:.4g}**"
+
+
+def _choice_lines(s: dict) -> list[str]:
+    """The pedal cap and the choice per baseline, one line each."""
+    rows = [f"pedal cap {s['pedal_cap']:.1f} %/s ({s['pedal_cap_source']}); {s['tuning_runs']} tuning runs, "
+            f"seed {s['tuning_seed']}"]
+    for c, v in s["chosen"].items():
+        rows.append(f"chosen for {c}: k = {v['z1_corner']:g}, W_z2 = {v['z2_level']:g} (MAE {v['mae']:.4f}, "
+                    f"PA {v['pedal_activity']:.0f} %/s{'' if v['cap_met'] else ', NO point met the cap'})")
+    return rows
+
+
+def tune_baseline_text(s: dict) -> str:
+    """The tuning grid (MAE and pedal activity per baseline), LPV+ULM over alpha, and the choices.
+
+    Parameters
+    ----------
+    s : dict
+        The tune-baseline summary (``points``, ``lpv_ulm``, ``chosen``, ``pedal_cap``, ...).
+    """
+    ctrl = list(s["chosen"])
+    rows = [f"{'k':>6} {'W_z2':>7} " + "".join(f"{c + ' MAE':>14}{'PA %/s':>8}" for c in ctrl)]
+    for p in s["points"]:
+        cells = "".join(f"{p[c]['mae']:>14.4f}{p[c]['pedal_activity']:>8.0f}" if p[c]["ok"] else f"{'failed':>22}"
+                        for c in ctrl)
+        rows.append(f"{p['z1_corner']:>6g} {p['z2_level']:>7g} {cells}")
+    rows.append("")
+    for r in s["lpv_ulm"]:
+        rows.append(f"lpv_ulm alpha {r['alpha']:g}: " + (f"MAE {r['mae']:.4f}, PA {r['pedal_activity']:.0f} %/s"
+                                                         if r["ok"] else f"failed ({r.get('note')})"))
+    return "\n".join(rows + _choice_lines(s))
+
+
+def tune_baseline_markdown(s: dict) -> str:
+    """The tuning grid as a markdown table, then the cap and the choices.
+
+    Parameters
+    ----------
+    s : dict
+        The tune-baseline summary.
+    """
+    ctrl = list(s["chosen"])
+    md = md_table(["k", "W_z2", *(f"{c} MAE (m/s) / PA (%/s)" for c in ctrl)],
+                  [[f"{p['z1_corner']:g}", f"{p['z2_level']:g}",
+                    *(f"{p[c]['mae']:.4f} / {p[c]['pedal_activity']:.0f}" if p[c]["ok"] else "failed" for c in ctrl)]
+                   for p in s["points"]])
+    return "\n".join(md) + "\n\n" + "\n".join(_choice_lines(s))
