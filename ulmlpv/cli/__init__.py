@@ -1,4 +1,5 @@
-"""Command-line interface (``ulmlpv``, also ``python -m ulmlpv``)."""
+"""Command-line interface (``ulmlpv``, also ``python -m ulmlpv``): the typer app in
+:mod:`ulmlpv.cli.app` and its entry point :func:`main`."""
 
 
 def _interrupted_early(signum, frame) -> None:

@@ -271,6 +271,7 @@ def _rendered(data: dict, text: str, markdown: str, table: dict | None = None) -
 
 def _print_result(command: str, fmt: Format, ctx, record, result: dict) -> None:
     """Print a command's result on stdout in the requested format."""
+    from ulmlpv.io import to_jsonable
     from ulmlpv.report.rich import print_rich
     from ulmlpv.report.stages import stages_markdown, stages_text
 
@@ -283,7 +284,7 @@ def _print_result(command: str, fmt: Format, ctx, record, result: dict) -> None:
             "stages": stages,
         }
         out.update({k: v for k, v in result.items() if k not in ("text", "markdown", "exit_code", "table")})
-        print(json.dumps(out, allow_nan=False, default=str))
+        print(json.dumps(to_jsonable(out), allow_nan=False))  # the one rule: non-finite -> null
         return
     if fmt is Format.md:
         print(result.get("markdown") or stages_markdown(stages))
@@ -790,7 +791,7 @@ def cache_verify(
 def cache_clear(
     results_dir: ResultsOpt = None,
     stage: Annotated[
-        str | None, typer.Option("--stage", help="only this stage's entries (synth: both syntheses)")
+        str | None, typer.Option("--stage", help="only this stage's entries (synth: every synthesis)")
     ] = None,
     fmt: FormatOpt = Format.table,
 ):

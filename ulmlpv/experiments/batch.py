@@ -65,7 +65,7 @@ def run_simulations(tasks: Sequence[SimTask], *, backend: str = "process", jobs:
     # enough chunks to keep every worker busy, each at most CHUNK runs
     size = max(1, min(CHUNK, -(-len(tasks) // max(1, jobs))))
     chunks = [index[j:j + size] for index in groups.values() for j in range(0, len(index), size)]
-    results = run_tasks(_chunk_task, [[tasks[i] for i in c] for c in chunks], jobs=jobs, label=label, quiet=quiet)
+    results = run_tasks(simulate_chunk, [[tasks[i] for i in c] for c in chunks], jobs=jobs, label=label, quiet=quiet)
     out: list[dict | None] = [None] * len(tasks)
     for c, summaries in zip(chunks, results):
         for i, summary in zip(c, summaries):
@@ -73,13 +73,9 @@ def run_simulations(tasks: Sequence[SimTask], *, backend: str = "process", jobs:
     return out
 
 
-def _chunk_task(chunk: list[SimTask]) -> list[dict]:
-    """One chunk in one worker (module-level: it crosses process boundaries)."""
-    return simulate_chunk(chunk)
-
-
 def simulate_chunk(tasks: Sequence[SimTask], threads: int = 1) -> list[dict]:
-    """Run tasks that share scenario, nominal model, designs and controller as one batch.
+    """Run tasks that share scenario, nominal model, designs and controller as one batch
+    (module-level: a chunk runs in a worker process).
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
-"""From a validated scenario to library objects: vehicle, nominal model, design specs, controllers, profiles.
+"""From a validated scenario to library objects: vehicle, nominal model, design specs, controllers.
 
-Pure functions of (scenario, upstream artefacts); the stages in :mod:`.stages` call
+Pure functions of (scenario, upstream artefacts); the stages (:mod:`ulmlpv.experiments.stages`) call
 them and take care of caching. Every scenario-level inconsistency that the schema
 cannot see alone (a filter faster than the sample time, alpha outside its scheduled
 range, ...) is a :class:`~ulmlpv.errors.ConfigError` naming the keys.
