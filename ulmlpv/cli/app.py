@@ -181,10 +181,7 @@ def _finish(record, status: str, reason: str, code: int) -> None:
 
 def _run_stage_command(command: str, scenario: Path, common: _Common, body: Callable) -> None:
     """Load the scenario, pre-flight it, run ``body(ctx, loaded) -> result dict``, print, record, exit."""
-    from ulmlpv.config.loader import load_scenario
-    from ulmlpv.experiments.inputs import records
-    from ulmlpv.experiments.preflight import preflight
-    from ulmlpv.experiments.runs import Context, RunRecord, default_results_dir
+    from ulmlpv.experiments.runs import RunRecord, default_results_dir
 
     results_dir = common.results_dir or default_results_dir()
     record = None
@@ -192,8 +189,7 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
     handler = _interrupt_handler(state, common.fmt)  # from the start: the pre-flight imports and probes
     old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        loaded = load_scenario(scenario, common.overrides, labels=common.labels)
-        preflight(loaded, command, results_dir)  # every cheap check; nothing written before it passes
+        loaded = _load_checked(command, scenario, common, results_dir)
     except UlmlpvError as exc:
         for sig, h in old.items():
             signal.signal(sig, h)
@@ -203,24 +199,8 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
     try:
         record = RunRecord(results_dir, command, sys.argv[1:])
         state["record"] = record
-        record.set(
-            scenario=str(scenario),
-            inputs=records(loaded),
-            overrides=loaded.overrides,
-            seed=loaded.scenario.seed,
-            config=loaded.scenario.model_dump(mode="json"),
-        )
-        ctx = Context(
-            results_dir=results_dir,
-            force=common.force,
-            use_cache=not common.no_cache,
-            jobs=common.jobs,
-            seed=loaded.scenario.seed,
-            quiet=common.quiet,
-            backend=common.backend,
-            scheduler=common.scheduler,
-            record=record,
-        )
+        _fill_record(record, scenario, loaded)
+        ctx = _context(common, loaded, results_dir, record)
         result = body(ctx, loaded) or {}
         record.finish("ok", exit_code=result.get("exit_code", EXIT_OK))
         _print_result(command, common.fmt, ctx, record, result)
@@ -230,14 +210,7 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
         _finish(record, "interrupted", "interrupted by SIGINT", code)
         _emit_error(common.fmt, code, "interrupted; completed stages are cached, rerun to continue")
     except UlmlpvError as exc:
-        code = exc.exit_code
-        message = exc.render()
-        if exc.details.get("traceback"):  # a user plant's fault: its traceback goes to the run folder
-            tb_path = _save_traceback(record, exc.details["traceback"])
-            if tb_path is not None:
-                message += f"\n  the plant's traceback: {tb_path}"
-        _finish(record, "failed", message, code)
-        _emit_error(common.fmt, code, message, str(record.path) if record else None)
+        code = _report_error(exc, record, common.fmt)
     except Exception as exc:  # a full or read-only results folder, or a bug (traceback to the run folder)
         why = _write_failure(exc, results_dir) if isinstance(exc, OSError) else None
         if why is not None:
@@ -245,20 +218,75 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
             _finish(record, "failed", why, code)
             _emit_error(common.fmt, code, why, str(record.path) if record else None)
             raise typer.Exit(code) from None
-        code = exit_code_for(exc)
-        tb_path = _save_traceback(record, traceback.format_exc())
-        _finish(record, "failed", f"internal error: {type(exc).__name__}: {exc}", code)
-        _emit_error(
-            common.fmt,
-            code,
-            f"internal error ({type(exc).__name__}: {exc}); traceback in {tb_path}; please report it",
-            str(record.path) if record else None,
-        )
+        code = _report_bug(exc, record, common.fmt)
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
     if code != EXIT_OK:
         raise typer.Exit(code)
+
+
+def _load_checked(command: str, scenario: Path, common: _Common, results_dir: Path):
+    """The loaded scenario, pre-flighted: every cheap check passes before anything is written."""
+    from ulmlpv.config.loader import load_scenario
+    from ulmlpv.experiments.preflight import preflight
+
+    loaded = load_scenario(scenario, common.overrides, labels=common.labels)
+    preflight(loaded, command, results_dir)
+    return loaded
+
+
+def _fill_record(record, scenario: Path, loaded) -> None:
+    """Write the scenario, its inputs, overrides, seed and resolved config into the run record."""
+    from ulmlpv.experiments.inputs import records
+
+    record.set(
+        scenario=str(scenario),
+        inputs=records(loaded),
+        overrides=loaded.overrides,
+        seed=loaded.scenario.seed,
+        config=loaded.scenario.model_dump(mode="json"),
+    )
+
+
+def _context(common: _Common, loaded, results_dir: Path, record):
+    """The stages' context from the command's options."""
+    from ulmlpv.experiments.runs import Context
+
+    return Context(
+        results_dir=results_dir,
+        force=common.force,
+        use_cache=not common.no_cache,
+        jobs=common.jobs,
+        seed=loaded.scenario.seed,
+        quiet=common.quiet,
+        backend=common.backend,
+        scheduler=common.scheduler,
+        record=record,
+    )
+
+
+def _report_error(exc: UlmlpvError, record, fmt: Format) -> int:
+    """Record and print an error ulmlpv raised on purpose; returns its exit code."""
+    code = exc.exit_code
+    message = exc.render()
+    if exc.details.get("traceback"):  # a user plant's fault: its traceback goes to the run folder
+        tb_path = _save_traceback(record, exc.details["traceback"])
+        if tb_path is not None:
+            message += f"\n  the plant's traceback: {tb_path}"
+    _finish(record, "failed", message, code)
+    _emit_error(fmt, code, message, str(record.path) if record else None)
+    return code
+
+
+def _report_bug(exc: Exception, record, fmt: Format) -> int:
+    """Record and print an unexpected error (its traceback to the run folder); returns its exit code."""
+    code = exit_code_for(exc)
+    tb_path = _save_traceback(record, traceback.format_exc())
+    _finish(record, "failed", f"internal error: {type(exc).__name__}: {exc}", code)
+    _emit_error(fmt, code, f"internal error ({type(exc).__name__}: {exc}); traceback in {tb_path}; please report it",
+                str(record.path) if record else None)
+    return code
 
 
 def _rendered(data: dict, text: str, markdown: str, table: dict | None = None) -> dict:

@@ -261,8 +261,41 @@ def tune_baseline_stage(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
     alphas = list(dict.fromkeys([float(sc.ulm.alpha), *map(float, t.ulm_alphas)]))
     sctx = presynthesise(ctx, [(loaded_with_weights(loaded, pt), s) for pt in grid_points(t) for s in structures]
                          + [(loaded_with_alpha(loaded, a), "lpv_ulm") for a in alphas])
-    points, upstream = [], {"identify": ident.key}
-    for i, pt in enumerate(grid_points(t)):
+    upstream = {"identify": ident.key}
+    points = _grid_designs(sctx, loaded, structures, upstream)
+    ulm_designs = _ulm_designs(sctx, loaded, alphas, upstream)
+
+    def write(folder: Path) -> dict:
+        ulm_curve = _ulm_curve(ctx, loaded, nominal, ulm_designs)
+        ref = ulm_curve[0]
+        if not ref["ok"]:
+            raise NumericalError(f"tune-baseline: LPV+ULM at alpha = {sc.ulm.alpha} fails on the tuning runs "
+                                 f"({ref.get('note')}); its pedal activity sets the cap")
+        cap = float(t.pedal_cap) if t.pedal_cap is not None else float(ref["pedal_activity"])
+        for p in points:
+            _evaluate_point(ctx, sc, nominal, p, controllers)
+        chosen = {c: _choice(points, c, cap) for c in controllers}
+        table = [{k: v for k, v in p.items() if k != "synth"}
+                 | {"synth": {s: {kk: vv for kk, vv in v.items() if kk != "path"} for s, v in p["synth"].items()}}
+                 for p in points]
+        summary = {"procedure": __doc__.split("Procedure, ")[1].split("Every grid point")[0].strip(),
+                   "tuning_seed": t.seed, "tuning_runs": t.runs, "pedal_cap": cap,
+                   "pedal_cap_source": "tune_baseline.pedal_cap" if t.pedal_cap is not None
+                   else f"LPV+ULM's pedal activity at alpha = {sc.ulm.alpha:g} on the tuning runs",
+                   "points": table, "lpv_ulm": ulm_curve, "chosen": chosen}
+        summary = to_jsonable(summary)
+        write_json(folder / "tune_baseline.json", summary)
+        pareto_figure(folder / "pareto.png", summary, title=f"{sc.name}: MAE against pedal activity "
+                      f"({t.runs} tuning runs, seed {t.seed})")
+        return summary
+
+    return ctx.run_stage("tune-baseline", tuning_config(loaded), write, upstream=upstream)
+
+
+def _grid_designs(sctx: Context, loaded: LoadedScenario, structures, upstream: dict) -> list[dict]:
+    """Every grid point with its syntheses (verified, gamma, folder, or the failure); their keys into ``upstream``."""
+    points = []
+    for i, pt in enumerate(grid_points(loaded.scenario.tune_baseline)):
         lp = loaded_with_weights(loaded, pt)
         entry = {**pt, "synth": {}}
         for s in structures:
@@ -275,64 +308,56 @@ def tune_baseline_stage(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
                                  "path": syn.paths[s]}
             upstream[f"point{i}_{s}"] = syn.outcomes[s].key
         points.append(entry)
-    ulm_designs = {}
+    return points
+
+
+def _ulm_designs(sctx: Context, loaded: LoadedScenario, alphas: list[float], upstream: dict) -> dict:
+    """LPV+ULM's synthesis at each alpha (folder and gamma, or the failure); their keys into ``upstream``."""
+    out = {}
     for a in alphas:
         try:
             syn = synth_stage(sctx, loaded_with_alpha(loaded, a), names=("lpv_ulm",))
         except NumericalError as exc:
-            ulm_designs[a] = {"note": exc.message}
+            out[a] = {"note": exc.message}
             continue
-        ulm_designs[a] = {"path": syn.paths["lpv_ulm"], "gamma": syn.summary["lpv_ulm"]["gamma"]}
+        out[a] = {"path": syn.paths["lpv_ulm"], "gamma": syn.summary["lpv_ulm"]["gamma"]}
         upstream[f"ulm_alpha_{a:g}"] = syn.outcomes["lpv_ulm"].key
+    return out
 
-    def write(folder: Path) -> dict:
-        ulm_curve = []
-        for a, d in ulm_designs.items():
-            if "path" not in d:
-                ulm_curve.append({"alpha": a, "ok": False, "note": d["note"]})
-                continue
-            ev = _evaluate(ctx, loaded_with_alpha(loaded, a).scenario, nominal, {"lpv_ulm": d["path"]}, ["lpv_ulm"])
-            ulm_curve.append({"alpha": a, **ev["lpv_ulm"]})
-        ref = ulm_curve[0]
-        if not ref["ok"]:
-            raise NumericalError(f"tune-baseline: LPV+ULM at alpha = {sc.ulm.alpha} fails on the tuning runs "
-                                 f"({ref.get('note')}); its pedal activity sets the cap")
-        cap = float(t.pedal_cap) if t.pedal_cap is not None else float(ref["pedal_activity"])
-        for p in points:
-            paths = {s: v["path"] for s, v in p["synth"].items() if v.get("verified")}
-            names = [c for c in controllers if DESIGN_OF[c] in paths]
-            ev = _evaluate(ctx, sc, nominal, paths, names) if names else {}
-            for c in controllers:
-                syn_ok = DESIGN_OF[c] in paths
-                p[c] = ev.get(c, {"ok": False, "mae": None, "pedal_activity": None, "switches": None,
-                                  "note": "synthesis failed or not verified"})
-                p[c]["ok"] = bool(p[c]["ok"] and syn_ok)
-            ctx.log(f"tune-baseline: k {p['z1_corner']:g}, W_z2 {p['z2_level']:g}: " + ", ".join(
-                f"{c} MAE {p[c]['mae']:.4f} PA {p[c]['pedal_activity']:.0f}" if p[c]["ok"] else f"{c} failed"
-                for c in controllers))
-        chosen = {}
-        for c in controllers:
-            best = choose(points, c, cap)
-            chosen[c] = {"z1_corner": best["z1_corner"], "z2_level": best["z2_level"], "cap_met": best["cap_met"],
-                         "mae": best[c]["mae"], "pedal_activity": best[c]["pedal_activity"],
-                         "weights": {"W_z1": z1_weight(best["z1_corner"]), "W_z2": z2_weight(best["z2_level"])}}
-        table = [{k: v for k, v in p.items() if k != "synth"} | {"synth": {s: {kk: vv for kk, vv in v.items()
-                                                                               if kk != "path"}
-                                                                           for s, v in p["synth"].items()}}
-                 for p in points]
-        summary = {"procedure": __doc__.split("Procedure, ")[1].split("Every grid point")[0].strip(),
-                   "tuning_seed": t.seed, "tuning_runs": t.runs, "pedal_cap": cap,
-                   "pedal_cap_source": "tune_baseline.pedal_cap" if t.pedal_cap is not None
-                   else f"LPV+ULM's pedal activity at alpha = {sc.ulm.alpha:g} on the tuning runs",
-                   "points": table, "lpv_ulm": ulm_curve, "chosen": chosen}
 
-        summary = to_jsonable(summary)
-        write_json(folder / "tune_baseline.json", summary)
-        pareto_figure(folder / "pareto.png", summary, title=f"{sc.name}: MAE against pedal activity "
-                      f"({t.runs} tuning runs, seed {t.seed})")
-        return summary
+def _ulm_curve(ctx: Context, loaded: LoadedScenario, nominal: Path, ulm_designs: dict) -> list[dict]:
+    """LPV+ULM on the tuning runs at each alpha (the scenario's first): the effort picture and the cap."""
+    curve = []
+    for a, d in ulm_designs.items():
+        if "path" not in d:
+            curve.append({"alpha": a, "ok": False, "note": d["note"]})
+            continue
+        ev = _evaluate(ctx, loaded_with_alpha(loaded, a).scenario, nominal, {"lpv_ulm": d["path"]}, ["lpv_ulm"])
+        curve.append({"alpha": a, **ev["lpv_ulm"]})
+    return curve
 
-    return ctx.run_stage("tune-baseline", tuning_config(loaded), write, upstream=upstream)
+
+def _evaluate_point(ctx: Context, sc: Scenario, nominal: Path, p: dict, controllers: list[str]) -> None:
+    """Every baseline on the tuning runs at one grid point, into ``p[controller]`` (``ok``: a verified design)."""
+    paths = {s: v["path"] for s, v in p["synth"].items() if v.get("verified")}
+    names = [c for c in controllers if DESIGN_OF[c] in paths]
+    ev = _evaluate(ctx, sc, nominal, paths, names) if names else {}
+    for c in controllers:
+        syn_ok = DESIGN_OF[c] in paths
+        p[c] = ev.get(c, {"ok": False, "mae": None, "pedal_activity": None, "switches": None,
+                          "note": "synthesis failed or not verified"})
+        p[c]["ok"] = bool(p[c]["ok"] and syn_ok)
+    ctx.log(f"tune-baseline: k {p['z1_corner']:g}, W_z2 {p['z2_level']:g}: " + ", ".join(
+        f"{c} MAE {p[c]['mae']:.4f} PA {p[c]['pedal_activity']:.0f}" if p[c]["ok"] else f"{c} failed"
+        for c in controllers))
+
+
+def _choice(points: list[dict], controller: str, cap: float) -> dict:
+    """The chosen point of one baseline (:func:`choose`) as the summary reports it, with its weights."""
+    best = choose(points, controller, cap)
+    return {"z1_corner": best["z1_corner"], "z2_level": best["z2_level"], "cap_met": best["cap_met"],
+            "mae": best[controller]["mae"], "pedal_activity": best[controller]["pedal_activity"],
+            "weights": {"W_z1": z1_weight(best["z1_corner"]), "W_z2": z2_weight(best["z2_level"])}}
 
 
 def tuning_config(loaded: LoadedScenario) -> dict:

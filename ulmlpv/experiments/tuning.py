@@ -130,19 +130,7 @@ class Evaluator:
             tasks = tasks_for(sim_sc, syn.nominal_file, syn.paths, ["lpv_ulm"], profile_specs(sim_sc))
             runs = run_simulations(tasks, backend=self.ctx.backend, jobs=self.ctx.jobs,
                                    scheduler=self.ctx.scheduler, label=f"alpha={alpha:g}", quiet=True)
-            div = [r for r in runs if r["diverged"]]
-            osc = [r for r in runs if r["oscillating"]]
-            J = math.inf if div else float(np.mean([t.gamma_w * r["mae"] + r["mean_abs_u"] for r in runs]))
-            return {
-                "alpha": alpha,
-                "J": J if math.isfinite(J) else None,
-                "mae": None if div else float(np.mean([r["mae"] for r in runs])),
-                "pedal_activity": None if div else float(np.mean([r["pedal_activity"] for r in runs])),
-                "diverged": bool(div),
-                "oscillating": bool(osc),
-                "note": (f"{len(div)} of {len(runs)} runs diverged (first at t = {div[0]['diverged_at']:.2f} s)"
-                         if div else (f"{len(osc)} of {len(runs)} runs oscillate" if osc else "")),
-            }
+            return evaluation(alpha, runs, t.gamma_w)
 
         out = self.ctx.run_stage("tune-eval", cfg, write, upstream=syn.keys)
         res = dict(out.summary)
@@ -158,6 +146,33 @@ class Evaluator:
         J = "inf" if not math.isfinite(r["J"]) else f"{r['J']:.5g}"
         mae = "-" if r.get("mae") is None else f"{r['mae']:.4f} m/s"
         self.ctx.log(f"tune-alpha: alpha {r['alpha']:.4g}: J {J}, MAE {mae} {r.get('note', '')}".rstrip())
+
+
+def evaluation(alpha: float, runs: list[dict], gamma_w: float) -> dict:
+    """The cost of one alpha over its runs (eq. 16; J None when a run diverged) with MAE, effort and a note.
+
+    Parameters
+    ----------
+    alpha : float
+        The evaluated alpha.
+    runs : list of dict
+        LPV+ULM's run summaries at alpha.
+    gamma_w : float
+        The weight of the tracking error in J (``tune_alpha.gamma_w``).
+    """
+    div = [r for r in runs if r["diverged"]]
+    osc = [r for r in runs if r["oscillating"]]
+    J = math.inf if div else float(np.mean([gamma_w * r["mae"] + r["mean_abs_u"] for r in runs]))
+    return {
+        "alpha": alpha,
+        "J": J if math.isfinite(J) else None,
+        "mae": None if div else float(np.mean([r["mae"] for r in runs])),
+        "pedal_activity": None if div else float(np.mean([r["pedal_activity"] for r in runs])),
+        "diverged": bool(div),
+        "oscillating": bool(osc),
+        "note": (f"{len(div)} of {len(runs)} runs diverged (first at t = {div[0]['diverged_at']:.2f} s)"
+                 if div else (f"{len(osc)} of {len(runs)} runs oscillate" if osc else "")),
+    }
 
 
 #: Largest change of log(alpha) in one step of Algorithm 1 (a factor of 3).
