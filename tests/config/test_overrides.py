@@ -53,3 +53,19 @@ def test_invalid_override_value_names_the_override(paper_yaml):
         load_scenario(paper_yaml, ["ulm.alpha=0"])
     msg = e.value.render()
     assert "--set ulm.alpha=0" in msg and "ulm.alpha" in msg and "greater than 0" in msg
+
+
+def test_weight_shapes_are_checked_in_one_place():
+    """WeightsConfig.check_shapes: W_ref of relative degree >= 3, and every static weight static
+    (W_grade and W_na included, which the pre-flight used to let through to the synthesis)."""
+    import pytest
+
+    from ulmlpv.config.schema import TransferFunction, WeightsConfig
+    from ulmlpv.errors import ConfigError
+
+    WeightsConfig().check_shapes()
+    with pytest.raises(ConfigError, match="W_ref: relative degree"):
+        WeightsConfig(W_ref=TransferFunction(num=[1.0], den=[1.0, 1.0])).check_shapes()
+    for name in ("W_d", "W_grade", "W_na"):
+        with pytest.raises(ConfigError, match=f"{name}: must be a static gain"):
+            WeightsConfig(**{name: TransferFunction(num=[1.0], den=[1.0, 1.0])}).check_shapes()
