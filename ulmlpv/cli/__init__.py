@@ -1,4 +1,5 @@
-"""Command-line interface (``ulmlpv``, also ``python -m ulmlpv``)."""
+"""Command-line interface (``ulmlpv``, also ``python -m ulmlpv``): the typer app in
+:mod:`ulmlpv.cli.app` and its entry point :func:`main`."""
 
 
 def _interrupted_early(signum, frame) -> None:
@@ -18,6 +19,7 @@ def _interrupted_early(signum, frame) -> None:
 
 
 def main() -> None:
+    """The console entry point: install the early interrupt handler, then run the typer app."""
     import signal
 
     for sig in (signal.SIGINT, signal.SIGTERM):
