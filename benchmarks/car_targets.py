@@ -38,8 +38,9 @@ from ulmlpv.config.loader import load_scenario
 from ulmlpv.design.lpv import design, load_controller, save_controller
 from ulmlpv.experiments import build
 from ulmlpv.experiments.parallel import run_seeds
-from ulmlpv.experiments.stages import summarise_run
 from ulmlpv.experiments.statistics import reduction
+from ulmlpv.experiments.tasks import summarise_run
+from ulmlpv.report.figures import event_zoom
 from ulmlpv.simulation.actuation import from_config
 from ulmlpv.simulation.closed_loop import simulate
 from ulmlpv.simulation.events import brake_near_upshifts, fastest_reversal_hz, gear_changes_per_minute
@@ -130,16 +131,15 @@ def measure(loaded, seed: int, runs: int, log=print, figures: Path | None = None
             if i >= max(runs // 2, 1):
                 continue  # half the profiles on each grade keeps the run short
             resg = _run(sc, ctrls, nm, prof, ns, grade=g / 100.0)
-            for n, (r, m) in resg.items():
+            for n, (_r, m) in resg.items():
                 per[n][f"oscillating_grade{g:+d}"] += bool(m["oscillating"] or m["diverged"])
     launch = {}
     for v1 in (15.0, 25.0):
         prof = step_profile(0.0, v1, 1.0, 30.0, dt=sc.simulation.controller_dt, name=f"launch-{v1:g}")
         res = _run(sc, ctrls, nm, prof, seeds[0])
-        for n, (r, m) in res.items():
+        for n, (r, _m) in res.items():
             launch.setdefault(n, []).append(fastest_reversal_hz(r.data["t"], r.data["u"], 1.0, 5.0))
         if figures is not None and v1 == 15.0:
-            from ulmlpv.experiments.figures import event_zoom
 
             event_zoom(figures / "launch.png", {n: r.data for n, (r, _) in res.items()}, 0.0, 8.0,
                        title=f"{sc.name} ({sc.vehicle.preset}): launch 0 -> {v1:g} m/s")
@@ -161,7 +161,6 @@ def measure(loaded, seed: int, runs: int, log=print, figures: Path | None = None
     red = reduction(np.array(per["lpv_ulm"]["mae"]), np.array(per["lpv_ff"]["mae"]), seed=seed)
     out["mae_reduction_vs_lpv_ff"] = [red.value, red.ci_low, red.ci_high]
     if figures is not None and first is not None:
-        from ulmlpv.experiments.figures import event_zoom
 
         prof, res = first
         d = res["lpv_ulm"][0].data

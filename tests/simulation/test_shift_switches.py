@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from ulmlpv.experiments.stages import _switches_after_shift, describe_failure
+from ulmlpv.experiments.failures import describe_failure
+from ulmlpv.experiments.tasks import switches_after_shift
 from ulmlpv.simulation.metrics import fraction_after_events, switch_times
 
 
@@ -26,7 +27,7 @@ def test_chatter_after_shifts_is_named():
     u[(t > 3.1) & (t < 3.2)] = -10.0  # a switch pair right after each shift
     u[(t > 6.1) & (t < 6.2)] = -10.0
     u[(t > 8.5) & (t < 8.6)] = -10.0  # and one pair far from any shift
-    frac, chance = _switches_after_shift({"t": t, "gear": gear, "u": u}, np.ones(t.size, bool))
+    frac, chance = switches_after_shift({"t": t, "gear": gear, "u": u}, np.ones(t.size, bool))
     assert frac == 4 / 6 and chance == pytest.approx(0.1, abs=0.002)  # 2 x 0.5 s of 10 s
     run = {"diverged": False, "switch_rate": 1.5, "saturated_fraction": 0.0, "switches_after_shift": frac,
            "time_after_shift": chance}

@@ -67,8 +67,8 @@ def test_shipped_cycles_match_the_published_figures():
 
 
 def _dir():
-    from ulmlpv.simulation.profiles import _cycle_dir
-    return _cycle_dir()
+    from ulmlpv.simulation.profiles import cycle_dir
+    return cycle_dir()
 
 
 @pytest.mark.parametrize("text,msg", [

@@ -99,11 +99,6 @@ def vertex_weights(rho, bounds, lam):
                 lam[i] *= 1.0 - s
 
 
-# Transitional: experiments/figures.py (owned elsewhere) still imports the old name; it moves to
-# ulmlpv.design.lpv.closed_loop_at / weights_at, and then this line goes.
-multilinear_weights = vertex_weights
-
-
 @njit(cache=True)
 def _gain1(grid, table, x):
     """Brake gain at pedal x: linear in the table, clamped at its ends (:func:`ulmlpv.vehicle.numerics.bracket`)."""

@@ -31,7 +31,7 @@ import sys
 from pathlib import Path
 
 from ulmlpv.errors import ConfigError
-from ulmlpv.simulation.profiles import _cycle_dir
+from ulmlpv.simulation.profiles import cycle_dir
 from ulmlpv.vehicle.interface import load_plant_class
 
 #: A plant's package larger than this is refused rather than hashed at every run.
@@ -68,7 +68,7 @@ def profile_path(entry: str) -> Path:
     """The file behind a ``simulation.files`` entry (a CSV path or a shipped cycle name)."""
     if entry.lower().endswith(".csv"):
         return Path(entry)
-    return _cycle_dir() / f"{entry}.csv"
+    return cycle_dir() / f"{entry}.csv"
 
 
 def plant_files(spec: str) -> list[Path]:

@@ -3,8 +3,8 @@ event zooms and the tuning's Pareto picture.
 
 Every function takes plain arrays, logged series or result objects, writes one PNG and returns
 its path; matplotlib is imported only when a figure is drawn (Agg backend, no display needed).
-The design plot takes its frozen controllers from :func:`ulmlpv.design.lpv.controller_at` and
-its closed loops from :func:`ulmlpv.synthesis.verify.closed_loop`: nothing is recomputed here.
+The design plot takes its frozen closed loops from :func:`ulmlpv.design.lpv.closed_loop_at`:
+nothing is recomputed here.
 """
 
 from __future__ import annotations
@@ -14,11 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from ulmlpv.config.schema import WeightsConfig
-from ulmlpv.design.lpv import DesignResult, controller_at
+from ulmlpv.design.lpv import closed_loop_at
 from ulmlpv.design.weights import tf_eval
 from ulmlpv.simulation.events import upshift_times
-from ulmlpv.synthesis.plant import Controller
-from ulmlpv.synthesis.verify import closed_loop
 
 #: Magnitudes below this are drawn at it (exact zeros: the ULM's feedforward inverts the reference exactly).
 MAGNITUDE_FLOOR = 1e-8
@@ -46,26 +44,6 @@ def _freqresp(A, B, C, D, w):
     return out
 
 
-def synthesised_controller(design: DesignResult, rho) -> Controller:
-    """The synthesised controller frozen at ``rho``, without the run-time input filter.
-
-    The run-time matrices (:func:`ulmlpv.design.lpv.controller_at`) carry the input filter
-    ``tau_in`` as their last state; the synthesised controller is what precedes it.
-
-    Parameters
-    ----------
-    design : DesignResult
-        The design.
-    rho : array_like, shape (npar,)
-        A frozen scheduling point inside ``design.bounds``.
-    """
-    k = controller_at(design, rho)
-    A, B = np.asarray(k.A), np.asarray(k.B)
-    n = A.shape[0] - 1
-    tau = design.tau_in
-    return Controller(A[:n, :n], B[:n], A[n:, :n] * tau, B[n:] * tau)
-
-
 def design_plot(path: Path, designs: dict, weights_cfg: WeightsConfig) -> Path:
     """Weights as Bode magnitude against the achieved closed-loop maps over a grid of rho.
 
@@ -91,11 +69,9 @@ def design_plot(path: Path, designs: dict, weights_cfg: WeightsConfig) -> Path:
     for name, (d, pa, grid) in designs.items():
         c = colors.get(name, "k")
         for k, rho in enumerate(grid):
-            K = synthesised_controller(d, rho)
-            P = pa(rho)
-            A, B, C, D = closed_loop(P, K)
-            e = np.concatenate([P.e_row, np.zeros(K.A.shape[0])])  # the tracking error over [x; xk]
-            uc = np.hstack([K.D @ P.C2, K.C])[0]  # u_LPV over [x; xk] (D22 = 0)
+            loop = closed_loop_at(d, pa(rho), rho)
+            A, B, C, D = loop.A, loop.B, loop.C, loop.D
+            e, uc = loop.e_row, loop.u_row  # the tracking error and u_LPV over [x; xk]
             G = _freqresp(A, B, C, D, w)
             sv = np.linalg.svd(G, compute_uv=False)[:, 0]
             floor = MAGNITUDE_FLOOR

@@ -220,10 +220,11 @@ def step_profile(v0: float, v1: float, t_step: float, duration: float, dt: float
 # ---------------------------------------------------------------------------- drive cycles
 def cycle_names() -> list[str]:
     """Names of the shipped drive cycles (files in ``ulmlpv/data/drive-cycles``)."""
-    return sorted(p.stem for p in _cycle_dir().glob("*.csv"))
+    return sorted(p.stem for p in cycle_dir().glob("*.csv"))
 
 
-def _cycle_dir() -> Path:
+def cycle_dir() -> Path:
+    """The folder of the bundled drive cycles (``<name>.csv``, columns t_s,v_kmh)."""
     return Path(str(resources.files("ulmlpv") / "data" / "drive-cycles"))
 
 
@@ -346,7 +347,7 @@ def drive_cycle(name_or_path: str, dt: float = 0.01, smooth_s: float = 1.0) -> P
     """
     p = Path(name_or_path)
     if p.suffix.lower() != ".csv":
-        p = _cycle_dir() / f"{name_or_path}.csv"
+        p = cycle_dir() / f"{name_or_path}.csv"
         if not p.is_file():
             raise ConfigError(f"unknown drive cycle {name_or_path!r}", hint=f"shipped: {', '.join(cycle_names())}")
     t_src, v_src = load_cycle_csv(p)

@@ -1,7 +1,6 @@
 """LMI-based H-infinity synthesis: LTI, polytopic LPV and gridded LPV, full-order output feedback.
 
-Public API (imported lazily, so ``import ulmlpv.synthesis`` does not load cvxpy, control
-or clarabel):
+Public API:
 
 * :func:`hinfsyn` -- LTI, signature and return shape of ``control.hinfsyn``;
 * :func:`hinfsyn_polytopic` -> :class:`PolytopicResult` -- box-polytopic LPV;
@@ -22,35 +21,21 @@ region placeability), ``chain`` (the stages both pipelines share), ``core`` (the
 polytopic pipeline), ``grid`` (the gridded one), ``hinf`` and ``polytope`` (entry points).
 """
 
-from importlib import import_module
+from ulmlpv.synthesis.chain import GammaExcessWarning
+from ulmlpv.synthesis.core import GammaGapWarning, SynthesisOptions
+from ulmlpv.synthesis.formulation import PoleRegion
+from ulmlpv.synthesis.grid import GridResult, hinfsyn_grid
+from ulmlpv.synthesis.hinf import hinfsyn
+from ulmlpv.synthesis.norms import hinfnorm
+from ulmlpv.synthesis.polytope import (
+    PolytopicResult,
+    add_input_filter,
+    box_vertices,
+    hinfsyn_polytopic,
+    interpolate_plants,
+    multilinear_weights,
+)
 
-_EXPORTS = {
-    "hinfsyn": "ulmlpv.synthesis.hinf",
-    "hinfsyn_polytopic": "ulmlpv.synthesis.polytope",
-    "PolytopicResult": "ulmlpv.synthesis.polytope",
-    "hinfsyn_grid": "ulmlpv.synthesis.grid",
-    "GridResult": "ulmlpv.synthesis.grid",
-    "box_vertices": "ulmlpv.synthesis.polytope",
-    "multilinear_weights": "ulmlpv.synthesis.polytope",
-    "add_input_filter": "ulmlpv.synthesis.polytope",
-    "interpolate_plants": "ulmlpv.synthesis.polytope",
-    "hinfnorm": "ulmlpv.synthesis.norms",
-    "PoleRegion": "ulmlpv.synthesis.formulation",
-    "SynthesisOptions": "ulmlpv.synthesis.core",
-    "GammaExcessWarning": "ulmlpv.synthesis.chain",
-    "GammaGapWarning": "ulmlpv.synthesis.core",
-}
-
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> object:
-    """Import the public name from its module on first use (see the module doc)."""
-    if name in _EXPORTS:
-        return getattr(import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    """The public names, for ``dir()`` and completion."""
-    return __all__
+__all__ = ["GammaExcessWarning", "GammaGapWarning", "GridResult", "PolytopicResult", "PoleRegion", "SynthesisOptions",
+           "add_input_filter", "box_vertices", "hinfnorm", "hinfsyn", "hinfsyn_grid", "hinfsyn_polytopic",
+           "interpolate_plants", "multilinear_weights"]
