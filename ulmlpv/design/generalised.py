@@ -42,8 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ulmlpv.design.weights import SSBlock, relative_degree, tf_block
-from ulmlpv.errors import ConfigError
+from ulmlpv.config.schema import STATIC_WEIGHTS, WeightsConfig
+from ulmlpv.design.weights import SSBlock, tf_block
 from ulmlpv.synthesis.plant import Plant
 from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter
@@ -68,8 +68,9 @@ class Weights:
     W_na: float = 0.05
 
     @classmethod
-    def from_config(cls, cfg) -> Weights:
-        """From :class:`ulmlpv.config.schema.WeightsConfig`. Checks the shapes docs/design.md §5 requires.
+    def from_config(cls, cfg: WeightsConfig) -> Weights:
+        """From :class:`ulmlpv.config.schema.WeightsConfig`, after its shape check
+        (:meth:`~ulmlpv.config.schema.WeightsConfig.check_shapes`, the one place it is made).
 
         Parameters
         ----------
@@ -81,18 +82,9 @@ class Weights:
         ConfigError
             W_ref of relative degree < 3, or a static weight given as a dynamic one.
         """
-        if relative_degree(cfg.W_ref.num, cfg.W_ref.den) < 3:
-            raise ConfigError(
-                "design.weights.W_ref: relative degree must be >= 3 so that a_ref and the jerk exist",
-                hint="for example num: [1], den: [0.125, 0.75, 1.5, 1] = 1/(0.5 s + 1)^3",
-            )
-        static = {}
-        for name in ("W_d", "W_unomref", "W_ydotref", "W_grade", "W_na"):
-            tf = getattr(cfg, name)
-            blk = tf_block(tf.num, tf.den)
-            if blk.n:
-                raise ConfigError(f"design.weights.{name}: must be a static gain (num: [k], den: [1])")
-            static[name] = float(blk.D[0, 0])
+        cfg.check_shapes()
+        static = {name: float(tf_block(getattr(cfg, name).num, getattr(cfg, name).den).D[0, 0])
+                  for name in STATIC_WEIGHTS}
         return cls(
             W_ref=tf_block(cfg.W_ref.num, cfg.W_ref.den),
             W_z1=tf_block(cfg.W_z1.num, cfg.W_z1.den),
@@ -147,14 +139,184 @@ class _Builder:
         self.slices: dict[str, slice] = {}
 
     def add(self, name: str, n: int) -> slice:
+        """Append ``n`` states called ``name`` (``name0``, ``name1``, ... when n > 1); their slice."""
         s = slice(len(self.names), len(self.names) + n)
         self.names.extend(f"{name}{i}" if n > 1 else name for i in range(n))
         self.slices[name] = s
         return s
 
+
+#: Columns of w (:data:`W_NAMES`).
+WR, WN, WD, WU, WA, WG, WNA = range(len(W_NAMES))
+
+
+@dataclass(frozen=True)
+class _States:
+    """Where each part of the generalised plant's state sits (slices, or an int for one state).
+
+    ``ig``/``ip`` (G_u filters of the applied and the nominal pedal) exist with the ULM,
+    ``ia``/``ir`` (filters of a_m or v_m, and of a_ref) with a filtered or estimated ULM
+    acceleration, ``iaf`` with the 2-DOF baseline's measurement filter; otherwise None.
+    """
+
+    names: tuple[str, ...]
+    r: slice
+    iv: int
+    iF: int
+    iu: int
+    z1: slice
+    xn: slice
+    z2: slice
+    ig: slice | None = None
+    ip: slice | None = None
+    ia: slice | None = None
+    ir: slice | None = None
+    iaf: int | None = None
+
     @property
     def n(self) -> int:
         return len(self.names)
+
+
+def _state_layout(weights: Weights, ulm: UlmSetup | None, q: int, filtered: bool) -> _States:
+    """State order: reference model, v, F (kN), the ULM's filter blocks (order q each), input
+    filter u_f, W_z1, W_n, W_z2 states, and the 2-DOF measurement filter."""
+    sb = _Builder()
+    r = sb.add("x_ref", weights.W_ref.n)
+    iv = sb.add("v", 1).start
+    iF = sb.add("F", 1).start
+    ig = ip = ia = ir = None
+    if ulm is not None:
+        ig = sb.add("gamma", q)  # b * z_u, kN
+        ip = sb.add("psi", q)  # b * z_n, kN
+        if ulm.acceleration != "raw":
+            ia = sb.add("chi", q)  # (b / alpha_pct) * z_a, kN (z_a filters a_m, or v for G_f)
+            ir = sb.add("xi", q)  # (b / alpha_pct) * z_r, kN (z_r filters a_ref)
+    iu = sb.add("u_f", 1).start
+    z1 = sb.add("x_z1", weights.W_z1.n)
+    xn = sb.add("x_n", weights.W_n.n)
+    z2 = sb.add("x_z2", weights.W_z2.n)
+    iaf = sb.add("x_af", 1).start if filtered else None
+    return _States(tuple(sb.names), r, iv, iF, iu, z1, xn, z2, ig, ip, ia, ir, iaf)
+
+
+def _reference_signals(Wr: SSBlock, st: _States, model: DesignModel, P_d: float):
+    """v_ref, a_ref = s v_ref and F_cmd (N: the force the nominal inverse commands, eq. 15 with
+    the actuator lag) as rows over the state, all from the reference model's state."""
+    m, k, T = model.mass, model.k_drag, model.T
+    v_ref = np.zeros(st.n)
+    v_ref[st.r] = Wr.C[0]
+    a_ref = np.zeros(st.n)
+    a_ref[st.r] = (Wr.C @ Wr.A)[0]
+    j_ref = np.zeros(st.n)
+    j_ref[st.r] = (Wr.C @ Wr.A @ Wr.A)[0]
+    F_cmd = m * a_ref + k * P_d * v_ref + T * (m * j_ref + k * P_d * a_ref)
+    return v_ref, a_ref, F_cmd
+
+
+def _measured_acceleration(st: _States, model: DesignModel, P_d: float, weights: Weights):
+    """a_m = (F - k P_d v)/m + W_d w_d (F in kN) as rows over the state and over w."""
+    a_m = np.zeros(st.n)
+    a_m[st.iF] = 1.0 / (model.mass * FORCE_SCALE)
+    a_m[st.iv] = -model.k_drag * P_d / model.mass
+    a_m_w = np.zeros(len(W_NAMES))
+    a_m_w[WD] = weights.W_d
+    return a_m, a_m_w
+
+
+def _force_input(st: _States, b: float, model: DesignModel, ulm: UlmSetup | None, weights: Weights,
+                 F_cmd, a_ref, a_m, a_m_w, Clp, Cder):
+    """b u (N) as rows over the state and over w: b u_f alone (LPV-only), or with the ULM law
+    u = u_f + c_ff u_nomref + G[u] - G[u_nom] + (a_ref - a_m)/alpha_pct (docs/design.md §3)."""
+    fs = FORCE_SCALE
+    bu = np.zeros(st.n)
+    bu_w = np.zeros(len(W_NAMES))
+    if ulm is None:
+        bu[st.iu] = b
+        return bu, bu_w
+    ap = ulm.alpha_pct_at(b, model.mass)
+    c_ff = FORMS[ulm.form]
+    bu += c_ff * F_cmd
+    bu_w[WU] += c_ff * b * weights.W_unomref
+    if ulm.acceleration == "raw":
+        bu += (b / ap) * (a_ref - a_m)
+        bu_w[WA] += (b / ap) * weights.W_ydotref
+        bu_w -= (b / ap) * a_m_w
+    else:
+        bu[st.ia] -= (Clp if ulm.acceleration == "filtered" else Cder) / fs
+        bu[st.ir] += Clp / fs
+    bu[st.ig] += Clp / fs
+    bu[st.ip] -= Clp / fs
+    bu[st.iu] += b
+    return bu, bu_w
+
+
+def _ulm_filter_rows(A, B1, st: _States, ulm: UlmSetup, b: float, model: DesignModel, weights: Weights,
+                     Af, Bf, Wn: SSBlock, bu, bu_w, F_cmd, a_ref, a_m, a_m_w) -> None:
+    """The ULM's filter states (in A and B1, in place): z' = Af z + Bf s for s = b u (gamma),
+    F_cmd (psi) and, with a filtered or estimated acceleration, a_m or v_m (chi) and a_ref (xi)."""
+    fs = FORCE_SCALE
+
+    def filter_rows(blk, sx, sw):
+        A[blk, blk] += Af
+        A[blk] += np.outer(Bf, sx)
+        B1[blk] += np.outer(Bf, sw)
+
+    filter_rows(st.ig, fs * bu, fs * bu_w)
+    u_nom_w = np.zeros(len(W_NAMES))
+    u_nom_w[WU] = b * weights.W_unomref
+    filter_rows(st.ip, fs * F_cmd, fs * u_nom_w)
+    if ulm.acceleration == "raw":
+        return
+    ap = ulm.alpha_pct_at(b, model.mass)
+    if ulm.acceleration == "filtered":
+        sa, sa_w = a_m, a_m_w
+    else:  # G_f on the measured speed v_m = v + n (the noise of W_n)
+        sa = np.zeros(st.n)
+        sa[st.iv] = 1.0
+        sa[st.xn] = Wn.C[0]
+        sa_w = np.zeros(len(W_NAMES))
+        sa_w[WN] = Wn.D[0, 0]
+    filter_rows(st.ia, fs * (b / ap) * sa, fs * (b / ap) * sa_w)
+    ar_w = np.zeros(len(W_NAMES))
+    ar_w[WA] = weights.W_ydotref
+    filter_rows(st.ir, fs * (b / ap) * a_ref, fs * (b / ap) * ar_w)
+
+
+def _performance_outputs(st: _States, W1: SSBlock, W2: SSBlock, e):
+    """z = [W_z1 e, W_z2 u_c]: C1, D11, D12."""
+    C1 = np.zeros((2, st.n))
+    D11 = np.zeros((2, len(W_NAMES)))
+    D12 = np.zeros((2, 1))
+    C1[0] = W1.D[0, 0] * e
+    C1[0, st.z1] += W1.C[0]
+    C1[1, st.z2] = W2.C[0]
+    D12[1, 0] = W2.D[0, 0]
+    return C1, D11, D12
+
+
+def _measurements(A, B1, st: _States, weights: Weights, e, a_ref, a_m, a_m_w, measure_accel: bool,
+                  accel_filter_tau: float | None):
+    """y = v_ref - v_m, and for the 2-DOF baseline a_ref - a_m (raw, or through the measurement
+    filter whose rows are written into A and B1 here): C2, D21."""
+    Wn = weights.W_n
+    C2 = e.copy()[None, :]
+    C2[0, st.xn] -= Wn.C[0]
+    D21 = np.zeros((1, len(W_NAMES)))
+    D21[0, WN] = -Wn.D[0, 0]
+    if not measure_accel:
+        return C2, D21
+    y_a = a_ref - a_m
+    y_a_w = -a_m_w
+    if st.iaf is not None:
+        A[st.iaf] = y_a / accel_filter_tau
+        A[st.iaf, st.iaf] -= 1.0 / accel_filter_tau
+        B1[st.iaf] = y_a_w / accel_filter_tau
+        y_a = np.zeros(st.n)
+        y_a[st.iaf] = 1.0
+        y_a_w = np.zeros(len(W_NAMES))
+    y_a_w[WNA] = -weights.W_na
+    return np.vstack([C2, y_a]), np.vstack([D21, y_a_w])
 
 
 def generalised_plant(
@@ -170,11 +332,16 @@ def generalised_plant(
     """P(b, P_d) for the LPV+ULM design (``ulm`` given), the LPV-only design (``ulm=None``) or
     the 2-DOF baseline (``ulm=None, measure_accel=True``: y = [v_ref - v_m, a_ref - a_m]).
 
+    Built in named steps: the state layout, the reference signals, the measured acceleration,
+    the force input b u (with the ULM law substituted), the plant rows dv/dt and dF/dt, the
+    ULM's filter rows, the input filter, the weights, and the outputs z and y.
+
     Parameters
     ----------
     model : DesignModel
         mass (kg), k_drag (N s^2/m^2), actuator T (s).
     weights : Weights
+        The weights' state-space blocks and static gains (:meth:`Weights.from_config`).
     tau_in : float
         Input-filter time constant, s.
     b : float
@@ -182,6 +349,7 @@ def generalised_plant(
     P_d : float
         Drag scheduling parameter = speed, m/s.
     ulm : UlmSetup or None
+        The ULM of the LPV+ULM design; None for the LPV-only and 2-DOF structures.
     measure_accel : bool
         Add the acceleration error a_ref - a_m (m/s^2) as a second measurement (LPV-only only).
     accel_filter_tau : float or None
@@ -193,142 +361,45 @@ def generalised_plant(
     """
     if measure_accel and ulm is not None:
         raise ValueError("measure_accel is for the LPV-only structure (the ULM already uses a_m)")
-    m, k, T = model.mass, model.k_drag, model.T
-    fs = FORCE_SCALE
+    fs, T = FORCE_SCALE, model.T
     Wr, W1, W2, Wn = weights.W_ref, weights.W_z1, weights.W_z2, weights.W_n
-    sb = _Builder()
-    r = sb.add("x_ref", Wr.n)
-    iv = sb.add("v", 1).start
-    iF = sb.add("F", 1).start
-    if ulm is not None:
-        Af, Bf, Clp, Cder = ulm.filter.continuous()
-        q = Af.shape[0]
-        ig = sb.add("gamma", q)  # b * z_u, kN
-        ip = sb.add("psi", q)  # b * z_n, kN
-        if ulm.acceleration != "raw":
-            ia = sb.add("chi", q)  # (b / alpha_pct) * z_a, kN (z_a filters a_m, or v for G_f)
-            ir = sb.add("xi", q)  # (b / alpha_pct) * z_r, kN (z_r filters a_ref)
-    iu = sb.add("u_f", 1).start
-    z1 = sb.add("x_z1", W1.n)
-    xn = sb.add("x_n", Wn.n)
-    z2 = sb.add("x_z2", W2.n)
-    filtered = measure_accel and accel_filter_tau is not None
-    if filtered:
-        iaf = sb.add("x_af", 1).start
-    n, nw = sb.n, len(W_NAMES)
+    Af, Bf, Clp, Cder = ulm.filter.continuous() if ulm is not None else (None, None, None, None)
+    st = _state_layout(weights, ulm, 0 if Af is None else Af.shape[0], measure_accel and accel_filter_tau is not None)
+    n = st.n
     A = np.zeros((n, n))
-    B1 = np.zeros((n, nw))
+    B1 = np.zeros((n, len(W_NAMES)))
     B2 = np.zeros((n, 1))
-    WR, WN, WD, WU, WA, WG, WNA = range(nw)
 
-    # reference model and the signals generated from it (rows over the full state)
-    A[r, r] = Wr.A
-    B1[r, WR] = Wr.B[:, 0]
-    v_ref = np.zeros(n)
-    v_ref[r] = Wr.C[0]
-    a_ref = np.zeros(n)
-    a_ref[r] = (Wr.C @ Wr.A)[0]
-    j_ref = np.zeros(n)
-    j_ref[r] = (Wr.C @ Wr.A @ Wr.A)[0]
-    F_cmd = m * a_ref + k * P_d * v_ref + T * (m * j_ref + k * P_d * a_ref)  # N, from x_ref
+    A[st.r, st.r] = Wr.A
+    B1[st.r, WR] = Wr.B[:, 0]
+    v_ref, a_ref, F_cmd = _reference_signals(Wr, st, model, P_d)
+    a_m, a_m_w = _measured_acceleration(st, model, P_d, weights)
+    bu, bu_w = _force_input(st, b, model, ulm, weights, F_cmd, a_ref, a_m, a_m_w, Clp, Cder)
 
-    # measured acceleration a_m = (F - k P_d v)/m + d  (F state in kN)
-    a_m = np.zeros(n)
-    a_m[iF] = 1.0 / (m * fs)
-    a_m[iv] = -k * P_d / m
-    a_m_w = np.zeros(nw)
-    a_m_w[WD] = weights.W_d
-
-    # b*u (N) as a row over the state and over w
-    bu = np.zeros(n)
-    bu_w = np.zeros(nw)
-    if ulm is None:
-        bu[iu] = b
-    else:
-        ap = ulm.alpha_pct_at(b, m)
-        c_ff = FORMS[ulm.form]
-        bu += c_ff * F_cmd
-        bu_w[WU] += c_ff * b * weights.W_unomref
-        if ulm.acceleration == "raw":
-            bu += (b / ap) * (a_ref - a_m)
-            bu_w[WA] += (b / ap) * weights.W_ydotref
-            bu_w -= (b / ap) * a_m_w
-        else:
-            bu[ia] -= (Clp if ulm.acceleration == "filtered" else Cder) / fs
-            bu[ir] += Clp / fs
-        bu[ig] += Clp / fs
-        bu[ip] -= Clp / fs
-        bu[iu] += b
-
-    # plant: dv/dt = a_m - g sin(grade) (the accelerometer does not see the grade)
-    A[iv] = a_m
-    B1[iv] = a_m_w
-    B1[iv, WG] = -weights.W_grade
-    A[iF] = fs * bu / T
-    A[iF, iF] -= 1.0 / T
-    B1[iF] = fs * bu_w / T
+    # plant: dv/dt = a_m - g sin(grade) (the accelerometer does not see the grade); F' = (b u - F)/T
+    A[st.iv] = a_m
+    B1[st.iv] = a_m_w
+    B1[st.iv, WG] = -weights.W_grade
+    A[st.iF] = fs * bu / T
+    A[st.iF, st.iF] -= 1.0 / T
+    B1[st.iF] = fs * bu_w / T
     if ulm is not None:
-        def filter_rows(blk, sx, sw):
-            """z' = Af z + Bf s for the block, its input s a row over the state (sx) and w (sw)."""
-            A[blk, blk] += Af
-            A[blk] += np.outer(Bf, sx)
-            B1[blk] += np.outer(Bf, sw)
-
-        filter_rows(ig, fs * bu, fs * bu_w)
-        u_nom_w = np.zeros(nw)
-        u_nom_w[WU] = b * weights.W_unomref
-        filter_rows(ip, fs * F_cmd, fs * u_nom_w)
-        if ulm.acceleration != "raw":
-            if ulm.acceleration == "filtered":
-                sa, sa_w = a_m, a_m_w
-            else:  # G_f on the measured speed v_m = v + n (the noise of W_n)
-                sa = np.zeros(n)
-                sa[iv] = 1.0
-                sa[xn] = Wn.C[0]
-                sa_w = np.zeros(nw)
-                sa_w[WN] = Wn.D[0, 0]
-            filter_rows(ia, fs * (b / ap) * sa, fs * (b / ap) * sa_w)
-            ar_w = np.zeros(nw)
-            ar_w[WA] = weights.W_ydotref
-            filter_rows(ir, fs * (b / ap) * a_ref, fs * (b / ap) * ar_w)
+        _ulm_filter_rows(A, B1, st, ulm, b, model, weights, Af, Bf, Wn, bu, bu_w, F_cmd, a_ref, a_m, a_m_w)
     # input filter: the only place u_c enters (B2 constant)
-    A[iu, iu] = -1.0 / tau_in
-    B2[iu, 0] = 1.0 / tau_in
+    A[st.iu, st.iu] = -1.0 / tau_in
+    B2[st.iu, 0] = 1.0 / tau_in
 
     # tracking error e = v_ref - v, its weight, noise weight, control weight
     e = v_ref.copy()
-    e[iv] -= 1.0
-    A[z1, z1] = W1.A
-    A[z1, :] += W1.B @ e[None, :]
-    A[xn, xn] = Wn.A
-    B1[xn, WN] = Wn.B[:, 0]
-    A[z2, z2] = W2.A
-    B2[z2, 0] = W2.B[:, 0]
+    e[st.iv] -= 1.0
+    A[st.z1, st.z1] = W1.A
+    A[st.z1, :] += W1.B @ e[None, :]
+    A[st.xn, st.xn] = Wn.A
+    B1[st.xn, WN] = Wn.B[:, 0]
+    A[st.z2, st.z2] = W2.A
+    B2[st.z2, 0] = W2.B[:, 0]
 
-    C1 = np.zeros((2, n))
-    D11 = np.zeros((2, nw))
-    D12 = np.zeros((2, 1))
-    C1[0] = W1.D[0, 0] * e
-    C1[0, z1] += W1.C[0]
-    C1[1, z2] = W2.C[0]
-    D12[1, 0] = W2.D[0, 0]
-
-    C2 = e.copy()[None, :]
-    C2[0, xn] -= Wn.C[0]
-    D21 = np.zeros((1, nw))
-    D21[0, WN] = -Wn.D[0, 0]
-    if measure_accel:
-        y_a = a_ref - a_m
-        y_a_w = -a_m_w
-        if filtered:
-            A[iaf] = y_a / accel_filter_tau
-            A[iaf, iaf] -= 1.0 / accel_filter_tau
-            B1[iaf] = y_a_w / accel_filter_tau
-            y_a = np.zeros(n)
-            y_a[iaf] = 1.0
-            y_a_w = np.zeros(nw)
-        y_a_w[WNA] = -weights.W_na
-        C2 = np.vstack([C2, y_a])
-        D21 = np.vstack([D21, y_a_w])
+    C1, D11, D12 = _performance_outputs(st, W1, W2, e)
+    C2, D21 = _measurements(A, B1, st, weights, e, a_ref, a_m, a_m_w, measure_accel, accel_filter_tau)
     D22 = np.zeros((C2.shape[0], 1))
-    return GeneralisedPlant(A, B1, B2, C1, C2, D11, D12, D21, D22, tuple(sb.names), e)
+    return GeneralisedPlant(A, B1, B2, C1, C2, D11, D12, D21, D22, st.names, e)

@@ -81,14 +81,3 @@ def tf_eval(num, den, w: np.ndarray) -> np.ndarray:
     return np.polyval(num, s) / np.polyval(den, s)
 
 
-def relative_degree(num, den) -> int:
-    """deg den - deg num of num(s)/den(s) (a very large number for a zero numerator).
-
-    Parameters
-    ----------
-    num, den : array_like
-        Coefficients, highest power first.
-    """
-    num = np.trim_zeros(np.asarray(num, float), "f")
-    den = np.trim_zeros(np.asarray(den, float), "f")
-    return (den.size - 1) - (num.size - 1) if num.size else 10**6
