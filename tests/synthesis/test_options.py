@@ -1,7 +1,5 @@
-"""Options: pole regions, fallback reporting, refusals, lazy import."""
+"""Options: pole regions, fallback reporting, refusals, exported names."""
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -53,13 +51,11 @@ def test_cvxpy_backend_gives_the_same_gamma():
     assert g1 == pytest.approx(g2, rel=1e-5)
 
 
-def test_import_is_lazy():
-    code = ("import sys, ulmlpv.synthesis as s; "
-            "assert 'cvxpy' not in sys.modules and 'control' not in sys.modules "
-            "and 'clarabel' not in sys.modules, sorted(m for m in sys.modules if "
-            "m.split('.')[0] in ('cvxpy', 'control', 'clarabel')); "
-            "assert callable(s.hinfsyn)")
-    subprocess.run([sys.executable, "-c", code], check=True)
+def test_public_names_are_exported():
+    # the package imports eagerly (the one lazy boundary is the CLI: tests/cli/test_cli.py)
+    import ulmlpv.synthesis as s
+
+    assert all(hasattr(s, name) for name in s.__all__) and callable(s.hinfsyn)
 
 
 def _fail_conditioning_solves(monkeypatch):
