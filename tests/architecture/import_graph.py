@@ -30,9 +30,12 @@ LAYERS: list[tuple[str, ...]] = [
 ]
 
 #: Where an import may sit inside a function: the CLI (start-up time), and third-party
-#: packages that are optional or needed only for one kind of artefact.
+#: packages that are optional (slycot, dask, distributed) or heavy and needed on one path
+#: only, so that a command served from the cache does not pay for them. Import times on the
+#: project's machine: control 1.1 s (it loads matplotlib.pyplot and scipy.signal), cvxpy
+#: 0.7 s, matplotlib.pyplot 0.4 s, pandas 0.35 s; a warm ``ulmlpv simulate`` is 0.3 s.
 LAZY_PACKAGES = {"ulmlpv.cli", "ulmlpv.__main__"}
-LAZY_THIRD_PARTY = {"slycot", "dask", "distributed", "matplotlib", "pandas", "pyarrow"}
+LAZY_THIRD_PARTY = {"slycot", "dask", "distributed", "matplotlib", "pandas", "pyarrow", "control", "cvxpy"}
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 from scipy.io import savemat
 
@@ -26,6 +26,9 @@ from ulmlpv.synthesis.polytope import box_vertices, hinfsyn_polytopic
 from ulmlpv.synthesis.precheck import fixed_modes, open_loop_modes_outside, pbh_margin, region_placeable
 from ulmlpv.synthesis.verify import closed_loop_matrices
 from ulmlpv.ulm.extended import DesignModel
+
+if TYPE_CHECKING:
+    pass
 
 
 @dataclass(frozen=True)
@@ -470,6 +473,7 @@ def controller_at(r: DesignResult, rho, discrete: bool = False):
     lam = weights_at(r, rho)
     A, B, C, D = (np.tensordot(lam, M, axes=1) for M in (r.AK, r.BK, r.CK, r.DK))
     if not discrete:
+        import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
         return control.ss(A, B, C, D)
     # exactly the kernel's update: trapezoidal in the state, input held over the sample
     Minv = np.linalg.inv(np.eye(A.shape[0]) - 0.5 * r.h * A)

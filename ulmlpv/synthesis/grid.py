@@ -51,9 +51,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 from numpy.typing import NDArray
 
@@ -93,6 +92,9 @@ from ulmlpv.synthesis.reconstruct import d22_transform, reconstruct, split_mn
 from ulmlpv.synthesis.scaling import Scaling
 from ulmlpv.synthesis.solve import SolveResult
 from ulmlpv.synthesis.verify import check_frozen_loops, closed_loop_matrices
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["hinfsyn_grid", "GridResult", "GridOptions", "tensor_axes", "FALLBACK_COUPLING",
            "GRID_RETRIES"]

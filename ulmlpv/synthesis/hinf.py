@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
 from ulmlpv.synthesis.core import SynthesisOptions, synthesise
 from ulmlpv.synthesis.plant import partition
 from ulmlpv.synthesis.verify import closed_loop_matrices
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["hinfsyn", "HinfInfo"]
 
@@ -77,6 +79,7 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     res = synthesise([plant], opts)
     K = res["controllers"][0]
     A, B, C, D = closed_loop_matrices(plant, K)
+    import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
     CL = control.ss(A, B, C, D)
     info = HinfInfo(res["info"])
     info["closed_loop_norm"] = info["verification"]["vertices"][0].get("norm", np.inf)

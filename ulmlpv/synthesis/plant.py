@@ -10,12 +10,14 @@ The controller convention is python-control's: positive feedback ``u = K y``.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
 from ulmlpv.errors import UsageError
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["Plant", "ControllerMatrices", "partition", "from_matrices", "BLOCKS"]
 
@@ -66,6 +68,7 @@ class Plant:
         B = np.hstack([self.B1, self.B2])
         C = np.vstack([self.C1, self.C2])
         D = np.block([[self.D11, self.D12], [self.D21, self.D22]])
+        import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
         return control.ss(self.A, B, C, D)
 
 
@@ -80,6 +83,7 @@ class ControllerMatrices:
 
     def to_statespace(self) -> control.StateSpace:
         """The controller as ``control.StateSpace`` (input y, output u)."""
+        import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
         return control.ss(self.A, self.B, self.C, self.D)
 
     @staticmethod

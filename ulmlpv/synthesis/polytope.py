@@ -24,9 +24,8 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 from numpy.typing import NDArray
 
@@ -36,6 +35,9 @@ from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.plant import BLOCKS, ControllerMatrices, Plant, partition
 from ulmlpv.synthesis.reconstruct import d22_transform
 from ulmlpv.synthesis.verify import check_frozen_loops
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["box_vertices", "multilinear_weights", "add_input_filter", "hinfsyn_polytopic",
            "PolytopicResult", "interpolate_plants", "WEIGHT_ATOL"]
@@ -162,6 +164,7 @@ def add_input_filter(vertices: list[control.StateSpace], tau: float, ncon: int, 
         B = np.hstack([B1, B2])
         C = np.vstack([C1, C2])
         D = np.block([[D11, D12], [D21, D22]])
+        import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
         out.append(control.ss(A, B, C, D))
     return out
 

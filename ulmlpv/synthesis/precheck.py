@@ -24,7 +24,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import cvxpy as cp
 import numpy as np
 
 #: relative PBH margin below which a mode counts as uncontrollable / unobservable
@@ -223,6 +222,8 @@ def region_placeable(As: Sequence[Any], Bs: Sequence[Any], max_modulus: float | 
         ``"feasible"``, ``"infeasible"`` or ``"unknown"`` (numerically undecided: do not
         refuse).
     """
+    import cvxpy as cp  # heavy (0.7 s), needed only when this runs
+
     verdict = _placement_feasibility(As, Bs, max_modulus, min_decay, min_damping, eps)
     if verdict != "infeasible":
         return verdict
@@ -236,6 +237,8 @@ def region_placeable(As: Sequence[Any], Bs: Sequence[Any], max_modulus: float | 
 
 def _region_lmis(As, Bs, R, t, max_modulus, min_decay, min_damping) -> list:
     """The region LMIs of :func:`region_placeable` with margin t (each <= -t I), one W per vertex."""
+    import cvxpy as cp  # heavy (0.7 s), needed only when this runs
+
     n = R.shape[0]
     a = float(min_decay or 0.0)
     cons = []
@@ -257,6 +260,8 @@ def _region_lmis(As, Bs, R, t, max_modulus, min_decay, min_damping) -> list:
 
 
 def _placement_feasibility(As, Bs, max_modulus, min_decay, min_damping, eps) -> str:
+    import cvxpy as cp  # heavy (0.7 s), needed only when this runs
+
     n = As[0].shape[0]
     R = cp.Variable((n, n), symmetric=True)
     cons = [R >> np.eye(n)] + _region_lmis(As, Bs, R, eps, max_modulus, min_decay, min_damping)
@@ -274,6 +279,8 @@ def _placement_feasibility(As, Bs, max_modulus, min_decay, min_damping, eps) -> 
 
 def _placement_margin(As, Bs, max_modulus, min_decay, min_damping) -> float | None:
     """max t such that every region LMI is <= -t I with R >= t I and trace(R) = 1 (None: not solved)."""
+    import cvxpy as cp  # heavy (0.7 s), needed only when this runs
+
     n = As[0].shape[0]
     R = cp.Variable((n, n), symmetric=True)
     t = cp.Variable()

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import clarabel
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
@@ -128,6 +127,8 @@ def _solve_clarabel(prob, tol, verbose):
 
 
 def _solve_cvxpy(prob, tol, verbose):
+    import cvxpy as cp  # heavy (0.7 s), needed only when this runs
+
     t0 = time.perf_counter()
     nv = prob.nv
     x = cp.Variable(nv)
