@@ -23,7 +23,8 @@ def test_fallback_steps_order_widened_step_and_floor():
 def test_timed_solve_retries_with_regularisation(monkeypatch):
     calls = []
 
-    def failing(prob, backend, tolerances):
+    def failing(prob, backend, tolerances, blas_threads):
+        assert blas_threads == SynthesisOptions().blas_threads
         calls.append(dict(tolerances))
         return SolveResult(None, "NumericalError", 3, 0.5, 0.25, np.nan, "test")
 

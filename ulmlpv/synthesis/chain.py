@@ -102,7 +102,8 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
     prob : LMIProblem
         The problem.
     opts : SynthesisOptions
-        ``backend`` and ``tolerances`` are used (user tolerances override the retries').
+        ``backend``, ``tolerances`` (user tolerances override the retries') and
+        ``blas_threads`` are used.
     timings : dict
         ``timings[key + "_solver"]`` and ``[key + "_setup"]`` accumulate the seconds of
         every try.
@@ -116,11 +117,13 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
     SolveResult
         The last try; ``extra["retried_after"]`` names the status that caused a retry.
     """
-    r = solve(prob, backend=opts.backend, tolerances=opts.tolerances)
+    r = solve(prob, backend=opts.backend, tolerances=opts.tolerances,
+              blas_threads=opts.blas_threads)
     for retry in REGULARISATION_RETRIES[:retries] if opts.backend == "clarabel" else ():
         if r.x is not None or r.status not in RETRY_STATUSES:
             break
-        r2 = solve(prob, backend=opts.backend, tolerances={**retry, **opts.tolerances})
+        r2 = solve(prob, backend=opts.backend, tolerances={**retry, **opts.tolerances},
+                   blas_threads=opts.blas_threads)
         r2.solve_time += r.solve_time
         r2.setup_time += r.setup_time
         r2.extra["retried_after"] = r.status

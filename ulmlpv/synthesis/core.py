@@ -83,7 +83,7 @@ from ulmlpv.synthesis.lmi import LMIProblem
 from ulmlpv.synthesis.plant import BLOCKS, ControllerMatrices, Plant
 from ulmlpv.synthesis.reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
 from ulmlpv.synthesis.scaling import Scaling
-from ulmlpv.synthesis.solve import SolveResult
+from ulmlpv.synthesis.solve import DEFAULT_BLAS_THREADS, SolveResult
 from ulmlpv.synthesis.verify import check_closed_loop
 
 __all__ = ["SynthesisOptions", "synthesise", "check_common", "check_finite", "GammaGapWarning",
@@ -154,6 +154,9 @@ class SynthesisOptions:
         Clarabel settings (see :data:`ulmlpv.synthesis.solve.DEFAULT_TOLERANCES`).
     backend : {"clarabel", "cvxpy"}
         Solver route (:func:`ulmlpv.synthesis.solve.solve`); both end in Clarabel.
+    blas_threads : int or None
+        Cap on the OpenBLAS thread pools during every solve (None: leave them); the
+        default 1 gives the same numbers faster (:mod:`ulmlpv.synthesis.blas_threads`).
     verify_rtol : float
         A closed loop passes if its H-inf norm is ``<= gamma (1 + verify_rtol)``.
     lmi_tol : float
@@ -200,6 +203,7 @@ class SynthesisOptions:
     margin_bound: float = 10.0
     tolerances: dict[str, Any] = field(default_factory=dict)
     backend: str = "clarabel"
+    blas_threads: int | None = DEFAULT_BLAS_THREADS
     verify_rtol: float = 1e-3
     lmi_tol: float = 1e-7
     raise_on_failure: bool = True

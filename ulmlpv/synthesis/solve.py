@@ -21,9 +21,10 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
+from ulmlpv.synthesis.blas_threads import limited_blas_threads
 from ulmlpv.synthesis.lmi import LMIProblem, svec_index
 
-__all__ = ["SolveResult", "solve", "DEFAULT_TOLERANCES"]
+__all__ = ["SolveResult", "solve", "DEFAULT_TOLERANCES", "DEFAULT_BLAS_THREADS"]
 
 #: Clarabel tolerances used unless overridden (tighter than Clarabel's 1e-8 gap defaults
 #: do not help: the limit is the conditioning of the LMI at the optimum).
@@ -33,6 +34,9 @@ DEFAULT_TOLERANCES = {
     "tol_feas": 1e-9,
     "max_iter": 200,
 }
+#: OpenBLAS threads while Clarabel iterates (:mod:`ulmlpv.synthesis.blas_threads`): the
+#: idle pool busy-waited on the factorisation's cores; one thread gives the same numbers.
+DEFAULT_BLAS_THREADS = 1
 
 
 @dataclass
@@ -79,7 +83,7 @@ def _pad(M, nv):
 
 
 def solve(prob: LMIProblem, backend: str = "clarabel", tolerances: dict[str, Any] | None = None,
-          verbose: bool = False) -> SolveResult:
+          verbose: bool = False, blas_threads: int | None = DEFAULT_BLAS_THREADS) -> SolveResult:
     """Solve ``prob``; never raises on solver failure (the status says what happened).
 
     Parameters
@@ -93,14 +97,18 @@ def solve(prob: LMIProblem, backend: str = "clarabel", tolerances: dict[str, Any
         ...) overriding :data:`DEFAULT_TOLERANCES`.
     verbose : bool
         Let the solver print its iterations.
+    blas_threads : int or None
+        Cap on the OpenBLAS pools during the solve (None: as they are; see
+        :data:`DEFAULT_BLAS_THREADS`).
     """
     tol = dict(DEFAULT_TOLERANCES)
     tol.update(tolerances or {})
-    if backend == "clarabel":
-        return _solve_clarabel(prob, tol, verbose)
-    if backend == "cvxpy":
+    if backend not in ("clarabel", "cvxpy"):
+        raise ValueError(f"unknown backend {backend!r}")
+    with limited_blas_threads(blas_threads):
+        if backend == "clarabel":
+            return _solve_clarabel(prob, tol, verbose)
         return _solve_cvxpy(prob, tol, verbose)
-    raise ValueError(f"unknown backend {backend!r}")
 
 
 def _solve_clarabel(prob, tol, verbose):
