@@ -1,8 +1,10 @@
 """The stages both pipelines share (ulmlpv.synthesis.chain) and the diagonal balancing."""
 
 import numpy as np
+import pytest
 
 import ulmlpv.synthesis.chain as chain
+from ulmlpv.errors import UsageError
 from ulmlpv.synthesis.core import SynthesisOptions
 from ulmlpv.synthesis.lmi import LMIProblem
 from ulmlpv.synthesis.scaling import balance_diagonal
@@ -66,3 +68,26 @@ def test_lyapunov_balance_equalises_the_pair():
     Ti = np.linalg.inv(T)
     assert np.allclose(Ti @ X @ Ti.T, np.diag(s)) and np.allclose(T.T @ Y @ T, np.diag(s))
     assert chain.lyapunov_balance(-X, Y) == (None, None)
+
+
+def test_stage_tolerances_override_the_common_ones_in_their_stage_only(monkeypatch):
+    opts = SynthesisOptions.from_kwargs({"tolerances": {"tol_gap_rel": 1e-9, "tol_feas": 1e-9},
+                                         "stage_tolerances": chain.EARLY_STOP_TOLERANCES})
+    assert chain.solver_settings(opts, "gamma_region") == {
+        "tol_gap_rel": chain.EARLY_STOP_GAP, "tol_gap_abs": chain.EARLY_STOP_GAP,
+        "tol_feas": 1e-9}
+    assert chain.solver_settings(opts, "controller") == opts.tolerances
+    seen = []
+
+    def record(prob, backend, tolerances, blas_threads):
+        seen.append(tolerances)
+        return SolveResult(np.zeros(1), "Solved", 3, 0.5, 0.25, 0.0, "test")
+
+    monkeypatch.setattr(chain, "solve", record)
+    chain.timed_solve(LMIProblem(), opts, {}, "gamma_region")
+    assert seen == [chain.solver_settings(opts, "gamma_region")]
+
+
+def test_unknown_stage_in_stage_tolerances_is_refused():
+    with pytest.raises(UsageError, match="gamma_regoin"):
+        SynthesisOptions.from_kwargs({"stage_tolerances": {"gamma_regoin": {}}})

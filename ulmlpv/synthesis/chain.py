@@ -40,6 +40,7 @@ from ulmlpv.synthesis.scaling import Scaling, compute_scaling, identity_scaling
 from ulmlpv.synthesis.solve import SolveResult, solve
 
 __all__ = ["GAMMA_LYAP_BOUNDS", "REGULARISATION_RETRIES", "CTRL_BOUND_EXPONENT",
+           "STAGE_KEYS", "EARLY_STOP_GAP", "EARLY_STOP_TOLERANCES", "solver_settings",
            "REFINE_MIN_DECREASE", "GAMMA_EXCESS_TOLERANCE", "BALANCE_MAX_COND", "Step",
            "timed_solve", "solve_recorded", "add_time", "scale_plants", "scale_z",
            "solve_gamma", "is_certificate", "certificate_ok", "lyapunov_balance",
@@ -61,6 +62,18 @@ GAMMA_LYAP_BOUNDS: tuple[float | None, ...] = (None, 1e4, 1e6)
 REGULARISATION_RETRIES: tuple[dict[str, Any], ...] = (
     {"static_regularization_constant": 1e-7},
     {"static_regularization_constant": 1e-7, "chordal_decomposition_enable": False})
+#: The timing keys of the solves of the polytopic and grid pipelines, which
+#: ``stage_tolerances`` may name: the first gamma solve, the refinement passes, the
+#: full-LMI gamma solve with the pole region, the coupling-margin solves, the controller.
+STAGE_KEYS = ("gamma", "refine", "gamma_region", "margin", "controller")
+#: Relative and absolute duality gap at which :data:`EARLY_STOP_TOLERANCES` stops the
+#: full-LMI gamma solve: the vehicle designs' gamma iterates creep down for the last 25 of
+#: 55 iterations (the infimum is not attained), and 1e-6 is where the gap first passes.
+EARLY_STOP_GAP = 1e-6
+#: ``stage_tolerances`` preset (off by default: it moves gamma, by +0.06 % / +0.4 % on the
+#: two vehicle designs, see ``benchmarks/bench_synthesis.py --vehicle-only``).
+EARLY_STOP_TOLERANCES: dict[str, dict[str, Any]] = {
+    "gamma_region": {"tol_gap_rel": EARLY_STOP_GAP, "tol_gap_abs": EARLY_STOP_GAP}}
 #: Solver statuses after which a solve is retried.
 RETRY_STATUSES = ("NumericalError", "InsufficientProgress")
 #: ``||Theta|| <= lyap_bound ** CTRL_BOUND_EXPONENT`` in the ``"bounded_lyapunov"`` step:
@@ -93,6 +106,19 @@ def add_time(timings: dict[str, float], key: str, t0: float) -> None:
     timings[key] = timings.get(key, 0.0) + time.perf_counter() - t0
 
 
+def solver_settings(opts: Any, key: str) -> dict[str, Any]:
+    """The Clarabel settings of one stage: ``opts.tolerances``, the stage's own over them.
+
+    Parameters
+    ----------
+    opts : SynthesisOptions
+        ``tolerances`` and ``stage_tolerances``.
+    key : str
+        The stage's timing key (one of :data:`STAGE_KEYS`, or any other: no stage entry).
+    """
+    return {**opts.tolerances, **opts.stage_tolerances.get(key, {})}
+
+
 def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str,
                 retries: int = 1) -> SolveResult:
     """Solve ``prob``, retrying with :data:`REGULARISATION_RETRIES` on a numerical stop.
@@ -102,8 +128,8 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
     prob : LMIProblem
         The problem.
     opts : SynthesisOptions
-        ``backend``, ``tolerances`` (user tolerances override the retries') and
-        ``blas_threads`` are used.
+        ``backend``, ``tolerances`` and ``stage_tolerances`` (:func:`solver_settings`;
+        the user's override the retries') and ``blas_threads`` are used.
     timings : dict
         ``timings[key + "_solver"]`` and ``[key + "_setup"]`` accumulate the seconds of
         every try.
@@ -117,12 +143,12 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
     SolveResult
         The last try; ``extra["retried_after"]`` names the status that caused a retry.
     """
-    r = solve(prob, backend=opts.backend, tolerances=opts.tolerances,
-              blas_threads=opts.blas_threads)
+    tol = solver_settings(opts, key)
+    r = solve(prob, backend=opts.backend, tolerances=tol, blas_threads=opts.blas_threads)
     for retry in REGULARISATION_RETRIES[:retries] if opts.backend == "clarabel" else ():
         if r.x is not None or r.status not in RETRY_STATUSES:
             break
-        r2 = solve(prob, backend=opts.backend, tolerances={**retry, **opts.tolerances},
+        r2 = solve(prob, backend=opts.backend, tolerances={**retry, **tol},
                    blas_threads=opts.blas_threads)
         r2.solve_time += r.solve_time
         r2.setup_time += r.setup_time

@@ -64,6 +64,7 @@ from ulmlpv.errors import InfeasibleError, NumericalError, UsageError, Verificat
 from ulmlpv.synthesis import riccati
 from ulmlpv.synthesis.chain import (
     REFINE_MIN_DECREASE,
+    STAGE_KEYS,
     add_time,
     certificate_ok,
     conclude_chain,
@@ -152,6 +153,12 @@ class SynthesisOptions:
         See ``margin_fraction``.
     tolerances : dict
         Clarabel settings (see :data:`ulmlpv.synthesis.solve.DEFAULT_TOLERANCES`).
+    stage_tolerances : dict
+        Clarabel settings of single stages over ``tolerances``, by the stage's timing key
+        (:data:`ulmlpv.synthesis.chain.STAGE_KEYS`), e.g.
+        :data:`ulmlpv.synthesis.chain.EARLY_STOP_TOLERANCES`, which stops the full-LMI
+        gamma solve at a gap of 1e-6 (fewer iterations, a slightly higher gamma; the
+        controller is verified as always). Empty by default.
     backend : {"clarabel", "cvxpy"}
         Solver route (:func:`ulmlpv.synthesis.solve.solve`); both end in Clarabel.
     blas_threads : int or None
@@ -202,6 +209,7 @@ class SynthesisOptions:
     margin_fraction: float = 0.5
     margin_bound: float = 10.0
     tolerances: dict[str, Any] = field(default_factory=dict)
+    stage_tolerances: dict[str, dict[str, Any]] = field(default_factory=dict)
     backend: str = "clarabel"
     blas_threads: int | None = DEFAULT_BLAS_THREADS
     verify_rtol: float = 1e-3
@@ -225,8 +233,8 @@ class SynthesisOptions:
         Raises
         ------
         UsageError
-            An unknown option name, or back-offs not ordered ``1 <= gamma_backoff <=
-            larger_backoff``.
+            An unknown option name, back-offs not ordered ``1 <= gamma_backoff <=
+            larger_backoff``, or an unknown stage in ``stage_tolerances``.
         """
         known = set(cls.__dataclass_fields__)
         bad = sorted(set(kw) - known)
@@ -236,6 +244,10 @@ class SynthesisOptions:
         o = cls(**kw)
         if o.gamma_backoff < 1.0 or o.larger_backoff < o.gamma_backoff:
             raise UsageError("need 1 <= gamma_backoff <= larger_backoff")
+        stages = sorted(set(o.stage_tolerances) - set(STAGE_KEYS))
+        if stages:
+            raise UsageError(f"unknown stage(s) in stage_tolerances: {', '.join(stages)}",
+                             hint=f"known stages: {', '.join(STAGE_KEYS)}")
         return o
 
     @property
