@@ -1,6 +1,16 @@
 """Timing of the LMI synthesis against a plain cvxpy route, per problem size.
 
     python benchmarks/bench_synthesis.py [--quick] [--vehicle-only] [--no-vehicle]
+        [--options] [--parallel] [--repeat N]
+
+**Synthesis options on the vehicle designs** (``--options``, a table of its own): each
+variant of :data:`VARIANTS` against the first, ``reference`` (the options before the
+OpenBLAS cap, ``blas_threads=None``), measured in the same run, variants interleaved,
+median of ``--repeat`` rounds: seconds per design (``--parallel``: both designs at once in
+two processes, as ``ulmlpv synth --jobs 2`` runs them, and the wall time of the pair),
+iterations of the full-LMI solves and of all solves (load-independent), gamma and its
+change against the reference, the largest relative change of the controller matrices,
+verification.
 
 **Vehicle designs** (first table): the two polytopic designs of ``scenarios/paper.yaml``
 (LPV+ULM n = 10 and LPV-only n = 8, 4 vertices, pole disk ``|s| < 0.5/h``), each through
@@ -30,8 +40,11 @@ overhead ratio ``total / solver``. Note that the ulmlpv route makes several solv
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
+import statistics
 import time
 import warnings
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import control
@@ -42,6 +55,17 @@ from ulmlpv.config.loader import load_scenario
 from ulmlpv.design.lpv import design
 from ulmlpv.experiments import build
 from ulmlpv.synthesis import box_vertices, hinfsyn_polytopic
+from ulmlpv.synthesis.chain import EARLY_STOP_TOLERANCES, NO_REFINEMENT_TOLERANCES
+
+#: The option sets of ``--options``: the first is the reference of the others.
+VARIANTS = {
+    "reference": {"blas_threads": None},
+    "default": {},
+    "early_stop": {"stage_tolerances": EARLY_STOP_TOLERANCES},
+    "no_refine": {"stage_tolerances": NO_REFINEMENT_TOLERANCES},
+}
+#: The design names of scenarios/paper.yaml compared by ``--options``.
+VEHICLE_DESIGNS = ("lpv_ulm", "lpv_only")
 
 
 def random_polytope(n, nvert, seed, nw=2, nz=2, nu=1, ny=1):
@@ -171,12 +195,87 @@ def vehicle_designs():
     print("(naive: one uncertified solve; its gamma is what Clarabel returned, unverified)\n")
 
 
+def _one_design(task):
+    """One vehicle design with one option set (module level: it runs in a worker process)."""
+    name, spec, opts = task
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = design(spec, name, extra_options=opts)
+    total = time.perf_counter() - t0
+    solves = r.info["solves"]
+    return {"total": total, "gamma": r.gamma, "verified": bool(r.info["verified"]),
+            "full_iters": sum(x["iterations"] for x in solves if x["form"] == "full"),
+            "iters": sum(x["iterations"] for x in solves),
+            "controller": [np.asarray(getattr(r, k)) for k in ("AK", "BK", "CK", "DK")]}
+
+
+def _controller_change(a, b):
+    """Largest relative change of the controller matrices ``b`` against ``a``."""
+    return max(float(np.max(np.abs(y - x))) / max(float(np.max(np.abs(x))), 1e-300)
+               for x, y in zip(a, b))
+
+
+def _round(specs, base, variant, pool):
+    """Both designs with one option set: in the pool (at once) or one after the other."""
+    tasks = [(n, specs[n], {**base, **VARIANTS[variant]}) for n in VEHICLE_DESIGNS]
+    t0 = time.perf_counter()
+    out = list(pool.map(_one_design, tasks)) if pool is not None else [_one_design(t) for t in tasks]
+    return dict(zip(VEHICLE_DESIGNS, out)), time.perf_counter() - t0
+
+
+def vehicle_options(parallel: bool, repeat: int):
+    """The option variants on both vehicle designs, against the reference, same run."""
+    root = Path(__file__).resolve().parents[1]
+    sc = load_scenario(root / "scenarios" / "paper.yaml").scenario
+    nm = build.nominal_model(sc)
+    specs = build.design_specs(sc, nm)
+    base = build.synthesis_options(sc)
+    pool = (ProcessPoolExecutor(max_workers=len(VEHICLE_DESIGNS), mp_context=mp.get_context("spawn"))
+            if parallel else None)
+    runs: dict = {v: [] for v in VARIANTS}
+    try:
+        if pool is not None:  # workers pay for their imports before the first timed round
+            list(pool.map(time.sleep, [0.0] * len(VEHICLE_DESIGNS)))
+        for _ in range(repeat):
+            for v in VARIANTS:
+                runs[v].append(_round(specs, base, v, pool))
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    how = "both designs at once, 2 processes" if parallel else "one design after the other"
+    print(f"== synthesis options on the vehicle designs ({how}; median of {repeat}; times in s)")
+    print(f"{'variant':11s} {'design':9s} {'total':>7s} {'pair':>7s} {'full it':>7s} {'all it':>6s} "
+          f"{'gamma':>18s} {'d gamma':>9s} {'d K':>9s} {'verified':>8s}")
+    ref = runs[next(iter(VARIANTS))][0][0]
+    for v, rounds in runs.items():
+        pair = statistics.median(w for _, w in rounds)
+        for name in VEHICLE_DESIGNS:
+            rs = [r[name] for r, _ in rounds]
+            r0, g0 = rs[0], ref[name]["gamma"]
+            print(f"{v:11s} {name:9s} {statistics.median(r['total'] for r in rs):7.2f} {pair:7.2f} "
+                  f"{r0['full_iters']:7d} {r0['iters']:6d} {r0['gamma']!r:>18s} "
+                  f"{r0['gamma'] / g0 - 1:9.2e} "
+                  f"{_controller_change(ref[name]['controller'], r0['controller']):9.2e} "
+                  f"{str(all(r['verified'] for r in rs)):>8s}")
+    print("(d gamma, d K: relative change against the reference's first round; pair: wall time "
+          "of both designs)\n")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="orders 4 and 8 only")
     ap.add_argument("--vehicle-only", action="store_true", help="only the vehicle designs")
     ap.add_argument("--no-vehicle", action="store_true", help="skip the vehicle designs")
+    ap.add_argument("--options", action="store_true",
+                    help="only the option variants on the vehicle designs (VARIANTS)")
+    ap.add_argument("--parallel", action="store_true",
+                    help="--options: both designs at once in two processes")
+    ap.add_argument("--repeat", type=int, default=1, help="--options: rounds (median)")
     args = ap.parse_args()
+    if args.options:
+        vehicle_options(args.parallel, args.repeat)
+        return
     if not args.no_vehicle:
         vehicle_designs()
     if args.vehicle_only:

@@ -40,7 +40,8 @@ from ulmlpv.synthesis.scaling import Scaling, compute_scaling, identity_scaling
 from ulmlpv.synthesis.solve import SolveResult, solve
 
 __all__ = ["GAMMA_LYAP_BOUNDS", "REGULARISATION_RETRIES", "CTRL_BOUND_EXPONENT",
-           "STAGE_KEYS", "EARLY_STOP_GAP", "EARLY_STOP_TOLERANCES", "solver_settings",
+           "STAGE_KEYS", "EARLY_STOP_GAP", "EARLY_STOP_TOLERANCES", "NO_REFINEMENT_TOLERANCES",
+           "solver_settings",
            "REFINE_MIN_DECREASE", "GAMMA_EXCESS_TOLERANCE", "BALANCE_MAX_COND", "Step",
            "timed_solve", "solve_recorded", "add_time", "scale_plants", "scale_z",
            "solve_gamma", "is_certificate", "certificate_ok", "lyapunov_balance",
@@ -70,10 +71,22 @@ STAGE_KEYS = ("gamma", "refine", "gamma_region", "margin", "controller")
 #: full-LMI gamma solve: the vehicle designs' gamma iterates creep down for the last 25 of
 #: 55 iterations (the infimum is not attained), and 1e-6 is where the gap first passes.
 EARLY_STOP_GAP = 1e-6
-#: ``stage_tolerances`` preset (off by default: it moves gamma, by +0.06 % / +0.4 % on the
-#: two vehicle designs, see ``benchmarks/bench_synthesis.py --vehicle-only``).
+#: ``stage_tolerances`` preset (off by default: it moves gamma, by +0.06 % / +0.37 % on the
+#: LPV+ULM / LPV-only vehicle designs, 60 / 71 full-LMI iterations instead of 84 / 87; see
+#: ``benchmarks/bench_synthesis.py --options``).
 EARLY_STOP_TOLERANCES: dict[str, dict[str, Any]] = {
     "gamma_region": {"tol_gap_rel": EARLY_STOP_GAP, "tol_gap_abs": EARLY_STOP_GAP}}
+#: ``stage_tolerances`` preset (off by default: it changes the iterates) that switches off
+#: Clarabel's iterative refinement of the KKT solutions in the two full-LMI stages: the
+#: refinement's sparse products were 0.06-0.09 s of the 0.22-0.23 s of an LPV+ULM
+#: full-LMI iteration (measured with one BLAS thread), and the a-posteriori checks of the
+#: certificate and the closed loops stay the gate. On the vehicle designs (both verified):
+#: gamma +0.037 % / -0.027 %, the pair of designs in 20.7 s instead of 32.2 s at load ~4
+#: (``benchmarks/bench_synthesis.py --options --parallel``). Combined with
+#: :data:`EARLY_STOP_TOLERANCES` gamma moved by -1.5 % / +2.1 % (129 / 73 iterations):
+#: the two do not add up, use one.
+NO_REFINEMENT_TOLERANCES: dict[str, dict[str, Any]] = {
+    stage: {"iterative_refinement_enable": False} for stage in ("gamma_region", "controller")}
 #: Solver statuses after which a solve is retried.
 RETRY_STATUSES = ("NumericalError", "InsufficientProgress")
 #: ``||Theta|| <= lyap_bound ** CTRL_BOUND_EXPONENT`` in the ``"bounded_lyapunov"`` step:
