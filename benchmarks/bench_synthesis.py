@@ -1,7 +1,7 @@
 """Timing of the LMI synthesis against a plain cvxpy route, per problem size.
 
     python benchmarks/bench_synthesis.py [--quick] [--vehicle-only] [--no-vehicle]
-        [--options] [--parallel] [--repeat N]
+        [--options] [--parallel] [--repeat N] [--variants a,b]
 
 **Synthesis options on the vehicle designs** (``--options``, a table of its own): each
 variant of :data:`VARIANTS` against the first, ``reference`` (the options before the
@@ -63,6 +63,7 @@ VARIANTS = {
     "default": {},
     "early_stop": {"stage_tolerances": EARLY_STOP_TOLERANCES},
     "no_refine": {"stage_tolerances": NO_REFINEMENT_TOLERANCES},
+    "refine_1": {"refine": 1},
 }
 #: The design names of scenarios/paper.yaml compared by ``--options``.
 VEHICLE_DESIGNS = ("lpv_ulm", "lpv_only")
@@ -224,8 +225,8 @@ def _round(specs, base, variant, pool):
     return dict(zip(VEHICLE_DESIGNS, out)), time.perf_counter() - t0
 
 
-def vehicle_options(parallel: bool, repeat: int):
-    """The option variants on both vehicle designs, against the reference, same run."""
+def vehicle_options(parallel: bool, repeat: int, names: list[str]):
+    """The option variants ``names`` (the reference first) on both vehicle designs, same run."""
     root = Path(__file__).resolve().parents[1]
     sc = load_scenario(root / "scenarios" / "paper.yaml").scenario
     nm = build.nominal_model(sc)
@@ -233,12 +234,12 @@ def vehicle_options(parallel: bool, repeat: int):
     base = build.synthesis_options(sc)
     pool = (ProcessPoolExecutor(max_workers=len(VEHICLE_DESIGNS), mp_context=mp.get_context("spawn"))
             if parallel else None)
-    runs: dict = {v: [] for v in VARIANTS}
+    runs: dict = {v: [] for v in dict.fromkeys([next(iter(VARIANTS)), *names])}
     try:
         if pool is not None:  # workers pay for their imports before the first timed round
             list(pool.map(time.sleep, [0.0] * len(VEHICLE_DESIGNS)))
         for _ in range(repeat):
-            for v in VARIANTS:
+            for v in runs:
                 runs[v].append(_round(specs, base, v, pool))
     finally:
         if pool is not None:
@@ -247,7 +248,7 @@ def vehicle_options(parallel: bool, repeat: int):
     print(f"== synthesis options on the vehicle designs ({how}; median of {repeat}; times in s)")
     print(f"{'variant':11s} {'design':9s} {'total':>7s} {'pair':>7s} {'full it':>7s} {'all it':>6s} "
           f"{'gamma':>18s} {'d gamma':>9s} {'d K':>9s} {'verified':>8s}")
-    ref = runs[next(iter(VARIANTS))][0][0]
+    ref = runs[next(iter(runs))][0][0]
     for v, rounds in runs.items():
         pair = statistics.median(w for _, w in rounds)
         for name in VEHICLE_DESIGNS:
@@ -272,9 +273,15 @@ def main():
     ap.add_argument("--parallel", action="store_true",
                     help="--options: both designs at once in two processes")
     ap.add_argument("--repeat", type=int, default=1, help="--options: rounds (median)")
+    ap.add_argument("--variants", default=",".join(VARIANTS),
+                    help="--options: comma-separated names of VARIANTS (the reference is always run)")
     args = ap.parse_args()
     if args.options:
-        vehicle_options(args.parallel, args.repeat)
+        names = [v for v in args.variants.split(",") if v]
+        unknown = sorted(set(names) - set(VARIANTS))
+        if unknown:
+            ap.error(f"unknown variant(s) {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
+        vehicle_options(args.parallel, args.repeat, names)
         return
     if not args.no_vehicle:
         vehicle_designs()

@@ -81,8 +81,9 @@ EARLY_STOP_TOLERANCES: dict[str, dict[str, Any]] = {
 #: refinement's sparse products were 0.06-0.09 s of the 0.22-0.23 s of an LPV+ULM
 #: full-LMI iteration (measured with one BLAS thread), and the a-posteriori checks of the
 #: certificate and the closed loops stay the gate. On the vehicle designs (both verified):
-#: gamma +0.037 % / -0.027 %, the pair of designs in 20.7 s instead of 32.2 s at load ~4
-#: (``benchmarks/bench_synthesis.py --options --parallel``). Combined with
+#: gamma +0.037 % / -0.027 %, 73 / 108 full-LMI iterations instead of 84 / 87, the pair of
+#: designs at once in 15.9 s instead of 30.3 s (load 0.7-4; 20.7 s / 32.2 s at load ~4;
+#: ``benchmarks/bench_synthesis.py --options --parallel``). Combined with
 #: :data:`EARLY_STOP_TOLERANCES` gamma moved by -1.5 % / +2.1 % (129 / 73 iterations):
 #: the two do not add up, use one.
 NO_REFINEMENT_TOLERANCES: dict[str, dict[str, Any]] = {
