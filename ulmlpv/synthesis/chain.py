@@ -40,6 +40,8 @@ from ulmlpv.synthesis.scaling import Scaling, compute_scaling, identity_scaling
 from ulmlpv.synthesis.solve import SolveResult, solve
 
 __all__ = ["GAMMA_LYAP_BOUNDS", "REGULARISATION_RETRIES", "CTRL_BOUND_EXPONENT",
+           "STAGE_KEYS", "EARLY_STOP_GAP", "EARLY_STOP_TOLERANCES", "NO_REFINEMENT_TOLERANCES",
+           "solver_settings",
            "REFINE_MIN_DECREASE", "GAMMA_EXCESS_TOLERANCE", "BALANCE_MAX_COND", "Step",
            "timed_solve", "solve_recorded", "add_time", "scale_plants", "scale_z",
            "solve_gamma", "is_certificate", "certificate_ok", "lyapunov_balance",
@@ -61,6 +63,31 @@ GAMMA_LYAP_BOUNDS: tuple[float | None, ...] = (None, 1e4, 1e6)
 REGULARISATION_RETRIES: tuple[dict[str, Any], ...] = (
     {"static_regularization_constant": 1e-7},
     {"static_regularization_constant": 1e-7, "chordal_decomposition_enable": False})
+#: The timing keys of the solves of the polytopic and grid pipelines, which
+#: ``stage_tolerances`` may name: the first gamma solve, the refinement passes, the
+#: full-LMI gamma solve with the pole region, the coupling-margin solves, the controller.
+STAGE_KEYS = ("gamma", "refine", "gamma_region", "margin", "controller")
+#: Relative and absolute duality gap at which :data:`EARLY_STOP_TOLERANCES` stops the
+#: full-LMI gamma solve: the vehicle designs' gamma iterates creep down for the last 25 of
+#: 55 iterations (the infimum is not attained), and 1e-6 is where the gap first passes.
+EARLY_STOP_GAP = 1e-6
+#: ``stage_tolerances`` preset (off by default: it moves gamma, by +0.06 % / +0.37 % on the
+#: LPV+ULM / LPV-only vehicle designs, 60 / 71 full-LMI iterations instead of 84 / 87; see
+#: ``benchmarks/bench_synthesis.py --options``).
+EARLY_STOP_TOLERANCES: dict[str, dict[str, Any]] = {
+    "gamma_region": {"tol_gap_rel": EARLY_STOP_GAP, "tol_gap_abs": EARLY_STOP_GAP}}
+#: ``stage_tolerances`` preset (off by default: it changes the iterates) that switches off
+#: Clarabel's iterative refinement of the KKT solutions in the two full-LMI stages: the
+#: refinement's sparse products were 0.06-0.09 s of the 0.22-0.23 s of an LPV+ULM
+#: full-LMI iteration (measured with one BLAS thread), and the a-posteriori checks of the
+#: certificate and the closed loops stay the gate. On the vehicle designs (both verified):
+#: gamma +0.037 % / -0.027 %, 73 / 108 full-LMI iterations instead of 84 / 87, the pair of
+#: designs at once in 15.9 s instead of 30.3 s (load 0.7-4; 20.7 s / 32.2 s at load ~4;
+#: ``benchmarks/bench_synthesis.py --options --parallel``). Combined with
+#: :data:`EARLY_STOP_TOLERANCES` gamma moved by -1.5 % / +2.1 % (129 / 73 iterations):
+#: the two do not add up, use one.
+NO_REFINEMENT_TOLERANCES: dict[str, dict[str, Any]] = {
+    stage: {"iterative_refinement_enable": False} for stage in ("gamma_region", "controller")}
 #: Solver statuses after which a solve is retried.
 RETRY_STATUSES = ("NumericalError", "InsufficientProgress")
 #: ``||Theta|| <= lyap_bound ** CTRL_BOUND_EXPONENT`` in the ``"bounded_lyapunov"`` step:
@@ -93,6 +120,19 @@ def add_time(timings: dict[str, float], key: str, t0: float) -> None:
     timings[key] = timings.get(key, 0.0) + time.perf_counter() - t0
 
 
+def solver_settings(opts: Any, key: str) -> dict[str, Any]:
+    """The Clarabel settings of one stage: ``opts.tolerances``, the stage's own over them.
+
+    Parameters
+    ----------
+    opts : SynthesisOptions
+        ``tolerances`` and ``stage_tolerances``.
+    key : str
+        The stage's timing key (one of :data:`STAGE_KEYS`, or any other: no stage entry).
+    """
+    return {**opts.tolerances, **opts.stage_tolerances.get(key, {})}
+
+
 def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str,
                 retries: int = 1) -> SolveResult:
     """Solve ``prob``, retrying with :data:`REGULARISATION_RETRIES` on a numerical stop.
@@ -102,7 +142,8 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
     prob : LMIProblem
         The problem.
     opts : SynthesisOptions
-        ``backend`` and ``tolerances`` are used (user tolerances override the retries').
+        ``backend``, ``tolerances`` and ``stage_tolerances`` (:func:`solver_settings`;
+        the user's override the retries') and ``blas_threads`` are used.
     timings : dict
         ``timings[key + "_solver"]`` and ``[key + "_setup"]`` accumulate the seconds of
         every try.
@@ -116,11 +157,13 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
     SolveResult
         The last try; ``extra["retried_after"]`` names the status that caused a retry.
     """
-    r = solve(prob, backend=opts.backend, tolerances=opts.tolerances)
+    tol = solver_settings(opts, key)
+    r = solve(prob, backend=opts.backend, tolerances=tol, blas_threads=opts.blas_threads)
     for retry in REGULARISATION_RETRIES[:retries] if opts.backend == "clarabel" else ():
         if r.x is not None or r.status not in RETRY_STATUSES:
             break
-        r2 = solve(prob, backend=opts.backend, tolerances={**retry, **opts.tolerances})
+        r2 = solve(prob, backend=opts.backend, tolerances={**retry, **tol},
+                   blas_threads=opts.blas_threads)
         r2.solve_time += r.solve_time
         r2.setup_time += r.setup_time
         r2.extra["retried_after"] = r.status
