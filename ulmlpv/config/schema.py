@@ -249,6 +249,9 @@ class SynthesisConfig(_Strict):
     pole_region: PoleRegionConfig = PoleRegionConfig()
     grid_points: int = Field(5, ge=2, le=50, description="per scheduling axis, a-posteriori check")
     tolerance: float = Field(1e-9, gt=0.0, le=1e-2, description="Clarabel gap and feasibility tolerances")
+    solver_preset: Literal["exact", "no_refinement", "early_stop"] = Field(
+        "exact", description="exact: the published controllers; no_refinement: about 2x faster on the vehicle "
+        "designs, gamma within 0.04 %, another verified realisation (ulmlpv.synthesis.chain)")
 
 
 # --------------------------------------------------------------------------- simulation

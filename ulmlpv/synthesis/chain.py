@@ -41,6 +41,7 @@ from ulmlpv.synthesis.solve import SolveResult, solve
 
 __all__ = ["GAMMA_LYAP_BOUNDS", "REGULARISATION_RETRIES", "CTRL_BOUND_EXPONENT",
            "STAGE_KEYS", "EARLY_STOP_GAP", "EARLY_STOP_TOLERANCES", "NO_REFINEMENT_TOLERANCES",
+           "STAGE_TOLERANCE_PRESETS",
            "solver_settings",
            "REFINE_MIN_DECREASE", "GAMMA_EXCESS_TOLERANCE", "BALANCE_MAX_COND", "Step",
            "timed_solve", "solve_recorded", "add_time", "scale_plants", "scale_z",
@@ -88,6 +89,10 @@ EARLY_STOP_TOLERANCES: dict[str, dict[str, Any]] = {
 #: the two do not add up, use one.
 NO_REFINEMENT_TOLERANCES: dict[str, dict[str, Any]] = {
     stage: {"iterative_refinement_enable": False} for stage in ("gamma_region", "controller")}
+#: The ``stage_tolerances`` presets by the name a scenario gives them (``synthesis.solver_preset``):
+#: "exact" reproduces the published controllers to the last digit.
+STAGE_TOLERANCE_PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "exact": {}, "no_refinement": NO_REFINEMENT_TOLERANCES, "early_stop": EARLY_STOP_TOLERANCES}
 #: Solver statuses after which a solve is retried.
 RETRY_STATUSES = ("NumericalError", "InsufficientProgress")
 #: ``||Theta|| <= lyap_bound ** CTRL_BOUND_EXPONENT`` in the ``"bounded_lyapunov"`` step:

@@ -1,0 +1,27 @@
+"""Scenario -> library objects: the synthesis options a scenario's ``synthesis`` section sets."""
+
+import pytest
+from pydantic import ValidationError
+
+from ulmlpv.config.schema import Scenario
+from ulmlpv.experiments.build import synthesis_options
+from ulmlpv.synthesis.chain import NO_REFINEMENT_TOLERANCES, STAGE_KEYS, STAGE_TOLERANCE_PRESETS
+
+
+def test_the_exact_preset_passes_no_stage_tolerances():
+    opts = synthesis_options(Scenario())
+    assert "stage_tolerances" not in opts
+    assert opts["tolerances"] == {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9}
+
+
+@pytest.mark.parametrize("name", ["no_refinement", "early_stop"])
+def test_a_named_preset_reaches_the_synthesis(name):
+    opts = synthesis_options(Scenario.model_validate({"synthesis": {"solver_preset": name}}))
+    assert opts["stage_tolerances"] is STAGE_TOLERANCE_PRESETS[name]
+    assert set(opts["stage_tolerances"]) <= set(STAGE_KEYS)
+    assert STAGE_TOLERANCE_PRESETS["no_refinement"] is NO_REFINEMENT_TOLERANCES
+
+
+def test_an_unknown_preset_is_refused():
+    with pytest.raises(ValidationError):
+        Scenario.model_validate({"synthesis": {"solver_preset": "fastest"}})
