@@ -470,10 +470,11 @@ def controller_at(r: DesignResult, rho, discrete: bool = False):
         False: continuous time; True: as the kernel runs it at h (trapezoidal in the state,
         input held over the sample).
     """
+    import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
+
     lam = weights_at(r, rho)
     A, B, C, D = (np.tensordot(lam, M, axes=1) for M in (r.AK, r.BK, r.CK, r.DK))
     if not discrete:
-        import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
         return control.ss(A, B, C, D)
     # exactly the kernel's update: trapezoidal in the state, input held over the sample
     Minv = np.linalg.inv(np.eye(A.shape[0]) - 0.5 * r.h * A)

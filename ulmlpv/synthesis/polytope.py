@@ -141,6 +141,8 @@ def add_input_filter(vertices: list[control.StateSpace], tau: float, ncon: int, 
         Augmented vertex plants; ``ncon`` and ``nmeas`` unchanged, ``nz`` grows by the
         rows of ``u_weight``.
     """
+    import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
+
     if not tau > 0:
         raise UsageError("tau must be positive (s)")
     out = []
@@ -164,7 +166,6 @@ def add_input_filter(vertices: list[control.StateSpace], tau: float, ncon: int, 
         B = np.hstack([B1, B2])
         C = np.vstack([C1, C2])
         D = np.block([[D11, D12], [D21, D22]])
-        import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
         out.append(control.ss(A, B, C, D))
     return out
 
