@@ -56,19 +56,27 @@ def _parameters(fn: ast.FunctionDef) -> list[str]:
     return names
 
 
+def missing_parameters(fn: ast.FunctionDef) -> list[str] | None:
+    """The parameters of ``fn`` its docstring does not name (all of them without a docstring);
+    None for a property or an overload, which the check leaves out."""
+    decorators = {ast.unparse(d).split("(")[0] for d in fn.decorator_list}
+    if decorators & {"property", "overload", "typing.overload"}:
+        return None
+    doc = ast.get_docstring(fn) or ""
+    return [p for p in _parameters(fn) if not re.search(rf"\b{re.escape(p)}\b", doc)]
+
+
 def undocumented_parameters() -> list[str]:
     """``file:line name: missing`` for every public function whose docstring does not name
-    each of its parameters (a missing docstring misses them all)."""
+    each of its parameters, or that has no docstring."""
     out = []
     for path, name, fn in _public_functions():
-        doc = ast.get_docstring(fn) or ""
-        decorators = {ast.unparse(d).split("(")[0] for d in fn.decorator_list}
-        if decorators & {"property", "overload", "typing.overload"} or name.endswith(".__init__"):
+        missing = missing_parameters(fn)
+        if missing is None:
             continue
-        missing = [p for p in _parameters(fn) if not re.search(rf"\b{re.escape(p)}\b", doc)]
-        if not doc or missing:
+        if missing or not ast.get_docstring(fn):
             out.append(f"{path.relative_to(ROOT)}:{fn.lineno} {name}: "
-                       + ("no docstring" if not doc else "does not document " + ", ".join(missing)))
+                       + ("no docstring" if not ast.get_docstring(fn) else "does not document " + ", ".join(missing)))
     return out
 
 
@@ -99,7 +107,11 @@ def test_design_note_citations_resolve():
     assert not bad, "\n".join(bad)
 
 
-def test_the_docstring_check_sees_a_missing_parameter(tmp_path):
-    fn = ast.parse('def f(a, b):\n    """Uses a."""\n').body[0]
-    doc = ast.get_docstring(fn)
-    assert [p for p in _parameters(fn) if not re.search(rf"\b{re.escape(p)}\b", doc)] == ["b"]
+def test_the_docstring_check_sees_a_missing_parameter():
+    body = ast.parse(
+        'def f(a, b):\n    """Uses a."""\n'
+        "def g(a):\n    pass\n"
+        'def h(a, *rest, **opts):\n    """a, rest and opts."""\n'
+        "@property\ndef k(self):\n    pass\n"
+    ).body
+    assert [missing_parameters(fn) for fn in body] == [["b"], ["a"], [], None]
