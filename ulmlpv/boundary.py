@@ -30,11 +30,9 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 __all__ = ["M_T", "M_VREF", "M_AREF", "M_VM", "M_AM", "M_GEAR", "M_WE", "M_UPREV", "M_SHIFT", "M_EXTRA",
-           "N_MEAS", "PEDAL_LIMIT_PCT", "Controller"]
+           "PEDAL_LIMIT_PCT", "Controller"]
 
 M_T, M_VREF, M_AREF, M_VM, M_AM, M_GEAR, M_WE, M_UPREV, M_SHIFT, M_EXTRA = range(10)
-#: Length of the measurement vector without reference extras.
-N_MEAS = M_EXTRA
 #: The pedal command's range is [-PEDAL_LIMIT_PCT, PEDAL_LIMIT_PCT] (% of full throttle / brake).
 PEDAL_LIMIT_PCT = 100.0
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from ulmlpv.errors import CacheError
 
-__all__ = ["to_jsonable", "canonical_json", "dumps", "write_json", "save_npz", "load_npz"]
+__all__ = ["to_jsonable", "canonical_json", "write_json", "save_npz", "load_npz"]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -87,17 +87,6 @@ def canonical_json(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, default=_strict_default)
 
 
-def dumps(obj: Any) -> str:
-    """The text :func:`write_json` writes: :func:`to_jsonable`, sorted keys, one-space indent.
-
-    Parameters
-    ----------
-    obj : Any
-        Anything :func:`to_jsonable` accepts.
-    """
-    return json.dumps(to_jsonable(obj), indent=1, sort_keys=True, allow_nan=False)
-
-
 def write_json(path: Path, obj: Any) -> None:
     """Write ``obj`` as JSON to ``path`` atomically (temporary file, fsync, rename).
 
@@ -113,7 +102,7 @@ def write_json(path: Path, obj: Any) -> None:
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         with open(tmp, "w") as f:
-            f.write(dumps(obj))
+            f.write(json.dumps(to_jsonable(obj), indent=1, sort_keys=True, allow_nan=False))
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
