@@ -224,7 +224,7 @@ def _measured_acceleration(st: _States, model: DesignModel, P_d: float, weights:
     return a_m, a_m_w
 
 
-def _force_input(st: _States, b: float, model: DesignModel, ulm: UlmSetup | None, weights: Weights,
+def _force_input(st: _States, b: float, ap: float | None, ulm: UlmSetup | None, weights: Weights,
                  F_cmd, a_ref, a_m, a_m_w, Clp, Cder):
     """b u (N) as rows over the state and over w: b u_f alone (LPV-only), or with the ULM law
     u = u_f + c_ff u_nomref + G[u] - G[u_nom] + (a_ref - a_m)/alpha_pct (docs/design.md §3)."""
@@ -234,7 +234,6 @@ def _force_input(st: _States, b: float, model: DesignModel, ulm: UlmSetup | None
     if ulm is None:
         bu[st.iu] = b
         return bu, bu_w
-    ap = ulm.alpha_pct_at(b, model.mass)
     c_ff = FORMS[ulm.form]
     bu += c_ff * F_cmd
     bu_w[WU] += c_ff * b * weights.W_unomref
@@ -251,8 +250,8 @@ def _force_input(st: _States, b: float, model: DesignModel, ulm: UlmSetup | None
     return bu, bu_w
 
 
-def _ulm_filter_rows(A, B1, st: _States, ulm: UlmSetup, b: float, model: DesignModel, weights: Weights,
-                     Af, Bf, Wn: SSBlock, bu, bu_w, F_cmd, a_ref, a_m, a_m_w) -> None:
+def _ulm_filter_rows(A, B1, st: _States, ulm: UlmSetup, b: float, ap: float, weights: Weights,
+                     Af, Bf, bu, bu_w, F_cmd, a_ref, a_m, a_m_w) -> None:
     """The ULM's filter states (in A and B1, in place): z' = Af z + Bf s for s = b u (gamma),
     F_cmd (psi) and, with a filtered or estimated acceleration, a_m or v_m (chi) and a_ref (xi)."""
     fs = FORCE_SCALE
@@ -268,7 +267,7 @@ def _ulm_filter_rows(A, B1, st: _States, ulm: UlmSetup, b: float, model: DesignM
     filter_rows(st.ip, fs * F_cmd, fs * u_nom_w)
     if ulm.acceleration == "raw":
         return
-    ap = ulm.alpha_pct_at(b, model.mass)
+    Wn = weights.W_n
     if ulm.acceleration == "filtered":
         sa, sa_w = a_m, a_m_w
     else:  # G_f on the measured speed v_m = v + n (the noise of W_n)
@@ -374,7 +373,8 @@ def generalised_plant(
     B1[st.r, WR] = Wr.B[:, 0]
     v_ref, a_ref, F_cmd = _reference_signals(Wr, st, model, P_d)
     a_m, a_m_w = _measured_acceleration(st, model, P_d, weights)
-    bu, bu_w = _force_input(st, b, model, ulm, weights, F_cmd, a_ref, a_m, a_m_w, Clp, Cder)
+    ap = ulm.alpha_pct_at(b, model.mass) if ulm is not None else None  # alpha, m/s^2 per % pedal
+    bu, bu_w = _force_input(st, b, ap, ulm, weights, F_cmd, a_ref, a_m, a_m_w, Clp, Cder)
 
     # plant: dv/dt = a_m - g sin(grade) (the accelerometer does not see the grade); F' = (b u - F)/T
     A[st.iv] = a_m
@@ -384,7 +384,7 @@ def generalised_plant(
     A[st.iF, st.iF] -= 1.0 / T
     B1[st.iF] = fs * bu_w / T
     if ulm is not None:
-        _ulm_filter_rows(A, B1, st, ulm, b, model, weights, Af, Bf, Wn, bu, bu_w, F_cmd, a_ref, a_m, a_m_w)
+        _ulm_filter_rows(A, B1, st, ulm, b, ap, weights, Af, Bf, bu, bu_w, F_cmd, a_ref, a_m, a_m_w)
     # input filter: the only place u_c enters (B2 constant)
     A[st.iu, st.iu] = -1.0 / tau_in
     B2[st.iu, 0] = 1.0 / tau_in
