@@ -35,7 +35,9 @@ LAYERS: list[tuple[str, ...]] = [
 #: project's machine: control 1.1 s (it loads matplotlib.pyplot and scipy.signal), cvxpy
 #: 0.7 s, matplotlib.pyplot 0.4 s, pandas 0.35 s; a warm ``ulmlpv simulate`` is 0.3 s.
 LAZY_PACKAGES = {"ulmlpv.cli", "ulmlpv.__main__"}
-LAZY_THIRD_PARTY = {"slycot", "dask", "distributed", "matplotlib", "pandas", "pyarrow", "control", "cvxpy"}
+LAZY_THIRD_PARTY = {"slycot", "dask", "distributed", "matplotlib", "pandas", "pyarrow", "control", "cvxpy",
+                    # one function each uses them, and they cost a warm-cache command ~0.3 s
+                    "scipy.optimize", "scipy.io"}
 
 
 @dataclass(frozen=True)
@@ -167,7 +169,7 @@ def lazy(edges: list[Import]) -> list[Import]:
     for e in edges:
         if not e.in_function or any(e.source == p or e.source.startswith(p + ".") for p in LAZY_PACKAGES):
             continue
-        if e.target.split(".")[0] in LAZY_THIRD_PARTY:
+        if any(e.target == p or e.target.startswith(p + ".") for p in LAZY_THIRD_PARTY):
             continue
         bad.append(e)
     return bad

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.io import savemat
 
 from ulmlpv.design.generalised import GeneralisedPlant, UlmSetup, Weights, generalised_plant
 from ulmlpv.design.scheduled import vertex_weights
@@ -546,6 +545,7 @@ def export_mat(path, r: DesignResult) -> None:
     r : DesignResult
         The design to export.
     """
+    from scipy.io import savemat  # lazy: see tests/architecture/import_graph.py
     savemat(
         path,
         {

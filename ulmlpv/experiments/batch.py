@@ -5,8 +5,10 @@ A stage's runs are :class:`~ulmlpv.experiments.tasks.SimTask` values (see
 On the built-in vehicle with the local backend, the runs of one controller go through
 :func:`ulmlpv.simulation.simulate_batch` in chunks: the scenario is validated, the designs
 loaded and the controller packed once per chunk instead of once per run, and the chunks are
-spread over ``jobs`` workers. A user plant, or the Dask backend, runs task by task through
-:func:`ulmlpv.experiments.parallel.run_tasks`.
+spread over ``jobs`` threads of this process (the compiled loop releases the GIL; worker
+processes would each import the package and load the loop again, and pickle every logged
+series back). A user plant, whose ``step`` is Python, or the Dask backend, runs task by task
+in worker processes through :func:`ulmlpv.experiments.parallel.run_tasks`.
 
 Both routes give identical numbers: a run depends only on (plant, controller, profile,
 noise seed), and the batched loop is the same compiled code as a single run (tested).
@@ -20,7 +22,7 @@ from collections.abc import Sequence
 import numba
 
 from ulmlpv.experiments.build import build_vehicle
-from ulmlpv.experiments.parallel import run_tasks
+from ulmlpv.experiments.parallel import run_tasks, run_threaded
 from ulmlpv.experiments.profiles import make_profile
 from ulmlpv.experiments.tasks import SimTask, simulate_task, summarise_run, task_setup
 from ulmlpv.simulation.closed_loop import simulate_batch
@@ -41,8 +43,8 @@ def run_simulations(tasks: Sequence[SimTask], *, backend: str = "process", jobs:
     backend : {"process", "dask"}
         The parallel engine (:func:`~ulmlpv.experiments.parallel.run_tasks`); batching needs "process".
     jobs : int
-        Worker processes; with the local backend and the built-in vehicle the chunks (not
-        the single runs) are spread over them.
+        Workers; with the local backend and the built-in vehicle the chunks (not the single
+        runs) are spread over this many threads, else over worker processes.
     scheduler : str, optional
         Dask scheduler address (``tcp://host:port``).
     label : str
@@ -65,7 +67,8 @@ def run_simulations(tasks: Sequence[SimTask], *, backend: str = "process", jobs:
     # enough chunks to keep every worker busy, each at most CHUNK runs
     size = max(1, min(CHUNK, -(-len(tasks) // max(1, jobs))))
     chunks = [index[j:j + size] for index in groups.values() for j in range(0, len(index), size)]
-    results = run_tasks(simulate_chunk, [[tasks[i] for i in c] for c in chunks], jobs=jobs, label=label, quiet=quiet)
+    results = run_threaded(simulate_chunk, [[tasks[i] for i in c] for c in chunks], jobs=jobs, label=label,
+                           quiet=quiet)
     out: list[dict | None] = [None] * len(tasks)
     for c, summaries in zip(chunks, results):
         for i, summary in zip(c, summaries):
@@ -75,16 +78,16 @@ def run_simulations(tasks: Sequence[SimTask], *, backend: str = "process", jobs:
 
 def simulate_chunk(tasks: Sequence[SimTask], threads: int = 1) -> list[dict]:
     """Run tasks that share scenario, nominal model, designs and controller as one batch
-    (module-level: a chunk runs in a worker process).
+    (safe on several threads at once: every run has its own state and log arrays).
 
     Parameters
     ----------
     tasks : sequence of SimTask
         Tasks of one controller on one scenario (same scenario JSON, nominal and designs).
     threads : int
-        numba threads for the batch; > 1 runs it under ``numba.prange``, measured slower end to
-        end (the parallel loop is compiled again in every process: 11.2 s against 6.7 s
-        sequential for 2 x 1800 s).
+        numba threads for the batch; > 1 runs it under ``numba.prange`` (the stages use 1 and
+        spread whole chunks over threads instead: chunks of different controllers, and of
+        different lengths, then share the cores).
     """
     name = tasks[0].controller
     sc, ctrl, actuation = task_setup(tasks[0])

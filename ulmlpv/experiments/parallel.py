@@ -21,7 +21,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from typing import Any
 
 import numpy as np
@@ -144,6 +144,52 @@ def run_tasks(
                 prog.step()
             return out
         return _run_pool(fn, tasks, jobs, prog)
+    finally:
+        prog.close()
+
+
+def run_threaded(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int = 1, label: str = "runs",
+                 quiet: bool = False) -> list[Any]:
+    """``[fn(t) for t in tasks]`` on ``jobs`` threads of this process, in task order.
+
+    For work that spends its time in compiled code that releases the GIL (the closed loops
+    are ``nogil``): no worker process to start, no module to import again, no result to
+    pickle back. The tasks need not be plain data.
+
+    Parameters
+    ----------
+    fn : callable
+        A function of one task; it must be safe to run on several threads at once.
+    tasks : sequence
+        The tasks.
+    jobs : int
+        Threads (1: in this thread).
+    label : str
+        Name of the progress line.
+    quiet : bool
+        No progress on stderr.
+    """
+    tasks = list(tasks)
+    prog = _Progress(len(tasks), label, quiet)
+    try:
+        if jobs <= 1 or len(tasks) <= 1:
+            out = []
+            for t in tasks:
+                out.append(fn(t))
+                prog.step()
+            return out
+        results: list[Any] = [None] * len(tasks)
+        with ThreadPoolExecutor(max_workers=min(jobs, len(tasks)), thread_name_prefix="ulmlpv-run") as ex:
+            futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
+            try:
+                for f in as_completed(futs):
+                    results[futs[f]] = f.result()
+                    prog.step()
+            except BaseException:
+                for f in futs:
+                    f.cancel()
+                raise
+        return results
     finally:
         prog.close()
 

@@ -21,7 +21,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from ulmlpv.config.loader import LoadedScenario
 from ulmlpv.errors import NumericalError
@@ -293,6 +292,7 @@ def bounded(ev: Evaluator, lo: float, hi: float, max_steps: int) -> float:
         J = ev(math.exp(la))["J"]
         return J if math.isfinite(J) else DIVERGED_J
 
+    from scipy.optimize import minimize_scalar  # lazy: see tests/architecture/import_graph.py
     r = minimize_scalar(f, bounds=(math.log(lo), math.log(hi)), method="bounded",
                         options={"maxiter": max_steps, "xatol": BOUNDED_XATOL})
     cands = [a for a, v in ev.cache.items() if math.isfinite(v["J"])]

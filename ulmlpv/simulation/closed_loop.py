@@ -12,7 +12,9 @@ log is the state at t_k and the pedal applied from t_k.
 Paths
 -----
 * built-in :class:`~ulmlpv.vehicle.Vehicle`: one compiled loop (``_run_core``) over the
-  plant kernel and the controller kernel; sensor noise is pre-generated from ``seed``
+  plant kernel and the controller kernel (the package's kernels by number, so the loop is
+  loaded from numba's disk cache in every process; another kernel through ``_run_core_any``,
+  compiled in each process); sensor noise is pre-generated from ``seed``
   before the loop, so a result depends only on (plant, controller, profile, seed).
 * any other plant (``reset``/``step``, see :mod:`ulmlpv.vehicle.interface`): a Python loop
   calling ``plant.step`` and the compiled controller kernel; the plant makes its own noise.
@@ -36,6 +38,7 @@ from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_T, M_UPREV
 from ulmlpv.errors import ConfigError, DivergenceError
 from ulmlpv.simulation.actuation import actuation_params, actuation_step
 from ulmlpv.simulation.actuation import initial_state as actuation_state
+from ulmlpv.simulation.kernels import UNKNOWN, call_builtin, kernel_id
 from ulmlpv.simulation.profiles import Profile
 from ulmlpv.vehicle import kernel as K
 from ulmlpv.vehicle.sensors import measure
@@ -91,10 +94,13 @@ class SimResult:
 
 
 # ---------------------------------------------------------------------------- compiled core
-@njit(cache=True)
-def _run_core(x, p, kernel, cstate, cparams, dt, n_sub, n, t, vref, aref, extras, grade, wind, nz,
-              n_out, v_lo, v_hi, log, aparams, astate):
-    """Run n controller samples; returns (samples done, status code, plant time at stop)."""
+def _loop(x, p, kid, kernel, cstate, cparams, dt, n_sub, n, t, vref, aref, extras, grade, wind, nz,
+          n_out, v_lo, v_hi, log, aparams, astate):
+    """Run n controller samples; returns (samples done, status code, plant time at stop).
+
+    ``kernel`` None: the built-in kernel number ``kid`` (:mod:`ulmlpv.simulation.kernels`; numba
+    prunes the other branch at compile time, so the cached loop's signature holds no dispatcher).
+    """
     k_ext = extras.shape[1]
     meas = np.zeros(M_EXTRA + k_ext)
     out = np.zeros(n_out)
@@ -115,7 +121,10 @@ def _run_core(x, p, kernel, cstate, cparams, dt, n_sub, n, t, vref, aref, extras
         meas[M_SHIFT] = po[K.O_SHIFT]
         for j in range(k_ext):
             meas[M_EXTRA + j] = extras[k, j]
-        kernel(cstate, cparams, meas, out)
+        if kernel is None:
+            call_builtin(kid, cstate, cparams, meas, out)
+        else:
+            kernel(cstate, cparams, meas, out)
         uc = out[0]
         if not math.isfinite(uc):
             return k, 3, po[K.O_T]
@@ -145,11 +154,18 @@ def _run_core(x, p, kernel, cstate, cparams, dt, n_sub, n, t, vref, aref, extras
     return n, 0, x[K.X_T]
 
 
-@njit(cache=True, parallel=True)
-def _run_batch_parallel(X, p, kernel, CS, cparams, dt, n_sub, NS, T, VREF, AREF, EXTRAS, GRADE, WIND, NZ,
+#: The loop for the package's kernels (cached on disk, one signature in every process) and
+#: the loop for any other compiled kernel (typed by that kernel, so compiled in each process).
+#: Both release the GIL, so runs on several threads of one process share the cores.
+_run_core = njit(cache=True, nogil=True)(_loop)
+_run_core_any = njit(nogil=True)(_loop)
+
+
+@njit(cache=True, parallel=True, nogil=True)
+def _run_batch_parallel(X, p, kid, CS, cparams, dt, n_sub, NS, T, VREF, AREF, EXTRAS, GRADE, WIND, NZ,
                         n_out, v_lo, v_hi, LOGS, RES, aparams):
     for i in prange(X.shape[0]):
-        nd, code, tt = _run_core(X[i], p, kernel, CS[i], cparams, dt, n_sub, NS[i], T[i], VREF[i], AREF[i],
+        nd, code, tt = _run_core(X[i], p, kid, None, CS[i], cparams, dt, n_sub, NS[i], T[i], VREF[i], AREF[i],
                                  EXTRAS[i], GRADE[i], WIND[i], NZ[i], n_out, v_lo, v_hi, LOGS[i], aparams,
                                  np.zeros(3))
         RES[i, 0] = nd
@@ -159,15 +175,13 @@ def _run_batch_parallel(X, p, kernel, CS, cparams, dt, n_sub, NS, T, VREF, AREF,
 
 # ---------------------------------------------------------------------------- preparation
 def _call_compiled(fn, *args):
-    """Call a cached njit loop, healing numba's on-disk index if it holds a stale signature.
+    """Call a cached njit loop, healing numba's on-disk index if it is damaged.
 
-    The loops take the controller kernel as a first-class function argument; numba's
-    cache index then stores signatures that refer to those kernels. If an index entry
-    refers to a kernel that does not exist in this process (one defined ad hoc by another
-    program sharing the cache, e.g. a test), numba fails while *saving* a new overload
-    with ReferenceError("underlying object has vanished"). An index left truncated (a
-    process that died or raced while writing it) fails to load with UnpicklingError or
-    EOFError. The index is only a cache: empty it and compile again.
+    An index left truncated (a process that died or raced while writing it) fails to load
+    with UnpicklingError or EOFError; an index written by an older version of this module,
+    whose loops took the kernel as an argument, may hold signatures that refer to kernels
+    that do not exist in this process (ReferenceError "underlying object has vanished"
+    while saving). The index is only a cache: empty it and compile again.
 
     Parameters
     ----------
@@ -307,7 +321,9 @@ def simulate(plant, controller, profile: Profile, seed: int = 0, dt: float = DEF
     if _is_builtin(plant) and not force_python:
         x, p = plant.kernel_data()
         K.plant_reset(x, p, s["v0"], float(s["grade"][0]))
-        nd, code, t_stop = _call_compiled(_run_core, x, p, controller.kernel, s["cs"], s["cparams"], float(dt),
+        kid = kernel_id(controller.kernel)
+        loop, kernel = (_run_core, None) if kid != UNKNOWN else (_run_core_any, controller.kernel)
+        nd, code, t_stop = _call_compiled(loop, x, p, kid, kernel, s["cs"], s["cparams"], float(dt),
                                           s["n_sub"], n, prof.t, prof.v, prof.a, s["extras"], s["grade"], s["wind"],
                                           s["nz"], s["n_out"], v_lo, v_hi, log, _aparams(actuation),
                                           actuation_state())
@@ -369,7 +385,7 @@ def simulate_batch(plant, controller, profiles, seeds=None, dt: float = DEFAULT_
     """Run many profiles (with one seed each, default 0, 1, 2, ...).
 
     ``parallel=True`` runs the compiled loop under ``numba.prange`` across the cores
-    (built-in vehicle only); otherwise the runs go one after the other. Results are
+    (built-in vehicle and the package's own kernels only); otherwise the runs go one after the other. Results are
     identical either way.
 
     Parameters
@@ -395,7 +411,8 @@ def simulate_batch(plant, controller, profiles, seeds=None, dt: float = DEFAULT_
     seeds = list(range(len(profiles))) if seeds is None else list(seeds)
     if len(seeds) != len(profiles):
         raise ConfigError(f"simulate_batch: {len(profiles)} profiles but {len(seeds)} seeds")
-    if not (parallel and _is_builtin(plant)):
+    kid = kernel_id(controller.kernel)
+    if not (parallel and _is_builtin(plant) and kid != UNKNOWN):
         return [simulate(plant, controller, pr, sd, dt, grade, wind, actuation=actuation)
                 for pr, sd in zip(profiles, seeds)]
     names = _columns(controller)
@@ -426,7 +443,7 @@ def simulate_batch(plant, controller, profiles, seeds=None, dt: float = DEFAULT_
     LOGS = np.full((nr, nmax, len(names)), np.nan)
     RES = np.zeros((nr, 3))
     t0 = time.perf_counter()
-    _call_compiled(_run_batch_parallel, X, p, controller.kernel, CS, preps[0]["cparams"], float(dt),
+    _call_compiled(_run_batch_parallel, X, p, kid, CS, preps[0]["cparams"], float(dt),
                    preps[0]["n_sub"], NS, T, VREF, AREF, EXTRAS, GRADE, WIND, NZ, preps[0]["n_out"], -1.0, vhi, LOGS,
                    RES, _aparams(actuation))
     wall = time.perf_counter() - t0

@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import nnls
 
 from ulmlpv.errors import ConfigError
 
@@ -227,6 +226,7 @@ def fit_drag(v, f_coast) -> tuple[float, dict]:
     v = np.asarray(v, float)
     y = -np.asarray(f_coast, float)
     A = np.column_stack([np.ones_like(v), v, v * v])
+    from scipy.optimize import nnls  # lazy: see tests/architecture/import_graph.py
     coef, res = nnls(A, y)
     rms = float(res / math.sqrt(len(v)))
     return float(coef[2]), {"c0_N": float(coef[0]), "c1_Ns_per_m": float(coef[1]), "k_Ns2_per_m2": float(coef[2]),
