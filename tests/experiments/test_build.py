@@ -9,9 +9,16 @@ from ulmlpv.synthesis.chain import NO_REFINEMENT_TOLERANCES, STAGE_KEYS, STAGE_T
 
 
 def test_the_exact_preset_passes_no_stage_tolerances():
-    opts = synthesis_options(Scenario())
+    opts = synthesis_options(Scenario.model_validate({"synthesis": {"solver_preset": "exact"}}))
     assert "stage_tolerances" not in opts
     assert opts["tolerances"] == {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9}
+
+
+def test_the_default_preset_switches_off_the_kkt_refinement_of_the_full_lmi_solves():
+    opts = synthesis_options(Scenario())
+    assert opts["stage_tolerances"] is NO_REFINEMENT_TOLERANCES
+    assert {k: v["iterative_refinement_enable"] for k, v in opts["stage_tolerances"].items()} == {
+        "gamma_region": False, "controller": False}
 
 
 @pytest.mark.parametrize("name", ["no_refinement", "early_stop"])

@@ -2,7 +2,7 @@ import functools
 
 import pytest
 
-from ulmlpv.experiments.parallel import run_seeds, run_tasks
+from ulmlpv.experiments.parallel import process_pool, run_seeds, run_tasks, run_threaded
 
 
 def test_run_seeds_by_position():
@@ -20,6 +20,30 @@ FN = functools.partial(run_seeds, n=3)
 def test_pool_matches_serial_in_order():
     serial = run_tasks(FN, TASKS, jobs=1, quiet=True)
     assert run_tasks(FN, TASKS, jobs=2, quiet=True) == serial
+
+
+def test_threads_match_serial_in_order():
+    serial = run_tasks(FN, TASKS, jobs=1, quiet=True)
+    assert run_threaded(FN, TASKS, jobs=3, quiet=True) == serial
+    assert run_threaded(FN, TASKS, jobs=1, quiet=True) == serial
+
+
+def test_a_started_pool_serves_run_tasks():
+    serial = run_tasks(FN, TASKS, jobs=1, quiet=True)
+    with process_pool(2, preload=("ulmlpv.experiments.parallel",)) as pool:
+        assert pool is not None
+        assert run_tasks(FN, TASKS, jobs=2, quiet=True, pool=pool) == serial
+        assert run_tasks(FN, TASKS[:1], jobs=2, quiet=True, pool=pool) == serial[:1]  # one task: here
+    with process_pool(1) as none:
+        assert none is None
+
+
+def test_a_preload_that_fails_breaks_the_pool_loudly():
+    from concurrent.futures.process import BrokenProcessPool
+
+    with pytest.raises(BrokenProcessPool):
+        with process_pool(2, preload=("ulmlpv.no_such_module",)) as pool:
+            run_tasks(FN, TASKS, jobs=2, quiet=True, pool=pool)
 
 
 def test_dask_local_cluster_matches_serial():

@@ -250,8 +250,10 @@ class SynthesisConfig(_Strict):
     grid_points: int = Field(5, ge=2, le=50, description="per scheduling axis, a-posteriori check")
     tolerance: float = Field(1e-9, gt=0.0, le=1e-2, description="Clarabel gap and feasibility tolerances")
     solver_preset: Literal["exact", "no_refinement", "early_stop"] = Field(
-        "exact", description="exact: the published controllers; no_refinement: about 2x faster on the vehicle "
-        "designs, gamma within 0.04 %, another verified realisation (ulmlpv.synthesis.chain)")
+        "no_refinement", description="no_refinement (default): Clarabel's iterative refinement of the KKT "
+        "solutions off in the two full-LMI solves, about 1.3-2x faster on the vehicle designs; exact: "
+        "refinement on, the controllers published before 2026-12-15 (gamma within 0.04 %); early_stop: "
+        "the full-LMI gamma solve stopped at a 1e-6 gap (ulmlpv.synthesis.chain)")
 
 
 # --------------------------------------------------------------------------- simulation

@@ -14,14 +14,16 @@ thread that polls the parent pid (every other OS, and a parent thread that exits
 from __future__ import annotations
 
 import ctypes
+import importlib
 import multiprocessing as mp
 import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -35,8 +37,8 @@ WATCHDOG_PERIOD = 0.5
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
-def _worker_init(parent_pid: int) -> None:
-    """Make a pool worker die with its parent (initializer of every pool process).
+def _worker_init(parent_pid: int, preload: tuple[str, ...] = ()) -> None:
+    """Make a pool worker die with its parent, then import ``preload`` (initializer of every pool process).
 
     The kernel's parent-death signal covers a SIGKILLed parent at once, even while the
     worker is busy in compiled code; the watchdog thread is the portable fallback
@@ -57,6 +59,38 @@ def _worker_init(parent_pid: int) -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="ulmlpv-parent-watchdog", daemon=True).start()
+    for module in preload:
+        importlib.import_module(module)
+
+
+def _ready() -> int:
+    """A task that only starts a worker (its initializer does the work)."""
+    return os.getpid()
+
+
+@contextmanager
+def process_pool(jobs: int, preload: tuple[str, ...] = ()) -> Iterator[ProcessPoolExecutor | None]:
+    """A spawn-context pool of ``jobs`` workers, started now, for :func:`run_tasks` (``pool=``).
+
+    Starting the workers before the tasks are known lets their start-up (a fresh
+    interpreter importing ``preload``: about a second for the design modules) overlap the
+    parent's own work, e.g. the syntheses' pre-checks. Yields None for ``jobs <= 1``.
+
+    Parameters
+    ----------
+    jobs : int
+        Workers.
+    preload : tuple of str
+        Modules every worker imports as it starts.
+    """
+    if jobs <= 1:
+        yield None
+        return
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init,
+                             initargs=(os.getpid(), tuple(preload))) as ex:
+        for _ in range(jobs):  # a submit with no idle worker starts one
+            ex.submit(_ready)
+        yield ex
 
 
 def run_seeds(root: int, n: int) -> list[int]:
@@ -105,6 +139,7 @@ def run_tasks(
     scheduler: str | None = None,
     label: str = "runs",
     quiet: bool = False,
+    pool: ProcessPoolExecutor | None = None,
 ) -> list[Any]:
     """``[fn(t) for t in tasks]``, possibly in parallel, in task order.
 
@@ -129,6 +164,9 @@ def run_tasks(
         Name of the progress line.
     quiet : bool
         No progress on stderr.
+    pool : ProcessPoolExecutor, optional
+        Workers already started (:func:`process_pool`); used for ``backend="process"`` and
+        more than one task instead of a pool of its own.
     """
     if backend not in BACKENDS:
         raise UsageError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -137,6 +175,8 @@ def run_tasks(
     try:
         if backend == "dask":
             return _run_dask(fn, tasks, jobs, scheduler, prog)
+        if pool is not None and len(tasks) > 1:
+            return _collect(pool, fn, tasks, prog)
         if jobs <= 1 or len(tasks) <= 1:
             out = []
             for t in tasks:
@@ -195,18 +235,23 @@ def run_threaded(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int = 
 
 
 def _run_pool(fn, tasks, jobs, prog):
-    out: list[Any] = [None] * len(tasks)
     with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=mp.get_context("spawn"),
                              initializer=_worker_init, initargs=(os.getpid(),)) as ex:
-        futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
-        try:
-            for f in as_completed(futs):
-                out[futs[f]] = f.result()
-                prog.step()
-        except BaseException:
-            for f in futs:
-                f.cancel()
-            raise
+        return _collect(ex, fn, tasks, prog)
+
+
+def _collect(ex, fn, tasks, prog):
+    """Submit every task to the executor ``ex`` and gather the results in task order."""
+    out: list[Any] = [None] * len(tasks)
+    futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
+    try:
+        for f in as_completed(futs):
+            out[futs[f]] = f.result()
+            prog.step()
+    except BaseException:
+        for f in futs:
+            f.cancel()
+        raise
     return out
 
 

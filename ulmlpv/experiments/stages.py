@@ -28,7 +28,7 @@ from ulmlpv.experiments.build import design_specs, gain_box, nominal_model, synt
 from ulmlpv.experiments.cache import cache_key
 from ulmlpv.experiments.failures import divergence_error, keep_failed_runs
 from ulmlpv.experiments.inputs import keyed
-from ulmlpv.experiments.parallel import run_tasks
+from ulmlpv.experiments.parallel import process_pool, run_tasks
 from ulmlpv.experiments.profiles import profile_specs
 from ulmlpv.experiments.runs import Context, StageOutcome
 from ulmlpv.experiments.tasks import tasks_for
@@ -360,20 +360,23 @@ def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "l
 
 def _solve_missing(ctx: Context, loadeds: list[LoadedScenario], missing: list[tuple], spec_of) -> dict:
     """Pre-check every missing design, then solve those of the scenarios with none refused, in one batch."""
-    spec0 = spec_of(missing[0][0], "lpv_only")
-    ctx.log(f"synth: {len(missing)} design(s) ({', '.join(sorted({n for _, n in missing}))}); box b in "
-            f"[{spec0.b_range[0]:.4g}, {spec0.b_range[1]:.4g}] N/%, P_d in {list(spec0.speed_range)} m/s")
     computed: dict[tuple, DesignResult | DesignFailure] = {}
     checks = {}
-    for i, n in missing:  # every design refused before any long solve
-        try:
-            checks[(i, n)] = precheck(spec_of(i, n), n)
-        except NumericalError as exc:
-            computed[(i, n)] = DesignFailure.of(exc)
-    refused = {i for i, _ in computed}  # a scenario with a refused design stops before any solve
-    todo = [m for m in missing if m[0] not in refused]
-    tasks = [(n, spec_of(i, n), synthesis_options(loadeds[i].scenario), checks[(i, n)]) for i, n in todo]
-    results = run_tasks(design_task, tasks, jobs=max(1, min(ctx.jobs, len(tasks))), label="synth", quiet=ctx.quiet)
+    # the workers start (and import the design modules) while the specs and pre-checks are made here
+    with process_pool(min(ctx.jobs, len(missing)), preload=(__name__,)) as pool:  # design_task lives here
+        spec0 = spec_of(missing[0][0], "lpv_only")
+        ctx.log(f"synth: {len(missing)} design(s) ({', '.join(sorted({n for _, n in missing}))}); box b in "
+                f"[{spec0.b_range[0]:.4g}, {spec0.b_range[1]:.4g}] N/%, P_d in {list(spec0.speed_range)} m/s")
+        for i, n in missing:  # every design refused before any long solve
+            try:
+                checks[(i, n)] = precheck(spec_of(i, n), n)
+            except NumericalError as exc:
+                computed[(i, n)] = DesignFailure.of(exc)
+        refused = {i for i, _ in computed}  # a scenario with a refused design stops before any solve
+        todo = [m for m in missing if m[0] not in refused]
+        tasks = [(n, spec_of(i, n), synthesis_options(loadeds[i].scenario), checks[(i, n)]) for i, n in todo]
+        results = run_tasks(design_task, tasks, jobs=max(1, min(ctx.jobs, len(tasks))), label="synth",
+                            quiet=ctx.quiet, pool=pool)
     computed.update(zip(todo, results))
     return computed
 

@@ -23,6 +23,8 @@ MAGNITUDE_FLOOR = 1e-8
 #: Frequency grid of the design plot (rad/s): decades and points.
 FREQ_DECADES = (-3, 3)
 FREQ_POINTS = 160
+#: Subplot margins of the design plot (figure fractions).
+DESIGN_PLOT_MARGINS = {"left": 0.045, "right": 0.99, "bottom": 0.12, "top": 0.93, "wspace": 0.2}
 
 
 def _plt():
@@ -35,13 +37,10 @@ def _plt():
     return plt
 
 
-def _freqresp(A, B, C, D, w):
-    """Frequency response C (jw I - A)^-1 B + D, shape (len(w), ny, nu)."""
+def _state_response(A, B, w):
+    """(jw I - A)^-1 B at every frequency of ``w`` (rad/s), shape (len(w), n, nu): one stacked solve."""
     n = A.shape[0]
-    out = np.empty((len(w), C.shape[0], B.shape[1]), complex)
-    for i, wi in enumerate(w):
-        out[i] = C @ np.linalg.solve(1j * wi * np.eye(n) - A, B) + D
-    return out
+    return np.linalg.solve(1j * w[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (len(w), *B.shape)))
 
 
 def design_plot(path: Path, designs: dict, weights_cfg: WeightsConfig) -> Path:
@@ -70,19 +69,17 @@ def design_plot(path: Path, designs: dict, weights_cfg: WeightsConfig) -> Path:
         c = colors.get(name, "k")
         for k, rho in enumerate(grid):
             loop = closed_loop_at(d, pa(rho), rho)
-            A, B, C, D = loop.A, loop.B, loop.C, loop.D
-            e, uc = loop.e_row, loop.u_row  # the tracking error and u_LPV over [x; xk]
-            G = _freqresp(A, B, C, D, w)
+            X = _state_response(loop.A, loop.B, w)  # every map below is a row times X
+            G = loop.C @ X + loop.D
             sv = np.linalg.svd(G, compute_uv=False)[:, 0]
             floor = MAGNITUDE_FLOOR
             lab = name if k == 0 else None
+            e, uc = loop.e_row @ X, loop.u_row @ X  # the tracking error and u_LPV over [x; xk]
             for col, ls, what in ((0, "-", "w_r"), (2, ":", "w_d")):
-                ge = np.abs(_freqresp(A, B[:, col:col + 1], e[None, :], np.zeros((1, 1)), w)[:, 0, 0])
-                axes[0].loglog(w, np.maximum(ge, floor), c, ls=ls, alpha=0.35,
+                axes[0].loglog(w, np.maximum(np.abs(e[:, col]), floor), c, ls=ls, alpha=0.35,
                                label=f"{name} from {what}" if k == 0 else None)
             for col, ls, what in ((1, "-", "w_n"), (2, ":", "w_d")):
-                gu = np.abs(_freqresp(A, B[:, col:col + 1], uc[None, :], np.zeros((1, 1)), w)[:, 0, 0])
-                axes[1].loglog(w, np.maximum(gu, floor), c, ls=ls, alpha=0.35,
+                axes[1].loglog(w, np.maximum(np.abs(uc[:, col]), floor), c, ls=ls, alpha=0.35,
                                label=f"{name} from {what}" if k == 0 else None)
             axes[2].semilogx(w, sv, c, alpha=0.35, label=lab)
         axes[0].loglog(w, d.gamma / W1, c, ls="--", lw=2, label=f"gamma/|W_z1| ({name})")
@@ -93,9 +90,10 @@ def design_plot(path: Path, designs: dict, weights_cfg: WeightsConfig) -> Path:
     axes[2].set_title("sigma_max T_zw over the grid")
     for ax in axes:
         ax.set_xlabel("rad/s")
-        ax.grid(True, which="both", alpha=0.3)
+        ax.minorticks_off()  # minor log ticks were most of the figure's cost (a tick is several artists)
+        ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
+    fig.subplots_adjust(**DESIGN_PLOT_MARGINS)  # fixed: tight_layout measured every log tick label (~1 s)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -77,7 +77,8 @@ EARLY_STOP_GAP = 1e-6
 #: ``benchmarks/bench_synthesis.py --options``).
 EARLY_STOP_TOLERANCES: dict[str, dict[str, Any]] = {
     "gamma_region": {"tol_gap_rel": EARLY_STOP_GAP, "tol_gap_abs": EARLY_STOP_GAP}}
-#: ``stage_tolerances`` preset (off by default: it changes the iterates) that switches off
+#: ``stage_tolerances`` preset (the library's ``hinfsyn_polytopic`` default is off; the scenario
+#: default ``synthesis.solver_preset`` uses it since 2026-12-15) that switches off
 #: Clarabel's iterative refinement of the KKT solutions in the two full-LMI stages: the
 #: refinement's sparse products were 0.06-0.09 s of the 0.22-0.23 s of an LPV+ULM
 #: full-LMI iteration (measured with one BLAS thread), and the a-posteriori checks of the
@@ -89,8 +90,9 @@ EARLY_STOP_TOLERANCES: dict[str, dict[str, Any]] = {
 #: the two do not add up, use one.
 NO_REFINEMENT_TOLERANCES: dict[str, dict[str, Any]] = {
     stage: {"iterative_refinement_enable": False} for stage in ("gamma_region", "controller")}
-#: The ``stage_tolerances`` presets by the name a scenario gives them (``synthesis.solver_preset``):
-#: "exact" reproduces the published controllers to the last digit.
+#: The ``stage_tolerances`` presets by the name a scenario gives them (``synthesis.solver_preset``;
+#: the scenario default is "no_refinement" since 2026-12-15): "exact" reproduces the controllers
+#: published before that to the last digit.
 STAGE_TOLERANCE_PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "exact": {}, "no_refinement": NO_REFINEMENT_TOLERANCES, "early_stop": EARLY_STOP_TOLERANCES}
 #: Solver statuses after which a solve is retried.
