@@ -4,7 +4,8 @@ Prints a table of real-time factors (simulated seconds per wall-clock second):
 
 * one scenario: WLTC class 3b (1800 s), sedan, 1 kHz plant, 100 Hz PI driver, numba
   compile time excluded (measured separately on a first, short run);
-* a batch of random profiles, one after the other and under ``numba.prange``;
+* a batch of random profiles, one after the other, under ``numba.prange``, and split over
+  threads of one process (what a stage does: the loop releases the GIL);
 * the plain-Python reference: the very same functions with ``NUMBA_DISABLE_JIT=1`` (each
   ``@njit`` function is then its ``.py_func``), run in a subprocess on a short horizon and
   extrapolated as a rate.
@@ -76,7 +77,14 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     par = simulate_batch(veh, pi, profs, parallel=True)
     w_par = time.perf_counter() - t0
-    assert all(not r.diverged for r in seq + par)
+    from ulmlpv.experiments.parallel import run_threaded
+
+    threads = min(2, os.cpu_count() or 1)
+    t0 = time.perf_counter()
+    thr = run_threaded(lambda ps: simulate_batch(veh, pi, ps), [profs[i::threads] for i in range(threads)],
+                       jobs=threads, quiet=True)
+    w_thr = time.perf_counter() - t0
+    assert all(not r.diverged for r in seq + par + [r for part in thr for r in part])
 
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     out = subprocess.run([sys.executable, "-c", _REF_CODE, str(args.ref_seconds)], env=env, capture_output=True,
@@ -91,6 +99,8 @@ def main(argv=None) -> int:
         (f"batch {args.batch} x {args.batch_duration:g} s, sequential (compiled)", batch_sim / w_seq, f"{w_seq:.2f} s"),
         (f"batch {args.batch} x {args.batch_duration:g} s, prange on {numba.get_num_threads()} threads",
          batch_sim / w_par, f"{w_par:.2f} s"),
+        (f"batch {args.batch} x {args.batch_duration:g} s, {threads} threads of one process (the stages' route)",
+         batch_sim / w_thr, f"{w_thr:.2f} s"),
         (f"plain-Python reference (NUMBA_DISABLE_JIT, {ref['sim_s']:g} s)", ref_rtf, f"{ref['wall_s']:.2f} s"),
     ]
     print(f"{'case':<66} {'real-time factor':>17}  note")

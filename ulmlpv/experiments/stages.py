@@ -320,22 +320,27 @@ def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "l
         Per scenario, in order; a :class:`DesignFailure` where one of its designs failed
         numerically (the other scenarios are unaffected).
     """
-    idents = [identify(ctx, ld) for ld in loadeds]
-    plan = [(i, n, synth_config(ld, n), {"identify": idents[i].key})
+    # the synthesis keys need only the identify keys, so the missing designs are known before
+    # identification runs, and their workers start (importing the design modules) meanwhile
+    id_keys = [cache_key("identify", stage_config(ld, "identify")) for ld in loadeds]
+    plan = [(i, n, synth_config(ld, n), {"identify": id_keys[i]})
             for i, ld in enumerate(loadeds) for n in names]
     missing = [(i, n) for i, n, cfg, up in plan
                if ctx.force or not ctx.use_cache
                or ctx.cache.get(cache_key(SYNTH_STAGES[n], cfg, up), warn=ctx.warn) is None]
     specs: dict[int, dict] = {}
-
-    def spec_of(i: int, n: str) -> DesignSpec:
-        if i not in specs:
-            specs[i] = design_specs(loadeds[i].scenario, load_nominal(idents[i]))
-        return specs[i][n]
-
     computed: dict[tuple, DesignResult | DesignFailure] = {}
-    if missing:
-        computed.update(_solve_missing(ctx, loadeds, missing, spec_of))
+    with process_pool(min(ctx.jobs, len(missing)), preload=(__name__,)) as pool:  # design_task lives here
+        idents = [identify(ctx, ld) for ld in loadeds]
+        assert [o.key for o in idents] == id_keys
+
+        def spec_of(i: int, n: str) -> DesignSpec:
+            if i not in specs:
+                specs[i] = design_specs(loadeds[i].scenario, load_nominal(idents[i]))
+            return specs[i][n]
+
+        if missing:
+            computed.update(_solve_missing(ctx, loadeds, missing, spec_of, pool))
     outcomes: dict[int, dict] = {i: {} for i in range(len(loadeds))}
     failed: dict[int, DesignFailure] = {}
     for i, n, cfg, up in plan:
@@ -358,25 +363,24 @@ def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "l
     return [failed[i] if i in failed else SynthOutcome(idents[i], outcomes[i]) for i in range(len(loadeds))]
 
 
-def _solve_missing(ctx: Context, loadeds: list[LoadedScenario], missing: list[tuple], spec_of) -> dict:
-    """Pre-check every missing design, then solve those of the scenarios with none refused, in one batch."""
+def _solve_missing(ctx: Context, loadeds: list[LoadedScenario], missing: list[tuple], spec_of, pool) -> dict:
+    """Pre-check every missing design, then solve those of the scenarios with none refused, in one
+    batch (on ``pool``'s workers when there are several)."""
+    spec0 = spec_of(missing[0][0], "lpv_only")
+    ctx.log(f"synth: {len(missing)} design(s) ({', '.join(sorted({n for _, n in missing}))}); box b in "
+            f"[{spec0.b_range[0]:.4g}, {spec0.b_range[1]:.4g}] N/%, P_d in {list(spec0.speed_range)} m/s")
     computed: dict[tuple, DesignResult | DesignFailure] = {}
     checks = {}
-    # the workers start (and import the design modules) while the specs and pre-checks are made here
-    with process_pool(min(ctx.jobs, len(missing)), preload=(__name__,)) as pool:  # design_task lives here
-        spec0 = spec_of(missing[0][0], "lpv_only")
-        ctx.log(f"synth: {len(missing)} design(s) ({', '.join(sorted({n for _, n in missing}))}); box b in "
-                f"[{spec0.b_range[0]:.4g}, {spec0.b_range[1]:.4g}] N/%, P_d in {list(spec0.speed_range)} m/s")
-        for i, n in missing:  # every design refused before any long solve
-            try:
-                checks[(i, n)] = precheck(spec_of(i, n), n)
-            except NumericalError as exc:
-                computed[(i, n)] = DesignFailure.of(exc)
-        refused = {i for i, _ in computed}  # a scenario with a refused design stops before any solve
-        todo = [m for m in missing if m[0] not in refused]
-        tasks = [(n, spec_of(i, n), synthesis_options(loadeds[i].scenario), checks[(i, n)]) for i, n in todo]
-        results = run_tasks(design_task, tasks, jobs=max(1, min(ctx.jobs, len(tasks))), label="synth",
-                            quiet=ctx.quiet, pool=pool)
+    for i, n in missing:  # every design refused before any long solve
+        try:
+            checks[(i, n)] = precheck(spec_of(i, n), n)
+        except NumericalError as exc:
+            computed[(i, n)] = DesignFailure.of(exc)
+    refused = {i for i, _ in computed}  # a scenario with a refused design stops before any solve
+    todo = [m for m in missing if m[0] not in refused]
+    tasks = [(n, spec_of(i, n), synthesis_options(loadeds[i].scenario), checks[(i, n)]) for i, n in todo]
+    results = run_tasks(design_task, tasks, jobs=max(1, min(ctx.jobs, len(tasks))), label="synth",
+                        quiet=ctx.quiet, pool=pool)
     computed.update(zip(todo, results))
     return computed
 
