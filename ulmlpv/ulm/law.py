@@ -25,7 +25,8 @@ Two run-time refinements (a car's controller needs them; neither changes the fro
   b the scheduled pedal-to-force gain (N/%) and m the nominal mass, so that the ULM loop
   gain b / (m alpha_pct) is the constant 1/r in every gear, throttling or braking;
 * shift hold (:func:`held_estimate`): during a gear shift Delta_hat is frozen, so the
-  torque interruption is not "cancelled" with the brake.
+  torque interruption is not "cancelled" with the brake, and afterwards it is ramped back
+  onto the live estimate (no step in u_ULM when the hold ends).
 
 ``c_ff = 1`` is the default "feedforward" form; ``c_ff = 0`` is the paper's
 eq. 20 placement ("disturbance" form), in which the ULM loop integrates
@@ -129,31 +130,47 @@ def alpha_following_gain(b: float, mass: float, ratio: float) -> float:
 
 
 @njit(cache=True)
-def held_estimate(dh: float, dh_held: float, timer: float, shifting: bool, hold_after: float,
+def held_estimate(dh: float, dh_used: float, timer: float, shifting: bool, hold_after: float, release: float,
                   h: float) -> tuple[float, float, float, float]:
-    """Delta_hat frozen during a shift and ``hold_after`` seconds after it.
+    """Delta_hat frozen during a shift and ``hold_after`` seconds after it, then ramped back in.
+
+    While the TCU flags a shift and ``hold_after`` s after, the estimate used stays at its last
+    value. Over the following ``release`` s it is moved linearly onto the live estimate: each
+    sample closes the fraction h / (remaining release time) of the gap, so the live value is
+    reached exactly at the end and a live estimate that moves during the release is followed.
+    With ``release`` = 0 the live estimate returns as a step (what the filters accumulated
+    during the hold, the shift's torque dip and its overshoot, enters u_ULM at once).
 
     Parameters
     ----------
     dh : float
-        This sample's estimate, m/s^2.
-    dh_held : float
-        The last estimate that was used, m/s^2.
+        This sample's (live) estimate, m/s^2.
+    dh_used : float
+        The estimate used at the previous sample, m/s^2 (state).
     timer : float
-        Remaining hold time, s (state).
+        Remaining hold + release time, s (state).
     shifting : bool
         The TCU's shift-in-progress flag (or a gear change) this sample.
-    hold_after, h : float
-        Hold after the shift ends, and the controller sample time, s.
+    hold_after : float
+        Hold after the shift ends, s.
+    release : float
+        Length of the linear return onto the live estimate after the hold, s (0 = a step).
+    h : float
+        The controller sample time, s.
 
     Returns
     -------
-    (estimate used, new timer, new dh_held, 1.0 while holding else 0.0)
+    (estimate used, new timer, new dh_used, hold weight)
+        The hold weight is 1.0 while holding, the remaining fraction of the gap (0..1) during
+        the release, 0.0 otherwise.
     """
     if shifting:
-        timer = hold_after + h
-    if timer > 0.0:
-        return dh_held, max(timer - h, 0.0), dh_held, 1.0
+        timer = hold_after + release + h
+    if timer > release + 0.5 * h:
+        return dh_used, max(timer - h, 0.0), dh_used, 1.0
+    if timer > 0.5 * h:
+        used = dh_used + (h / timer) * (dh - dh_used)
+        return used, max(timer - h, 0.0), used, (timer - h) / max(release, h)
     return dh, 0.0, dh, 0.0
 
 
