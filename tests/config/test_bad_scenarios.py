@@ -36,6 +36,7 @@ CASES = {
                                      ["ulm", "estimated needs filter.kind: paper"]),
     "alpha_scheduled_and_following_gain": (GOOD_HEAD + "ulm:\n  schedule_alpha: true\n  alpha_gain_ratio: 2\n",
                                            ["ulm", "exclude each other"]),
+    "shift_release_without_hold": (GOOD_HEAD + "ulm:\n  shift_release_s: 0.5\n", ["ulm", "needs shift_hold_s"]),
     "actuation_hysteresis_inverted": (
         GOOD_HEAD + "simulation:\n  actuation:\n    brake_on_pct: 1\n    brake_off_pct: 3\n",
         ["simulation.actuation", "release threshold"],

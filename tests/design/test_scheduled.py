@@ -1,6 +1,7 @@
 """The run-time controller kernel: scheduling from measurements, shift-aware ULM, alpha following the pedal gain."""
 
 import numpy as np
+import pytest
 
 from ulmlpv.boundary import M_AM, M_EXTRA, M_GEAR, M_SHIFT, M_UPREV, M_VM, M_VREF, M_WE
 from ulmlpv.design import scheduled as S
@@ -86,3 +87,48 @@ def test_alpha_following_the_gain_keeps_the_ulm_gain_b_over_m_alpha():
         u1 = _step(c, cs2, 0.3)["u_ulm"]
         forces.append(b * (u1 - u0))
     np.testing.assert_allclose(forces, [-m * 0.3 / r] * 2, rtol=1e-12)
+
+
+def test_shift_release_turns_the_end_of_the_hold_into_a_ramp_of_u_ulm():
+    """Without a release the estimate (and u_ULM) steps when the hold ends; with one the largest
+    change of u_ULM per sample after the hold is a fraction of that step."""
+    jumps = {}
+    for release in (0.0, 0.5):
+        c = _ctrl(shift_hold=0.1, shift_release=release)
+        cs = c.initial_state(10.0)
+        for _ in range(50):
+            _step(c, cs, 0.0)
+        [_step(c, cs, 2.0, gear=4.0, shift=1.0) for _ in range(20)]  # the shift's overshoot in a_m
+        after = [_step(c, cs, 2.0, gear=4.0)["u_ulm"] for _ in range(80)]
+        jumps[release] = np.max(np.abs(np.diff(after)))
+        assert abs(after[-1] - after[-2]) < 0.05 * jumps.get(0.0, np.inf)  # settled on the live estimate
+    assert jumps[0.5] < 0.2 * jumps[0.0]
+
+
+def test_a_negative_shift_release_is_refused():
+    with pytest.raises(ValueError, match="shift_release"):
+        _ctrl(shift_hold=0.1, shift_release=-0.1)
+
+
+def _rho_b_after_side_change(**kw):
+    """rho_b of the LPV matrices for 40 samples of throttle, then 60 of brake (u_prev -20 %)."""
+    pedal, speed = np.array([0.0, 100.0]), np.array([0.0, 100.0])
+    tables = GainTables(pedal, speed, np.full((2, 2), 30.0), pedal, np.full(2, 90.0))
+    nv = 4
+    p = pack_params(np.zeros((nv, 1, 1)), np.zeros((nv, 1)), np.zeros((nv, 1)), np.zeros(nv),
+                    [[1.0, 200.0], [0.0, 50.0]], tables, h=H, use_ulm=False, **kw)
+    c = KernelController("t", H, p)
+    cs = c.initial_state(10.0)
+    return np.array([_step(c, cs, 0.0, u_prev=20.0 if k < 40 else -20.0)["rho_b"] for k in range(100)])
+
+
+def test_the_lpv_gain_filter_turns_the_throttle_brake_jump_of_b_into_a_first_order_lag():
+    raw = _rho_b_after_side_change()
+    assert np.all(raw[:40] == 30.0) and np.all(raw[40:] == 90.0)  # unfiltered: a step at the side change
+    tau = 0.2
+    f = _rho_b_after_side_change(gain_tau=tau)
+    assert np.all(f[:40] == 30.0)  # started at the first sample's b, not at 0
+    k = np.arange(1, 61)
+    np.testing.assert_allclose(f[40:], 90.0 - 60.0 * np.exp(-H * k / tau), rtol=1e-12)
+    with pytest.raises(ValueError, match="gain_tau"):
+        _rho_b_after_side_change(gain_tau=-1.0)

@@ -118,6 +118,11 @@ class UlmConfig(_Strict):
         description="hold the ULM estimate while the gearbox shifts (CAN flag or gear change) and this long "
                     "after, s; None = not shift-aware",
     )
+    shift_release_s: float = Field(
+        0.0, ge=0.0, le=5.0,
+        description="after the shift hold, ramp the estimate linearly back onto the live one over this long, s "
+                    "(0 = a step: what the filters saw of the shift enters u_ULM at once); needs shift_hold_s",
+    )
     ip_kp: float = Field(1.0, ge=0.0, le=100.0, description="iP/iPI baseline: K_P, 1/s")
     ip_ki: float = Field(0.25, ge=0.0, le=100.0, description="iP/iPI baseline: K_I, 1/s^2 (0 = iP)")
 
@@ -131,6 +136,8 @@ class UlmConfig(_Strict):
         if self.schedule_alpha and self.alpha_gain_ratio is not None:
             raise ValueError("schedule_alpha and alpha_gain_ratio exclude each other (alpha is scheduled by "
                              "1/alpha in the box, or follows the pedal gain b)")
+        if self.shift_release_s > 0.0 and self.shift_hold_s is None:
+            raise ValueError("shift_release_s ramps the estimate back in after a shift hold: it needs shift_hold_s")
         return self
 
 
@@ -225,6 +232,11 @@ class DesignConfig(_Strict):
     speed_range: tuple[float, float] = Field((1.0, 40.0), description="P_d box, m/s")
     input_filter_tau: PositiveTime = Field(0.05, description="s; >= a few controller samples")
     brake_hysteresis_pct: float = Field(0.5, ge=0.0, le=10.0)
+    gain_schedule_tau_s: float = Field(
+        0.0, ge=0.0, le=5.0,
+        description="run time: first-order filter on the pedal gain b that schedules the LPV matrices, s (0 = none); "
+                    "the throttle and brake gains differ 2-3x, and unfiltered the matrices jump when the pedal changes "
+                    "side")
 
     @model_validator(mode="after")
     def _range(self):
@@ -381,6 +393,10 @@ class TuneAlphaConfig(_Strict):
     gamma_w: float = Field(10.0, ge=0.0, le=1.0e6, description="weight of |e| in eq. 16")
     bounds: tuple[float, float] = (1.0, 50.0)
     grid: list[float] = Field(default_factory=lambda: [1, 2, 3, 5, 8, 12, 20, 35], max_length=200)
+    filter_grid: list[float] = Field(
+        default_factory=list, max_length=50,
+        description="T_i of the ULM filter (s; ulm.filter.tau for kind lag, ulm.filter.T for kind paper): with "
+                    "method grid, J is evaluated on every (alpha, T_i) of grid x filter_grid; empty = T_i fixed")
     runs: int = Field(5, ge=1, le=10000)
 
     @model_validator(mode="after")
@@ -392,6 +408,10 @@ class TuneAlphaConfig(_Strict):
             raise ValueError(f"delta_alpha must be 'auto' or in (0, 1e4], got {self.delta_alpha}")
         if any(a <= 0 for a in self.grid):
             raise ValueError("every grid alpha must be > 0")
+        if any(not (0.0 < T <= 1.0e4) for T in self.filter_grid):
+            raise ValueError("every filter_grid T_i must be in (0, 1e4] s")
+        if self.filter_grid and self.method != "grid":
+            raise ValueError("filter_grid tunes (alpha, T_i) on a grid: it needs method: grid (or --grid)")
         return self
 
 
@@ -479,9 +499,10 @@ STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
     "synth": ("vehicle", "nominal", "ulm", "design", "synthesis", "simulation.controller_dt"),
     "synth-lpv_only": ("vehicle", "nominal", "design", "synthesis", "simulation.controller_dt"),
     "synth-lpv_2dof": ("vehicle", "nominal", "design", "synthesis", "simulation.controller_dt"),
-    "simulate": ("vehicle", "nominal", "ulm", "simulation", "seed"),
-    "compare": ("vehicle", "nominal", "ulm", "simulation", "compare", "seed"),
+    "simulate": ("vehicle", "nominal", "ulm", "design.gain_schedule_tau_s", "simulation", "seed"),
+    "compare": ("vehicle", "nominal", "ulm", "design.gain_schedule_tau_s", "simulation", "compare", "seed"),
     "tune-alpha": ("vehicle", "nominal", "ulm", "design", "synthesis", "simulation", "tune_alpha", "seed"),
-    "robustness": ("vehicle", "nominal", "ulm", "simulation", "compare", "robustness", "seed"),
+    "robustness": ("vehicle", "nominal", "ulm", "design.gain_schedule_tau_s", "simulation", "compare", "robustness",
+                   "seed"),
     "tune-baseline": ("vehicle", "nominal", "ulm", "design", "synthesis", "simulation", "tune_baseline"),
 }

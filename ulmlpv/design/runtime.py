@@ -51,6 +51,8 @@ class UlmRuntime:
         The ULM's acceleration signal: "raw" a_m, "filtered" a_m through G, "estimated" G_f[v_m].
     shift_hold : float or None
         Hold Delta_hat during shifts and this long after, s (None: no shift handling).
+    shift_release : float
+        After the hold, ramp Delta_hat linearly back onto the live estimate over this long, s (0: a step).
     alpha_gain_ratio : float or None
         r > 0: alpha_pct = r b / m follows the pedal gain (needs ``mass``); None: alpha fixed or scheduled.
     mass : float
@@ -62,6 +64,7 @@ class UlmRuntime:
     filter: tuple | None = None
     acceleration: str = "raw"
     shift_hold: float | None = None
+    shift_release: float = 0.0
     alpha_gain_ratio: float | None = None
     mass: float = 0.0
 
@@ -134,7 +137,8 @@ def runtime_alpha(result: DesignResult, alpha: float | None, ulm: UlmRuntime) ->
 
 def runtime_controller(result: DesignResult, tables: GainTables, *, ulm: UlmRuntime | None = None,
                        alpha: float | None = None, name: str | None = None, add_ff: bool = False,
-                       band: float = 0.5, u_floor: float = 5.0, u_nomref=None) -> KernelController:
+                       band: float = 0.5, u_floor: float = 5.0, u_nomref=None,
+                       gain_tau: float = 0.0) -> KernelController:
     """The run-time controller of a design: u = u_LPV + u_ULM + c_add u_nomref (:mod:`ulmlpv.design.scheduled`).
 
     Parameters
@@ -159,6 +163,8 @@ def runtime_controller(result: DesignResult, tables: GainTables, *, ulm: UlmRunt
     u_nomref : callable or None
         ``u_nomref(profile) -> (n,)`` nominal reference pedal (%) at the controller rate;
         None when the controller uses no u_nomref.
+    gain_tau : float
+        Time constant of the filter on the pedal gain b that schedules the LPV matrices, s (0: none).
 
     Raises
     ------
@@ -169,11 +175,12 @@ def runtime_controller(result: DesignResult, tables: GainTables, *, ulm: UlmRunt
     if ulm is not None:
         a, rho_extra = runtime_alpha(result, alpha, ulm)
         kw = dict(form=ulm.form, phi=ulm.phi, alpha=a, rho_extra=rho_extra, shift_hold=ulm.shift_hold,
+                  shift_release=ulm.shift_release,
                   ulm_filter=ulm.filter, acceleration=ulm.acceleration)
         if ulm.alpha_gain_ratio is not None:
             kw.update(alpha_gain_ratio=ulm.alpha_gain_ratio, mass=ulm.mass)
     p = pack_params(result.AK, result.BK, result.CK, result.DK, result.bounds, tables, h=result.h,
-                    use_ulm=ulm is not None, add_ff=add_ff, band=band, u_floor=u_floor, **kw)
+                    use_ulm=ulm is not None, add_ff=add_ff, band=band, u_floor=u_floor, gain_tau=gain_tau, **kw)
     return KernelController(name or result.name, result.h, p, u_nomref)
 
 

@@ -20,12 +20,15 @@ Fliess-Join iP/iPI) is the same law with different data::
 * shift awareness (``shift_hold`` >= 0): while the TCU flags a shift (``meas[M_SHIFT]``), or
   the gear signal changes, and ``shift_hold`` seconds after, Delta_hat is held at its last
   value (:func:`ulmlpv.ulm.law.held_estimate`): the torque interruption is not read as a
-  disturbance to cancel. The G_u filters keep running on the applied pedal.
+  disturbance to cancel. The G_u filters keep running on the applied pedal. Over the next
+  ``shift_release`` seconds the estimate used is ramped linearly onto the live one, so the
+  end of the hold is not a step in u_ULM.
 * scheduling: b is selected by the previous applied pedal with a hysteresis band
   (throttle gain above +band, brake gain below -band, else the last mode) and
   looked up in gain tables (secant F/u or slope dF/du, as configured) at
   (max(|u_prev|, u_floor), v_m); P_d = v_m. Both clipped to the box. Only
-  measured signals are used.
+  measured signals are used. The LPV matrices may read b through a first-order filter
+  (``gain_tau``, :func:`lpv_schedule`) so that they do not jump when the pedal changes side.
 * anti-windup: while the command saturates in the direction the error pushes,
   the LPV state is held (conditional integration). The ULM filter sees the
   applied (saturated) pedal, so it cannot wind up.
@@ -39,6 +42,7 @@ Build a controller from a design with :func:`ulmlpv.design.runtime.runtime_contr
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +57,7 @@ H_NX, H_NV, H_NP, H_USE_ULM, H_CFF, H_CADD, H_PHI, H_AP, H_BAND, H_H, H_UFLOOR =
 H_SHIFT_HOLD, H_ALPHA_RATIO, H_MASS = 11, 12, 13  # shift-aware ULM; alpha following the gain
 H_ACC_MODE = 14  # ULM acceleration: 0 raw a_m, 1 a_m through G, 2 estimated G_f[v_m]
 ACC_MODES = {"raw": 0, "filtered": 1, "estimated": 2}
+H_SHIFT_RELEASE = 27  # ramp of Delta_hat back to the live estimate after a shift hold, s
 H_NY = 15  # measurements of the LPV controller: 1, or 2 for the 2-DOF baseline (a_ref - a_m)
 H_OFF = 16  # offsets of the packed arrays start here
 O_BOUNDS, O_A, O_B, O_C, O_D, O_TG, O_TGRID, O_BG, O_BGRID, O_RHO_EXTRA, O_FILT = range(11)
@@ -60,11 +65,12 @@ N_FILT = 10  # A_d (2x2), B_d (2), C_lp (2), C_der (2) of the ULM filter G, padd
 #: Length of the header; its last slots hold the gain-table sizes.
 HEADER = 32
 H_NTG_U, H_NTG_V, H_NBG = HEADER - 4, HEADER - 3, HEADER - 2  # throttle pedal / speed, brake pedal grid sizes
+H_GAIN_SMOOTH = HEADER - 1  # 1 - exp(-h / tau_b) of the LPV matrices' gain filter (0: unfiltered)
 
 # cstate layout: x (nx entries), then at nx + S_*:
 (S_ZU0, S_ZN0, S_UNOM_PREV, S_MODE, S_DH_HELD, S_HOLD_TIMER, S_GEAR_PREV, S_ZU1, S_ZN1, S_ZA0, S_ZA1, S_ZR0, S_ZR1,
- S_SA_PREV, S_AREF_PREV) = range(15)
-N_CSTATE_EXTRA = 15
+ S_SA_PREV, S_AREF_PREV, S_B_LPV) = range(16)
+N_CSTATE_EXTRA = 16
 OUT_NAMES = ("u_lpv", "u_ulm", "u_ff", "rho_b", "rho_pd", "delta_hat", "ulm_hold")
 
 
@@ -189,6 +195,42 @@ def scheduling_point(cstate, p, u_prev, v_m):
 
 
 @njit(cache=True)
+def lpv_schedule(cstate, p, rho):
+    """The scheduling point of the LPV matrices: rho with its gain b through a first-order filter.
+
+    ``b_f[k] = b_f[k-1] + c (b[k] - b_f[k-1])``, c = 1 - exp(-h / tau_b) (``H_GAIN_SMOOTH``; c = 0
+    or 1: no filter), started at the first sample's b. Without it the matrices jump with b when
+    the pedal crosses between throttle and brake (the two gains differ by 2-3x); with the LPV
+    output far from zero (u_LPV cancelling a feedforward on a downhill grade) that jump is a
+    step of the command, which the coasting band turns into a throttle/brake limit cycle.
+
+    Parameters
+    ----------
+    cstate : ndarray
+        Controller state; its ``S_B_LPV`` slot (the filtered b, <= 0 before the first sample) is updated.
+    p : ndarray
+        Controller parameters of :func:`pack_params`.
+    rho : ndarray
+        The measured scheduling point of :func:`scheduling_point`.
+
+    Returns
+    -------
+    ndarray
+        A copy of rho with b filtered.
+    """
+    nx = int(p[H_NX])
+    c = p[H_GAIN_SMOOTH]
+    out = rho.copy()
+    if c <= 0.0 or c >= 1.0:
+        return out
+    bf = cstate[nx + S_B_LPV]
+    bf = rho[0] if bf <= 0.0 else bf + c * (rho[0] - bf)
+    cstate[nx + S_B_LPV] = bf
+    out[0] = bf
+    return out
+
+
+@njit(cache=True)
 def _frozen_controller(p, rho):
     """(A, B, C, D) of the LPV controller at rho: the vertex matrices weighted by :func:`vertex_weights`."""
     nx = int(p[H_NX])
@@ -245,7 +287,7 @@ def _ulm_step(cstate, p, meas, rho0, u_nomref):
     if p[H_SHIFT_HOLD] >= 0.0:
         shifting = meas[M_SHIFT] > 0.5 or (cstate[nx + S_GEAR_PREV] > 0.0 and meas[M_GEAR] != cstate[nx + S_GEAR_PREV])
         dh, cstate[nx + S_HOLD_TIMER], cstate[nx + S_DH_HELD], hold = held_estimate(
-            dh, cstate[nx + S_DH_HELD], cstate[nx + S_HOLD_TIMER], shifting, p[H_SHIFT_HOLD], h)
+            dh, cstate[nx + S_DH_HELD], cstate[nx + S_HOLD_TIMER], shifting, p[H_SHIFT_HOLD], p[H_SHIFT_RELEASE], h)
     cstate[nx + S_GEAR_PREV] = meas[M_GEAR]
     return p[H_CFF] * u_nomref - dh / ap, dh, hold
 
@@ -275,8 +317,9 @@ def controller_kernel(cstate, p, meas, out):
     u_nomref = meas[M_EXTRA] if meas.shape[0] > M_EXTRA else 0.0
 
     rho = scheduling_point(cstate, p, u_prev, v_m)
+    rho_lpv = lpv_schedule(cstate, p, rho)
     # interpolated controller; y = [v_ref - v_m (, a_ref - a_m)]
-    A, B, C, D = _frozen_controller(p, rho)
+    A, B, C, D = _frozen_controller(p, rho_lpv)
     ny = B.shape[1]
     x = cstate[:nx]
     yv = np.empty(ny)
@@ -310,7 +353,7 @@ def controller_kernel(cstate, p, meas, out):
     out[1] = u_lpv
     out[2] = u_ulm
     out[3] = u_ff
-    out[4] = rho[0]
+    out[4] = rho_lpv[0]
     out[5] = rho[1]
     out[6] = dh
     out[7] = hold
@@ -334,8 +377,8 @@ def pack_params(
     vertices_A, vertices_B, vertices_C, vertices_D, bounds, tables: GainTables, *, h: float,
     use_ulm: bool, form: str = "feedforward", add_ff: bool = False, phi: float = 0.0, alpha: float = 1.0,
     band: float = 0.5, u_floor: float = 5.0, rho_extra: float | None = None,
-    shift_hold: float | None = None, alpha_gain_ratio: float | None = None, mass: float = 0.0,
-    ulm_filter=None, acceleration: str = "raw",
+    shift_hold: float | None = None, shift_release: float = 0.0, alpha_gain_ratio: float | None = None,
+    mass: float = 0.0, ulm_filter=None, acceleration: str = "raw", gain_tau: float = 0.0,
 ) -> np.ndarray:
     """Flatten a controller into the kernel's parameter vector (header ``H_*``, blocks ``O_*``).
 
@@ -368,6 +411,9 @@ def pack_params(
         Frozen third scheduling value (1/alpha of a design scheduled over alpha); None: none.
     shift_hold : float or None
         Hold Delta_hat during shifts and this long after, s (None: no shift handling).
+    shift_release : float
+        After a shift hold, ramp the estimate used linearly onto the live one over this long, s
+        (0: a step; only with ``shift_hold``).
     alpha_gain_ratio : float or None
         r: alpha_pct = r b / m at run time instead of the fixed ``alpha`` (None: fixed).
     mass : float
@@ -378,11 +424,15 @@ def pack_params(
     acceleration : str
         The ULM's acceleration: "raw" (a_m as measured), "filtered" (a_m through G) or
         "estimated" (G_f on the measured speed).
+    gain_tau : float
+        Time constant of the first-order filter on the gain b that schedules the LPV matrices, s
+        (0: unfiltered; :func:`lpv_schedule`). The ULM's alpha follows the unfiltered b.
 
     Raises
     ------
     ValueError
-        A vertex count that is not 2**npar, a filter of order > 2, or a non-positive ratio or mass.
+        A vertex count that is not 2**npar, a filter of order > 2, a non-positive ratio or mass,
+        or a negative ``shift_release`` or ``gain_tau``.
     """
     Av = np.ascontiguousarray(vertices_A, float)
     nv, nx, _ = Av.shape
@@ -413,6 +463,12 @@ def pack_params(
     p[H_H] = h
     p[H_UFLOOR] = u_floor
     p[H_SHIFT_HOLD] = -1.0 if shift_hold is None else float(shift_hold)
+    if not shift_release >= 0.0:
+        raise ValueError(f"shift_release must be >= 0 s, got {shift_release}")
+    p[H_SHIFT_RELEASE] = float(shift_release)
+    if not gain_tau >= 0.0:
+        raise ValueError(f"gain_tau must be >= 0 s, got {gain_tau}")
+    p[H_GAIN_SMOOTH] = 1.0 - math.exp(-h / gain_tau) if gain_tau > 0.0 else 0.0
     p[H_ACC_MODE] = ACC_MODES[acceleration]
     if alpha_gain_ratio is not None:
         if not (alpha_gain_ratio > 0 and mass > 0):

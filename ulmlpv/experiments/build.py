@@ -337,10 +337,12 @@ def runtime_controllers(sc, designs: dict, nm, names=None) -> dict:
     u = sc.ulm
     phi = lag_pole(sc.simulation.controller_dt, u.filter.kind, u.filter.tau) if u.filter.kind != "paper" else 0.0
     ulm = UlmRuntime(form=u.form, phi=phi, filter=ulm_filter(sc).discrete(), acceleration=acceleration_mode(u),
-                     shift_hold=u.shift_hold_s, alpha_gain_ratio=u.alpha_gain_ratio,
+                     shift_hold=u.shift_hold_s, shift_release=u.shift_release_s,
+                     alpha_gain_ratio=u.alpha_gain_ratio,
                      mass=nm.mass if u.alpha_gain_ratio is not None else 0.0)
     tables = gain_tables(nm, sc.nominal.gain_kind)
-    common = dict(band=sc.design.brake_hysteresis_pct, u_floor=sc.nominal.gain_floor_pct)
+    common = dict(band=sc.design.brake_hysteresis_pct, u_floor=sc.nominal.gain_floor_pct,
+                  gain_tau=sc.design.gain_schedule_tau_s)
     nomref = _NomRef(nm)
     out = {}
     for name in names:

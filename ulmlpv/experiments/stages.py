@@ -154,7 +154,9 @@ def load_nominal(outcome: StageOutcome) -> NominalModel:
 #: The cache stage of each design structure.
 SYNTH_STAGES = {"lpv_ulm": "synth", "lpv_only": "synth-lpv_only", "lpv_2dof": "synth-lpv_2dof"}
 #: ULM keys that only the run time reads (not part of a design's key).
-RUNTIME_ULM_KEYS = ("ip_kp", "ip_ki", "shift_hold_s")
+RUNTIME_ULM_KEYS = ("ip_kp", "ip_ki", "shift_hold_s", "shift_release_s")
+#: Design-section keys that only the run time reads.
+RUNTIME_DESIGN_KEYS = ("gain_schedule_tau_s",)
 
 
 def synth_config(loaded: LoadedScenario, name: str) -> dict:
@@ -176,6 +178,8 @@ def synth_config(loaded: LoadedScenario, name: str) -> dict:
         if ulm.get("schedule_alpha") or ulm.get("alpha_gain_ratio") is not None:
             ulm.pop("alpha", None)
         cfg["ulm"] = ulm
+    if "design" in cfg:
+        cfg["design"] = {k: v for k, v in cfg["design"].items() if k not in RUNTIME_DESIGN_KEYS}
     return cfg
 
 
