@@ -476,6 +476,10 @@ def tune_alpha(
         str | None, typer.Option("--method", help="algorithm1 | bounded | grid (default: the scenario's)")
     ] = None,
     grid: Annotated[bool, typer.Option("--grid", help="plain sweep over tune_alpha.grid (paper Fig. 2)")] = False,
+    filter_grid: Annotated[
+        str | None, typer.Option("--filter-grid", help="comma-separated T_i values (s) of the ULM filter: the sweep "
+                                                       "over alpha x T_i (implies --grid)")
+    ] = None,
     set_: SetOpt = None,
     seed: SeedOpt = None,
     jobs: JobsOpt = 1,
@@ -497,6 +501,9 @@ def tune_alpha(
         ``--method``: algorithm1, bounded or grid instead of ``tune_alpha.method``.
     grid : bool
         ``--grid``: the plain sweep over ``tune_alpha.grid`` (wins over ``--method``).
+    filter_grid : str, optional
+        ``--filter-grid``: T_i values (s) of the ULM filter, comma-separated; sets
+        ``tune_alpha.filter_grid`` and the grid method.
     jobs : int
         ``--jobs``: parallel workers.
     backend : Backend
@@ -526,7 +533,9 @@ def tune_alpha(
         return _rendered(r.to_dict(), tune_alpha_text(r.summary), tune_alpha_markdown(r.summary))
 
     overrides = list(set_ or [])
-    if grid:
+    if filter_grid:
+        overrides.append(f"tune_alpha.filter_grid=[{filter_grid}]")
+    if grid or filter_grid:
         overrides.append("tune_alpha.method=grid")
     elif method:
         overrides.append(f"tune_alpha.method={method}")

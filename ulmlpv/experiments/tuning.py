@@ -12,6 +12,13 @@ Algorithm 1 with the descent sign (eq. 17 as printed climbs the gradient)::
 stopping when J stops decreasing or after max_steps. Every evaluated alpha is a cached
 synthesis (unless alpha is scheduled: then one synthesis serves the whole range) plus a
 cached set of simulations. A diverged or failed evaluation has J = inf and is marked.
+
+alpha with the filter's T_i (``tune_alpha.filter_grid``, method grid): J on every (alpha, T_i)
+of ``grid`` x ``filter_grid``, T_i being the time constant of the ULM filter G (``ulm.filter.tau``
+of the lag 1/(T_i s + 1), or ``ulm.filter.T`` of the paper's eq. 18 family). Every point is its
+own synthesis (T_i is in the extended plant); all of them are solved in one parallel batch.
+The result is the paper's Fig. 2 as a family of curves J(alpha), one per T_i, and the (alpha,
+T_i) of least J.
 """
 
 from __future__ import annotations
@@ -24,19 +31,21 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ulmlpv.config.loader import LoadedScenario
-from ulmlpv.errors import NumericalError
+from ulmlpv.errors import ConfigError, NumericalError
 from ulmlpv.experiments.batch import run_simulations
 from ulmlpv.experiments.profiles import profile_specs, with_random_count
 from ulmlpv.experiments.runs import Context, StageResult
 from ulmlpv.experiments.stages import DesignFailure, stage_config, synth_many, synth_stage
 from ulmlpv.experiments.tasks import tasks_for
 from ulmlpv.io import write_json
-from ulmlpv.report.figures import alpha_curve
+from ulmlpv.report.figures import alpha_curve, alpha_filter_curves
 
 #: The paper's alpha, reported beside the chosen one when it was evaluated.
 PAPER_ALPHA = 5.0
 #: Decimal places alpha is rounded to (so that nearby evaluations share a cache entry).
 ALPHA_DECIMALS = 6
+#: The ULM filter's T_i field for each filter kind (the delay filter has none).
+FILTER_T_FIELD = {"lag": "tau", "paper": "T"}
 #: J of a diverged evaluation as the bounded minimiser sees it (a finite "very bad").
 DIVERGED_J = 1e6
 
@@ -51,12 +60,15 @@ class Evaluator:
         Where to write and how.
     loaded : LoadedScenario
         The scenario (its ``tune_alpha`` section).
+    filter_T : float or None
+        T_i of the ULM filter for every evaluation (s; :func:`filter_t_field`); None keeps the scenario's.
     """
 
-    def __init__(self, ctx: Context, loaded: LoadedScenario):
+    def __init__(self, ctx: Context, loaded: LoadedScenario, filter_T: float | None = None):
         self.ctx = ctx
         self.loaded = loaded
         self.sc = loaded.scenario
+        self.filter_T = filter_T
         self.cache: dict[float, dict] = {}
         self.failed: dict[float, str] = {}
 
@@ -75,7 +87,10 @@ class Evaluator:
         return min(max(float(round(alpha, ALPHA_DECIMALS)), lo), hi)
 
     def _loaded_at(self, alpha: float) -> LoadedScenario:
-        sc = self.sc.model_copy(update={"ulm": self.sc.ulm.model_copy(update={"alpha": float(alpha)})})
+        upd: dict = {"alpha": float(alpha)}
+        if self.filter_T is not None:
+            upd["filter"] = self.sc.ulm.filter.model_copy(update={filter_t_field(self.sc): float(self.filter_T)})
+        sc = self.sc.model_copy(update={"ulm": self.sc.ulm.model_copy(update=upd)})
         return replace(self.loaded, scenario=sc)  # keeps the input files' hashes
 
     def prefetch(self, alphas) -> None:
@@ -119,6 +134,8 @@ class Evaluator:
         except NumericalError as exc:
             res = {"alpha": alpha, "J": math.inf, "mae": None, "diverged": True, "note": f"synthesis: {exc.message}",
                    "order": len(self.cache)}
+            if self.filter_T is not None:
+                res["T_i"] = float(self.filter_T)
             self.cache[alpha] = res
             self._report(res)
             return res
@@ -137,6 +154,8 @@ class Evaluator:
         if res.get("J") is None:
             res["J"] = math.inf
         res["order"] = len(self.cache)
+        if self.filter_T is not None:
+            res["T_i"] = float(self.filter_T)
         self.cache[alpha] = res
         self._report(res)
         return res
@@ -145,7 +164,8 @@ class Evaluator:
         """The per-alpha progress line."""
         J = "inf" if not math.isfinite(r["J"]) else f"{r['J']:.5g}"
         mae = "-" if r.get("mae") is None else f"{r['mae']:.4f} m/s"
-        self.ctx.log(f"tune-alpha: alpha {r['alpha']:.4g}: J {J}, MAE {mae} {r.get('note', '')}".rstrip())
+        at = f"alpha {r['alpha']:.4g}" + (f", T_i {r['T_i']:.4g} s" if "T_i" in r else "")
+        self.ctx.log(f"tune-alpha: {at}: J {J}, MAE {mae} {r.get('note', '')}".rstrip())
 
 
 def evaluation(alpha: float, runs: list[dict], gamma_w: float) -> dict:
@@ -299,6 +319,67 @@ def bounded(ev: Evaluator, lo: float, hi: float, max_steps: int) -> float:
     return min(cands, key=lambda a: ev.cache[a]["J"]) if cands else math.exp(r.x)
 
 
+def filter_t_field(sc) -> str:
+    """The ``ulm.filter`` field that holds T_i for the scenario's filter kind ("tau" or "T").
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+
+    Raises
+    ------
+    ConfigError
+        The filter is the one-sample delay, which has no T_i.
+    """
+    kind = sc.ulm.filter.kind
+    if kind not in FILTER_T_FIELD:
+        raise ConfigError(f"tune_alpha.filter_grid tunes the ULM filter's T_i, but ulm.filter.kind = {kind!r} has none",
+                          hint="use ulm.filter.kind: lag (T_i = tau) or paper (T_i = T)")
+    return FILTER_T_FIELD[kind]
+
+
+def alpha_filter_grid(ctx: Context, loaded: LoadedScenario) -> dict[float, Evaluator]:
+    """J on every (alpha, T_i) of ``tune_alpha.grid`` x ``tune_alpha.filter_grid``: one evaluator per T_i.
+
+    Every missing design of the grid is synthesised in one parallel batch (:func:`synth_many`,
+    ``--jobs``) before the evaluations; a point whose synthesis fails has J = inf.
+
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The scenario.
+
+    Raises
+    ------
+    ConfigError
+        The filter has no T_i (:func:`filter_t_field`), or a T_i is below the controller sample time.
+    """
+    sc = loaded.scenario
+    t = sc.tune_alpha
+    field = filter_t_field(sc)
+    h = sc.simulation.controller_dt
+    low = [T for T in t.filter_grid if T < h]
+    if low:
+        raise ConfigError(f"tune_alpha.filter_grid: T_i = {low[0]:g} s is below the controller sample time {h:g} s",
+                          hint=f"every ulm.filter.{field} of the grid must be >= simulation.controller_dt")
+    evs = {float(T): Evaluator(ctx, loaded, filter_T=float(T)) for T in t.filter_grid}
+    alphas = sorted({evs[next(iter(evs))].clamp(a) for a in t.grid})
+    # scheduled alpha: one design per T_i serves every alpha
+    points = [(T, a) for T in evs for a in (alphas[:1] if sc.ulm.schedule_alpha else alphas)]
+    todo = [(T, a) for T, a in points if a not in evs[T].cache]
+    for (T, a), syn in zip(todo, synth_many(ctx, [evs[T]._loaded_at(a) for T, a in todo], ("lpv_ulm",))):
+        if isinstance(syn, DesignFailure):
+            for b in (alphas if sc.ulm.schedule_alpha else [a]):
+                evs[T].failed[b] = syn.message
+    for ev in evs.values():
+        for a in alphas:
+            ev(a)
+    return evs
+
+
 def tune_alpha(ctx: Context, loaded: LoadedScenario) -> StageResult:
     """``ulmlpv tune-alpha``: the method of ``tune_alpha.method`` (module docstring), the cost curve, the choice.
 
@@ -316,6 +397,8 @@ def tune_alpha(ctx: Context, loaded: LoadedScenario) -> StageResult:
     """
     sc = loaded.scenario
     t = sc.tune_alpha
+    if t.filter_grid:
+        return _tune_alpha_and_filter(ctx, loaded)
     ev = Evaluator(ctx, loaded)
     if t.method == "grid":
         ev.prefetch(t.grid)
@@ -347,6 +430,53 @@ def tune_alpha(ctx: Context, loaded: LoadedScenario) -> StageResult:
                    "alpha_5": ({"J": reference["J"] if math.isfinite(reference["J"]) else None}
                                if reference else None),
                    "next": f"ulmlpv compare SCENARIO --set ulm.alpha={chosen:.4g}"}
+        write_json(folder / "tune.json", summary)
+        return summary
+
+    keys = {f"eval_{i}": o.key for i, o in enumerate(ctx.outcomes) if o.stage == "tune-eval"}
+    out = ctx.run_stage("tune-alpha", stage_config(loaded, "tune-alpha"), write, upstream=keys)
+    return StageResult.of(out)
+
+
+def _tune_alpha_and_filter(ctx: Context, loaded: LoadedScenario) -> StageResult:
+    """``tune-alpha`` with ``tune_alpha.filter_grid``: the (alpha, T_i) grid, its curves J(alpha) per T_i, the choice.
+
+    Parameters
+    ----------
+    ctx : Context
+        Where to write and how.
+    loaded : LoadedScenario
+        The scenario.
+
+    Raises
+    ------
+    NumericalError
+        Every point of the grid diverged or failed.
+    """
+    sc = loaded.scenario
+    evs = alpha_filter_grid(ctx, loaded)
+    evals = sorted((r for ev in evs.values() for r in ev.cache.values()), key=lambda r: (r["T_i"], r["alpha"]))
+    finite = [r for r in evals if math.isfinite(r["J"])]
+    if not finite:
+        raise NumericalError("tune-alpha: every evaluated (alpha, T_i) diverged or failed",
+                             hint="widen tune_alpha.grid / filter_grid or check the weights")
+    best = min(finite, key=lambda r: r["J"])
+    field = filter_t_field(sc)
+
+    def write(folder: Path) -> dict:
+        curves = {T: ([r["alpha"] for r in evals if r["T_i"] == T],
+                      [r["J"] if math.isfinite(r["J"]) else np.nan for r in evals if r["T_i"] == T],
+                      [r["mae"] if r["mae"] is not None else np.nan for r in evals if r["T_i"] == T])
+                  for T in evs}
+        alpha_filter_curves(folder / "alpha_filter_curves.png", curves, (best["alpha"], best["T_i"]),
+                            f"ulm.filter.{field}")
+        summary = {"method": "grid", "chosen_alpha": best["alpha"], "chosen_filter_T": best["T_i"],
+                   "filter_parameter": f"ulm.filter.{field}", "filter_kind": sc.ulm.filter.kind,
+                   "J_chosen": best["J"], "syntheses": len(evs) * (1 if sc.ulm.schedule_alpha else
+                                                                   len(next(iter(evs.values())).cache)),
+                   "evaluations": [{**r, "J": r["J"] if math.isfinite(r["J"]) else None} for r in evals],
+                   "next": f"ulmlpv compare SCENARIO --set ulm.alpha={best['alpha']:.4g} "
+                           f"--set ulm.filter.{field}={best['T_i']:.4g}"}
         write_json(folder / "tune.json", summary)
         return summary
 

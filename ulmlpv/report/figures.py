@@ -203,6 +203,44 @@ def alpha_curve(path: Path, alphas, mae, cost, chosen: float | None = None, osci
     return path
 
 
+def alpha_filter_curves(path: Path, curves: dict, chosen: tuple | None = None, label: str = "T_i") -> Path:
+    """Paper Fig. 2 over the filter's T_i: J(alpha) and MAE(alpha), one curve per T_i.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG file.
+    curves : dict
+        T_i (s) -> (alphas, J, MAE) array_likes (NaN where the point failed or diverged).
+    chosen : tuple of float, optional
+        The chosen (alpha, T_i): a marker on its J curve.
+    label : str
+        Name of the T_i setting in the legend.
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for T, (a, J, m) in sorted(curves.items()):
+        o = np.argsort(a)
+        a = np.asarray(a, float)[o]
+        ax[0].semilogx(a, np.asarray(J, float)[o], "o-", label=f"{label} = {T:g} s")
+        ax[1].semilogx(a, np.asarray(m, float)[o], "o-", label=f"{label} = {T:g} s")
+    if chosen is not None:
+        ca, cT = chosen
+        a, J, _m = curves[cT]
+        ax[0].semilogx([ca], [np.asarray(J, float)[list(a).index(ca)]], "k*", ms=14,
+                       label=f"chosen: alpha {ca:.3g}, {label} {cT:g} s")
+    ax[0].set_ylabel("cost J (eq. 16)")
+    ax[1].set_ylabel("MAE (m/s)")
+    ax[1].set_xlabel("alpha (m/s^2 per full pedal)")
+    for x in ax:
+        x.grid(True, which="both", alpha=0.3)
+        x.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def event_zoom(path: Path, series: dict, t0: float, t1: float, title: str = "") -> Path:
     """A shift or launch event zoomed to [t0, t1] s for every controller.
 

@@ -21,12 +21,39 @@ def tune_alpha_text(s: dict) -> str:
     s : dict
         The tune-alpha summary (``evaluations``, ``chosen_alpha``, ``J_chosen``, ``next``).
     """
+    if "chosen_filter_T" in s:
+        return "\n".join(_surface_rows(s) + [
+            f"chosen: alpha {s['chosen_alpha']:.4g}, {s['filter_parameter']} = {s['chosen_filter_T']:.4g} s "
+            f"(J = {s['J_chosen']:.5g}); next: {s['next']}"])
     rows = [f"{'alpha':>8} {'J':>10} {'MAE m/s':>9}  note"]
     for r in s["evaluations"]:
         mae = "-" if r["mae"] is None else f"{r['mae']:.4f}"
         rows.append(f"{r['alpha']:>8.4g} {_J(r):>10} {mae:>9}  {r.get('note', '')}")
     rows.append(f"chosen alpha: {s['chosen_alpha']:.4g} (J = {s['J_chosen']:.5g}); next: {s['next']}")
     return "\n".join(rows)
+
+
+def _surface(s: dict) -> tuple[list, list, dict]:
+    """alphas, T_i values and (alpha, T_i) -> evaluation of an (alpha, T_i) grid summary."""
+    ev = {(r["alpha"], r["T_i"]): r for r in s["evaluations"]}
+    return sorted({a for a, _ in ev}), sorted({T for _, T in ev}), ev
+
+
+def _cell(r: dict | None) -> str:
+    """J (MAE) of one grid point; "-" where it was not evaluated."""
+    if r is None:
+        return "-"
+    return _J(r) + ("" if r["mae"] is None else f" ({r['mae']:.4f})")
+
+
+def _surface_rows(s: dict) -> list[str]:
+    """The (alpha, T_i) grid as fixed-width text: J (MAE m/s) with alpha down and T_i across."""
+    alphas, Ts, ev = _surface(s)
+    rows = [f"J (MAE m/s) over alpha and {s['filter_parameter']} (s)",
+            f"{'alpha':>8} " + "".join(f"{T:>20g}" for T in Ts)]
+    for a in alphas:
+        rows.append(f"{a:>8.4g} " + "".join(f"{_cell(ev.get((a, T))):>20}" for T in Ts))
+    return rows
 
 
 def tune_alpha_markdown(s: dict) -> str:
@@ -37,6 +64,12 @@ def tune_alpha_markdown(s: dict) -> str:
     s : dict
         The tune-alpha summary.
     """
+    if "chosen_filter_T" in s:
+        alphas, Ts, ev = _surface(s)
+        md = md_table(["alpha", *(f"{s['filter_parameter']} = {T:g} s: J (MAE m/s)" for T in Ts)],
+                      [[f"{a:.4g}", *(_cell(ev.get((a, T))) for T in Ts)] for a in alphas])
+        return "\n".join(md) + (f"\n\nchosen: alpha **{s['chosen_alpha']:.4g}**, {s['filter_parameter']} = "
+                                f"**{s['chosen_filter_T']:.4g} s**")
     md = md_table(["alpha", "J", "MAE (m/s)", "note"],
                   [[f"{r['alpha']:.4g}", _J(r), "-" if r["mae"] is None else format(r["mae"], ".4f"),
                     r.get("note", "")] for r in s["evaluations"]])
