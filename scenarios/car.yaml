@@ -13,7 +13,12 @@ ulm:
     kind: lag
     tau: 0.1
     acceleration: true     # a_m and a_ref through the same G as the pedal (paper eq. 18 construction)
-  shift_hold_s: 0.3        # hold Delta_hat while the TCU shifts and 0.3 s after
+  # Delta_hat is held while the TCU flags a shift (the torque interruption is not a disturbance)
+  # and then ramped back onto the live estimate over 0.3 s (no step of u_ULM). Holding on after
+  # the flag (0.3 s, the earlier setting) kept the pedal up through a kick-down's surge and then
+  # dropped it into the brake (bmw_m8, seed 99: 20 such upshifts against 4).
+  shift_hold_s: 0.0
+  shift_release_s: 0.3
 simulation:
   actuation:
     enabled: true
