@@ -110,8 +110,8 @@ def test_a_negative_shift_release_is_refused():
         _ctrl(shift_hold=0.1, shift_release=-0.1)
 
 
-def _rho_b_after_side_change(**kw):
-    """rho_b of the LPV matrices for 40 samples of throttle, then 60 of brake (u_prev -20 %)."""
+def _rho_b_side_changes(**kw):
+    """rho_b of the LPV matrices: 40 samples of throttle (gain 30), 60 of brake (gain 90), 60 of throttle."""
     pedal, speed = np.array([0.0, 100.0]), np.array([0.0, 100.0])
     tables = GainTables(pedal, speed, np.full((2, 2), 30.0), pedal, np.full(2, 90.0))
     nv = 4
@@ -119,16 +119,17 @@ def _rho_b_after_side_change(**kw):
                     [[1.0, 200.0], [0.0, 50.0]], tables, h=H, use_ulm=False, **kw)
     c = KernelController("t", H, p)
     cs = c.initial_state(10.0)
-    return np.array([_step(c, cs, 0.0, u_prev=20.0 if k < 40 else -20.0)["rho_b"] for k in range(100)])
+    return np.array([_step(c, cs, 0.0, u_prev=-20.0 if 40 <= k < 100 else 20.0)["rho_b"] for k in range(160)])
 
 
-def test_the_lpv_gain_filter_turns_the_throttle_brake_jump_of_b_into_a_first_order_lag():
-    raw = _rho_b_after_side_change()
-    assert np.all(raw[:40] == 30.0) and np.all(raw[40:] == 90.0)  # unfiltered: a step at the side change
+def test_the_lpv_gain_filter_takes_a_rise_of_b_at_once_and_a_fall_as_a_first_order_lag():
+    raw = _rho_b_side_changes()
+    assert np.all(raw[:40] == 30.0) and np.all(raw[40:100] == 90.0) and np.all(raw[100:] == 30.0)  # steps
     tau = 0.2
-    f = _rho_b_after_side_change(gain_tau=tau)
+    f = _rho_b_side_changes(gain_tau=tau)
     assert np.all(f[:40] == 30.0)  # started at the first sample's b, not at 0
+    assert np.all(f[40:100] == 90.0)  # throttle -> brake: the larger gain from the first brake sample
     k = np.arange(1, 61)
-    np.testing.assert_allclose(f[40:], 90.0 - 60.0 * np.exp(-H * k / tau), rtol=1e-12)
+    np.testing.assert_allclose(f[100:], 30.0 + 60.0 * np.exp(-H * k / tau), rtol=1e-12)  # brake -> throttle
     with pytest.raises(ValueError, match="gain_tau"):
-        _rho_b_after_side_change(gain_tau=-1.0)
+        _rho_b_side_changes(gain_tau=-1.0)

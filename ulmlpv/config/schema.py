@@ -234,9 +234,9 @@ class DesignConfig(_Strict):
     brake_hysteresis_pct: float = Field(0.5, ge=0.0, le=10.0)
     gain_schedule_tau_s: float = Field(
         0.0, ge=0.0, le=5.0,
-        description="run time: first-order filter on the pedal gain b that schedules the LPV matrices, s (0 = none); "
-                    "the throttle and brake gains differ 2-3x, and unfiltered the matrices jump when the pedal changes "
-                    "side")
+        description="run time: the pedal gain b that schedules the LPV matrices follows a rise at once and a fall "
+                    "through a first-order lag of this time constant, s (0 = no lag); the throttle and brake gains "
+                    "differ 2-3x, and unfiltered the matrices jump when the pedal changes side")
 
     @model_validator(mode="after")
     def _range(self):

@@ -164,7 +164,7 @@ def runtime_controller(result: DesignResult, tables: GainTables, *, ulm: UlmRunt
         ``u_nomref(profile) -> (n,)`` nominal reference pedal (%) at the controller rate;
         None when the controller uses no u_nomref.
     gain_tau : float
-        Time constant of the filter on the pedal gain b that schedules the LPV matrices, s (0: none).
+        Lag on falls of the pedal gain b that schedules the LPV matrices, s (rises at once; 0: none).
 
     Raises
     ------

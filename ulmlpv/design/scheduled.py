@@ -27,8 +27,8 @@ Fliess-Join iP/iPI) is the same law with different data::
   (throttle gain above +band, brake gain below -band, else the last mode) and
   looked up in gain tables (secant F/u or slope dF/du, as configured) at
   (max(|u_prev|, u_floor), v_m); P_d = v_m. Both clipped to the box. Only
-  measured signals are used. The LPV matrices may read b through a first-order filter
-  (``gain_tau``, :func:`lpv_schedule`) so that they do not jump when the pedal changes side.
+  measured signals are used. The LPV matrices may read b with its falls through a first-order
+  lag (``gain_tau``, :func:`lpv_schedule`) so that they do not jump when the pedal changes side.
 * anti-windup: while the command saturates in the direction the error pushes,
   the LPV state is held (conditional integration). The ULM filter sees the
   applied (saturated) pedal, so it cannot wind up.
@@ -196,13 +196,16 @@ def scheduling_point(cstate, p, u_prev, v_m):
 
 @njit(cache=True)
 def lpv_schedule(cstate, p, rho):
-    """The scheduling point of the LPV matrices: rho with its gain b through a first-order filter.
+    """The scheduling point of the LPV matrices: rho with its gain b following rises at once, falls through a lag.
 
-    ``b_f[k] = b_f[k-1] + c (b[k] - b_f[k-1])``, c = 1 - exp(-h / tau_b) (``H_GAIN_SMOOTH``; c = 0
-    or 1: no filter), started at the first sample's b. Without it the matrices jump with b when
-    the pedal crosses between throttle and brake (the two gains differ by 2-3x); with the LPV
-    output far from zero (u_LPV cancelling a feedforward on a downhill grade) that jump is a
-    step of the command, which the coasting band turns into a throttle/brake limit cycle.
+    ``b_f[k] = b[k]`` if b[k] >= b_f[k-1], else ``b_f[k-1] + c (b[k] - b_f[k-1])``, c = 1 - exp(-h / tau_b)
+    (``H_GAIN_SMOOTH``; c = 0 or 1: no filter), started at the first sample's b. Without it the
+    matrices jump with b when the pedal crosses between throttle and brake (the two gains differ
+    by 2-3x); with the LPV output far from zero (u_LPV cancelling a feedforward on a downhill
+    grade) that jump is a step of the command, which the coasting band turns into a throttle/brake
+    limit cycle. A rise of b (a lower controller gain, the cautious side) is taken at once, so a
+    hard brake application is scheduled on the brake gain from its first sample; only the return
+    to a higher gain is gradual.
 
     Parameters
     ----------
@@ -224,7 +227,7 @@ def lpv_schedule(cstate, p, rho):
     if c <= 0.0 or c >= 1.0:
         return out
     bf = cstate[nx + S_B_LPV]
-    bf = rho[0] if bf <= 0.0 else bf + c * (rho[0] - bf)
+    bf = rho[0] if (bf <= 0.0 or rho[0] >= bf) else bf + c * (rho[0] - bf)
     cstate[nx + S_B_LPV] = bf
     out[0] = bf
     return out
@@ -425,8 +428,8 @@ def pack_params(
         The ULM's acceleration: "raw" (a_m as measured), "filtered" (a_m through G) or
         "estimated" (G_f on the measured speed).
     gain_tau : float
-        Time constant of the first-order filter on the gain b that schedules the LPV matrices, s
-        (0: unfiltered; :func:`lpv_schedule`). The ULM's alpha follows the unfiltered b.
+        Time constant of the lag on falls of the gain b that schedules the LPV matrices, s (rises
+        are taken at once; 0: unfiltered; :func:`lpv_schedule`). The ULM's alpha follows the unfiltered b.
 
     Raises
     ------
