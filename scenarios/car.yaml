@@ -19,6 +19,13 @@ ulm:
   # dropped it into the brake (bmw_m8, seed 99: 20 such upshifts against 4).
   shift_hold_s: 0.0
   shift_release_s: 0.3
+design:
+  # The LPV matrices (every LPV controller alike) take a rise of the scheduled pedal gain b at
+  # once and a fall through a 1 s lag: unfiltered they jump 2-3x when the pedal changes side,
+  # and with u_LPV cancelling the flat-road feedforward on a -5 % grade that jump made LPV+FF's
+  # 3 Hz throttle/brake cycle (seed 99: 8 of 10 sedan runs oscillating -> 0; the baselines' flat
+  # MAE rises 4-10 %, README).
+  gain_schedule_tau_s: 1.0
 simulation:
   actuation:
     enabled: true
