@@ -62,3 +62,13 @@ def test_cache_verify_cli_reports_truncated_entry(cli, tmp_path):
 def test_usage_error_exit_code(cli):
     res = cli("synth")
     assert res.returncode == 2 and "Traceback" not in res.stderr
+
+
+def test_tune_alpha_filter_grid_reaches_the_scenario_and_is_checked(cli, paper_yaml, tmp_path):
+    """--filter-grid sets tune_alpha.filter_grid with the grid method; a T_i below h and a filter without
+    T_i are clear errors before any synthesis."""
+    res = cli("tune-alpha", paper_yaml, "--filter-grid", "0.1,0.001", "--results-dir", tmp_path, "--quiet")
+    assert res.returncode == 2 and "T_i = 0.001 s is below the controller sample time" in res.stderr
+    res = cli("tune-alpha", paper_yaml, "--filter-grid", "0.1", "--method", "bounded", "--set", "ulm.filter.kind=delay",
+              "--results-dir", tmp_path, "--quiet")
+    assert res.returncode == 2 and "has none" in res.stderr and "Traceback" not in res.stderr
