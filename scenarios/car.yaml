@@ -26,6 +26,11 @@ design:
   # 3 Hz throttle/brake cycle (seed 99: 8 of 10 sedan runs oscillating -> 0; the baselines' flat
   # MAE rises 4-10 %, README).
   gain_schedule_tau_s: 1.0
+synthesis:
+  # The README's drivability figures (and those of grid.yaml, which extends this file) were
+  # measured with the synthesis default before 2026-12-15; "no_refinement" (today's default) is
+  # about 1.3-2x faster, gamma within 0.04 %, a different verified realisation.
+  solver_preset: exact
 simulation:
   actuation:
     enabled: true
