@@ -57,18 +57,26 @@ def test_d22_nonzero_loop_transformation():
 
 # Benchmarks on which the controller poles ran off (7.6e6-1.7e10 rad/s at 0.3 % back-off)
 # while the coupling margin was a fixed weight in the conditioning objective.
+# SP Example 2.11 (mixed sensitivity, D21 = 1) goes by the full-information route by
+# default, which has no coupling; ``full_information=False`` keeps the general route's
+# coupling margin under test on it.
 @pytest.mark.parametrize("name", ["SGC97_Example7_Hinf", "SLICOT_SB10FD_example",
                                   "SP_Example2_11"])
 @pytest.mark.parametrize("backoff", [None, BACKOFF])
-def test_controller_is_well_conditioned_near_the_optimum(name, backoff):
+@pytest.mark.parametrize("full_information", [True, False])
+def test_controller_is_well_conditioned_near_the_optimum(name, backoff, full_information):
     d = load(name)
     P = to_ss(d)
     nmeas, ncon = np.shape(d["C2"])[0], np.shape(d["B2"])[1]
     kw = {} if backoff is None else {"gamma_backoff": backoff}
-    K, CL, gamma, info = hinfsyn(P, nmeas, ncon, **kw)
+    K, CL, gamma, info = hinfsyn(P, nmeas, ncon, full_information=full_information, **kw)
     assert info["verified"] and info["step"] == "backoff"
-    assert info["verification"]["margin"]["c_req"] > 1.0
-    # measured 23 / 4.6e3 / 1.6e3 rad/s (0.3 %) and 23 / 7.0e3 / 4.5e2 (default 1 %)
+    fi_used = info.get("full_information", {}).get("used", False)
+    assert fi_used == (full_information and name == "SP_Example2_11")
+    if not fi_used:
+        assert info["verification"]["margin"]["c_req"] > 1.0
+    # measured 23 / 4.6e3 / 1.6e3 rad/s (0.3 %) and 23 / 7.0e3 / 4.5e2 (default 1 %) on the
+    # general route; 371 rad/s on the full-information route (SP, 0.3 %)
     assert np.max(np.abs(np.linalg.eigvals(K.A))) < 2e4
     gains = max(np.max(np.abs(K.B)), np.max(np.abs(K.C)), np.max(np.abs(K.D)))
     assert gains < 1e4

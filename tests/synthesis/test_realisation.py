@@ -44,7 +44,7 @@ def robust_examples():
     s = tf([1, 0], 1)
     g = 200 / (10 * s + 1) / (0.05 * s + 1) ** 2
     out = {"robust_siso_1": (augw(ss(g), ss((s / 1.5 + 10) / (s + 1e-3)), ss(tf(1, 1))), 1, 1)}
-    # design 2 (squared, near-integrating w_S) is the known failure: see KNOWN below
+    # design 2: squared, near-integrating w_S (DC gain 1e8)
     out["robust_siso_2"] = (augw(ss(g), ss((s / 1.5 ** 0.5 + 10) ** 2 / (s + 1e-3) ** 2),
                                  ss(tf(1, 1))), 1, 1)
     den = [0.2, 1.2, 1]
@@ -55,10 +55,10 @@ def robust_examples():
     return out
 
 
-KNOWN = {"robust_siso_2": "squared near-integrating weight (DC gain 1e8): the projected LMIs "
-                          "are reported infeasible at 1.003 x the Riccati optimum even with "
-                          "eps = 0; the cross-check flags it (GammaGapWarning) or the chain "
-                          "raises"}
+#: Cases expected to fail (strict xfail), with why; none at present. robust_siso_2 (squared
+#: near-integrating weight) was one until the full-information route
+#: (ulmlpv.synthesis.full_information): its projected LMIs need eig(X Y) >= 2.5e16.
+KNOWN: dict[str, str] = {}
 
 
 def _plant(name):

@@ -80,6 +80,7 @@ from ulmlpv.synthesis.chain import (
     solve_step,
 )
 from ulmlpv.synthesis.formulation import DEFAULT_CTRL_WEIGHT, DEFAULT_EPS, PoleRegion, full_problem, projected_problem
+from ulmlpv.synthesis.full_information import applicable, synthesise_full_information
 from ulmlpv.synthesis.lmi import LMIProblem
 from ulmlpv.synthesis.plant import BLOCKS, ControllerMatrices, Plant
 from ulmlpv.synthesis.reconstruct import balance_controllers, d22_transform, reconstruct, split_mn
@@ -192,6 +193,13 @@ class SynthesisOptions:
         Seconds after which the SB10AD subprocess is abandoned.
     gap_rtol : float
         One plant, no pole region: warn when ``gamma_opt > (1 + gap_rtol) * gamma_riccati``.
+    full_information : bool
+        One plant without a pole region whose measurement recovers the disturbance
+        (``D21`` invertible, ``A - B1 D21^-1 C2`` Hurwitz, e.g. mixed sensitivity with a
+        stable G): solve the full-information LMI and use the estimator-based controller
+        (:mod:`ulmlpv.synthesis.full_information`) first; the general route runs when it
+        does not apply or does not verify (``info["full_information"]`` says which).
+        Off here, so the polytopic entry point is unchanged; ``hinfsyn`` turns it on.
     """
 
     gamma_backoff: float = 1.003
@@ -220,6 +228,7 @@ class SynthesisOptions:
     cross_check: bool | None = None
     cross_check_timeout: float = riccati.DEFAULT_TIMEOUT
     gap_rtol: float = 0.01
+    full_information: bool = False
 
     @classmethod
     def from_kwargs(cls, kw: dict[str, Any]) -> SynthesisOptions:
@@ -389,9 +398,15 @@ class _Run:
 
 def _synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | None,
                 ric_job: riccati.RiccatiJob | None) -> dict[str, Any]:
-    """:func:`synthesise` after the input checks, with the SB10AD job running (stages 1-6)."""
+    """:func:`synthesise` after the input checks, with the SB10AD job running (stages 1-6;
+    first the full-information route when ``opts.full_information`` and it applies)."""
     t_start = time.perf_counter()
+    fi = _full_information_route(plants, opts, ric_job, t_start)
+    if fi is not None and fi.get("info", {}).get("verified"):
+        return fi
     run = _Run(plants, opts)
+    if fi is not None:
+        run.info["full_information"] = fi["summary"]
     D22 = plants[0].D22.copy()
     P0, sc, Ps = scale_plants(plants, opts, run.timings)
     run.info.update({"n_vertices": len(plants),
@@ -408,6 +423,39 @@ def _synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | N
     run.info["coordinates_cond"] = float(np.linalg.cond(Tcoord)) if Tcoord.size else 1.0
     result = conclude_chain(result, attempts, run.info, run.timings, t_start, opts,
                             "controller chain", stacklevel=3)
+    if ric_job is not None:
+        _cross_check(riccati.collect(ric_job), run.info, opts, run.region)
+    result["info"] = run.info
+    return result
+
+
+def _full_information_route(plants: list[Plant], opts: SynthesisOptions,
+                            ric_job: riccati.RiccatiJob | None, t_start: float
+                            ) -> dict[str, Any] | None:
+    """The full-information route (:mod:`ulmlpv.synthesis.full_information`) when enabled
+    and applicable: the verified result (``info["full_information"]["used"]``), or a dict
+    with only ``summary`` (why it did not apply or did not verify), or None when disabled."""
+    if not opts.full_information or len(plants) != 1 or opts.region.active:
+        return None
+    ok, why = applicable(plants[0])
+    summary: dict[str, Any] = {"applicable": ok, "used": False}
+    if not ok:
+        summary["reason"] = why
+        return {"summary": summary}
+    run = _Run(plants, opts)
+    run.info["n_vertices"] = 1
+    run.info["dims"] = dict(zip(("n", "nw", "nu", "nz", "ny"), plants[0].dims))
+    result, attempts = synthesise_full_information(plants[0], opts, run.timings, run.info)
+    if result is None or not result["verified"]:
+        summary["reason"] = run.info.get("full_information_failed") or "; ".join(
+            f"{a['step']}: {a.get('failed', 'not verified')}" for a in attempts)
+        summary["solves"] = run.info.get("solves", [])
+        return {"summary": summary}
+    summary["used"] = True
+    run.info["full_information"] = summary
+    quiet = SynthesisOptions.from_kwargs({**opts.__dict__, "raise_on_failure": False})
+    result = conclude_chain(result, attempts, run.info, run.timings, t_start, quiet,
+                            "full-information chain", stacklevel=4)
     if ric_job is not None:
         _cross_check(riccati.collect(ric_job), run.info, opts, run.region)
     result["info"] = run.info

@@ -23,7 +23,8 @@ class HinfInfo(dict):
     and measurement transformations and of the X and Y Riccati solutions. The LMI route
     has no Riccati equations; its analogues are the reciprocal condition numbers of the
     factors M, N of ``I - X Y`` (the controller's state transformation) and of the
-    Lyapunov pair X, Y. ``np.asarray(info)`` (and so ``np.testing.assert_allclose``, or
+    Lyapunov pair X, Y (on the full-information route: 1, 1 and twice the reciprocal
+    condition number of its one Lyapunov matrix). ``np.asarray(info)`` (and so ``np.testing.assert_allclose``, or
     ``mixsyn``'s ``info[1]``) gives ``info["rcond"]``; everything else is the dict.
     """
 
@@ -46,7 +47,9 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
         Number of control inputs (last inputs of P).
     **options
         See :class:`ulmlpv.synthesis.core.SynthesisOptions` (``gamma_backoff``,
-        ``alpha_min``, ``r_max``, ``zeta_min``, ``lyap_bound``, ``tolerances``, ...).
+        ``alpha_min``, ``r_max``, ``zeta_min``, ``lyap_bound``, ``tolerances``, ...);
+        ``full_information`` defaults to True here (a plant whose measurement recovers
+        the disturbance is solved by :mod:`ulmlpv.synthesis.full_information` first).
 
     Returns
     -------
@@ -74,7 +77,7 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     VerificationError
         No controller of the fallback chain passed the a-posteriori checks.
     """
-    opts = SynthesisOptions.from_kwargs(options)
+    opts = SynthesisOptions.from_kwargs({"full_information": True, **options})
     plant = partition(P, nmeas, ncon)
     res = synthesise([plant], opts)
     K = res["controllers"][0]
@@ -85,6 +88,8 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     info["closed_loop_norm"] = info["verification"]["vertices"][0].get("norm", np.inf)
     c = info["verification"].get("conditioning", {})
     # M and N come from the balanced split of I - X Y: cond(N) = cond(M)
-    info["rcond"] = np.array([1.0 / c.get(k, np.inf) for k in ("cond_M", "cond_M", "cond_X",
-                                                                "cond_Y")])
+    # the full-information route has one Lyapunov matrix and no I - X Y to factor (its
+    # controller state is the plant-state estimate: cond_M is 1)
+    keys = ("cond_M", "cond_M", "cond_X", "cond_Y" if "cond_Y" in c else "cond_X")
+    info["rcond"] = np.array([1.0 / c.get(k, np.inf) for k in keys])
     return K.to_statespace(), CL, float(res["gamma"]), info
