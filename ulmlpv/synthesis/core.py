@@ -80,6 +80,8 @@ from ulmlpv.synthesis.chain import (
     solve_step,
 )
 from ulmlpv.synthesis.formulation import DEFAULT_CTRL_WEIGHT, DEFAULT_EPS, PoleRegion, full_problem, projected_problem
+from ulmlpv.synthesis.frequency import auto_frequency, time_scale
+from ulmlpv.synthesis.frequency import unscale_controller as unscale_frequency
 from ulmlpv.synthesis.full_information import applicable, synthesise_full_information
 from ulmlpv.synthesis.lmi import LMIProblem
 from ulmlpv.synthesis.plant import BLOCKS, ControllerMatrices, Plant
@@ -200,6 +202,12 @@ class SynthesisOptions:
         (:mod:`ulmlpv.synthesis.full_information`) first; the general route runs when it
         does not apply or does not verify (``info["full_information"]`` says which).
         Off here, so the polytopic entry point is unchanged; ``hinfsyn`` turns it on.
+    frequency_scaling : {None, "auto"} or float
+        Solve for ``P(w0 s)`` and return ``K(s) = K_s(s / w0)``, verified on the original
+        plants (:mod:`ulmlpv.synthesis.frequency`): a float is ``w0`` (rad/s), ``"auto"``
+        picks it from the fastest pole (1, i.e. nothing, unless that is beyond ~8e3
+        rad/s). Not with a pole region. None (off) here, so the polytopic entry point is
+        unchanged unless asked; ``hinfsyn`` uses ``"auto"``.
     """
 
     gamma_backoff: float = 1.003
@@ -229,6 +237,7 @@ class SynthesisOptions:
     cross_check_timeout: float = riccati.DEFAULT_TIMEOUT
     gap_rtol: float = 0.01
     full_information: bool = False
+    frequency_scaling: str | float | None = None
 
     @classmethod
     def from_kwargs(cls, kw: dict[str, Any]) -> SynthesisOptions:
@@ -243,7 +252,8 @@ class SynthesisOptions:
         ------
         UsageError
             An unknown option name, back-offs not ordered ``1 <= gamma_backoff <=
-            larger_backoff``, or an unknown stage in ``stage_tolerances``.
+            larger_backoff``, an unknown stage in ``stage_tolerances`` or a bad
+            ``frequency_scaling``.
         """
         known = set(cls.__dataclass_fields__)
         bad = sorted(set(kw) - known)
@@ -253,6 +263,10 @@ class SynthesisOptions:
         o = cls(**kw)
         if o.gamma_backoff < 1.0 or o.larger_backoff < o.gamma_backoff:
             raise UsageError("need 1 <= gamma_backoff <= larger_backoff")
+        fs = o.frequency_scaling
+        if not (fs is None or fs == "auto" or (isinstance(fs, (int, float)) and fs > 0)):
+            raise UsageError(f"frequency_scaling must be None, 'auto' or a positive "
+                             f"frequency, got {fs!r}")
         stages = sorted(set(o.stage_tolerances) - set(STAGE_KEYS))
         if stages:
             raise UsageError(f"unknown stage(s) in stage_tolerances: {', '.join(stages)}",
@@ -371,14 +385,92 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | No
     check_common(plants)
     on = opts.cross_check if opts.cross_check is not None else len(plants) == 1
     job = riccati.start(plants, timeout=opts.cross_check_timeout) if on else None
+    w0 = _frequency(plants, opts)
     try:
-        return _synthesise(plants, opts, grid, job)
+        if w0 == 1.0:
+            return _synthesise(plants, opts, grid, job)
+        if opts.frequency_scaling != "auto":
+            return _synthesise_time_scaled(plants, w0, opts, grid, job)
+        return _lower_of(plants, w0, opts, grid, job)
     except (InfeasibleError, VerificationError) as exc:
         if job is not None:  # the independent optimum belongs beside the failure
             exc.details["riccati"] = riccati.collect(job)
         raise
     finally:
         riccati.cancel(job)  # never leave the subprocess behind
+
+
+def _frequency(plants: list[Plant], opts: SynthesisOptions) -> float:
+    """``w0`` of ``opts.frequency_scaling`` (1.0: none; always 1.0 with a pole region)."""
+    fs = opts.frequency_scaling
+    if fs is None or opts.region.active:
+        return 1.0
+    return auto_frequency(plants) if fs == "auto" else float(fs)
+
+
+def _lower_of(plants: list[Plant], w0: float, opts: SynthesisOptions, grid: GridCheck | None,
+              ric_job: riccati.RiccatiJob | None) -> dict[str, Any]:
+    """Both the given time unit and ``P(w0 s)``; the lower verified gamma wins.
+
+    On the spinning-disk vertices neither won everywhere (``w0 = 256``: 0.743 / 0.819 /
+    0.807 / 0.857 against 0.784 / failed / 0.777 / 0.825 in the given unit). Each
+    candidate's gamma or error goes to ``info["frequency_scaling"]["candidates"]``.
+    """
+    results: list[tuple[dict[str, Any], list[warnings.WarningMessage]]] = []
+    cands: dict[str, Any] = {}
+    errors: list[Exception] = []
+    for w in (1.0, w0):
+        with warnings.catch_warnings(record=True) as caught:  # only the winner's are shown
+            warnings.simplefilter("always")
+            try:
+                res = _synthesise(plants, opts, grid, ric_job) if w == 1.0 else \
+                    _synthesise_time_scaled(plants, w, opts, grid, ric_job)
+            except (InfeasibleError, VerificationError) as exc:
+                cands[f"{w:g}"] = f"{type(exc).__name__}: {exc}"[:300]
+                errors.append(exc)
+                continue
+        cands[f"{w:g}"] = float(res["gamma"]) if res["info"]["verified"] else "not verified"
+        results.append((res, caught))
+    if not results:
+        raise errors[-1]
+    best, caught = min(results, key=lambda r: (not r[0]["info"]["verified"], r[0]["gamma"]))
+    for m in caught:
+        warnings.warn_explicit(m.message, m.category, m.filename, m.lineno)
+    best["info"].setdefault("frequency_scaling", {"w0": 1.0})["candidates"] = cands
+    return best
+
+
+def _synthesise_time_scaled(plants: list[Plant], w0: float, opts: SynthesisOptions,
+                            grid: GridCheck | None, ric_job: riccati.RiccatiJob | None
+                            ) -> dict[str, Any]:
+    """:func:`_synthesise` on ``P(w0 s)``; the controllers mapped back to ``K_s(s / w0)``
+    and verified again on the original plants (``info["frequency_scaling"]``)."""
+    scaled = [time_scale(p, w0) for p in plants]
+    grid_s: GridCheck | None = None
+    if grid is not None:
+        outer = grid
+
+        def grid_mapped(Ks: list[ControllerMatrices], tf: Callable[[ControllerMatrices],
+                        ControllerMatrices], gamma: float) -> dict[str, Any]:
+            return outer([unscale_frequency(k, w0) for k in Ks], tf, gamma)
+
+        grid_s = grid_mapped
+    res = _synthesise(scaled, opts, grid_s, ric_job)
+    res["controllers"] = [unscale_frequency(k, w0) for k in res["controllers"]]
+    res["controllers0"] = [unscale_frequency(k, w0) for k in res["controllers0"]]
+    info = res["info"]
+    checks = [check_closed_loop(P, K, res["gamma"], rtol=opts.verify_rtol)
+              for P, K in zip(plants, res["controllers"])]
+    info["frequency_scaling"] = {"w0": w0, "scaled_vertices": info["verification"]["vertices"]}
+    info["verification"]["vertices"] = checks
+    if info["verified"] and not all(c["ok"] for c in checks):
+        info["verified"] = False
+        if opts.raise_on_failure:
+            raise VerificationError(f"the controller of the frequency-scaled plant (w0 = "
+                                    f"{w0:g} rad/s) verified there but not on the original "
+                                    f"plant ({_diagnose({'vertices': checks})})",
+                                    details={"info": info})
+    return res
 
 
 @dataclass
@@ -628,6 +720,12 @@ def _cross_check(ric: dict[str, Any], info: dict[str, Any], opts: SynthesisOptio
     info["gamma_lower_bound"] = lb
     info["gamma_opt_vs_lower_bound"] = info["gamma_opt"] / lb
     info["gamma_vs_lower_bound"] = info["gamma"] / lb
+    if info.get("verified") and info["gamma"] < lb:
+        # a verified closed loop below SB10AD's figure: that figure is not the optimum
+        # (SB10AD reports 134 on every spinning-disk vertex, controllers verify at 0.74-0.83)
+        ric["inconsistent"] = (f"SB10AD's {lb:.6g} is above the verified closed-loop level "
+                               f"{info['gamma']:.6g}: it is not the optimum of this plant")
+        return
     exact = info["n_vertices"] == 1 and not region.active
     if exact and info["gamma_opt"] > (1.0 + opts.gap_rtol) * lb and \
             info["gamma_opt"] > opts.gamma_atol:

@@ -49,7 +49,8 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
         See :class:`ulmlpv.synthesis.core.SynthesisOptions` (``gamma_backoff``,
         ``alpha_min``, ``r_max``, ``zeta_min``, ``lyap_bound``, ``tolerances``, ...);
         ``full_information`` defaults to True here (a plant whose measurement recovers
-        the disturbance is solved by :mod:`ulmlpv.synthesis.full_information` first).
+        the disturbance is solved by :mod:`ulmlpv.synthesis.full_information` first) and
+        ``frequency_scaling`` to ``"auto"`` (:mod:`ulmlpv.synthesis.frequency`).
 
     Returns
     -------
@@ -77,7 +78,8 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     VerificationError
         No controller of the fallback chain passed the a-posteriori checks.
     """
-    opts = SynthesisOptions.from_kwargs({"full_information": True, **options})
+    opts = SynthesisOptions.from_kwargs({"full_information": True,
+                                         "frequency_scaling": "auto", **options})
     plant = partition(P, nmeas, ncon)
     res = synthesise([plant], opts)
     K = res["controllers"][0]

@@ -76,6 +76,7 @@ class RiccatiJob:
     timeout: float
     reason: str = ""
     timer: threading.Timer | None = None
+    result: dict | None = None
 
 
 def _payload(plants: list[Plant], gtol: float) -> str:
@@ -142,6 +143,14 @@ def collect(job: RiccatiJob) -> dict:
         (largest vertex optimum SB10AD found, or None), ``seconds``, and ``reason`` when there is
         no result (not installed, timed out, failed).
     """
+    if job.result is not None:  # collected before (two candidate syntheses share one job)
+        return job.result
+    job.result = out = _collect(job)
+    return out
+
+
+def _collect(job: RiccatiJob) -> dict:
+    """:func:`collect` without the cache."""
     out: dict[str, Any] = {"gammas": [], "lower_bound": None}
     if job.proc is None:
         out["reason"] = job.reason
