@@ -13,7 +13,7 @@ import scipy.linalg as sla
 from conftest import load, to_ss
 
 from ulmlpv.synthesis import hinfsyn
-from ulmlpv.synthesis.full_information import applicable, observer_controller
+from ulmlpv.synthesis.full_information import applicable, law, observer_controller
 from ulmlpv.synthesis.plant import Plant, partition
 from ulmlpv.synthesis.verify import closed_loop_matrices
 
@@ -53,7 +53,7 @@ def test_observer_controller_gives_the_full_information_loop():
     W = rng.standard_normal((nu, n))
     L = rng.standard_normal((nu, nw))
     F = W @ np.linalg.inv(X)
-    K = observer_controller(P, X, W, L)
+    K = observer_controller(P, law(X, W), L)
     Acl, Bcl, Ccl, Dcl = closed_loop_matrices(P, K)
     Afi, Bfi = P.A + P.B2 @ F, P.B1 + P.B2 @ L
     Cfi, Dfi = P.C1 + P.D12 @ F, P.D11 + P.D12 @ L

@@ -59,7 +59,7 @@ from ulmlpv.synthesis.plant import ControllerMatrices, Plant
 from ulmlpv.synthesis.reconstruct import balance_controllers, d22_transform
 from ulmlpv.synthesis.verify import check_closed_loop
 
-__all__ = ["applicable", "fi_problem", "observer_controller", "normalising_transform",
+__all__ = ["applicable", "fi_problem", "observer_controller", "law", "normalising_transform",
            "synthesise_full_information", "D21_MAX_COND", "HURWITZ_RTOL", "X_FLOOR_RTOL",
            "CONDITIONING_CTRL_WEIGHT", "FI_MIN_GAIN", "FI_DISK_FACTORS"]
 
@@ -204,31 +204,52 @@ def fi_problem(P: Plant, eps: float, gamma_fixed: float | None = None,
     return prob
 
 
-def observer_controller(P: Plant, X: FloatArray, W: FloatArray, L: FloatArray
-                        ) -> ControllerMatrices:
-    """The estimator-based controller of the law ``u = W X^-1 xh + L wh`` (module doc).
+def observer_controller(P: Plant, F: FloatArray, L: FloatArray) -> ControllerMatrices:
+    """The estimator-based controller of the law ``u = F xh + L wh`` (module doc).
+
+    Build it from the plant in coordinates as close to the original as possible (the
+    pipeline uses the diagonally scaled one, exact in floating point): the estimator's
+    cancellation of the error modes is then exact to the rounding of the data. Built in the
+    normalised coordinates of the solve (a non-diagonal similarity), the rounding of that
+    similarity moved the closed-loop DC gain of a squared near-integrating weight
+    (random mixed-sensitivity seed 1: 5.024 against the law's 4.987, 0.7 %).
 
     Parameters
     ----------
     P : Plant
-        The plant the LMI was solved for (D22 = 0; restore D22 afterwards).
-    X : ndarray, shape (n, n)
-        Lyapunov matrix of the full-information LMI.
-    W : ndarray, shape (nu, n)
-        ``F X``.
+        The plant (D22 = 0; restore D22 afterwards), in the coordinates of ``F``.
+    F : ndarray, shape (nu, n)
+        State feedback of the law (``W X^-1`` of :func:`fi_problem`).
     L : ndarray, shape (nu, nw)
         Disturbance feedthrough of the law.
 
     Raises
     ------
     numpy.linalg.LinAlgError
-        X or D21 singular.
+        D21 singular.
     """
-    F = np.linalg.solve(0.5 * (X + X.T), W.T).T
     Di = np.linalg.inv(P.D21)
     DiC = Di @ P.C2
     Ck = F - L @ DiC
     return ControllerMatrices(P.A - P.B1 @ DiC + P.B2 @ Ck, (P.B1 + P.B2 @ L) @ Di, Ck, L @ Di)
+
+
+def law(X: FloatArray, W: FloatArray) -> FloatArray:
+    """``F = W X^-1`` from the variables of :func:`fi_problem`.
+
+    Parameters
+    ----------
+    X : ndarray, shape (n, n)
+        Lyapunov matrix (symmetrised here).
+    W : ndarray, shape (nu, n)
+        ``F X``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        X singular.
+    """
+    return np.linalg.solve(0.5 * (X + X.T), W.T).T
 
 
 def normalising_transform(X: FloatArray) -> FloatArray | None:
@@ -253,27 +274,37 @@ def normalising_transform(X: FloatArray) -> FloatArray | None:
     return V * np.sqrt(np.maximum(w, w[-1] * X_FLOOR_RTOL))[None, :]
 
 
-def _conditioning_steps(g_opt: float, opts: Any, g_floor: float) -> list[Step]:
-    """The back-off steps of :func:`ulmlpv.synthesis.chain.fallback_steps`, then one
+def _conditioning_steps(g_opt: float, opts: Any, g_floor: float,
+                        disks: list[float | None]) -> list[Step]:
+    """The back-off steps of :func:`ulmlpv.synthesis.chain.fallback_steps`, each tried with
+    every disk of ``disks`` in turn (same step name, ``r_max`` in its keywords), then one
     unbounded gamma minimisation (``"optimal"``); the bounded-Lyapunov step has no
-    counterpart here."""
-    steps = [s for s in fallback_steps(g_opt, opts, g_floor)
-             if s[1]["objective"] == "conditioning"]
-    return steps + [("optimal", {"objective": "gamma"})]
+    counterpart here.
+
+    A disk is a separate step, not a retry inside one, because a solve can end
+    ``AlmostSolved`` with LMIs that check out to 3e-12 and a closed loop 0.4 % above its
+    gamma (random mixed-sensitivity seed 1, disk 1e3): another disk at the same back-off
+    can verify where the next back-off would cost 1 %.
+    """
+    steps = [(name, {**kw, "r_max": r}) for name, kw in fallback_steps(g_opt, opts, g_floor)
+             if kw["objective"] == "conditioning" for r in disks]
+    return steps + [("optimal", {"objective": "gamma", "r_max": None})]
 
 
 def _refine(P: Plant, X: FloatArray, g: float, opts: Any, timings: dict[str, float],
-            info: dict[str, Any]) -> tuple[Plant, float, float]:
+            info: dict[str, Any]) -> tuple[Plant, FloatArray, float, float]:
     """Re-solve gamma in the coordinates where the last gamma-optimal X is I
     (:func:`normalising_transform`) until a pass gains less than :data:`FI_MIN_GAIN`; a
     pass whose gamma is higher or whose LMIs do not check out is not kept.
 
-    Returns the plant in the coordinates where the last kept X is I (floored), the lowest
-    gamma and the floor of the back-off solves: half the smallest eigenvalue of that X in
+    Returns the plant in the coordinates where the last kept X is I (floored), the
+    transformation to them (``x = T x_new`` from the plant given), the lowest gamma and the
+    floor of the back-off solves: half the smallest eigenvalue of that X in
     those coordinates, so that X itself (feasible at any higher gamma) satisfies
     ``X >= x_floor I`` with room. ``X >= I`` instead was infeasible in the diagonally
     scaled coordinates (the LMI bounds X above in the directions z observes).
     """
+    Tc = np.eye(P.A.shape[0])
     for _ in range(max(1, opts.refine)):
         T = normalising_transform(X)
         if T is None:
@@ -288,15 +319,15 @@ def _refine(P: Plant, X: FloatArray, g: float, opts: Any, timings: dict[str, flo
         if not ok2 or g2 > g * (1 + REFINE_MIN_DECREASE):
             break
         gain = 1.0 - g2 / g
-        P, X, g = Pn, p2.values(r2.x)["Xfi"], min(g, g2)
+        P, X, g, Tc = Pn, p2.values(r2.x)["Xfi"], min(g, g2), Tc @ T
         if gain < FI_MIN_GAIN:
             break
     T = normalising_transform(X)
     if T is None:
-        return P, g, 1.0
+        return P, Tc, g, 1.0
     Ti = np.linalg.inv(T)
     floor = 0.5 * float(np.linalg.eigvalsh(Ti @ (0.5 * (X + X.T)) @ Ti.T)[0])
-    return similarity(P, T), g, floor if floor > 0 else opts.eps
+    return similarity(P, T), Tc @ T, g, floor if floor > 0 else opts.eps
 
 
 def synthesise_full_information(plant: Plant, opts: Any, timings: dict[str, float],
@@ -343,7 +374,8 @@ def synthesise_full_information(plant: Plant, opts: Any, timings: dict[str, floa
     v = prob.values(r.x)
     sc, Ps, g = scale_z(sc, P0, Ps, float(v["g"]), opts, info)
     # X of the first solve is in the units before the z scaling: only its shape is used
-    P, g, x_floor = _refine(Ps[0], v["Xfi"], g, opts, timings, info)
+    P, Tc, g, x_floor = _refine(Ps[0], v["Xfi"], g, opts, timings, info)
+    Tc_inv = np.linalg.inv(Tc)
     info["full_information_x_floor"] = x_floor
     info.update(gamma_projected=sc.unscale_gamma(g), gamma_opt=sc.unscale_gamma(g),
                 first_gamma_solve="full_information")
@@ -355,14 +387,11 @@ def synthesise_full_information(plant: Plant, opts: Any, timings: dict[str, floa
 
     def solve_one(name: str, kw: dict[str, Any], att: dict[str, Any]
                   ) -> tuple[LMIProblem, Any]:
-        for r in (disks + [None]) if kw["objective"] == "conditioning" else [None]:
-            build = partial(fi_problem, P, opts.eps, kw.get("gamma_fixed"), kw["objective"],
-                            x_floor, r)
-            p, res = solve_recorded(build, opts, timings, info, "controller",
-                                    f"controller:{name}", "full_information", r_max=r)
-            att.update(status=res.status, iterations=res.iterations, disk=r)
-            if res.x is not None:
-                break
+        build = partial(fi_problem, P, opts.eps, kw.get("gamma_fixed"), kw["objective"],
+                        x_floor, kw["r_max"])
+        p, res = solve_recorded(build, opts, timings, info, "controller",
+                                f"controller:{name}", "full_information", r_max=kw["r_max"])
+        att.update(status=res.status, iterations=res.iterations, disk=kw["r_max"])
         return p, res
 
     def evaluate(name: str, kw: dict[str, Any], p: LMIProblem, x: FloatArray,
@@ -373,7 +402,8 @@ def synthesise_full_information(plant: Plant, opts: Any, timings: dict[str, floa
         att["lmi"] = {k: lmi_info[k] for k in ("worst_rel_margin", "worst_lmi")}
         att["conditioning"] = {"cond_M": 1.0, "cond_X": float(np.linalg.cond(vals["Xfi"]))}
         try:
-            K = observer_controller(P, vals["Xfi"], vals["W"], vals["L"])
+            # the law back in the diagonally scaled coordinates (x_s = Tc x_n)
+            K = observer_controller(Ps[0], law(vals["Xfi"], vals["W"]) @ Tc_inv, vals["L"])
             K0 = balance_controllers([sc.unscale_controller(K)])[0]
             Kd = d22_transform(K0, D22)
         except (NumericalError, np.linalg.LinAlgError) as exc:
@@ -396,5 +426,5 @@ def synthesise_full_information(plant: Plant, opts: Any, timings: dict[str, floa
         lm = att.get("lmi", {})
         return f"LMI {lm.get('worst_lmi')} relative margin {lm.get('worst_rel_margin', 0):.3g}"
 
-    steps = _conditioning_steps(g, opts, opts.gamma_atol / sc.cz)
+    steps = _conditioning_steps(g, opts, opts.gamma_atol / sc.cz, disks + [None])
     return run_chain(steps, solve_one, evaluate, diagnose, sc.unscale_gamma(g), opts)
