@@ -161,7 +161,8 @@ def _collect(job: RiccatiJob) -> dict:
         stdout, stderr = job.proc.communicate(timeout=left)
     except subprocess.TimeoutExpired:
         job.proc.kill()
-        job.proc.communicate()
+        # what it wrote before the kill; if it had just finished, its answer stands
+        stdout, stderr = job.proc.communicate()
     if job.timer is not None:
         job.timer.cancel()
     out["seconds"] = time.perf_counter() - job.t_start
