@@ -160,3 +160,20 @@ def test_polytopes_skip_the_cross_check_by_default():
     V = [to_ss(load("BenMX07_Ex6_2"))] * 2
     r = hinfsyn_polytopic(V, 1, 1, grid_points=0)
     assert "riccati" not in r.info
+
+
+def test_riccati_collected_after_its_timeout_reads_the_answer():
+    """Collected after the timeout, a job that had finished: communicate() with no time left
+    timed out on the unread pipes, and the answer was lost to an UnboundLocalError (seen under
+    load on a random plant). Either the answer or 'timed out' comes back, never an error."""
+    import time
+
+    import ulmlpv.synthesis.riccati as ric
+    from ulmlpv.synthesis.plant import partition
+
+    P = partition(to_ss(load("SP_Example2_11")), 1, 1)
+    job = ric.start([P], timeout=8.0)
+    time.sleep(9.0)
+    out = ric.collect(job)
+    assert out["lower_bound"] is not None or "timed out" in out.get("reason", "")
+    assert ric.collect(job) is out  # cached: a second candidate reads the same result
