@@ -249,7 +249,7 @@ def law(X: FloatArray, W: FloatArray) -> FloatArray:
     numpy.linalg.LinAlgError
         X singular.
     """
-    return np.linalg.solve(0.5 * (X + X.T), W.T).T
+    return np.asarray(np.linalg.solve(0.5 * (X + X.T), W.T).T, dtype=np.float64)
 
 
 def normalising_transform(X: FloatArray) -> FloatArray | None:
