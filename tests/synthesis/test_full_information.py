@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from conftest import load, to_ss
+from conftest import load, slycot_gamma, to_ss
 
 from ulmlpv.synthesis import hinfsyn
 from ulmlpv.synthesis.full_information import applicable, law, observer_controller
@@ -18,7 +18,7 @@ from ulmlpv.synthesis.plant import Plant, partition
 from ulmlpv.synthesis.verify import closed_loop_matrices
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_realisation import RIC, robust_examples  # noqa: E402
+from test_realisation import RIC, robust_examples, transform  # noqa: E402
 
 
 def _siso2():
@@ -116,3 +116,38 @@ def test_why_the_projected_lmis_fail_on_design_2(factor):
     Xmin_half = np.real(sla.sqrtm(g * np.linalg.inv(Xinf)))
     lam = np.max(np.linalg.eigvalsh(Xmin_half @ Ymin @ Xmin_half))
     assert lam > 1e16  # measured 2.5e16-2.7e16; double precision resolves ~4.5e15
+
+
+def _mixsens(seed):
+    """``augw(G, W_S, 1)`` with a random stable G and a squared near-integrating W_S (the
+    family of benchmarks/bench_random_plants.py, same draws for the same seed)."""
+    import control
+    from control import augw, ss, tf
+
+    rng = np.random.default_rng(20261214 + seed)
+    s = tf([1, 0], 1)
+    g = tf(1, 1)
+    for _ in range(int(rng.integers(1, 4))):
+        g = g / (rng.uniform(0.05, 10.0) * s + 1)
+    g = float(10.0 ** rng.uniform(0, 2.5)) * g
+    M, wb, a = rng.uniform(1.2, 2.0), 10.0 ** rng.uniform(-1, 1), 10.0 ** rng.uniform(-4, -2)
+    ws = (s / M ** 0.5 + wb) ** 2 / (s + wb * a) ** 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        return augw(ss(g), ss(ws), control.ss([], [], [], [[1.0]]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 25])
+def test_random_mixed_sensitivity_is_realisation_independent(seed):
+    """Measured on the 8 mixed-sensitivity seeds of the benchmark, 3 transforms each:
+    1.0030-1.0031 x SB10AD on all 24 (seed 1 was 1.01 x before the estimator was built from
+    the diagonally scaled plant)."""
+    P0 = _mixsens(seed)
+    g_ric = slycot_gamma(P0, 1, 1)
+    assert g_ric is not None
+    for t in range(3):
+        K, CL, gamma, info = hinfsyn(transform(P0, 1, 1, t), 1, 1)
+        assert info["verified"] and info["full_information"]["used"]
+        assert gamma <= 1.005 * g_ric, (t, gamma, g_ric)
+        assert info["closed_loop_norm"] >= g_ric * (1 - 1e-6)
