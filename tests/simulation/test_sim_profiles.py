@@ -105,3 +105,55 @@ def test_band_metric():
     assert time_outside_band(t[(t > 6) & (t < 14)], up[(t > 6) & (t < 14)], ts, vs) == 0.0
     e = np.array([1.0, -2.0, 2.0])
     assert mae(e) == pytest.approx(5 / 3) and rms(e) == pytest.approx(np.sqrt(3.0)) and max_abs(e) == 2.0
+
+
+def _evaluate_sample_by_sample(segments, t, v0):
+    """The jerk-limited trajectory one sample at a time: the reference the vectorised one must match."""
+    v, a, j = np.empty_like(t), np.empty_like(t), np.empty_like(t)
+    t0, vs, as_, k = 0.0, v0, 0.0, 0
+    for dur, jk in segments:
+        t1 = t0 + dur
+        while k < len(t) and t[k] < t1:
+            tau = t[k] - t0
+            j[k], a[k], v[k] = jk, as_ + jk * tau, vs + as_ * tau + 0.5 * jk * tau * tau
+            k += 1
+        vs, as_, t0 = vs + as_ * dur + 0.5 * jk * dur * dur, as_ + jk * dur, t1
+    while k < len(t):
+        tau = t[k] - t0
+        j[k], a[k], v[k] = 0.0, as_, vs + as_ * tau
+        k += 1
+    return v, a, j
+
+
+def test_profile_samples_are_bitwise_those_of_the_sample_by_sample_evaluation(monkeypatch):
+    import ulmlpv.simulation.profiles as P
+
+    seen = []
+    real = P._evaluate
+
+    def spy(segments, t, v0):
+        seen.append((list(segments), t, v0))
+        return real(segments, t, v0)
+
+    monkeypatch.setattr(P, "_evaluate", spy)
+    for s in range(12):
+        random_profile(s)
+        random_profile(500 + s, duration=60.0, v_max=40.0, hold_min=0.5, hold_max=2.0)
+    assert len(seen) == 24
+    for segments, t, v0 in seen:
+        for got, want in zip(real(segments, t, v0), _evaluate_sample_by_sample(segments, t, v0)):
+            assert np.array_equal(got, want)
+
+
+def test_band_limits_are_the_window_extrema():
+    from ulmlpv.simulation.metrics import band_limits
+
+    cyc = drive_cycle("udds")
+    ts, vs = cyc.t[::50], cyc.v[::50]          # a 0.5 s trace
+    t = np.arange(-1.5, ts[-1] + 1.5, 0.37)    # off-grid times, beyond both ends
+    lo, hi = band_limits(t, ts, vs, dt=1.0)
+    for m in range(0, len(t), 7):
+        inside = vs[(ts > t[m] - 1.0) & (ts < t[m] + 1.0)]
+        ends = np.interp([t[m] - 1.0, t[m] + 1.0], ts, vs)
+        assert lo[m] == min(ends.min(), inside.min(initial=np.inf))
+        assert hi[m] == max(ends.max(), inside.max(initial=-np.inf))

@@ -9,6 +9,7 @@ interval [min, max] over the window, so the test is
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 
 def mae(e) -> float:
@@ -66,14 +67,25 @@ def band_limits(t, t_ref, v_ref, dt: float = 1.0):
     vmax = np.maximum(lo_end, hi_end)
     i0 = np.searchsorted(t_ref, t - dt, side="right")   # first sample inside the window
     i1 = np.searchsorted(t_ref, t + dt, side="left")    # one past the last inside
-    width = int(np.max(i1 - i0)) if len(t) else 0
-    for k in range(max(width, 0)):
-        idx = i0 + k
-        inside = idx < i1
-        vals = v_ref[np.minimum(idx, len(v_ref) - 1)]
-        vmin = np.where(inside, np.minimum(vmin, vals), vmin)
-        vmax = np.where(inside, np.maximum(vmax, vals), vmax)
+    _window_extrema(v_ref, i0, i1, vmin, vmax)
     return vmin, vmax
+
+
+@njit(cache=True, nogil=True)
+def _window_extrema(v_ref, i0, i1, vmin, vmax):
+    """vmin[m], vmax[m] widened by v_ref[i0[m]:i1[m]], in place (compiled: the loop over the
+    window was 10 ms of held GIL per 120 s run)."""
+    for m in range(i0.shape[0]):
+        lo = vmin[m]
+        hi = vmax[m]
+        for idx in range(i0[m], i1[m]):
+            x = v_ref[idx]
+            if x < lo:
+                lo = x
+            if x > hi:
+                hi = x
+        vmin[m] = lo
+        vmax[m] = hi
 
 
 def time_outside_band(t, v, t_ref, v_ref, dv: float = 0.894, dt: float = 1.0) -> float:

@@ -95,24 +95,21 @@ def _evaluate(segments, t, v0):
     j = np.empty_like(t)
     t0, vs, as_ = 0.0, v0, 0.0
     k = 0
-    n = len(t)
     for dur, jk in segments:
         t1 = t0 + dur
-        while k < n and t[k] < t1:
-            tau = t[k] - t0
-            j[k] = jk
-            a[k] = as_ + jk * tau
-            v[k] = vs + as_ * tau + 0.5 * jk * tau * tau
-            k += 1
+        e = k + int(np.searchsorted(t[k:], t1, side="left"))  # the samples with t0 <= t < t1
+        tau = t[k:e] - t0  # elementwise, the same operations as sample by sample (tested bitwise)
+        j[k:e] = jk
+        a[k:e] = as_ + jk * tau
+        v[k:e] = vs + as_ * tau + 0.5 * jk * tau * tau
+        k = e
         vs = vs + as_ * dur + 0.5 * jk * dur * dur
         as_ = as_ + jk * dur
         t0 = t1
-    while k < n:
-        tau = t[k] - t0
-        j[k] = 0.0
-        a[k] = as_
-        v[k] = vs + as_ * tau
-        k += 1
+    tau = t[k:] - t0
+    j[k:] = 0.0
+    a[k:] = as_
+    v[k:] = vs + as_ * tau
     return v, a, j
 
 
