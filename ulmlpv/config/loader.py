@@ -594,8 +594,17 @@ def section(scenario, dotted: str) -> Any:
         The validated scenario.
     dotted : str
         A section or a dotted key (a :data:`~ulmlpv.config.schema.STAGE_SECTIONS` entry).
+
+    Notes
+    -----
+    With ``synthesis.method: polytopic`` (the default) the ``synthesis`` section leaves out
+    ``method`` and ``grid``: the polytopic design does not read them, and every cache key
+    stays what it was before the grid method existed.
     """
     node: Any = scenario.model_dump(mode="json")
+    syn = node["synthesis"]
+    if syn["method"] == "polytopic":  # the grid options are not read: keep the keys of before they existed
+        del syn["method"], syn["grid"]
     for part in dotted.split("."):
         node = node[part]
     return node

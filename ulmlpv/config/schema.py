@@ -241,8 +241,66 @@ class PoleRegionConfig(_Strict):
     min_damping: float = Field(0.0, ge=0.0, lt=1.0)
 
 
+#: Scheduling parameters a grid design can name (``synthesis.grid``): the pedal gain, the
+#: speed, and 1/alpha of a design scheduled over alpha.
+GRID_PARAMETERS = ("b", "P_d", "inv_alpha")
+
+
+class GridSynthesisConfig(_Strict):
+    """The grid method (``synthesis.method: grid``, :func:`ulmlpv.synthesis.hinfsyn_grid`).
+
+    The Lyapunov matrix that varies is affine in the parameters of ``basis`` (each divided by
+    its upper bound); a parameter left out of ``basis`` may vary arbitrarily fast (its rate
+    never enters the LMIs), one in it needs a finite ``rate_bounds`` entry.
+    """
+
+    points: dict[str, int] = Field(
+        default_factory=lambda: {"b": 2, "P_d": 3, "inv_alpha": 3},
+        description="design grid points per scheduling parameter (>= 2; parameters of the design not named get 2)")
+    basis: list[str] = Field(default_factory=lambda: ["P_d"],
+                             description="parameters the varying Lyapunov matrix is affine in (besides 1)")
+    rate_bounds: dict[str, float] = Field(
+        default_factory=lambda: {"P_d": 4.0},
+        description="|d rho/dt| bound of each basis parameter, in its units per second (P_d: m/s^2)")
+    constant: Literal["X", "Y"] = Field(
+        "Y", description="which Lyapunov matrix is held constant: then the controller needs no rho_dot")
+    table_factor: int = Field(
+        2, ge=1, le=10, description="run-time table: each design-grid interval split into this many (1 = the grid)")
+    dense_factor: int = Field(3, ge=2, le=10, description="a-posteriori frozen-loop check: intervals split this much")
+
+    @model_validator(mode="after")
+    def _names(self):
+        named = (("points", list(self.points)), ("basis", self.basis), ("rate_bounds", list(self.rate_bounds)))
+        for what, names in named:
+            bad = [n for n in names if n not in GRID_PARAMETERS]
+            if bad:
+                raise ValueError(f"synthesis.grid.{what}: unknown scheduling parameter {bad[0]!r} "
+                                 f"(one of {', '.join(GRID_PARAMETERS)})")
+        for n, k in self.points.items():
+            if not 2 <= k <= 25:
+                raise ValueError(f"synthesis.grid.points.{n} = {k}: give 2 to 25 points per parameter")
+        if len(set(self.basis)) != len(self.basis):
+            raise ValueError(f"synthesis.grid.basis repeats a parameter: {self.basis}")
+        for n in self.basis:
+            if n not in self.rate_bounds:
+                raise ValueError(f"synthesis.grid.basis contains {n!r} but synthesis.grid.rate_bounds has no bound "
+                                 f"for it: a parameter of the Lyapunov basis needs a finite rate bound (leave "
+                                 f"it out of the basis to treat its rate as unbounded)")
+        for n, r in self.rate_bounds.items():
+            if not (math.isfinite(r) and 0.0 <= r <= 1.0e6):
+                raise ValueError(f"synthesis.grid.rate_bounds.{n} = {r}: give a finite bound >= 0")
+            if n not in self.basis:
+                raise ValueError(f"synthesis.grid.rate_bounds.{n} is given but {n!r} is not in synthesis.grid.basis "
+                                 f"(a rate bound only matters for a basis parameter)")
+        return self
+
+
 class SynthesisConfig(_Strict):
-    """LMI synthesis options (docs/design.md §6). Read by: synth."""
+    """LMI synthesis options (docs/design.md §6). Read by: synth.
+
+    ``method`` and ``grid`` enter the cache key only when ``method`` is ``grid``
+    (:func:`ulmlpv.config.loader.section`), so polytopic scenarios keep their keys.
+    """
 
     gamma_backoff: float = Field(1.02, ge=1.0, le=10.0)
     lyapunov_bound: float | None = Field(None, gt=0.0, le=1.0e12)
@@ -252,6 +310,10 @@ class SynthesisConfig(_Strict):
     solver_preset: Literal["exact", "no_refinement", "early_stop"] = Field(
         "exact", description="exact: the published controllers; no_refinement: about 2x faster on the vehicle "
         "designs, gamma within 0.04 %, another verified realisation (ulmlpv.synthesis.chain)")
+    method: Literal["polytopic", "grid"] = Field(
+        "polytopic", description="polytopic: quadratic Lyapunov function on the box vertices; grid: "
+        "parameter-dependent Lyapunov function on a grid with rate bounds (synthesis.grid)")
+    grid: GridSynthesisConfig = GridSynthesisConfig()
 
 
 # --------------------------------------------------------------------------- simulation
