@@ -4,7 +4,10 @@
 scheduling box, hands them to :func:`ulmlpv.synthesis.hinfsyn_polytopic` (pole region
 always on, the interior grid check against the true frozen plant a hard gate), and
 returns the vertex controllers augmented with the input filter, which is part of the
-controller at run time. :func:`save_controller` / :func:`load_controller` store them
+controller at run time. With ``DesignSpec.grid`` set (``synthesis.method: grid``) the same
+plant goes through :func:`ulmlpv.design.grid_design.grid_synthesis` instead, and the result
+is a tensor table of controllers (``DesignResult.axes``) with the same gate on the table.
+:func:`save_controller` / :func:`load_controller` store them
 without pickle (npz) and :func:`controller_at` gives a ``control.StateSpace`` at any rho.
 """
 
@@ -18,7 +21,8 @@ import numpy as np
 from scipy.io import savemat
 
 from ulmlpv.design.generalised import GeneralisedPlant, UlmSetup, Weights, generalised_plant
-from ulmlpv.design.scheduled import vertex_weights
+from ulmlpv.design.grid_design import GridSettings, grid_synthesis, tensor_points
+from ulmlpv.design.scheduled import box_axes, table_block, table_weights
 from ulmlpv.errors import InfeasibleError, UlmlpvError, VerificationError
 from ulmlpv.io import load_npz, save_npz
 from ulmlpv.synthesis.plant import ControllerMatrices
@@ -58,6 +62,8 @@ class DesignSpec:
     grid_points : int
     measure_accel : bool
         The 2-DOF baseline: the LPV-only structure measuring a_ref - a_m as well (``ulm`` None).
+    grid : GridSettings or None
+        ``synthesis.method: grid``: the grid method with these settings; None: polytopic.
     """
 
     model: DesignModel
@@ -74,6 +80,7 @@ class DesignSpec:
     gamma_backoff: float = 1.02
     grid_points: int = 5
     measure_accel: bool = False
+    grid: GridSettings | None = None
 
     @property
     def nmeas(self) -> int:
@@ -144,6 +151,12 @@ class DesignResult:
     h: float
     tau_in: float
     info: dict = field(default_factory=dict)
+    axes: list | None = None  # a grid design's table axes (AK... in C order of the table); None: box vertices
+
+    @property
+    def table_axes(self) -> list[np.ndarray]:
+        """Axis values of the controller table (two points per axis for the box vertices)."""
+        return box_axes(self.bounds) if self.axes is None else [np.asarray(a, float) for a in self.axes]
 
 
 def with_measurement_filter(A, B, C, D, tau: float):
@@ -329,10 +342,15 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
     checks = precheck(spec, name) if checks is None else checks
     t_check = time.perf_counter() - t0
     bounds = spec.bounds
-    verts = box_vertices(bounds)
-    plants = [spec.plant_at(r).to_statespace() for r in verts]
     try:
-        res = _synthesise(spec, name, plants, bounds, extra_options)
+        if spec.grid is not None:
+            res = grid_synthesis(spec.plant_at, bounds, spec.rho_names, spec.nmeas, spec.grid, name,
+                                 **_region_options(spec), **(extra_options or {}))
+            verts = tensor_points(res.table_axes)
+        else:
+            verts = box_vertices(bounds)
+            plants = [spec.plant_at(r).to_statespace() for r in verts]
+            res = _synthesise(spec, name, plants, bounds, extra_options)
     except UlmlpvError as exc:
         if not exc.message.startswith(f"{name}:"):
             exc.message = f"{name}: {exc.message}"
@@ -344,7 +362,16 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
             f"{name}: the interior grid check failed: {grid.get('diagnosis', 'no grid result')}",
             hint="narrow the scheduling box (design.speed_range, the gain range) or relax the weights",
         )
-    return _result(spec, name, res, verts, t0, log, {"precheck": checks, "precheck_seconds": t_check})
+    out = _result(spec, name, res, verts, t0, log, {"precheck": checks, "precheck_seconds": t_check})
+    if spec.grid is not None:
+        out.axes = [np.asarray(a, float) for a in res.table_axes]
+    return out
+
+
+def _region_options(spec: DesignSpec) -> dict:
+    """Pole region and back-off of a design, as synthesis options (both methods)."""
+    return dict(r_max=spec.pole_bound, alpha_min=spec.alpha_min, zeta_min=spec.zeta_min,
+                gamma_backoff=spec.gamma_backoff, larger_backoff=max(1.05, spec.gamma_backoff))
 
 
 def _synthesise(spec: DesignSpec, name: str, plants, bounds, extra_options):
@@ -355,11 +382,7 @@ def _synthesise(spec: DesignSpec, name: str, plants, bounds, extra_options):
         bounds=spec.bounds,
         plant_at=lambda rho: spec.plant_at(rho).to_statespace(),
         grid_points=spec.grid_points,
-        r_max=spec.pole_bound,
-        alpha_min=spec.alpha_min,
-        zeta_min=spec.zeta_min,
-        gamma_backoff=spec.gamma_backoff,
-        larger_backoff=max(1.05, spec.gamma_backoff),
+        **_region_options(spec),
         **(extra_options or {}),
     )
 
@@ -378,7 +401,7 @@ def _result(spec: DesignSpec, name: str, res, verts, t0: float, log, extra: dict
     info["controller_pole_max_times_h"] = kpoles * spec.h
     info["seconds"] = time.perf_counter() - t0
     if log:
-        log(f"synth {name}: gamma {res.gamma:.4g}, {len(verts)} vertices, max |controller pole| {kpoles:.3g} rad/s, "
+        log(f"synth {name}: gamma {res.gamma:.4g}, {len(verts)} controllers, max |controller pole| {kpoles:.3g} rad/s, "
             f"{info['seconds']:.1f} s")
     return DesignResult(
         name=name,
@@ -399,6 +422,9 @@ def _result(spec: DesignSpec, name: str, res, verts, t0: float, log, extra: dict
 def save_controller(path, r: DesignResult) -> None:
     """``controller.npz``: AK, BK, CK, DK stacked over vertices, rho_vertices, rho_names, alpha, gamma, Ts.
 
+    A grid design adds ``table`` (:func:`ulmlpv.design.scheduled.table_block`: axis sizes, then
+    axis values); its ``rho_vertices`` are the table points.
+
     Parameters
     ----------
     path : path-like
@@ -417,6 +443,7 @@ def save_controller(path, r: DesignResult) -> None:
         Ts=np.array(r.h),
         tau_in=np.array(r.tau_in),
         name=np.array(r.name),
+        **({} if r.axes is None else {"table": table_block(r.axes)}),
     )
 
 
@@ -429,6 +456,13 @@ def load_controller(path) -> DesignResult:
         A ``controller.npz``.
     """
     z = load_npz(path)
+    axes = None
+    if "table" in z:
+        tab = np.asarray(z["table"], float)
+        npar = len(z["rho_names"])
+        sizes = tab[:npar].astype(int)
+        cuts = np.cumsum(np.concatenate([[npar], sizes]))
+        axes = [tab[a:b] for a, b in zip(cuts[:-1], cuts[1:])]
     return DesignResult(
         name=str(z["name"]),
         AK=z["AK"], BK=z["BK"], CK=z["CK"], DK=z["DK"],
@@ -439,21 +473,23 @@ def load_controller(path) -> DesignResult:
         alpha=float(z["alpha"]),
         h=float(z["Ts"]),
         tau_in=float(z["tau_in"]),
+        axes=axes,
     )
 
 
 def weights_at(r: DesignResult, rho) -> np.ndarray:
-    """Vertex weights of ``rho`` in the design's box (:func:`ulmlpv.design.scheduled.vertex_weights`).
+    """Weights of ``rho`` over the design's controllers, as the kernel computes them
+    (:func:`ulmlpv.design.scheduled.table_weights`: the box vertices, or a grid design's table).
 
     Parameters
     ----------
     r : DesignResult
-        The design (its ``bounds``).
+        The design (its ``bounds`` or table ``axes``).
     rho : array_like, shape (npar,)
         Scheduling point; clipped to the box.
     """
     lam = np.zeros(r.AK.shape[0])
-    vertex_weights(np.asarray(rho, float), np.asarray(r.bounds, float), lam)
+    table_weights(np.asarray(rho, float), table_block(r.table_axes), lam)
     return lam
 
 
@@ -553,6 +589,8 @@ def export_mat(path, r: DesignResult) -> None:
             "rho_vertices": r.rho_vertices, "rho_names": np.array(r.rho_names, dtype=object),
             "bounds": r.bounds, "alpha": r.alpha, "gamma": r.gamma, "Ts": r.h, "tau_in": r.tau_in,
             "vertex_order": "first parameter slowest (itertools.product order)",
+            **({} if r.axes is None else {"table_axes": np.array([np.asarray(a, float) for a in r.axes],
+                                                                 dtype=object)}),
         },
         do_compression=True,
     )

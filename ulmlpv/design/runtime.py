@@ -173,7 +173,7 @@ def runtime_controller(result: DesignResult, tables: GainTables, *, ulm: UlmRunt
         if ulm.alpha_gain_ratio is not None:
             kw.update(alpha_gain_ratio=ulm.alpha_gain_ratio, mass=ulm.mass)
     p = pack_params(result.AK, result.BK, result.CK, result.DK, result.bounds, tables, h=result.h,
-                    use_ulm=ulm is not None, add_ff=add_ff, band=band, u_floor=u_floor, **kw)
+                    use_ulm=ulm is not None, add_ff=add_ff, band=band, u_floor=u_floor, axes=result.axes, **kw)
     return KernelController(name or result.name, result.h, p, u_nomref)
 
 

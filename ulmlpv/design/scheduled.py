@@ -8,7 +8,9 @@ Fliess-Join iP/iPI) is the same law with different data::
 * ``u_LPV``: a scheduled linear controller x' = A(rho) x + B(rho) y, u = C(rho) x + D(rho) y
   with y = v_ref - v_m (and, for the 2-DOF baseline, y = [v_ref - v_m, a_ref - a_m]);
   (A, B, C, D)(rho) = sum_i lambda_i(rho) (A_i, B_i, C_i, D_i), lambda the multilinear
-  convex coordinates of the measured rho in the box (:func:`vertex_weights`). The vertex matrices
+  convex coordinates of the measured rho in the box (:func:`vertex_weights`), or, for a grid
+  design, in the cell of a tensor table of n_1 x ... x n_p controllers that holds rho
+  (:func:`table_weights`; a box is the table with two points per axis). The vertex matrices
   already contain the input filter (its state is the controller's last state, its
   output u_LPV), so u_LPV has no feedthrough of y. Discretised at run time at the
   controller sample time h by the trapezoidal rule (A-stable, exact for constant
@@ -55,7 +57,7 @@ H_ACC_MODE = 14  # ULM acceleration: 0 raw a_m, 1 a_m through G, 2 estimated G_f
 ACC_MODES = {"raw": 0, "filtered": 1, "estimated": 2}
 H_NY = 15  # measurements of the LPV controller: 1, or 2 for the 2-DOF baseline (a_ref - a_m)
 H_OFF = 16  # offsets of the packed arrays start here
-O_BOUNDS, O_A, O_B, O_C, O_D, O_TG, O_TGRID, O_BG, O_BGRID, O_RHO_EXTRA, O_FILT = range(11)
+O_BOUNDS, O_A, O_B, O_C, O_D, O_TG, O_TGRID, O_BG, O_BGRID, O_RHO_EXTRA, O_FILT, O_TABLE = range(12)
 N_FILT = 10  # A_d (2x2), B_d (2), C_lp (2), C_der (2) of the ULM filter G, padded to order 2
 #: Length of the header; its last slots hold the gain-table sizes.
 HEADER = 32
@@ -97,6 +99,93 @@ def vertex_weights(rho, bounds, lam):
                 lam[i] *= s
             else:
                 lam[i] *= 1.0 - s
+
+
+@njit(cache=True)
+def table_weights(rho, tab, lam):
+    """Write into ``lam`` the multilinear weights of ``rho`` in its cell of a tensor table.
+
+    ``tab`` is ``[n_1, ..., n_p, axis_1 values, ..., axis_p values]`` (:func:`table_block`);
+    the table's entries are in C order of ``(n_1, ..., n_p)``, first parameter slowest. Only
+    the 2**p corners of the cell holding rho get weight. With two points per axis this is
+    :func:`vertex_weights` on the box, to the last bit (same operations in the same order).
+    rho is clipped to the table.
+
+    Parameters
+    ----------
+    rho : ndarray, shape (npar,)
+        Scheduling point.
+    tab : ndarray
+        Axis sizes, then axis values (each axis sorted, strictly increasing, or two equal values).
+    lam : ndarray, shape (n_1 * ... * n_p,)
+        Output: table weights, >= 0, summing to 1.
+    """
+    npar = rho.shape[0]
+    for i in range(lam.shape[0]):
+        lam[i] = 0.0
+    cell = np.empty(npar, np.int64)
+    frac = np.empty(npar)
+    stride = np.empty(npar, np.int64)
+    off = npar
+    for j in range(npar):
+        n = int(tab[j])
+        lo = tab[off]
+        hi = tab[off + n - 1]
+        x = min(max(rho[j], lo), hi)
+        k = 0
+        while k < n - 2 and tab[off + k + 1] <= x:
+            k += 1
+        a0 = tab[off + k]
+        a1 = tab[off + k + 1]
+        cell[j] = k
+        frac[j] = 0.0 if a1 <= a0 else (x - a0) / (a1 - a0)
+        off += n
+    st = 1
+    for j in range(npar - 1, -1, -1):
+        stride[j] = st
+        st *= int(tab[j])
+    for c in range(2**npar):
+        w = 1.0
+        idx = 0
+        for j in range(npar):
+            if (c >> (npar - 1 - j)) & 1:
+                w *= frac[j]
+                idx += (cell[j] + 1) * stride[j]
+            else:
+                w *= 1.0 - frac[j]
+                idx += cell[j] * stride[j]
+        lam[idx] += w
+
+
+def table_block(axes) -> np.ndarray:
+    """The kernel's table block ``[n_1, ..., n_p, axis values]`` of a tensor table.
+
+    Parameters
+    ----------
+    axes : sequence of array_like
+        Axis values per scheduling parameter (each >= 2 values, increasing).
+
+    Raises
+    ------
+    ValueError
+        An axis with fewer than two values or values that decrease.
+    """
+    axes = [np.asarray(a, float).ravel() for a in axes]
+    for j, a in enumerate(axes):
+        if a.size < 2 or np.any(np.diff(a) < 0):
+            raise ValueError(f"table axis {j} must have >= 2 non-decreasing values, got {a.tolist()}")
+    return np.concatenate([np.array([a.size for a in axes], float), *axes])
+
+
+def box_axes(bounds) -> list[np.ndarray]:
+    """The box as a table: two points (lower, upper bound) per axis.
+
+    Parameters
+    ----------
+    bounds : array_like, shape (npar, 2)
+        Lower and upper bound of each parameter.
+    """
+    return [np.asarray(b, float) for b in np.asarray(bounds, float)]
 
 
 @njit(cache=True)
@@ -190,13 +279,16 @@ def scheduling_point(cstate, p, u_prev, v_m):
 
 @njit(cache=True)
 def _frozen_controller(p, rho):
-    """(A, B, C, D) of the LPV controller at rho: the vertex matrices weighted by :func:`vertex_weights`."""
+    """(A, B, C, D) of the LPV controller at rho: the table's matrices weighted by :func:`table_weights`."""
     nx = int(p[H_NX])
     nv = int(p[H_NV])
     npar = int(p[H_NP])
-    bounds = _view(p, O_BOUNDS, 2 * npar).reshape((npar, 2))
+    sizes = _view(p, O_TABLE, npar)
+    ntab = npar
+    for j in range(npar):
+        ntab += int(sizes[j])
     lam = np.empty(nv)
-    vertex_weights(rho, bounds, lam)
+    table_weights(rho, _view(p, O_TABLE, ntab), lam)
     ny = max(int(p[H_NY]), 1)
     Av = _view(p, O_A, nv * nx * nx).reshape((nv, nx, nx))
     Bv = _view(p, O_B, nv * nx * ny).reshape((nv, nx, ny))
@@ -335,7 +427,7 @@ def pack_params(
     use_ulm: bool, form: str = "feedforward", add_ff: bool = False, phi: float = 0.0, alpha: float = 1.0,
     band: float = 0.5, u_floor: float = 5.0, rho_extra: float | None = None,
     shift_hold: float | None = None, alpha_gain_ratio: float | None = None, mass: float = 0.0,
-    ulm_filter=None, acceleration: str = "raw",
+    ulm_filter=None, acceleration: str = "raw", axes=None,
 ) -> np.ndarray:
     """Flatten a controller into the kernel's parameter vector (header ``H_*``, blocks ``O_*``).
 
@@ -343,9 +435,10 @@ def pack_params(
     ----------
     vertices_A, vertices_B, vertices_C, vertices_D : array_like
         Vertex controllers (input filter included), shapes (nv, nx, nx), (nv, nx, ny),
-        (nv, 1, nx), (nv, 1, ny); ny = 1, or 2 for the 2-DOF baseline; nv = 2**npar.
+        (nv, 1, nx), (nv, 1, ny); ny = 1, or 2 for the 2-DOF baseline; nv = 2**npar, or the
+        size of the table ``axes``.
     bounds : array_like, shape (npar, 2)
-        Scheduling box, vertex order of :func:`ulmlpv.synthesis.box_vertices`.
+        Scheduling box, vertex order of :func:`ulmlpv.synthesis.box_vertices`; rho is clipped to it.
     tables : GainTables
         Pedal-to-force gains for the run-time scheduling, N/%.
     h : float
@@ -378,11 +471,15 @@ def pack_params(
     acceleration : str
         The ULM's acceleration: "raw" (a_m as measured), "filtered" (a_m through G) or
         "estimated" (G_f on the measured speed).
+    axes : sequence of array_like or None
+        A tensor table of controllers (a grid design): axis values per parameter, the matrices
+        in C order of the table (:func:`table_weights`); None: the box vertices.
 
     Raises
     ------
     ValueError
-        A vertex count that is not 2**npar, a filter of order > 2, or a non-positive ratio or mass.
+        A vertex count that is not 2**npar (or the table's size), a filter of order > 2, or a
+        non-positive ratio or mass.
     """
     Av = np.ascontiguousarray(vertices_A, float)
     nv, nx, _ = Av.shape
@@ -392,8 +489,14 @@ def pack_params(
     Dv = np.asarray(vertices_D, float).reshape(nv, ny)
     bounds = np.asarray(bounds, float)
     npar = bounds.shape[0]
-    if nv != 2**npar:
-        raise ValueError(f"{nv} vertices for {npar} scheduling parameters (expected {2**npar})")
+    if axes is None:
+        if nv != 2**npar:
+            raise ValueError(f"{nv} vertices for {npar} scheduling parameters (expected {2**npar})")
+        axes = box_axes(bounds)
+    tab = table_block(axes)
+    if len(axes) != npar or nv != int(np.prod(tab[:npar])):
+        raise ValueError(f"{nv} controllers for a table of {len(axes)} axes "
+                         f"({' x '.join(str(int(n)) for n in tab[:len(axes)])}), {npar} scheduling parameters")
     blocks = [
         bounds.ravel(), Av.ravel(), Bv.ravel(), Cv.ravel(), Dv.ravel(),
         np.asarray(tables.throttle, float).ravel(),
@@ -401,6 +504,7 @@ def pack_params(
         np.asarray(tables.brake, float), np.asarray(tables.brake_pedal, float),
         np.array([rho_extra if rho_extra is not None else 0.0]),
         _filter_block(phi, ulm_filter),
+        tab,
     ]
     p = np.zeros(HEADER)
     p[H_NX], p[H_NV], p[H_NP], p[H_NY] = nx, nv, npar, ny

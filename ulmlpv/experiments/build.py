@@ -16,6 +16,7 @@ import numpy as np
 
 from ulmlpv.config.schema import VehicleConfig
 from ulmlpv.design.generalised import UlmSetup, Weights
+from ulmlpv.design.grid_design import GridSettings
 from ulmlpv.design.lpv import DesignSpec
 from ulmlpv.design.runtime import UlmRuntime, ip_design, runtime_controller
 from ulmlpv.design.scheduled import GainTables
@@ -236,6 +237,7 @@ def design_specs(sc, nm) -> dict:
         speed_range=tuple(sc.design.speed_range), h=h,
         r_max=pr.max_modulus, alpha_min=pr.min_decay or None, zeta_min=pr.min_damping or None,
         gamma_backoff=sc.synthesis.gamma_backoff, grid_points=sc.synthesis.grid_points,
+        grid=GridSettings.from_config(sc.synthesis.grid) if sc.synthesis.method == "grid" else None,
     )
     return {
         "lpv_ulm": DesignSpec(ulm=ulm, alpha_range=tuple(u.alpha_range) if u.schedule_alpha else None, **common),

@@ -22,6 +22,7 @@ import ulmlpv.errors as errors
 from ulmlpv.config.loader import LoadedScenario, section
 from ulmlpv.config.schema import STAGE_SECTIONS, Scenario
 from ulmlpv.design.lpv import DesignResult, DesignSpec, design, export_mat, precheck, save_controller
+from ulmlpv.design.runtime import INV_ALPHA
 from ulmlpv.errors import NumericalError
 from ulmlpv.experiments.batch import Stopwatch, run_simulations
 from ulmlpv.experiments.build import design_specs, gain_box, nominal_model, synthesis_options
@@ -38,8 +39,6 @@ from ulmlpv.vehicle.nominal import NominalModel
 
 #: How often the identification bench reports its progress on stderr (s).
 BENCH_PROGRESS_PERIOD_S = 2.0
-#: A design with this many vertices schedules 1/alpha besides (b, P_d).
-ALPHA_SCHEDULED_VERTICES = 8
 #: Grid of the design plot: this many points along each of b and P_d.
 DESIGN_PLOT_POINTS = 3
 
@@ -383,10 +382,12 @@ def _write_design(folder: Path, sc: Scenario, r: DesignResult, spec: DesignSpec)
     save_controller(folder / "controller.npz", r)
     export_mat(folder / "controller.mat", r)
     grid = r.info.get("grid") or {}
-    alpha_scheduled = bool(r.AK.shape[0] == ALPHA_SCHEDULED_VERTICES)
+    alpha_scheduled = INV_ALPHA in r.rho_names  # 1/alpha scheduled besides (b, P_d)
     summary = {
         "gamma": r.gamma,
         "vertices": int(r.AK.shape[0]),
+        "method": "polytopic" if r.axes is None else "grid",
+        "table_shape": None if r.axes is None else [len(a) for a in r.axes],
         "controller_order": int(r.AK.shape[1]),
         "rho_names": r.rho_names,
         "bounds": r.bounds.tolist(),
