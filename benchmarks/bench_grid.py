@@ -1,6 +1,13 @@
-"""Timing of the grid (parameter-dependent Lyapunov) synthesis on Wu96, against plain cvxpy.
+"""Timing of the grid (parameter-dependent Lyapunov) synthesis on Wu96, against plain cvxpy,
+and on the vehicle design against the polytopic quadratic design.
 
     python benchmarks/bench_grid.py
+    python benchmarks/bench_grid.py --vehicle [scenarios/grid.yaml] [--design lpv_ulm]
+
+``--vehicle``: the scenario's design (``synthesis.method: grid``, e.g. ``scenarios/grid.yaml``)
+through :func:`ulmlpv.design.lpv.design` twice in the same run, the grid method and the
+polytopic method (the same weights, plant, box and pole region; ``synthesis.method`` the only
+difference), with gamma, seconds, the table and the machine load (``os.getloadavg``) printed.
 
 The plant is the shared benchmark ``LPV_Wu96_LPVTools_grid.json`` (LPVTools Grid_Synthesis
 tutorial, Wu, Yang, Packard and Becker 1996): 7 grid points on [-pi, pi], rate bounds
@@ -20,8 +27,11 @@ Both in the same run (the machine may be loaded: compare the ratio, not the seco
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import control
@@ -104,7 +114,39 @@ def naive_cvxpy(plant_at, grid, rate, nmeas=2, ncon=2):
             "status": prob.status if status == "ok" else status}
 
 
+def vehicle(scenario: str, name: str) -> None:
+    """The scenario's design through the grid method and the polytopic method, same run."""
+    from ulmlpv.config import load_scenario
+    from ulmlpv.design.lpv import design
+    from ulmlpv.experiments.build import design_specs, nominal_model, synthesis_options
+
+    sc = load_scenario(scenario, ["synthesis.method=grid"]).scenario
+    nm = nominal_model(sc)
+    spec = design_specs(sc, nm)[name]
+    print(f"{scenario}: {name}, box {dict(zip(spec.rho_names, spec.bounds.tolist()))}, pole disk "
+          f"{spec.pole_bound:g} rad/s; grid {spec.grid}")
+    for method, sp in (("grid", spec), ("polytopic", replace(spec, grid=None))):
+        load0 = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        r = design(sp, name, extra_options=synthesis_options(sc))
+        dt = time.perf_counter() - t0
+        table = "x".join(str(len(a)) for a in r.table_axes)
+        gate = r.info.get("grid") or {}
+        print(f"{method:9s} gamma {r.gamma:.5g} (gamma_opt {r.info.get('gamma_opt', float('nan')):.5g}), "
+              f"{dt:.1f} s, step {r.info.get('step')}, controllers {table}, gate ok {gate.get('ok')} on "
+              f"{gate.get('points')} points (worst norm/gamma {(gate.get('worst') or {}).get('norm_ratio', 0):.4f}), "
+              f"load {load0:.1f} -> {os.getloadavg()[0]:.1f}")
+
+
 def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicle", nargs="?", const=str(ROOT / "scenarios" / "grid.yaml"), default=None,
+                    help="time the vehicle design of this scenario (default scenarios/grid.yaml)")
+    ap.add_argument("--design", default="lpv_ulm", help="lpv_ulm, lpv_only or lpv_2dof")
+    args = ap.parse_args()
+    if args.vehicle:
+        vehicle(args.vehicle, args.design)
+        return
     plant_at, grid, d = wu96()
     t0 = time.perf_counter()
     res = hinfsyn_grid(plant_at, grid, BASIS, DBASIS, [(-5.0, 5.0)], 2, 2, gamma_backoff=1.02)

@@ -36,6 +36,8 @@ CASES = {
                                      ["ulm", "estimated needs filter.kind: paper"]),
     "alpha_scheduled_and_following_gain": (GOOD_HEAD + "ulm:\n  schedule_alpha: true\n  alpha_gain_ratio: 2\n",
                                            ["ulm", "exclude each other"]),
+    "grid_basis_without_rate": (GOOD_HEAD + "synthesis:\n  method: grid\n  grid:\n    basis: [P_d, b]\n",
+                                ["synthesis.grid", "'b'", "needs a finite rate bound", ":5"]),
     "actuation_hysteresis_inverted": (
         GOOD_HEAD + "simulation:\n  actuation:\n    brake_on_pct: 1\n    brake_off_pct: 3\n",
         ["simulation.actuation", "release threshold"],
