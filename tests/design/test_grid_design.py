@@ -1,9 +1,12 @@
 """design.grid_design and the kernel's table: a grid design's controller at run time."""
 
+from pathlib import Path
+
 import control
 import numpy as np
 import pytest
 
+from ulmlpv.config import load_scenario
 from ulmlpv.design.grid_design import (
     GridSettings,
     grid_synthesis,
@@ -12,7 +15,8 @@ from ulmlpv.design.grid_design import (
     refine_axes,
     tensor_points,
 )
-from ulmlpv.design.lpv import DesignResult, load_controller, save_controller, weights_at
+from ulmlpv.design.lpv import DesignResult, controller_at, design, load_controller, save_controller, weights_at
+from ulmlpv.design.runtime import runtime_controller
 from ulmlpv.design.scheduled import (
     H_NP,
     H_NV,
@@ -25,8 +29,10 @@ from ulmlpv.design.scheduled import (
     vertex_weights,
 )
 from ulmlpv.errors import ConfigError
+from ulmlpv.experiments.build import design_specs, nominal_model, synthesis_options
 from ulmlpv.synthesis.plant import ControllerMatrices, partition
 
+ROOT = Path(__file__).resolve().parents[2]
 TABLES = GainTables(np.array([0.0, 100.0]), np.array([0.0, 50.0]), np.ones((2, 2)), np.array([0.0, 100.0]),
                     np.ones(2))
 
@@ -144,3 +150,24 @@ def test_grid_synthesis_table_equals_the_grid_controller_at_table_points():
     assert gap > 0.0
     dense = tensor_points(refine_axes(g.table_axes, 2))
     assert len(dense) == g.info["table_check"]["points"]
+
+
+@pytest.mark.slow
+def test_vehicle_lpv_only_through_the_grid_method_runs_as_tabulated():
+    """The car's LPV-only design on a 2 x 2 grid (about 50 s at load 6 on this machine)."""
+    sc = load_scenario(ROOT / "scenarios" / "grid.yaml", ["synthesis.grid.points={b: 2, P_d: 2}"]).scenario
+    spec = design_specs(sc, nominal_model(sc))["lpv_only"]
+    assert spec.grid is not None and spec.grid.basis == ("P_d",)
+    r = design(spec, "lpv_only", extra_options=synthesis_options(sc))
+    assert r.info["verified"] and r.info["table_check"]["ok"] and r.info["library_grid"]["ok"]
+    assert [len(a) for a in r.axes] == [3, 3] and r.AK.shape[0] == 9
+    assert r.info["grid_method"]["unbounded_rate"] == ["b"]
+    np.testing.assert_allclose(r.info["grid_method"]["rate_bounds"], [[0, 0], [-4, 4]])
+    assert r.info["table_check"]["worst"]["norm_ratio"] <= 1 + 1e-3
+    p = runtime_controller(r, TABLES).params
+    rng = np.random.default_rng(3)
+    for rho in [*r.rho_vertices, *rng.uniform(r.bounds[:, 0], r.bounds[:, 1], (5, 2))]:
+        A, B, C, D = _frozen_controller(p, np.asarray(rho, float))
+        ref = controller_at(r, rho)
+        np.testing.assert_allclose(A, ref.A, atol=1e-12 * max(1.0, np.abs(ref.A).max()))
+        np.testing.assert_allclose(B[:, 0], np.asarray(ref.B)[:, 0], atol=1e-12 * max(1.0, np.abs(ref.B).max()))
