@@ -9,6 +9,7 @@ import pytest
 from ulmlpv.config import load_scenario
 from ulmlpv.design.grid_design import (
     GridSettings,
+    check_table,
     grid_synthesis,
     interpolate_table,
     lyapunov_basis,
@@ -30,6 +31,7 @@ from ulmlpv.design.scheduled import (
 )
 from ulmlpv.errors import ConfigError
 from ulmlpv.experiments.build import design_specs, nominal_model, synthesis_options
+from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.plant import ControllerMatrices, partition
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -150,6 +152,12 @@ def test_grid_synthesis_table_equals_the_grid_controller_at_table_points():
     assert gap > 0.0
     dense = tensor_points(refine_axes(g.table_axes, 2))
     assert len(dense) == g.info["table_check"]["points"]
+    # the gate reads the table that runs: one spoiled entry (its output gain x 50) fails it
+    bad = list(g.controllers)
+    K = bad[7]
+    bad[7] = ControllerMatrices(K.A, K.B, 50.0 * K.C, 50.0 * K.D)
+    rep = check_table(bad, g.table_axes, small_plant, g.gamma, 1e-3, PoleRegion(r_max=50.0))
+    assert not rep["ok"] and "run-time table at rho=" in rep["diagnosis"]
 
 
 @pytest.mark.slow
