@@ -5,7 +5,7 @@
 # Scheduling box (b, P_d), as the polytopic design: with ulm.alpha_gain_ratio alpha = r b/m follows
 # the pedal gain, so 1/alpha is not a third parameter.
 # * P_d (the speed) changes at most a few m/s^2: |dP_d/dt| <= 4 m/s^2, and X is affine in P_d/40.
-# * b (the pedal-to-force gain) jumps at every throttle/brake switch and gear shift: its rate is
+# * b (the pedal-to-force gain) jumps at every throttle/brake switch (another gain table): its rate is
 #   unbounded, so it stays out of the Lyapunov basis (its rate never enters the LMIs); Y is constant,
 #   so the controller needs no rate at run time.
 extends: car
