@@ -133,3 +133,13 @@ def test_the_lpv_gain_filter_takes_a_rise_of_b_at_once_and_a_fall_as_a_first_ord
     np.testing.assert_allclose(f[100:], 30.0 + 60.0 * np.exp(-H * k / tau), rtol=1e-12)  # brake -> throttle
     with pytest.raises(ValueError, match="gain_tau"):
         _rho_b_side_changes(gain_tau=-1.0)
+
+
+def test_header_slots_are_distinct_and_inside_the_header():
+    """Two features once took the same slot (a shift-release time written over a table offset)."""
+    named = {k: v for k, v in vars(S).items() if k.startswith("H_") and isinstance(v, int) and k != "H_OFF"}
+    offsets = {k: S.H_OFF + v for k, v in vars(S).items() if k.startswith("O_") and isinstance(v, int)}
+    assert len(offsets) == S.N_OFFSETS
+    slots = list(named.values()) + list(offsets.values())
+    assert len(slots) == len(set(slots)), sorted(slots)
+    assert all(0 <= v < S.HEADER for v in slots)

@@ -59,13 +59,15 @@ H_NX, H_NV, H_NP, H_USE_ULM, H_CFF, H_CADD, H_PHI, H_AP, H_BAND, H_H, H_UFLOOR =
 H_SHIFT_HOLD, H_ALPHA_RATIO, H_MASS = 11, 12, 13  # shift-aware ULM; alpha following the gain
 H_ACC_MODE = 14  # ULM acceleration: 0 raw a_m, 1 a_m through G, 2 estimated G_f[v_m]
 ACC_MODES = {"raw": 0, "filtered": 1, "estimated": 2}
-H_SHIFT_RELEASE = 27  # ramp of Delta_hat back to the live estimate after a shift hold, s
 H_NY = 15  # measurements of the LPV controller: 1, or 2 for the 2-DOF baseline (a_ref - a_m)
-H_OFF = 16  # offsets of the packed arrays start here
+H_OFF = 16  # offsets of the packed arrays start here, one slot per O_*
 O_BOUNDS, O_A, O_B, O_C, O_D, O_TG, O_TGRID, O_BG, O_BGRID, O_RHO_EXTRA, O_FILT, O_TABLE = range(12)
+N_OFFSETS = 12
+H_SHIFT_RELEASE = H_OFF + N_OFFSETS  # ramp of Delta_hat back to the live estimate after a shift hold, s
 N_FILT = 10  # A_d (2x2), B_d (2), C_lp (2), C_der (2) of the ULM filter G, padded to order 2
-#: Length of the header; its last slots hold the gain-table sizes.
-HEADER = 32
+#: Length of the header; its last slots hold the gain-table sizes and the gain filter
+#: (tests/design/test_scheduled.py checks that no two named slots coincide).
+HEADER = 33
 H_NTG_U, H_NTG_V, H_NBG = HEADER - 4, HEADER - 3, HEADER - 2  # throttle pedal / speed, brake pedal grid sizes
 H_GAIN_SMOOTH = HEADER - 1  # 1 - exp(-h / tau_b) of the LPV matrices' gain filter (0: unfiltered)
 
