@@ -48,9 +48,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_UPREV, M_VM, M_VREF, PEDAL_LIMIT_PCT
+from ulmlpv.jit import njit
 from ulmlpv.ulm.law import FORMS, alpha_following_gain, alpha_pct, delta_hat, held_estimate
 from ulmlpv.vehicle.numerics import bracket
 

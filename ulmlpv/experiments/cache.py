@@ -41,25 +41,12 @@ from ulmlpv import __version__
 from ulmlpv.config.schema import SCHEMA_VERSION
 from ulmlpv.errors import CacheError
 from ulmlpv.io import canonical_json, write_json
+from ulmlpv.jit import package_source_hash
 
 META = "meta.json"
-_SOURCE_HASH: str | None = None
 #: Open ``.use`` lock files of this process, by path: a shared lock stays held until exit.
 _IN_USE: dict[str, Any] = {}
 _RENAME_EXCHANGE = 2  # linux/fs.h
-
-
-def package_source_hash() -> str:
-    """sha256 over the package's .py files (path + content), computed once per process."""
-    global _SOURCE_HASH
-    if _SOURCE_HASH is None:
-        root = Path(__file__).resolve().parents[1]
-        h = hashlib.sha256()
-        for f in sorted(root.rglob("*.py")):
-            h.update(str(f.relative_to(root)).encode())
-            h.update(f.read_bytes())
-        _SOURCE_HASH = h.hexdigest()
-    return _SOURCE_HASH
 
 
 def cache_key(stage: str, config: Any, upstream: dict[str, str] | None = None) -> str:

@@ -539,7 +539,8 @@ def write_series_table(path: Path, series: list[tuple[str, str, dict]]) -> None:
         columns[key] = pa.DictionaryArray.from_arrays(codes, labels)
     for name in series[0][2]:
         columns[name] = np.concatenate([data[name] for _, _, data in series])
-    pq.write_table(pa.table(columns), path)
+    # dictionary encoding only where it pays: tried on the float columns too it cost 6x the write
+    pq.write_table(pa.table(columns), path, use_dictionary=["controller", "profile"])
 
 
 def read_series_table(path: Path, controller: str, profile: str) -> dict:

@@ -23,6 +23,8 @@ MAGNITUDE_FLOOR = 1e-8
 #: Frequency grid of the design plot (rad/s): decades and points.
 FREQ_DECADES = (-3, 3)
 FREQ_POINTS = 160
+#: Time series longer than twice this are drawn as per-bucket minima and maxima (:func:`envelope`).
+PLOT_BUCKETS = 3000
 #: Subplot margins of the design plot (figure fractions).
 DESIGN_PLOT_MARGINS = {"left": 0.045, "right": 0.99, "bottom": 0.12, "top": 0.93, "wspace": 0.2}
 
@@ -99,6 +101,40 @@ def design_plot(path: Path, designs: dict, weights_cfg: WeightsConfig) -> Path:
     return path
 
 
+def envelope(t, y, buckets: int = PLOT_BUCKETS):
+    """(t, y) reduced to the minimum and the maximum of each of ``buckets`` equal runs of samples,
+    in time order, for drawing (a line of more samples than pixels looks the same).
+
+    A run of NaN samples (a signal that is not defined there, e.g. the throttle part while
+    braking) stays NaN; signals of at most ``2 * buckets`` samples are returned unchanged.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times, s.
+    y : ndarray, shape (n,)
+        The signal.
+    buckets : int
+        Runs of samples kept as two points each.
+    """
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    n = len(t)
+    if n <= 2 * buckets:
+        return t, y
+    size = n // buckets
+    m = size * buckets
+    T, Y = t[:m].reshape(buckets, size), y[:m].reshape(buckets, size)
+    nan = np.isnan(Y)
+    lo = np.argmin(np.where(nan, np.inf, Y), axis=1)
+    hi = np.argmax(np.where(nan, -np.inf, Y), axis=1)
+    rows = np.arange(buckets)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    tt = np.stack([T[rows, first], T[rows, second]], axis=1).ravel()
+    yy = np.stack([Y[rows, first], Y[rows, second]], axis=1).ravel()
+    yy[np.repeat(nan.all(axis=1), 2)] = np.nan
+    return np.concatenate([tt, t[m:]]), np.concatenate([yy, y[m:]])
+
+
 def paper_figures(path: Path, runs: dict[str, dict], title: str = "") -> Path:
     """Speed vs reference on top, then paper Figs. 5-8 for one profile.
 
@@ -119,29 +155,29 @@ def paper_figures(path: Path, runs: dict[str, dict], title: str = "") -> Path:
     fig, axes = plt.subplots(5, 1, figsize=(11, 13), sharex=True)
     main = runs.get("lpv_ulm") or next(iter(runs.values()))
     t = main["t"]
-    axes[0].plot(t, main["v_ref"] * 3.6, "k--", lw=1, label="reference")
+    axes[0].plot(*envelope(t, main["v_ref"] * 3.6), "k--", lw=1, label="reference")
     for name, r in runs.items():
-        axes[0].plot(r["t"], r["v"] * 3.6, lw=1, label=name)
+        axes[0].plot(*envelope(r["t"], r["v"] * 3.6), lw=1, label=name)
     axes[0].set_ylabel("speed (km/h)")
     u = main["u"]
     ulm = main.get("u_ulm", np.zeros_like(u)) + main.get("u_ff", np.zeros_like(u))
     lpv = main.get("u_lpv", np.zeros_like(u))
     thr = u > 0
     brk = u < 0
-    axes[1].plot(t, np.where(thr, lpv, np.nan), "tab:blue", lw=1, label="LPV part")
-    axes[1].plot(t, np.where(thr, ulm, np.nan), "tab:red", lw=1, label="ULM part")
+    axes[1].plot(*envelope(t, np.where(thr, lpv, np.nan)), "tab:blue", lw=1, label="LPV part")
+    axes[1].plot(*envelope(t, np.where(thr, ulm, np.nan)), "tab:red", lw=1, label="ULM part")
     axes[1].set_ylabel("throttle parts (%)")
     axes[1].set_title("Fig. 5: throttle position", fontsize=9)
-    axes[2].plot(t, np.where(brk, -lpv, np.nan), "tab:blue", lw=1, label="LPV part")
-    axes[2].plot(t, np.where(brk, -ulm, np.nan), "tab:red", lw=1, label="ULM part")
+    axes[2].plot(*envelope(t, np.where(brk, -lpv, np.nan)), "tab:blue", lw=1, label="LPV part")
+    axes[2].plot(*envelope(t, np.where(brk, -ulm, np.nan)), "tab:red", lw=1, label="ULM part")
     axes[2].set_ylabel("brake parts (%)")
     axes[2].set_title("Fig. 6: brake position", fontsize=9)
-    axes[3].plot(t, np.clip(u, 0, 100) / 100, "tab:green", lw=1, label="throttle")
-    axes[3].plot(t, np.clip(-u, 0, 100) / 100, "tab:purple", lw=1, label="brake")
+    axes[3].plot(*envelope(t, np.clip(u, 0, 100) / 100), "tab:green", lw=1, label="throttle")
+    axes[3].plot(*envelope(t, np.clip(-u, 0, 100) / 100), "tab:purple", lw=1, label="brake")
     axes[3].set_ylabel("normalised input")
     axes[3].set_title("Fig. 7: control inputs", fontsize=9)
     for name, r in runs.items():
-        axes[4].plot(r["t"], r["e"], lw=1, label=name)
+        axes[4].plot(*envelope(r["t"], r["e"]), lw=1, label=name)
     axes[4].set_ylabel("v_ref - v (m/s)")
     axes[4].set_title("Fig. 8: tracking error", fontsize=9)
     axes[4].set_xlabel("time (s)")

@@ -33,9 +33,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ulmlpv.boundary import PEDAL_LIMIT_PCT
+from ulmlpv.jit import njit
 
 A_ON, A_TAU, A_BRK_ON, A_BRK_OFF, A_THR_ON, A_THR_OFF, A_THR_UP, A_THR_DN, A_BRK_UP, A_BRK_DN = range(10)
 N_APARAMS = 10

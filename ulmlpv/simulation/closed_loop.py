@@ -32,10 +32,11 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_T, M_UPREV, M_VM, M_VREF, M_WE, PEDAL_LIMIT_PCT
 from ulmlpv.errors import ConfigError, DivergenceError
+from ulmlpv.jit import njit
 from ulmlpv.simulation.actuation import actuation_params, actuation_step
 from ulmlpv.simulation.actuation import initial_state as actuation_state
 from ulmlpv.simulation.kernels import UNKNOWN, call_builtin, kernel_id

@@ -12,9 +12,9 @@ plus ``kff_v2 * v_ref^2`` for the drag. Logged channels: ``u_ff``, ``u_int``.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from ulmlpv.boundary import M_AREF, M_EXTRA, M_UPREV, M_VM, M_VREF
+from ulmlpv.jit import njit
 
 # cparams layout
 _KP, _KI, _KAW, _KFF_ACC, _KFF_DEC, _KFF_V2, _USE_EXTRA, _H = range(8)

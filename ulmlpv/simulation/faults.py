@@ -15,10 +15,10 @@ from __future__ import annotations
 import copy
 
 import numpy as np
-from numba import njit
 
 from ulmlpv.boundary import M_AM
 from ulmlpv.design.scheduled import controller_kernel
+from ulmlpv.jit import njit
 
 
 @njit(cache=True)

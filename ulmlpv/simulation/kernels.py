@@ -11,9 +11,8 @@ an uncached copy of the loop that takes it as an argument (:mod:`closed_loop`).
 
 from __future__ import annotations
 
-from numba import njit
-
 from ulmlpv.design.scheduled import controller_kernel
+from ulmlpv.jit import njit
 from ulmlpv.simulation.drivers import pi_kernel
 from ulmlpv.simulation.faults import biased_accel_kernel
 

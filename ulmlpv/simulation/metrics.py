@@ -9,7 +9,8 @@ interval [min, max] over the window, so the test is
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from ulmlpv.jit import njit
 
 
 def mae(e) -> float:

@@ -39,7 +39,8 @@ impossible by construction (one filter row C_lp on both) and the tests check it.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit  # the scalar law is compiled into the closed-loop kernel
+
+from ulmlpv.jit import njit  # the scalar law is compiled into the closed-loop kernel
 
 FORMS = {"feedforward": 1.0, "disturbance": 0.0}
 

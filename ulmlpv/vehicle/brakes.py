@@ -13,8 +13,7 @@ modern car reaches ~1 g on dry asphalt without locking wheels.
 
 from __future__ import annotations
 
-from numba import njit
-
+from ulmlpv.jit import njit
 from ulmlpv.vehicle.numerics import interp1, smooth_coulomb
 
 

@@ -15,8 +15,7 @@ acts through ignition timing and is taken as instantaneous.
 
 from __future__ import annotations
 
-from numba import njit
-
+from ulmlpv.jit import njit
 from ulmlpv.vehicle.numerics import clip, interp1, interp2
 from ulmlpv.vehicle.units import RPM_PER_RADS
 

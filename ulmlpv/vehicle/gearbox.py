@@ -18,9 +18,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ulmlpv.errors import ConfigError
+from ulmlpv.jit import njit
 from ulmlpv.vehicle.numerics import interp1
 from ulmlpv.vehicle.units import KMH_PER_MS
 

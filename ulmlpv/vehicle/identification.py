@@ -40,9 +40,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ulmlpv.errors import ConfigError
+from ulmlpv.jit import njit
 from ulmlpv.vehicle import kernel as K
 from ulmlpv.vehicle.bench import PlantBench, fit_drag, plant_mass
 from ulmlpv.vehicle.nominal import NominalModel

@@ -33,9 +33,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ulmlpv.boundary import PEDAL_LIMIT_PCT
+from ulmlpv.jit import njit
 from ulmlpv.vehicle.brakes import abs_limit, axle_torques, pedal_to_pressure
 from ulmlpv.vehicle.brakes import friction_torque as brake_friction
 from ulmlpv.vehicle.driveline import efficiency_factor, input_inertia, mass_matrix, spin_loss

@@ -17,8 +17,7 @@ the linearly implicit integrator.
 
 from __future__ import annotations
 
-from numba import njit
-
+from ulmlpv.jit import njit
 from ulmlpv.vehicle.numerics import interp1, smooth_coulomb
 
 _W_MIN = 1.0  # rad/s: below this the pump carries no torque (engine stopped)
