@@ -59,7 +59,10 @@ def main(argv: list[str]) -> int:
     env = dict(os.environ)
     env.setdefault("MPLBACKEND", "Agg")
     if argv[0] == "test":
-        return _run([py, "-m", "pytest", *argv[1:]], cwd=ROOT, env=env)
+        # one pytest worker per core (pytest-xdist, in the test extra); "-n 0" on the command line runs serially
+        workers = [] if any(a == "-n" or a.startswith("-n") or a.startswith("--numprocesses") for a in argv[1:]) \
+            else ["-n", str(max(1, min(os.cpu_count() or 1, 4)))]
+        return _run([py, "-m", "pytest", *workers, *argv[1:]], cwd=ROOT, env=env)
     # the main job: the comparison stage runs synth and simulate as its upstream stages
     ulmlpv = [py, "-m", "ulmlpv"]
     return _run([*ulmlpv, "compare", "scenarios/paper.yaml", *argv[1:]], cwd=ROOT, env=env)

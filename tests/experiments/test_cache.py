@@ -36,7 +36,11 @@ def test_key_depends_on_package_version(monkeypatch):
     k1 = cache_key("synth", {"a": 1})
     monkeypatch.setattr(c, "__version__", "99.0")
     assert cache_key("synth", {"a": 1}) != k1
-    monkeypatch.setattr(c, "_SOURCE_HASH", "0" * 64)
+    monkeypatch.undo()
+    assert cache_key("synth", {"a": 1}) == k1
+    import ulmlpv.jit as jit
+
+    monkeypatch.setattr(jit, "_SOURCE_HASH", "0" * 64)  # the package source, hashed in ulmlpv/jit.py
     assert cache_key("synth", {"a": 1}) != k1
 
 
