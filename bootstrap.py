@@ -60,7 +60,7 @@ def main(argv: list[str]) -> int:
     env.setdefault("MPLBACKEND", "Agg")
     if argv[0] == "test":
         # one pytest worker per core (pytest-xdist, in the test extra); "-n 0" on the command line runs serially
-        workers = [] if any(a == "-n" or a.startswith("-n") or a.startswith("--numprocesses") for a in argv[1:]) \
+        workers = [] if any(a.startswith(("-n", "--numprocesses")) for a in argv[1:]) \
             else ["-n", str(max(1, min(os.cpu_count() or 1, 4)))]
         return _run([py, "-m", "pytest", *workers, *argv[1:]], cwd=ROOT, env=env)
     # the main job: the comparison stage runs synth and simulate as its upstream stages

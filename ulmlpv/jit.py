@@ -86,14 +86,6 @@ for _cls in (PackageUserWideLocator, PackageInTreeLocator):
         _LOCATORS.insert(0, _cls)
 
 
-def njit(*args, **kwargs):
-    """``numba.njit`` (same arguments); with ``cache=True`` the cache carries the package stamp.
-
-    Parameters
-    ----------
-    *args
-        As for ``numba.njit`` (the function, or a signature).
-    **kwargs
-        As for ``numba.njit`` (``cache``, ``nogil``, ``parallel``, ...).
-    """
-    return _numba_njit(*args, **kwargs)
+#: ``numba.njit`` itself: taking it from here guarantees the locators above are registered
+#: before a module of the package decorates its first cached function.
+njit = _numba_njit

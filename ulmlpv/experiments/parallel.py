@@ -178,11 +178,7 @@ def run_tasks(
         if pool is not None and len(tasks) > 1:
             return _collect(pool, fn, tasks, prog)
         if jobs <= 1 or len(tasks) <= 1:
-            out = []
-            for t in tasks:
-                out.append(fn(t))
-                prog.step()
-            return out
+            return _serial(fn, tasks, prog)
         return _run_pool(fn, tasks, jobs, prog)
     finally:
         prog.close()
@@ -213,23 +209,9 @@ def run_threaded(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int = 
     prog = _Progress(len(tasks), label, quiet)
     try:
         if jobs <= 1 or len(tasks) <= 1:
-            out = []
-            for t in tasks:
-                out.append(fn(t))
-                prog.step()
-            return out
-        results: list[Any] = [None] * len(tasks)
+            return _serial(fn, tasks, prog)
         with ThreadPoolExecutor(max_workers=min(jobs, len(tasks)), thread_name_prefix="ulmlpv-run") as ex:
-            futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
-            try:
-                for f in as_completed(futs):
-                    results[futs[f]] = f.result()
-                    prog.step()
-            except BaseException:
-                for f in futs:
-                    f.cancel()
-                raise
-        return results
+            return _collect(ex, fn, tasks, prog)
     finally:
         prog.close()
 
@@ -238,6 +220,15 @@ def _run_pool(fn, tasks, jobs, prog):
     with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=mp.get_context("spawn"),
                              initializer=_worker_init, initargs=(os.getpid(),)) as ex:
         return _collect(ex, fn, tasks, prog)
+
+
+def _serial(fn, tasks, prog):
+    """The tasks one after the other in this thread."""
+    out = []
+    for t in tasks:
+        out.append(fn(t))
+        prog.step()
+    return out
 
 
 def _collect(ex, fn, tasks, prog):

@@ -319,6 +319,17 @@ def bounded(ev: Evaluator, lo: float, hi: float, max_steps: int) -> float:
     return min(cands, key=lambda a: ev.cache[a]["J"]) if cands else math.exp(r.x)
 
 
+def _jsonable_evaluation(r: dict) -> dict:
+    """An evaluation for tune.json: an infinite J (failed or diverged) as null."""
+    return {**r, "J": r["J"] if math.isfinite(r["J"]) else None}
+
+
+def _publish(ctx: Context, loaded: LoadedScenario, write) -> StageResult:
+    """The tune-alpha stage entry, built on every evaluation this command ran."""
+    keys = {f"eval_{i}": o.key for i, o in enumerate(ctx.outcomes) if o.stage == "tune-eval"}
+    return StageResult.of(ctx.run_stage("tune-alpha", stage_config(loaded, "tune-alpha"), write, upstream=keys))
+
+
 def filter_t_field(sc) -> str:
     """The ``ulm.filter`` field that holds T_i for the scenario's filter kind ("tau" or "T").
 
@@ -426,16 +437,14 @@ def tune_alpha(ctx: Context, loaded: LoadedScenario) -> StageResult:
                         chosen, [bool(r["diverged"] or r.get("oscillating")) for r in evals])
         summary = {"method": t.method, "chosen_alpha": chosen, "J_chosen": ev(chosen)["J"],
                    "syntheses": ev.syntheses,
-                   "evaluations": [{**r, "J": r["J"] if math.isfinite(r["J"]) else None} for r in evals],
+                   "evaluations": [_jsonable_evaluation(r) for r in evals],
                    "alpha_5": ({"J": reference["J"] if math.isfinite(reference["J"]) else None}
                                if reference else None),
                    "next": f"ulmlpv compare SCENARIO --set ulm.alpha={chosen:.4g}"}
         write_json(folder / "tune.json", summary)
         return summary
 
-    keys = {f"eval_{i}": o.key for i, o in enumerate(ctx.outcomes) if o.stage == "tune-eval"}
-    out = ctx.run_stage("tune-alpha", stage_config(loaded, "tune-alpha"), write, upstream=keys)
-    return StageResult.of(out)
+    return _publish(ctx, loaded, write)
 
 
 def _tune_alpha_and_filter(ctx: Context, loaded: LoadedScenario) -> StageResult:
@@ -472,14 +481,11 @@ def _tune_alpha_and_filter(ctx: Context, loaded: LoadedScenario) -> StageResult:
                             f"ulm.filter.{field}")
         summary = {"method": "grid", "chosen_alpha": best["alpha"], "chosen_filter_T": best["T_i"],
                    "filter_parameter": f"ulm.filter.{field}", "filter_kind": sc.ulm.filter.kind,
-                   "J_chosen": best["J"], "syntheses": len(evs) * (1 if sc.ulm.schedule_alpha else
-                                                                   len(next(iter(evs.values())).cache)),
-                   "evaluations": [{**r, "J": r["J"] if math.isfinite(r["J"]) else None} for r in evals],
+                   "J_chosen": best["J"], "syntheses": sum(ev.syntheses for ev in evs.values()),
+                   "evaluations": [_jsonable_evaluation(r) for r in evals],
                    "next": f"ulmlpv compare SCENARIO --set ulm.alpha={best['alpha']:.4g} "
                            f"--set ulm.filter.{field}={best['T_i']:.4g}"}
         write_json(folder / "tune.json", summary)
         return summary
 
-    keys = {f"eval_{i}": o.key for i, o in enumerate(ctx.outcomes) if o.stage == "tune-eval"}
-    out = ctx.run_stage("tune-alpha", stage_config(loaded, "tune-alpha"), write, upstream=keys)
-    return StageResult.of(out)
+    return _publish(ctx, loaded, write)
