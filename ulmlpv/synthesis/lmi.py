@@ -5,6 +5,7 @@ An LMI problem here is
     minimise  c^T x
     s.t.      F_j(x) = F_j0 + sum_k x_k F_jk  >= 0      (symmetric, PSD)
               g(x)   = g_0  + G x             >= 0      (elementwise)
+              e(x)   = e_0  + E x             =  0      (elementwise)
 
 with x the stacked vector of all decision variables. Each ``F_j`` is written once as an
 ordinary numpy function of named matrix variables (``X``, ``Ahat``, ...) that also works on
@@ -190,7 +191,7 @@ class LMIProblem:
     """A linear objective with LMI and elementwise-linear constraints, kept as data.
 
     Build with :meth:`sym`, :meth:`full`, :meth:`scalar`, then :meth:`add_lmi`
-    (``F(vars) >= 0``), :meth:`add_linear` and :meth:`minimise`.
+    (``F(vars) >= 0``), :meth:`add_linear`, :meth:`add_equality` and :meth:`minimise`.
     """
 
     variables: dict = field(default_factory=dict)
@@ -198,6 +199,9 @@ class LMIProblem:
     lin_G: list = field(default_factory=list)
     lin_g0: list = field(default_factory=list)
     lin_names: list = field(default_factory=list)
+    eq_E: list = field(default_factory=list)
+    eq_e0: list = field(default_factory=list)
+    eq_names: list = field(default_factory=list)
     objective: dict = field(default_factory=dict)
     nv: int = 0
 
@@ -311,6 +315,22 @@ class LMIProblem:
         self.lin_G.append(sp.csc_matrix(np.atleast_2d(G)))
         self.lin_g0.append(np.atleast_1d(np.asarray(g0, dtype=float)))
         self.lin_names.append(name)
+
+    def add_equality(self, name: str, E: np.ndarray, e0: np.ndarray) -> None:
+        """Add ``e0 + E x = 0`` elementwise.
+
+        Parameters
+        ----------
+        name : str
+            Label of the constraint.
+        E : ndarray, shape (k, nv)
+            Coefficients on the stacked variable vector.
+        e0 : ndarray, shape (k,)
+            Constant term.
+        """
+        self.eq_E.append(sp.csc_matrix(np.atleast_2d(E)))
+        self.eq_e0.append(np.atleast_1d(np.asarray(e0, dtype=float)))
+        self.eq_names.append(name)
 
     def selector(self, var: str, index=None) -> np.ndarray:
         """Row vector ``e`` with ``e @ x`` = the scalar variable (or one entry of a matrix).

@@ -14,7 +14,9 @@ or the solver: say so before solving. Numerically, a mode counts as uncontrollab
     sigma_min([A - lambda I, B2]) <= tol * max(1, ||[A, B2]||_2)
 
 (likewise for observability), with the PBH margin reported so a user can judge how
-close a mode is. Pure functions of the plant matrices; no solver.
+close a mode is. Pure functions of the plant matrices; the placement check
+(:func:`region_placeable`) solves a few small LMIs (:mod:`ulmlpv.synthesis.lmi` data, handed
+to :func:`ulmlpv.synthesis.solve.solve`).
 """
 
 from __future__ import annotations
@@ -26,6 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from ulmlpv.synthesis.lmi import LMIProblem, bblock, scalar_eye, transpose
+from ulmlpv.synthesis.solve import solve
+
 #: relative PBH margin below which a mode counts as uncontrollable / unobservable
 PBH_TOL = 1e-7
 #: |Im s| below this fraction of max(1, |s|) prints a mode as real
@@ -36,6 +41,9 @@ MODE_STATES_MAX = 3
 MODE_STATE_SHARE = 0.2
 #: strictness margin of the placement LMIs of :func:`region_placeable`
 PLACEMENT_EPS = 1e-6
+#: Clarabel settings of the placement LMIs: its own defaults (1e-8 gaps), the tolerances
+#: the verdicts were measured with when these small problems went through cvxpy
+PLACEMENT_TOLERANCES = {"tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8}
 
 
 @dataclass(frozen=True)
@@ -222,70 +230,79 @@ def region_placeable(As: Sequence[Any], Bs: Sequence[Any], max_modulus: float | 
         ``"feasible"``, ``"infeasible"`` or ``"unknown"`` (numerically undecided: do not
         refuse).
     """
-    import cvxpy as cp  # heavy (0.7 s), needed only when this runs
-
     verdict = _placement_feasibility(As, Bs, max_modulus, min_decay, min_damping, eps)
     if verdict != "infeasible":
         return verdict
     # confirm with the best margin t over trace(R) = 1: infeasible only if it is clearly negative
-    try:
-        t = _placement_margin(As, Bs, max_modulus, min_decay, min_damping)
-    except cp.error.SolverError:
-        return "unknown"
+    t = _placement_margin(As, Bs, max_modulus, min_decay, min_damping)
     return "infeasible" if t is not None and t <= 0.0 else "unknown"
 
 
-def _region_lmis(As, Bs, R, t, max_modulus, min_decay, min_damping) -> list:
-    """The region LMIs of :func:`region_placeable` with margin t (each <= -t I), one W per vertex."""
-    import cvxpy as cp  # heavy (0.7 s), needed only when this runs
-
-    n = R.shape[0]
+def _placement_problem(As, Bs, max_modulus, min_decay, min_damping, eps: float | None) -> LMIProblem:
+    """The LMIs of :func:`region_placeable`, each ``<= -eps I`` (``eps`` None: ``<= -t I`` with a
+    variable margin t, ``R >= t I`` and ``trace R = 1``; else ``R >= I``), one W per vertex."""
+    n = np.asarray(As[0]).shape[0]
     a = float(min_decay or 0.0)
-    cons = []
-    for A, B in zip(As, Bs):
+    prob = LMIProblem()
+    prob.sym("R", n)
+    margin = eps is None
+    if margin:
+        prob.scalar("t")
+        prob.add_lmi("R", lambda R, t: R - scalar_eye(t, n), ["R", "t"])
+        prob.add_equality("trace", prob.trace_row("R")[None, :], np.array([-1.0]))
+        prob.add_linear("t <= 1", -prob.selector("t")[None, :], np.array([1.0]))
+    else:
+        prob.add_lmi("R", lambda R: R - np.eye(n), ["R"])
+    e = 0.0 if eps is None else float(eps)
+
+    def strict(F, v, k):
+        return -F - (scalar_eye(v["t"], k) if margin else e * np.eye(k))
+
+    r = float(max_modulus or 0.0)
+    th = math.acos(float(min_damping or 0.0))
+    sn, c = math.sin(th), math.cos(th)
+    for i, (A, B) in enumerate(zip(As, Bs)):
         A = np.asarray(A, float)
         B = np.asarray(B, float)
-        W = cp.Variable((B.shape[1], n))
-        M = A @ R + B @ W
-        S = M + M.T
-        cons.append(S + 2 * a * R + t * np.eye(n) << 0)
+        w = f"W{i}"
+        prob.full(w, B.shape[1], n)
+        names = ["R", w] + (["t"] if margin else [])
+
+        def parts(v, A=A, B=B, w=w):
+            M = A @ v["R"] + B @ v[w]
+            return v["R"], M, transpose(M)
+
+        def decay(parts=parts, **v):
+            R, M, Mt = parts(v)
+            return strict(M + Mt + 2 * a * R, v, n)
+        prob.add_lmi(f"decay[{i}]", decay, names)
         if max_modulus:
-            r = float(max_modulus)
-            cons.append(cp.bmat([[-r * R, M], [M.T, -r * R]]) + t * np.eye(2 * n) << 0)
+            def disk(parts=parts, **v):
+                R, M, Mt = parts(v)
+                return strict(bblock([[-r * R, M], [Mt, -r * R]]), v, 2 * n)
+            prob.add_lmi(f"disk[{i}]", disk, names)
         if min_damping:
-            th = math.acos(float(min_damping))
-            sn, c = math.sin(th), math.cos(th)
-            cons.append(cp.bmat([[sn * S, c * (M - M.T)], [c * (M.T - M), sn * S]]) + t * np.eye(2 * n) << 0)
-    return cons
+            def sector(parts=parts, **v):
+                R, M, Mt = parts(v)
+                return strict(bblock([[sn * (M + Mt), c * (M - Mt)], [c * (Mt - M), sn * (M + Mt)]]), v, 2 * n)
+            prob.add_lmi(f"sector[{i}]", sector, names)
+    if margin:
+        prob.minimise(-prob.selector("t"))
+    return prob
 
 
 def _placement_feasibility(As, Bs, max_modulus, min_decay, min_damping, eps) -> str:
-    import cvxpy as cp  # heavy (0.7 s), needed only when this runs
-
-    n = As[0].shape[0]
-    R = cp.Variable((n, n), symmetric=True)
-    cons = [R >> np.eye(n)] + _region_lmis(As, Bs, R, eps, max_modulus, min_decay, min_damping)
-    prob = cp.Problem(cp.Minimize(0), cons)
-    try:
-        prob.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError:
-        return "unknown"
-    if prob.status == cp.OPTIMAL:
+    res = solve(_placement_problem(As, Bs, max_modulus, min_decay, min_damping, eps),
+                tolerances=PLACEMENT_TOLERANCES)
+    if res.status == "Solved":
         return "feasible"
-    if prob.status == cp.INFEASIBLE:
+    if res.status == "PrimalInfeasible":
         return "infeasible"
     return "unknown"
 
 
 def _placement_margin(As, Bs, max_modulus, min_decay, min_damping) -> float | None:
     """max t such that every region LMI is <= -t I with R >= t I and trace(R) = 1 (None: not solved)."""
-    import cvxpy as cp  # heavy (0.7 s), needed only when this runs
-
-    n = As[0].shape[0]
-    R = cp.Variable((n, n), symmetric=True)
-    t = cp.Variable()
-    cons = [R >> t * np.eye(n), cp.trace(R) == 1, t <= 1.0]
-    cons += _region_lmis(As, Bs, R, t, max_modulus, min_decay, min_damping)
-    prob = cp.Problem(cp.Maximize(t), cons)
-    prob.solve(solver=cp.CLARABEL)
-    return float(t.value) if prob.status == cp.OPTIMAL and t.value is not None else None
+    prob = _placement_problem(As, Bs, max_modulus, min_decay, min_damping, None)
+    res = solve(prob, tolerances=PLACEMENT_TOLERANCES)
+    return float(prob.values(res.x)["t"]) if res.status == "Solved" and res.x is not None else None

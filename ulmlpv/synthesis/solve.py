@@ -23,7 +23,7 @@ import scipy.sparse as sp
 from ulmlpv.synthesis.blas_threads import limited_blas_threads
 from ulmlpv.synthesis.lmi import LMIProblem, svec_index
 
-__all__ = ["SolveResult", "solve", "DEFAULT_TOLERANCES", "DEFAULT_BLAS_THREADS"]
+__all__ = ["SolveResult", "solve", "DEFAULT_TOLERANCES", "DEFAULT_BLAS_THREADS", "SOLVER_THREADS"]
 
 #: Clarabel tolerances used unless overridden (tighter than Clarabel's 1e-8 gap defaults
 #: do not help: the limit is the conditioning of the LMI at the optimum).
@@ -33,6 +33,12 @@ DEFAULT_TOLERANCES = {
     "tol_feas": 1e-9,
     "max_iter": 200,
 }
+#: Threads of Clarabel's sparse factorisation (its ``max_threads``; 0 would take one per core).
+#: The factorisation's sums run in an order that depends on the thread count (measured: 55
+#: against 51 iterations and gamma 4e-5 apart on the LPV+ULM design at 2 and 1 threads), so a
+#: count taken from the machine would make the controllers depend on it; 2 is what the
+#: published designs were computed with (the project's 2-core machine, where 0 meant 2).
+SOLVER_THREADS = 2
 #: OpenBLAS threads while Clarabel iterates (:mod:`ulmlpv.synthesis.blas_threads`): the
 #: idle pool busy-waited on the factorisation's cores; one thread gives the same numbers.
 DEFAULT_BLAS_THREADS = 1
@@ -58,9 +64,14 @@ class SolveResult:
 
 
 def _cone_data(prob: LMIProblem):
-    """Stack all constraints into ``A x + s = b``, ``s`` in a product cone."""
+    """Stack all constraints into ``A x + s = b``, ``s`` in a product cone (zero, nonnegative, PSD)."""
     nv = prob.nv
     A_blocks, b_blocks, cones = [], [], []
+    if prob.eq_E:
+        E = sp.vstack([e if e.shape[1] == nv else _pad(e, nv) for e in prob.eq_E])
+        A_blocks.append(-E)
+        b_blocks.append(np.concatenate(prob.eq_e0))
+        cones.append(("zero", E.shape[0]))
     if prob.lin_G:
         G = sp.vstack([g if g.shape[1] == nv else _pad(g, nv) for g in prob.lin_G])
         A_blocks.append(-G)
@@ -113,12 +124,13 @@ def solve(prob: LMIProblem, backend: str = "clarabel", tolerances: dict[str, Any
 def _solve_clarabel(prob, tol, verbose):
     t0 = time.perf_counter()
     A, b, cones = _cone_data(prob)
-    cl_cones = [clarabel.NonnegativeConeT(k) if kind == "nonneg" else clarabel.PSDTriangleConeT(k)
-                for kind, k in cones]
+    make = {"zero": clarabel.ZeroConeT, "nonneg": clarabel.NonnegativeConeT, "psd": clarabel.PSDTriangleConeT}
+    cl_cones = [make[kind](k) for kind, k in cones]
     q = prob.objective.get("c", np.zeros(prob.nv))
     P = sp.csc_matrix((prob.nv, prob.nv))
     settings = clarabel.DefaultSettings()
     settings.verbose = verbose
+    settings.max_threads = SOLVER_THREADS
     for k, v in tol.items():
         setattr(settings, k, v)
     solver = clarabel.DefaultSolver(P, q, A, b, cl_cones, settings)
@@ -141,6 +153,9 @@ def _solve_cvxpy(prob, tol, verbose):
     nv = prob.nv
     x = cp.Variable(nv)
     cons = []
+    for E, e0 in zip(prob.eq_E, prob.eq_e0):
+        E = E if E.shape[1] == nv else _pad(E, nv)
+        cons.append(E @ x + e0 == 0)
     for G, g0 in zip(prob.lin_G, prob.lin_g0):
         G = G if G.shape[1] == nv else _pad(G, nv)
         cons.append(G @ x + g0 >= 0)
@@ -168,7 +183,7 @@ def _solve_cvxpy(prob, tol, verbose):
     c = prob.objective.get("c", np.zeros(nv))
     problem = cp.Problem(cp.Minimize(c @ x), cons)
     t1 = time.perf_counter()
-    problem.solve(solver=cp.CLARABEL, verbose=verbose,
+    problem.solve(solver=cp.CLARABEL, verbose=verbose, max_threads=SOLVER_THREADS,
                   **{k: v for k, v in tol.items()})
     t2 = time.perf_counter()
     st = problem.solver_stats
