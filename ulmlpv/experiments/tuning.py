@@ -200,34 +200,40 @@ MAX_LOG_STEP = math.log(3.0)
 DOWNHILL_LOG_STEP = math.log(1.5)
 
 
-def algorithm1_step(alpha: float, h: float, J: float, Jp: float, Jm: float, delta_alpha: float | None) -> float:
+#: A point already evaluated stands in for a finite-difference neighbour when it lies on that
+#: side within this many finite-difference steps (in log alpha): the parabola through unequally
+#: spaced points is still a difference quotient, and it costs no synthesis.
+REUSE_STEPS = 2.5
+
+
+def algorithm1_step(alpha: float, J: float, a_plus: float, Jp: float, a_minus: float, Jm: float,
+                    delta_alpha: float | None) -> float:
     """One step of paper Algorithm 1 with descent, ``alpha - delta * dJ/dalpha``.
 
-    With ``delta_alpha`` given it is the paper's fixed step (eq. 17). With ``None`` ("auto")
-    the step is sized to the problem: the same three points give the curvature too, and the
-    step is the Newton step on log(alpha) (J is far flatter in alpha than in log alpha), at
-    most a factor of 3, and a factor of 1.5 downhill where the curvature is not positive.
+    ``dJ/dalpha`` is the difference quotient over the neighbours ``a_minus < alpha < a_plus``
+    (eq. 17's central difference when they are ``alpha -+ h``). With ``delta_alpha`` given it
+    is the paper's fixed step. With ``None`` ("auto") the step is sized to the problem: the same
+    three points give the curvature too, and the step is the Newton step on log(alpha) of the
+    parabola through them (J is far flatter in alpha than in log alpha), at most a factor of 3,
+    and a factor of 1.5 downhill where the curvature is not positive.
 
     Parameters
     ----------
     alpha : float
         The current alpha.
-    h : float
-        The finite-difference step (alpha units).
     J : float
         J at alpha.
-    Jp : float
-        J at ``alpha + h``.
-    Jm : float
-        J at ``alpha - h``.
+    a_plus, Jp : float
+        The neighbour above alpha and J there.
+    a_minus, Jm : float
+        The neighbour below alpha and J there.
     delta_alpha : float or None
         The paper's fixed step size, or None for the Newton step on log(alpha).
     """
-    grad = (Jp - Jm) / (2.0 * h)
     if delta_alpha is not None:
-        return alpha - delta_alpha * grad
-    x, dx = math.log(alpha), math.log((alpha + h) / alpha)
-    dxm = math.log(alpha / (alpha - h))
+        return alpha - delta_alpha * (Jp - Jm) / (a_plus - a_minus)
+    x, dx = math.log(alpha), math.log(a_plus / alpha)
+    dxm = math.log(alpha / a_minus)
     # first and second derivative at x = log(alpha) of the parabola through the three points
     # (unequal spacing in log alpha)
     g = (dxm * dxm * (Jp - J) + dx * dx * (J - Jm)) / (dx * dxm * (dx + dxm))
@@ -237,14 +243,66 @@ def algorithm1_step(alpha: float, h: float, J: float, Jp: float, Jm: float, delt
     return math.exp(x + step)
 
 
+def neighbours(evaluated, alpha: float, h: float) -> tuple[float, float]:
+    """The finite-difference neighbours of alpha: ``alpha -+ h``, or the nearest point already
+    evaluated on that side within :data:`REUSE_STEPS` steps of log(1 -+ h / alpha).
+
+    Parameters
+    ----------
+    evaluated : iterable of float
+        The alphas evaluated so far (with a finite J).
+    alpha : float
+        The current alpha.
+    h : float
+        The finite-difference step (alpha units).
+    """
+    up, down = math.log1p(h / alpha), -math.log1p(-h / alpha)
+    above = [a for a in evaluated if 0.0 < math.log(a / alpha) <= REUSE_STEPS * up]
+    below = [a for a in evaluated if 0.0 < math.log(alpha / a) <= REUSE_STEPS * down]
+    return (min(below, key=lambda a: alpha / a) if below else alpha - h,
+            min(above, key=lambda a: a / alpha) if above else alpha + h)
+
+
+def model_minimum(points: dict[float, float], alpha: float) -> float | None:
+    """The minimiser of the least-squares parabola ``J ~ c2 x^2 + c1 x + c0``, x = log(alpha),
+    through every evaluation, ``exp(-c1 / (2 c2))``, at most a factor of 3 from alpha.
+
+    Parameters
+    ----------
+    points : dict
+        alpha -> J of the evaluations with a finite J.
+    alpha : float
+        The current alpha (the step is capped around it).
+
+    Returns
+    -------
+    float or None
+        None with fewer than 4 points or without positive curvature (c2 <= 0).
+    """
+    if len(points) < 4:
+        return None
+    x = np.log(np.array(list(points)))
+    y = np.array(list(points.values()))
+    c2, c1, _ = np.polyfit(x, y, 2)
+    if not c2 > 0:
+        return None
+    step = -c1 / (2 * c2) - math.log(alpha)
+    return math.exp(math.log(alpha) + max(-MAX_LOG_STEP, min(MAX_LOG_STEP, step)))
+
+
 def algorithm1(ev: Evaluator, alpha0: float, delta_alpha: float | None, fd_step: float, max_steps: int,
                log) -> float:
     """Paper Algorithm 1 with descent. Returns the best alpha evaluated.
 
-    Each step evaluates alpha and alpha +- fd_step * alpha (their three syntheses in parallel,
-    each cached) and stops when J stops decreasing, when the step falls below half the
-    finite-difference step (converged to the resolution of the difference; "auto" step only),
-    or after max_steps.
+    Each step evaluates alpha first and stops when J did not decrease; then its
+    finite-difference neighbours (:func:`neighbours`: ``alpha -+ fd_step * alpha``, or points
+    already evaluated nearby; the missing ones synthesised in parallel, each cached) and
+    takes the step of :func:`algorithm1_step`; with the "auto" step and four or more
+    evaluations, the step to the minimum of the parabola fitted to all of them instead
+    (:func:`model_minimum`: J is smooth in log alpha over the whole range, and the fit averages
+    the run-to-run scatter that a three-point curvature amplifies). It also stops when the step
+    falls below half the finite-difference step (converged to the resolution of the difference;
+    "auto" step only), at a diverged neighbour, or after max_steps.
 
     Parameters
     ----------
@@ -265,8 +323,6 @@ def algorithm1(ev: Evaluator, alpha0: float, delta_alpha: float | None, fd_step:
     J_prev = math.inf
     best = alpha
     for m in range(1, max_steps + 1):
-        h = fd_step * alpha
-        ev.prefetch([alpha, alpha - h, alpha + h])
         J = ev(alpha)["J"]
         if J < ev(best)["J"]:
             best = alpha
@@ -274,15 +330,26 @@ def algorithm1(ev: Evaluator, alpha0: float, delta_alpha: float | None, fd_step:
             log(f"tune-alpha: step {m}: J({alpha:.4g}) = {J:.5g} did not decrease; stop")
             break
         J_prev = J
-        Jp, Jm = ev(alpha + h)["J"], ev(alpha - h)["J"]
-        for a in (alpha + h, alpha - h):
+        done = [a for a, r in ev.cache.items() if math.isfinite(r["J"])]
+        am, ap = (ev.clamp(a) for a in neighbours(done, alpha, fd_step * alpha))
+        if not am < alpha < ap:
+            log(f"tune-alpha: step {m}: alpha = {alpha:.4g} is at a bound of tune_alpha.bounds; stop")
+            break
+        ev.prefetch([am, ap])
+        Jp, Jm = ev(ap)["J"], ev(am)["J"]
+        for a in (ap, am):
             if ev(a)["J"] < ev(best)["J"]:
                 best = ev(a)["alpha"]
         if not (math.isfinite(Jp) and math.isfinite(Jm)):
             log(f"tune-alpha: step {m}: the finite difference at alpha = {alpha:.4g} met a diverged run; stop")
             break
-        new = ev.clamp(algorithm1_step(alpha, h, J, Jp, Jm, delta_alpha))
-        log(f"tune-alpha: step {m}: alpha {alpha:.4g}, J {J:.5g}, dJ/dalpha {(Jp - Jm) / (2 * h):.4g} -> {new:.4g}")
+        new = ev.clamp(algorithm1_step(alpha, J, ap, Jp, am, Jm, delta_alpha))
+        if delta_alpha is None:
+            fit = model_minimum({a: r["J"] for a, r in ev.cache.items() if math.isfinite(r["J"])}, alpha)
+            if fit is not None:
+                new = ev.clamp(fit)
+        log(f"tune-alpha: step {m}: alpha {alpha:.4g}, J {J:.5g}, dJ/dalpha {(Jp - Jm) / (ap - am):.4g} "
+            f"(neighbours {am:.4g}, {ap:.4g}) -> {new:.4g}")
         if delta_alpha is None and abs(math.log(new / alpha)) < 0.5 * fd_step:
             log(f"tune-alpha: step {m}: the step is below half the finite-difference step; converged")
             break
