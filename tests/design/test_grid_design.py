@@ -119,6 +119,16 @@ def test_basis_and_rate_box_leave_the_unbounded_parameter_out():
         GridSettings(basis=("inv_alpha",), rate_bounds=(("inv_alpha", 0.0),)).check(["b", "P_d"], "lpv_ulm")
 
 
+def test_a_basis_on_one_over_alpha_leaves_the_fixed_alpha_designs_on_their_own_parameters():
+    st = GridSettings(basis=("P_d", "inv_alpha"), rate_bounds=(("P_d", 4.0), ("inv_alpha", 0.0)))
+    fixed = st.for_design(["b", "P_d"])  # the LPV-only design beside a scheduled-alpha LPV+ULM
+    assert fixed.basis == ("P_d",) and fixed.rate_bounds == (("P_d", 4.0),)
+    fixed.check(["b", "P_d"], "lpv_only")
+    assert st.for_design(["b", "P_d", "inv_alpha"]) is st
+    with pytest.raises(ConfigError, match="P_d"):  # only 1/alpha is dropped, never b or P_d
+        GridSettings(basis=("P_d",), rate_bounds=(("P_d", 4.0),)).for_design(["b"]).check(["b"], "x")
+
+
 def small_plant(rho):
     """x' = (-1 + P_d) x + b f + w, f' = (u - f)/0.2 (the input filter: B2 constant), z = [x; 0.1 u],
     y = x + 0.1 w2. Two parameters, n = 2, b in A as in the vehicle plant."""

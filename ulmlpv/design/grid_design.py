@@ -28,7 +28,7 @@ H-inf norm <= gamma (1 + verify_rtol), pole region).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -80,6 +80,23 @@ class GridSettings:
         return cls(points=tuple(sorted(cfg.points.items())), basis=tuple(cfg.basis),
                    rate_bounds=tuple(sorted(cfg.rate_bounds.items())), constant=cfg.constant,
                    table_factor=int(cfg.table_factor), dense_factor=int(cfg.dense_factor))
+
+    def for_design(self, names: list[str]) -> GridSettings:
+        """These settings without ``inv_alpha`` in the basis (and rates) for a design not scheduled on it.
+
+        In a scenario with ``ulm.schedule_alpha`` only the LPV+ULM design has 1/alpha among its
+        parameters; the baselines beside it are designed on (b, P_d), so a basis naming 1/alpha
+        describes the LPV+ULM design's Lyapunov matrix and theirs without it.
+
+        Parameters
+        ----------
+        names : list of str
+            The design's scheduling parameters (``DesignSpec.rho_names``).
+        """
+        if "inv_alpha" in names or "inv_alpha" not in self.basis:
+            return self
+        return replace(self, basis=tuple(n for n in self.basis if n != "inv_alpha"),
+                       rate_bounds=tuple((n, r) for n, r in self.rate_bounds if n != "inv_alpha"))
 
     def check(self, names: list[str], name: str) -> None:
         """Refuse a basis parameter the design is not scheduled on.
@@ -295,6 +312,7 @@ def grid_synthesis(plant_at: Callable[[Any], Plant], bounds: np.ndarray, names: 
     VerificationError
         The interpolated table fails its frozen-loop check (:func:`check_table`).
     """
+    settings = settings.for_design(names)
     settings.check(names, name)
     axes = design_axes(bounds, names, settings)
     basis, grads, rb = lyapunov_basis(names, bounds, settings)
