@@ -35,7 +35,7 @@ from ulmlpv.experiments.tasks import tasks_for
 from ulmlpv.io import write_json
 from ulmlpv.report.compare import report_markdown
 from ulmlpv.report.fields import METRICS
-from ulmlpv.report.figures import event_figures, paper_figures
+from ulmlpv.report.figures import event_figures, paper_figures, preload_matplotlib
 
 #: The LPV baselines ``compare.tuned_baselines`` runs with the weights tune-baseline chose for them.
 TUNED = ("lpv_only", "lpv_ff", "lpv_2dof")
@@ -172,6 +172,7 @@ def compare(ctx: Context, loaded: LoadedScenario, fail_below: float | None = Non
 
     def write(folder: Path) -> dict:
         clock = Stopwatch()
+        preload_matplotlib()
         specs = profile_specs(sc, cycle_repeats=max(sc.compare.runs, 1))
         tasks = tasks_for(sc, des.nominal, des.paths, names, specs, keep=lambda k: k == 0)
         ctx.log(f"compare: {len(specs)} profiles x {len(names)} controllers = {len(tasks)} runs")

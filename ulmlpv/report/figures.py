@@ -9,6 +9,7 @@ nothing is recomputed here.
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,19 @@ FREQ_POINTS = 160
 PLOT_BUCKETS = 3000
 #: Subplot margins of the design plot (figure fractions).
 DESIGN_PLOT_MARGINS = {"left": 0.045, "right": 0.99, "bottom": 0.12, "top": 0.93, "wspace": 0.2}
+#: Subplot margins of :func:`paper_figures` (figure fractions, 11 x 13 in, five stacked panels).
+PAPER_FIGURE_MARGINS = {"left": 0.075, "right": 0.985, "bottom": 0.04, "top": 0.955, "hspace": 0.22}
+
+
+def preload_matplotlib() -> threading.Thread:
+    """Import matplotlib on a background thread and return it (started).
+
+    A stage that will draw starts this before its runs: the compiled runs release the GIL,
+    so the import (about a second) overlaps them instead of following them.
+    """
+    th = threading.Thread(target=_plt, name="ulmlpv-matplotlib-import", daemon=True)
+    th.start()
+    return th
 
 
 def _plt():
@@ -186,7 +200,7 @@ def paper_figures(path: Path, runs: dict[str, dict], title: str = "") -> Path:
         ax.legend(fontsize=7, loc="upper right")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.subplots_adjust(**PAPER_FIGURE_MARGINS)  # fixed: tight_layout measured every label (~0.5 s)
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
