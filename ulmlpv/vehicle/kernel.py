@@ -47,7 +47,7 @@ from ulmlpv.vehicle.engine import (
     pedal_fraction,
 )
 from ulmlpv.vehicle.gearbox import desired_gear, schedule_tables, shift_torque_factor
-from ulmlpv.vehicle.numerics import clip, delay_steps, lag_factor, ring_read, solve4
+from ulmlpv.vehicle.numerics import clip, delay_steps, lag_factor, lag_step, ring_read, solve4
 from ulmlpv.vehicle.resistance import aero_force, grade_force, rolling_force
 from ulmlpv.vehicle.torque_converter import fluid_torques, lockup_torque
 from ulmlpv.vehicle.tyre import magic_formula, normal_loads, slip_ratio
@@ -411,7 +411,7 @@ def _brake_torques(x, p, ub, dt, idx):
     x[X_BUF_B + idx] = ub
     ub_d = ring_read(x[X_BUF_B:X_BUF_B + NBUF], idx + 1, NBUF, delay_steps(p[P_BRK_DEAD], dt, NBUF))
     pcmd = pedal_to_pressure(ub_d, p[P_BRK_PED:P_BRK_PED + CAP_BRK], p[P_BRK_P:P_BRK_P + CAP_BRK], int(p[P_BRK_NP]))
-    x[X_PB] += (pcmd - x[X_PB]) * lag_factor(dt, p[P_BRK_TAU])
+    x[X_PB] = lag_step(x[X_PB], pcmd, lag_factor(dt, p[P_BRK_TAU]))
     return axle_torques(x[X_PB], p[P_BRK_TMAX], p[P_BRK_FRONT])
 
 
@@ -419,14 +419,14 @@ def _brake_torques(x, p, ub, dt, idx):
 def _axle_loads(x, p, dt, sth, cth):
     """Normal loads (N) of front and rear axle with the load transfer of the lagged acceleration."""
     g = p[P_G]
-    x[X_AF] += (x[X_A] + g * sth - x[X_AF]) * lag_factor(dt, p[P_TAU_AF])
+    x[X_AF] = lag_step(x[X_AF], x[X_A] + g * sth, lag_factor(dt, p[P_TAU_AF]))
     return normal_loads(p[P_MASS], g, cth, x[X_AF], p[P_FRONT_STATIC], p[P_H_CG], p[P_WHEELBASE])
 
 
 @njit(cache=True, inline="always")
 def _tcu_step(x, p, ut, dt, v_out):
     """TCU: filtered pedal, shift schedule, shift process and lock-up; returns (gear, lock-up capacity N·m)."""
-    x[X_PEDF] += (ut - x[X_PEDF]) * lag_factor(dt, p[P_TCU_TAU])
+    x[X_PEDF] = lag_step(x[X_PEDF], ut, lag_factor(dt, p[P_TCU_TAU]))
     x[X_SINCE_SHIFT] += dt
     if x[X_SHIFT_TIMER] > 0.0:
         x[X_SHIFT_TIMER] = max(0.0, x[X_SHIFT_TIMER] - dt)
@@ -454,7 +454,7 @@ def _tcu_step(x, p, ut, dt, v_out):
         x[X_LU_EN] = 1.0
     lu_target = 1.0 if (x[X_LU_EN] > 0.5 and x[X_SHIFT_TIMER] <= 0.0) else 0.0
     tau_lu = p[P_LU_TAU_ON] if lu_target > x[X_LU] else p[P_LU_TAU_OFF]
-    x[X_LU] += (lu_target - x[X_LU]) * lag_factor(dt, tau_lu)
+    x[X_LU] = lag_step(x[X_LU], lu_target, lag_factor(dt, tau_lu))
     return gear, x[X_LU] * p[P_LU_CAP]
 
 
@@ -473,7 +473,7 @@ def _traction_factor(x, p, dt, v, wf, wr):
     if excess > 0.0:
         x[X_TCS] -= dt * p[P_TCS_GAIN] * excess
     else:
-        x[X_TCS] += (1.0 - x[X_TCS]) * lag_factor(dt, p[P_TCS_TAU])
+        x[X_TCS] = lag_step(x[X_TCS], 1.0, lag_factor(dt, p[P_TCS_TAU]))
     x[X_TCS] = clip(x[X_TCS], 0.0, 1.0)
     return x[X_TCS]
 
@@ -489,7 +489,7 @@ def _engine_torque(x, p, ut, dt, v, wf, wr, we, v_out):
     frac = pedal_fraction(ut, we, p[P_PM_PED:P_PM_PED + CAP_PM_PED], int(p[P_PM_NP]),
                           p[P_PM_RPM:P_PM_RPM + CAP_PM_RPM], int(p[P_PM_NR]),
                           p[P_PM_FRAC:P_PM_FRAC + CAP_PM_PED * CAP_PM_RPM])
-    x[X_TPED] += (frac * (tfl + tfr) - x[X_TPED]) * lag_factor(dt, p[P_TAU_ENG])
+    x[X_TPED] = lag_step(x[X_TPED], frac * (tfl + tfr), lag_factor(dt, p[P_TAU_ENG]))
     flim = limiter_factor(we, p[P_W_CUT], p[P_W_CUT_BAND]) * limiter_factor(v_out, p[P_V_LIMIT], p[P_V_LIMIT_BAND])
     tped = flim * _traction_factor(x, p, dt, v, wf, wr) * x[X_TPED]
     tfr_idle, _ = friction_torque(p[P_W_IDLE], p[P_FR_C0], p[P_FR_C1], p[P_FR_C2])

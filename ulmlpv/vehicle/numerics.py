@@ -126,6 +126,30 @@ def clip(x, lo, hi):
     return lo if x < lo else (hi if x > hi else x)
 
 
+#: A state that decays towards zero is set to exactly zero below this magnitude. IEEE
+#: subnormals (below 2.2e-308) take a microcode assist in every operation they enter: a brake
+#: pressure left at 2.5e-322 by its lag in throttle-only driving made the whole plant step
+#: about 2x slower (benchmarks/bench_simulation.py). No physical state of the plant is this small.
+SUBNORMAL_FLOOR = 1e-300
+
+
+@njit(cache=True)
+def lag_step(y, target, c):
+    """One step of a first-order lag, ``y + (target - y) c``, exactly 0 below :data:`SUBNORMAL_FLOOR`.
+
+    Parameters
+    ----------
+    y : float
+        The lag's state.
+    target : float
+        Its input.
+    c : float
+        Blend factor (:func:`lag_factor`).
+    """
+    y = y + (target - y) * c
+    return y if abs(y) >= SUBNORMAL_FLOOR else 0.0
+
+
 @njit(cache=True)
 def lag_factor(dt, tau):
     """Exact discrete first-order-lag blend factor 1 - exp(-dt/tau) (tau <= 0: no lag).
