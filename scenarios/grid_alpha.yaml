@@ -1,21 +1,25 @@
 # alpha scheduled through the grid method (issue #17): scenarios/paper.yaml with 1/alpha a third
-# scheduling parameter, so one synthesis serves every run-time alpha in ulm.alpha_range.
+# scheduling parameter, so one synthesis serves every run-time alpha in ulm.alpha_range = [2, 20].
 #
-# [2, 20] (the issue's range) has no controller with the 50 rad/s pole disk and one measurement-side
-# Lyapunov matrix over the box (the polytopic design's, and this grid design's with Y constant): at
-# b = 216 N/% and alpha = 2 the ULM loop's mode is at -53.8 rad/s, controllable / observable only to
-# 5e-5 / 6e-6 (PBH), and the pre-check refuses it in seconds. [3, 20] synthesises (grid 2 x 2 x 2, gamma 241,
-# the corner alpha = 3, b = 216 has that mode at -45 rad/s) where the polytopic design fails; [5, 20]
-# is the range shipped here. 1/alpha is frozen at run time (rate 0), so it need not enter the basis.
+# The pole disk is 80 rad/s (0.8/h) instead of paper.yaml's 50 (0.5/h): at b = 216 N/% and
+# alpha = 2 the ULM loop's own mode sits at -53.8 rad/s and is controllable / observable only to
+# 5e-5 / 6e-6 (PBH), so no controller can pull it inside 50 rad/s (the pre-check refuses that
+# design in seconds); with the 80 rad/s disk the controller poles stay below |s| h = 0.75.
+# X is affine in P_d (|dP_d/dt| <= 4 m/s^2), Y constant (the controller needs no rho_dot); b
+# jumps at throttle/brake switches (unbounded rate) and stays out of the basis; 1/alpha is frozen
+# at run time (rate 0). A basis with 1/alpha too certifies gamma 0.77 instead of 34 on the design
+# grid, but its controller is unstable between the grid points (README, issue #17).
 extends: paper
 name: grid-alpha
-description: paper.yaml with alpha scheduled over [5, 20] by the grid method
+description: paper.yaml with alpha scheduled over [2, 20] by the grid method
 ulm:
   schedule_alpha: true
-  alpha_range: [5.0, 20.0]
+  alpha_range: [2.0, 20.0]
 synthesis:
-  # the README's figures for this file were measured with the synthesis default before 2026-12-15
+  # Clarabel's iterative refinement on: the preset this file's README figures were measured with
   solver_preset: exact
+  pole_region:
+    max_modulus: 80.0
   method: grid
   grid:
     points: {b: 2, P_d: 2, inv_alpha: 2}
