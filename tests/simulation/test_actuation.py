@@ -63,3 +63,38 @@ def test_bad_parameters_are_refused():
     with pytest.raises(ValueError, match="positive"):
         actuation_params(True, throttle_rate_up=0.0)
     assert actuation_params(True)[6] < math.inf
+
+
+
+def test_tip_out_interlock_drops_a_blip_and_delays_a_brake_right_after_the_throttle():
+    """A brake blip just after a throttle tip-out never touches the brake (no throttle/brake switch); a
+    sustained demand engages it once the throttle has been released for the interlock time; a brake asked
+    for after a longer coast, or one already engaged, is not delayed."""
+    base = dict(brake_on_pct=5.0, brake_off_pct=1.5, throttle_on_pct=3.0, throttle_off_pct=1.0)
+    blip = [20.0] * 10 + [-8.0] * 9 + [20.0] * 10          # 90 ms below -5 % (the bmw_m8 end-of-acceleration blip)
+    ua = _run(actuation_params(True, tip_out_brake_delay_s=0.3, **base), blip)
+    assert np.all(ua >= 0.0) and np.all(ua[17:19] == 0.0)  # the throttle released (300 %/s), then coasts
+    assert np.any(_run(actuation_params(True, **base), blip) < 0.0)  # without the interlock the blip brakes
+    tip = [20.0] * 10 + [-8.0] * 40
+    ua = _run(actuation_params(True, tip_out_brake_delay_s=0.3, **base), tip)
+    off = int(np.argmax(ua[10:] == 0.0)) + 10               # the throttle reaches zero (rate limit 300 %/s)
+    first = int(np.argmax(ua < 0.0))
+    assert first == off + 30 and np.all(ua[off:first] == 0.0)  # 0.3 s after the throttle's release
+    coast = [0.0] * 50 + [-8.0] * 10 + [-3.0] * 5
+    ua = _run(actuation_params(True, tip_out_brake_delay_s=0.3, **base), coast)
+    assert ua[50] < 0.0 and np.all(ua[61:] == -3.0)         # after a coast: at once; engaged: hysteresis kept
+    np.testing.assert_array_equal(_run(actuation_params(True, tip_out_brake_delay_s=0.0, **base), tip),
+                                  _run(actuation_params(True, **base), tip))
+
+
+def test_tip_out_interlock_counts_the_time_since_the_throttle_was_applied():
+    from ulmlpv.simulation.actuation import tip_out_interlock
+
+    assert tip_out_interlock(-1.0, 5.0, 0.05, 2.0, H) == (0.0, 0.0)   # throttle on last sample: restart
+    mode, t = 0.0, 0.0
+    for _ in range(4):
+        mode, t = tip_out_interlock(-1.0, t, 0.05, 0.0, H)
+        assert mode == 0.0
+    assert tip_out_interlock(-1.0, t, 0.05, 0.0, H) == (-1.0, pytest.approx(0.05))
+    assert tip_out_interlock(-1.0, 0.0, 0.05, -3.0, H)[0] == -1.0      # already braking: kept
+    assert tip_out_interlock(1.0, 0.0, 0.05, 0.0, H)[0] == 1.0         # throttle requests pass

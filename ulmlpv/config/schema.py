@@ -363,6 +363,11 @@ class ActuationConfig(_Strict):
     throttle_rate_down: float = Field(300.0, gt=0.0, le=1.0e6, description="%/s")
     brake_rate_up: float = Field(200.0, gt=0.0, le=1.0e6, description="%/s")
     brake_rate_down: float = Field(300.0, gt=0.0, le=1.0e6, description="%/s")
+    tip_out_brake_delay_s: float = Field(
+        0.0, ge=0.0, le=1.0,
+        description="tip-out interlock: no brake within this long of the throttle's release, s (0 = none); "
+                    "until then the car coasts",
+    )
 
     @model_validator(mode="after")
     def _hysteresis(self):
