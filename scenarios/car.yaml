@@ -45,7 +45,7 @@ simulation:
     brake_rate_down: 300.0
     # Tip-out interlock: no brake within 0.3 s of the throttle's release (the engine's drive torque
     # turning into drag); the car coasts meanwhile. bmw_m8, seed 99: LPV+ULM's switch excess over
-    # LPV+FF was 10-120 ms brake blips of 2-6 % right after a tip-out at an upshift (32 of 96 brake
+    # LPV+FF was 10-120 ms brake blips of 2-6 % right after a tip-out at an upshift (31 of 96 brake
     # applications), and the kick-down chain's brake came within 0.1-0.3 s of a tip-out.
     # Chosen on seed 99 (0.2 s: 3.25 vs 3.00 switches/min, 2 upshifts braked; 0.3 s: all met).
     # It acts on every controller; it costs the iPI baseline 1.6-1.9x its MAE (README, issue #12).
