@@ -21,6 +21,13 @@ def probe_kernel(cs, cp, meas, out):
 
 
 @njit(cache=True)
+def square_kernel(cs, cp, meas, out):
+    """Commands +cp[0] for cp[1] samples, then -cp[0] for cp[1] samples, and so on."""
+    out[0] = cp[0] if (cs[0] // cp[1]) % 2 == 0 else -cp[0]
+    cs[0] += 1
+
+
+@njit(cache=True)
 def nan_kernel(cs, cp, meas, out):
     cs[0] += 1
     out[0] = np.nan if cs[0] > cp[0] else 0.0
@@ -186,3 +193,47 @@ def test_shift_flag_is_a_measurement_and_logged(quiet):
     for k in changes:
         assert sh[k] == 1.0 and sh[k - 1] == 0.0
     assert 0.0 < np.mean(sh) < 0.2
+
+
+class Square(Probe):
+    out_names = ()
+
+    def __init__(self, amp, half_samples):
+        super().__init__(kernel=square_kernel, name="square")
+        self.params = np.array([amp, float(half_samples)])
+
+
+def _brake_after_throttle_s(t, u):
+    """For every braking sample, the time since the throttle was last applied (inf before any throttle)."""
+    last, out = -np.inf, []
+    for tk, uk in zip(t, u):
+        if uk > 0.0:
+            last = tk
+        elif uk < 0.0:
+            out.append(tk - last)
+    return np.array(out)
+
+
+def test_tip_out_interlock_in_the_closed_loop(quiet):
+    """Run time: with the interlock no brake sample comes within 0.3 s of a throttle sample, a throttle/brake
+    alternation faster than that never brakes (no switch), a slower one brakes after the interlock; without
+    it the same commands brake at once. Compiled and Python paths agree."""
+    from ulmlpv.simulation.actuation import actuation_params
+    from ulmlpv.simulation.metrics import switch_times
+
+    base = dict(brake_on_pct=5.0, brake_off_pct=1.5, throttle_on_pct=3.0, throttle_off_pct=1.0,
+                throttle_rate_up=200.0, throttle_rate_down=300.0, brake_rate_up=200.0, brake_rate_down=300.0)
+    on = actuation_params(True, tip_out_brake_delay_s=0.3, **base)
+    off = actuation_params(True, **base)
+    prof = constant_profile(15.0, 6.0)
+    fast_on = simulate(quiet, Square(20.0, 25), prof, actuation=on)      # 0.25 s of brake demand each time
+    fast_off = simulate(quiet, Square(20.0, 25), prof, actuation=off)
+    assert np.all(fast_on["u"] >= 0.0) and len(switch_times(fast_on["t"], fast_on["u"])) == 0
+    assert np.any(fast_off["u"] < -5.0) and len(switch_times(fast_off["t"], fast_off["u"])) >= 10
+    slow_on = simulate(quiet, Square(20.0, 60), prof, actuation=on)      # 0.6 s of brake demand each time
+    gaps = _brake_after_throttle_s(slow_on["t"], slow_on["u"])
+    assert gaps.size > 0 and np.min(gaps) >= 0.3 - 1e-9
+    assert np.min(_brake_after_throttle_s(*(simulate(quiet, Square(20.0, 60), prof, actuation=off)[k]
+                                            for k in ("t", "u")))) < 0.1
+    py = simulate(quiet, Square(20.0, 60), prof, actuation=on, force_python=True)
+    np.testing.assert_allclose(slow_on["u"], py["u"], atol=1e-12)
