@@ -151,6 +151,25 @@ def test_batch_parallel_equals_sequential(sedan):
         simulate_batch(sedan, PIDriver(), profs, seeds=[1])
 
 
+def test_batch_parallel_equals_sequential_through_the_actuation_layer(sedan):
+    """The prange batch gives each run the layer's own initial state (it once passed 3 zeros
+    where the layer keeps 4 entries, the tip-out timer among them)."""
+    from ulmlpv.simulation.actuation import actuation_params
+
+    from ulmlpv.simulation.profiles import Profile
+
+    act = actuation_params(True, 0.05, 2.0, 0.5, 2.0, 0.5, 300.0, 300.0, 200.0, 300.0, tip_out_brake_delay_s=0.3)
+    t = np.arange(0.0, 10.0, 0.01)
+    v = np.maximum(20.0 - 2.0 * t, 5.0)  # braking from the first sample: the layer's timer matters at once
+    a = np.gradient(v, t)
+    profs = [Profile(t, v, a, np.gradient(a, t), "brake-from-start"), random_profile(1, duration=30.0)]
+    seq = simulate_batch(sedan, PIDriver(), profs, seeds=[1, 2], actuation=act)
+    par = simulate_batch(sedan, PIDriver(), profs, seeds=[1, 2], parallel=True, actuation=act)
+    assert np.min(seq[0]["u"][:30]) < 0.0  # it brakes within the first 0.3 s
+    for a, b in zip(seq, par):
+        assert np.array_equal(a["u"], b["u"]) and np.array_equal(a["v"], b["v"]) and not a.diverged
+
+
 def test_pi_with_nominal_feedforward_tracks_random_profiles(sedan):
     from ulmlpv.vehicle import identify_nominal
 

@@ -164,11 +164,11 @@ _run_core_any = njit(nogil=True)(_loop)
 
 @njit(cache=True, parallel=True, nogil=True)
 def _run_batch_parallel(X, p, kid, CS, cparams, dt, n_sub, NS, T, VREF, AREF, EXTRAS, GRADE, WIND, NZ,
-                        n_out, v_lo, v_hi, LOGS, RES, aparams):
+                        n_out, v_lo, v_hi, LOGS, RES, aparams, AST):
     for i in prange(X.shape[0]):
         nd, code, tt = _run_core(X[i], p, kid, None, CS[i], cparams, dt, n_sub, NS[i], T[i], VREF[i], AREF[i],
                                  EXTRAS[i], GRADE[i], WIND[i], NZ[i], n_out, v_lo, v_hi, LOGS[i], aparams,
-                                 np.zeros(3))
+                                 AST[i])
         RES[i, 0] = nd
         RES[i, 1] = code
         RES[i, 2] = tt
@@ -446,7 +446,7 @@ def simulate_batch(plant, controller, profiles, seeds=None, dt: float = DEFAULT_
     t0 = time.perf_counter()
     _call_compiled(_run_batch_parallel, X, p, kid, CS, preps[0]["cparams"], float(dt),
                    preps[0]["n_sub"], NS, T, VREF, AREF, EXTRAS, GRADE, WIND, NZ, preps[0]["n_out"], -1.0, vhi, LOGS,
-                   RES, _aparams(actuation))
+                   RES, _aparams(actuation), np.stack([actuation_state() for _ in preps]))
     wall = time.perf_counter() - t0
     out = []
     for i, s in enumerate(preps):
