@@ -345,14 +345,19 @@ def _frozen_controller(p, rho):
     B = np.zeros((nx, ny))
     C = np.zeros(nx)
     D = np.zeros(ny)
+    # element loops: "A += li * Av[i]" allocated a temporary per vertex and matrix every sample
     for i in range(nv):
         li = lam[i]
         if li == 0.0:
             continue
-        A += li * Av[i]
-        B += li * Bv[i]
-        C += li * Cv[i]
-        D += li * Dv[i]
+        for r in range(nx):
+            for c in range(nx):
+                A[r, c] += li * Av[i, r, c]
+            for c in range(ny):
+                B[r, c] += li * Bv[i, r, c]
+            C[r] += li * Cv[i, r]
+        for c in range(ny):
+            D[c] += li * Dv[i, c]
     return A, B, C, D
 
 
