@@ -25,3 +25,6 @@ compare:
   baselines: [lpv_only]
 simulation:
   controllers: [lpv_ulm, lpv_only]
+  # car.yaml's tip-out interlock (2026-12-15) is newer than this file's README figures: kept off here
+  actuation:
+    tip_out_brake_delay_s: 0.0
