@@ -1,4 +1,10 @@
-"""Plants the code has not seen: seeded random, some badly scaled, against SLICOT SB10AD."""
+"""Plants the code has not seen: seeded random, some badly scaled, against SLICOT SB10AD.
+
+Seed 7 was a strict xfail (the LMI gamma stage stalls 1.6 % above the Riccati optimum, no
+stable controller at 0.3 % back-off); the Riccati fallback of ``hinfsyn``
+(:mod:`ulmlpv.synthesis.riccati_fallback`, ``riccati_fallback="failure"``) now certifies
+1.003 x SB10AD there.
+"""
 
 import numpy as np
 import pytest
@@ -30,14 +36,8 @@ def random_plant(seed, n, nw=2, nz=2, nu=1, ny=1, spread=0.0):
                       np.block([[D11, D12], [D21, D22]]))
 
 
-_KNOWN_GAP = pytest.mark.xfail(
-    strict=True,
-    reason="seed 7: the gamma stage itself stalls (InsufficientProgress, then AlmostSolved "
-           "with a bound) 1.6 % above the Riccati optimum (gamma ~1.7e3, eig(XY) spread "
-           "~1e8), and no step of the chain builds a stable controller at 0.3 % back-off")
-
 CASES = [(1, 3, 0.0), (2, 4, 0.0), (3, 5, 0.0), (4, 6, 0.0),
-         (5, 3, 3.0), (6, 4, 3.0), pytest.param(7, 5, 3.0, marks=_KNOWN_GAP), (8, 6, 2.0),
+         (5, 3, 3.0), (6, 4, 3.0), (7, 5, 3.0), (8, 6, 2.0),
          (100, 3, 0.0), (101, 4, 3.0), (102, 5, 0.0), (103, 6, 3.0), (105, 3, 3.0),
          (106, 4, 0.0), (107, 5, 3.0),
          (108, 6, 0.0), (110, 3, 0.0), (111, 4, 3.0),
@@ -49,7 +49,7 @@ def test_random_plant_against_riccati(seed, n, spread):
     P = random_plant(seed, n, spread=spread)
     g_ric = slycot_gamma(P, 1, 1)
     assert g_ric is not None, "SB10AD (job=1) failed or timed out on a regular plant"
-    K, CL, gamma, info = hinfsyn(P, 1, 1, gamma_backoff=1.003)
+    K, CL, gamma, info = hinfsyn(P, 1, 1, gamma_backoff=1.003, riccati_fallback="failure")
     assert info["verified"]
     assert np.max(np.linalg.eigvals(CL.A).real) < 0
     nrm, _ = hinfnorm(CL.A, CL.B, CL.C, CL.D)

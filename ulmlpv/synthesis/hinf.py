@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ulmlpv.synthesis.core import SynthesisOptions, synthesise
-from ulmlpv.synthesis.plant import partition
+from ulmlpv.errors import InfeasibleError, UsageError, VerificationError
+from ulmlpv.synthesis.chain import GammaExcessWarning
+from ulmlpv.synthesis.core import GammaGapWarning, SynthesisOptions, synthesise
+from ulmlpv.synthesis.plant import Plant, partition
+from ulmlpv.synthesis.riccati_fallback import STEP, riccati_fallback, stalled
 from ulmlpv.synthesis.verify import closed_loop_matrices
 
 if TYPE_CHECKING:
@@ -51,6 +55,15 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
         ``full_information`` defaults to True here (a plant whose measurement recovers
         the disturbance is solved by :mod:`ulmlpv.synthesis.full_information` first) and
         ``frequency_scaling`` to ``"auto"`` (:mod:`ulmlpv.synthesis.frequency`).
+        ``riccati_fallback`` (only here, not an option of the polytopic entry point):
+        ``False`` (default: the LMI pipeline alone, as before), ``"failure"`` (or
+        ``True``): without a pole region, when the LMI pipeline raises or does not
+        verify, the central Riccati controller at the back-offs from the Riccati
+        optimum (:mod:`ulmlpv.synthesis.riccati_fallback`), through the same
+        verification gate, is returned instead (``info["step"]`` is
+        ``"riccati_central"``); ``"stalled"``: also when the LMI's verified gamma is more
+        than 0.5 % above what the back-off from the Riccati optimum gives (one existence
+        test decides; the LMI controller is replaced only by a lower verified gamma).
 
     Returns
     -------
@@ -78,10 +91,12 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     VerificationError
         No controller of the fallback chain passed the a-posteriori checks.
     """
+    mode = _fallback_mode(options.pop("riccati_fallback", False))
     opts = SynthesisOptions.from_kwargs({"full_information": True,
                                          "frequency_scaling": "auto", **options})
     plant = partition(P, nmeas, ncon)
-    res = synthesise([plant], opts)
+    res = _lmi_then_riccati(plant, opts, mode == "stalled") if mode and \
+        not opts.region.active else synthesise([plant], opts)
     K = res["controllers"][0]
     A, B, C, D = closed_loop_matrices(plant, K)
     import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
@@ -95,3 +110,96 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     keys = ("cond_M", "cond_M", "cond_X", "cond_Y" if "cond_Y" in c else "cond_X")
     info["rcond"] = np.array([1.0 / c.get(k, np.inf) for k in keys])
     return K.to_statespace(), CL, float(res["gamma"]), info
+
+
+def _fallback_mode(value: Any) -> str:
+    """``""`` (off), ``"failure"`` or ``"stalled"`` from the ``riccati_fallback`` option."""
+    if value is False or value is None:
+        return ""
+    if value is True or value == "failure":
+        return "failure"
+    if value == "stalled":
+        return "stalled"
+    raise UsageError(f"riccati_fallback must be False, True, 'failure' or 'stalled', not "
+                     f"{value!r}")
+
+
+def _lmi_then_riccati(plant: Plant, opts: SynthesisOptions, on_stall: bool) -> dict[str, Any]:
+    """The LMI pipeline, then :func:`~ulmlpv.synthesis.riccati_fallback.riccati_fallback`
+    when it raised, did not verify or (``on_stall``)
+    :func:`~ulmlpv.synthesis.riccati_fallback.stalled`.
+
+    The LMI's error is raised again (with ``details["riccati_fallback"]``) when the
+    fallback does not verify either; its warnings are shown unless the fallback replaced
+    its result (then a gap or excess warning no longer describes what is returned).
+    """
+    failure: InfeasibleError | VerificationError | None = None
+    res: dict[str, Any] | None = None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            res = synthesise([plant], opts)
+        except (InfeasibleError, VerificationError) as exc:
+            failure = exc
+    lmi_ok = res is not None and bool(res["info"].get("verified"))
+    reason = ("LMI " + type(failure).__name__ + ": " + str(failure)[:300]) if failure else \
+        "LMI result not verified" if not lmi_ok else ""
+    if on_stall and lmi_ok and res is not None and \
+            stalled(plant, float(res["gamma"]), opts.gamma_backoff):
+        reason = f"LMI gamma {res['gamma']:.6g} stalled above the Riccati optimum"
+    fb = None
+    if reason:
+        lmi_info = res["info"] if res is not None else failure.details.get("info", {}) \
+            if failure is not None else {}
+        guess = lmi_info.get("gamma_opt") or lmi_info.get("gamma_first") or 1.0
+        backoffs = tuple(sorted({opts.gamma_backoff, opts.widened_backoff,
+                                 opts.larger_backoff}))
+        fb = riccati_fallback(plant, backoffs, float(guess), opts.verify_rtol)
+        fb["reason"] = reason
+        if fb["verified"] and (not lmi_ok or res is None or fb["gamma"] < res["gamma"]):
+            ric = failure.details.get("riccati") if failure is not None else \
+                lmi_info.get("riccati")
+            res = _fallback_result(fb, lmi_info, ric)
+            caught = [m for m in caught
+                      if not issubclass(m.category, (GammaGapWarning, GammaExcessWarning))]
+        elif failure is not None:
+            failure.details["riccati_fallback"] = _summary(fb)
+    for m in caught:
+        warnings.warn_explicit(m.message, m.category, m.filename, m.lineno)
+    if res is None:
+        assert failure is not None
+        raise failure
+    if fb is not None and res["info"].get("step") != STEP:
+        res["info"]["riccati_fallback"] = _summary(fb)
+    return res
+
+
+def _summary(fb: dict[str, Any]) -> dict[str, Any]:
+    """The fallback's report without the controllers (it goes into ``info``)."""
+    return {k: v for k, v in fb.items() if k not in ("controller", "controller0")}
+
+
+def _fallback_result(fb: dict[str, Any], lmi_info: dict[str, Any],
+                     ric: dict[str, Any] | None) -> dict[str, Any]:
+    """The result dict of :func:`ulmlpv.synthesis.core.synthesise` for the fallback's
+    controller: ``gamma_opt`` is the Riccati optimum it backed off from, the LMI's
+    figures stay under ``lmi``."""
+    att = fb["attempt"]
+    info: dict[str, Any] = {
+        "step": STEP, "verified": True, "gamma": fb["gamma"],
+        "gamma_opt": fb["gamma_riccati"], "gamma_ratio": att["backoff"],
+        "verification": att, "riccati_fallback": _summary(fb),
+        "lmi": {k: lmi_info[k] for k in ("gamma_opt", "gamma_first", "step", "gamma",
+                                          "verified", "attempts", "solves", "timings")
+                if k in lmi_info},
+        "timings": {**lmi_info.get("timings", {}), "riccati_fallback": fb["seconds"]},
+        "n_vertices": 1}
+    if ric is not None:
+        info["riccati"] = ric
+        lb = ric.get("lower_bound")
+        if lb is not None and lb > 0:
+            info["gamma_lower_bound"] = lb
+            info["gamma_opt_vs_lower_bound"] = info["gamma_opt"] / lb
+            info["gamma_vs_lower_bound"] = info["gamma"] / lb
+    return {"gamma": fb["gamma"], "controllers": [fb["controller"]],
+            "controllers0": [fb["controller0"]], "info": info}

@@ -1,0 +1,126 @@
+"""The LTI fallback: the central Riccati controller, backed off from the Riccati optimum.
+
+:func:`ulmlpv.synthesis.hinfsyn` tries it when the LMI pipeline raised, returned an
+unverified controller, or stalled (:func:`stalled`). The level is found by a geometric
+bisection on the Riccati existence test (:func:`ulmlpv.synthesis.central.riccati_optimum`,
+started at the LMI's figure: it is an upper end when the LMI stalled and a lower one when
+the LMI optimum was below the true one), then the central controller
+(:func:`ulmlpv.synthesis.central.controller_at`) is built at::
+
+    gamma = b * gamma_riccati,   b in (gamma_backoff, widened_backoff, larger_backoff)
+
+and the first whose closed loop passes the same a-posteriori gate as every LMI controller
+(:func:`ulmlpv.synthesis.verify.check_closed_loop`: stable, ``||T_zw||_inf <= gamma (1 +
+verify_rtol)``) is returned. Nothing of the Riccati computation is trusted beyond that gate.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ulmlpv.errors import NumericalError
+from ulmlpv.synthesis.central import controller_at, existence, riccati_optimum
+from ulmlpv.synthesis.chain import without_d22
+from ulmlpv.synthesis.plant import ControllerMatrices, Plant
+from ulmlpv.synthesis.reconstruct import d22_transform
+from ulmlpv.synthesis.verify import check_closed_loop
+
+__all__ = ["stalled", "riccati_fallback", "REPLACE_GAIN", "BISECTION_RTOL", "STEP"]
+
+#: The LMI result counts as stalled when the Riccati test passes at a level this fraction
+#: below ``gamma / gamma_backoff`` (the 0.5 % of issue #15's target).
+REPLACE_GAIN = 0.005
+#: Relative width of the bracket at which the bisection stops (below any back-off).
+BISECTION_RTOL = 1e-6
+#: ``info["step"]`` of a controller from this route.
+STEP = "riccati_central"
+
+
+def stalled(plant: Plant, gamma: float, backoff: float) -> bool:
+    """Whether a controller exists at ``gamma / (backoff (1 + REPLACE_GAIN))``.
+
+    One existence test (two Riccati equations): True says the LMI result ``gamma``
+    (certified at ``backoff`` times its optimum) is more than :data:`REPLACE_GAIN` above
+    what the same back-off from the Riccati optimum would give.
+
+    Parameters
+    ----------
+    plant : Plant
+        Original coordinates, D22 as given.
+    gamma : float
+        The LMI pipeline's verified gamma.
+    backoff : float
+        ``gamma_backoff`` of the options.
+    """
+    if not gamma > 0:
+        return False
+    return existence(without_d22(plant), gamma / (backoff * (1.0 + REPLACE_GAIN)))[2] is not None
+
+
+def riccati_fallback(plant: Plant, backoffs: tuple[float, ...], guess: float,
+                     verify_rtol: float) -> dict[str, Any]:
+    """Bisection, central controller at each back-off in turn, the gate; the first that passes.
+
+    Parameters
+    ----------
+    plant : Plant
+        Original coordinates, D22 as given (restored by
+        :func:`ulmlpv.synthesis.reconstruct.d22_transform`).
+    backoffs : tuple of float
+        Multiples of the Riccati optimum tried in turn (the options' back-offs).
+    guess : float
+        Start of the bisection (the LMI's gamma when there is one), > 0.
+    verify_rtol : float
+        Slack of the norm check (the options' ``verify_rtol``).
+
+    Returns
+    -------
+    dict
+        ``verified`` (bool), ``gamma_riccati`` (upper end of the final bracket, or None),
+        ``bracket`` (the bisection's report), ``attempts`` (per back-off: ``backoff``,
+        ``gamma``, ``existence`` report, ``vertices`` (the gate's figures) or ``failed``),
+        ``seconds``; when verified also ``gamma``, ``controller``
+        (:class:`ControllerMatrices`, D22 restored), ``controller0`` (before that),
+        ``attempt`` (the winning one).
+    """
+    t0 = time.perf_counter()
+    P0 = without_d22(plant)
+    out: dict[str, Any] = {"verified": False, "attempts": []}
+    g_ric, bracket = riccati_optimum(P0, guess, rtol=BISECTION_RTOL)
+    out.update(gamma_riccati=g_ric, bracket=bracket)
+    for b in backoffs if g_ric is not None else ():
+        assert g_ric is not None  # (for mypy: the loop is empty otherwise)
+        gamma = b * g_ric
+        att: dict[str, Any] = {"step": STEP, "backoff": b, "gamma": gamma}
+        out["attempts"].append(att)
+        K0, rep = controller_at(P0, gamma)
+        att["existence"] = rep
+        if K0 is None:
+            att["failed"] = rep.get("failed", "existence test failed")
+            continue
+        try:
+            K = d22_transform(K0, plant.D22)
+        except NumericalError as exc:
+            att["failed"] = f"D22 transformation: {exc}"
+            continue
+        chk = check_closed_loop(plant, K, gamma, rtol=verify_rtol)
+        att["vertices"] = [chk]
+        att["conditioning"] = rep.get("conditioning", {})
+        att["controller_poles_max_modulus"] = _max_modulus(K)
+        att["verified"] = bool(chk["ok"])
+        if chk["ok"]:
+            out.update(verified=True, gamma=gamma, controller=K, controller0=K0, attempt=att)
+            break
+        att["failed"] = (f"closed loop unstable (max Re pole {chk['max_real_pole']:.3g})"
+                         if not chk["stable"] else
+                         f"closed-loop norm {chk['norm']:.6g} > gamma {gamma:.6g}")
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _max_modulus(K: ControllerMatrices) -> float:
+    """Largest controller pole modulus, rad/s (0 for a static controller)."""
+    return float(np.max(np.abs(np.linalg.eigvals(K.A)))) if K.A.size else 0.0
