@@ -1,6 +1,12 @@
 """ulmlpv.synthesis.hinfsyn at default options against SLICOT SB10AD on seeded random plants.
 
     python benchmarks/bench_random_plants.py [--count 36] [--timeout 30]
+        [--riccati-fallback {off,failure,stalled}]
+
+``--riccati-fallback`` (default ``failure``) is passed to ``hinfsyn`` as
+``riccati_fallback`` (:mod:`ulmlpv.synthesis.riccati_fallback`: the central Riccati
+controller when the LMI chain raises or does not verify); ``off`` is the LMI pipeline alone,
+hinfsyn's default.
 
 Four families, in turn (seed k -> family k % 4), orders 2-10:
 
@@ -132,7 +138,10 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--count", type=int, default=36)
     ap.add_argument("--timeout", type=float, default=30.0)
+    ap.add_argument("--riccati-fallback", choices=("off", "failure", "stalled"),
+                    default="failure")
     args = ap.parse_args()
+    fallback = False if args.riccati_fallback == "off" else args.riccati_fallback
     hinfsyn(regular(np.random.default_rng(0), 2, 0.0), 1, 1)  # warm-up (imports, threads)
     print(f"{'seed':>4s} {'family':9s} {'n':>3s} {'SB10AD':>11s} {'ulmlpv':>11s} {'ratio':>8s} "
           f"{'step':16s} {'gap flag':8s} {'t SB10AD':>8s} {'t ulmlpv':>8s}")
@@ -144,7 +153,7 @@ def main():
         try:
             with warnings.catch_warnings(record=True) as w:
                 warnings.simplefilter("always")
-                K, CL, g, info = hinfsyn(P, 1, 1)
+                K, CL, g, info = hinfsyn(P, 1, 1, riccati_fallback=fallback)
             step, flag = info["step"], any("GammaGap" in type(x.message).__name__ for x in w)
         except Exception as exc:  # noqa: BLE001 - a failure is a row of the table
             g, step, flag = np.nan, f"FAIL {type(exc).__name__}", False
@@ -167,7 +176,7 @@ def main():
           f"{len(ok)} ({100 * len(within) / max(1, len(ok)):.0f} %); worst ratio "
           f"{max(ratios) if ratios else np.nan:.4g}; ulmlpv failures {len(fails)} "
           f"({', '.join(str(r['seed']) for r in fails)}); flagged gaps "
-          f"{sum(r['flag'] for r in rows)}")
+          f"{sum(r['flag'] for r in rows)}; riccati_fallback={args.riccati_fallback!r}")
     print(f"median time: SB10AD {np.nanmedian([r['t_ric'] for r in ok]):.3f} s, ulmlpv "
           f"{np.median([r['t_us'] for r in rows]):.2f} s (machine load "
           f"{open('/proc/loadavg').read().split()[0]})")
