@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ulmlpv.errors import InfeasibleError, UsageError, VerificationError
+from ulmlpv.synthesis.blas_threads import limited_blas_threads
 from ulmlpv.synthesis.chain import GammaExcessWarning
 from ulmlpv.synthesis.core import GammaGapWarning, SynthesisOptions, synthesise
 from ulmlpv.synthesis.plant import Plant, partition
@@ -154,7 +155,8 @@ def _lmi_then_riccati(plant: Plant, opts: SynthesisOptions, on_stall: bool) -> d
         guess = lmi_info.get("gamma_opt") or lmi_info.get("gamma_first") or 1.0
         backoffs = tuple(sorted({opts.gamma_backoff, opts.widened_backoff,
                                  opts.larger_backoff}))
-        fb = riccati_fallback(plant, backoffs, float(guess), opts.verify_rtol)
+        with limited_blas_threads(opts.blas_threads):  # 33x33 solves: threads only spin
+            fb = riccati_fallback(plant, backoffs, float(guess), opts.verify_rtol)
         fb["reason"] = reason
         if fb["verified"] and (not lmi_ok or res is None or fb["gamma"] < res["gamma"]):
             ric = failure.details.get("riccati") if failure is not None else \
