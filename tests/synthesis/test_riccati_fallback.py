@@ -130,3 +130,38 @@ def test_strongly_unstable_plant_still_raises():
         hinfsyn(P, 1, 1, riccati_fallback=True)
     fb = exc.value.details["riccati_fallback"]
     assert not fb["verified"] and fb["gamma_riccati"] is None
+
+
+def _order16(k):
+    """``order16(k)`` of benchmarks/bench_random_plants.py (same draws)."""
+    import control
+
+    rng = np.random.default_rng(20261214 + 1000 + k)
+    n = 16
+    A = rng.standard_normal((n, n)) + rng.uniform(-1.0, 0.5) * np.eye(n)
+    B = np.hstack([rng.standard_normal((n, 2)), rng.standard_normal((n, 1))])
+    C = np.vstack([rng.standard_normal((2, n)), rng.standard_normal((1, n))])
+    D = np.block([[0.1 * rng.standard_normal((2, 2)), np.array([[0.0], [1.0]])],
+                  [np.array([[0.0, 1.0]]), np.zeros((1, 1))]])
+    T = np.diag(10.0 ** rng.uniform(0.0, 0.0, n))
+    Ti = np.linalg.inv(T)
+    A, B, C = Ti @ A @ T, Ti @ B, C @ T
+    A = (A - np.trace(A) / n * np.eye(n)) / np.sqrt(n) + rng.uniform(-1.0, 0.5) * np.eye(n)
+    return control.ss(A, B, C, D)
+
+
+def test_order16_plant_certified_at_max_gamma_ratio_with_a_warning():
+    """Order-16 case 0 of the benchmark (11 unstable poles): LMIs infeasible, SB10AD fails
+    (its bisection starts at 1e8), the Riccati optimum is 2.41e9; the central controller
+    misses the smaller back-offs in double precision (cond X ~5e14; at 1.003 x the
+    closed-loop norm is 1.6e10, 6.4 x the level) and verifies at max_gamma_ratio = 2 x,
+    with a GammaExcessWarning."""
+    from ulmlpv.synthesis import GammaExcessWarning
+
+    with pytest.warns(GammaExcessWarning, match="riccati_central"):
+        K, CL, gamma, info = hinfsyn(_order16(0), 1, 1, riccati_fallback="failure")
+    assert info["verified"] and info["step"] == "riccati_central"
+    assert gamma == pytest.approx(2.0 * info["gamma_opt"])
+    assert info["gamma_opt"] == pytest.approx(2.407e9, rel=1e-3)
+    assert info["closed_loop_norm"] <= gamma * (1 + 1e-3)
+    assert np.max(np.linalg.eigvals(CL.A).real) < 0

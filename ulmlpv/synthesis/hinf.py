@@ -9,7 +9,7 @@ import numpy as np
 
 from ulmlpv.errors import InfeasibleError, UsageError, VerificationError
 from ulmlpv.synthesis.blas_threads import limited_blas_threads
-from ulmlpv.synthesis.chain import GammaExcessWarning
+from ulmlpv.synthesis.chain import GAMMA_EXCESS_TOLERANCE, GammaExcessWarning
 from ulmlpv.synthesis.core import GammaGapWarning, SynthesisOptions, synthesise
 from ulmlpv.synthesis.plant import Plant, partition
 from ulmlpv.synthesis.riccati_fallback import STEP, riccati_fallback, stalled
@@ -60,7 +60,8 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
         ``False`` (default: the LMI pipeline alone, as before), ``"failure"`` (or
         ``True``): without a pole region, when the LMI pipeline raises or does not
         verify, the central Riccati controller at the back-offs from the Riccati
-        optimum (:mod:`ulmlpv.synthesis.riccati_fallback`), through the same
+        optimum (:mod:`ulmlpv.synthesis.riccati_fallback`; the back-offs, then
+        ``max_gamma_ratio`` with a :class:`GammaExcessWarning`), through the same
         verification gate, is returned instead (``info["step"]`` is
         ``"riccati_central"``); ``"stalled"``: also when the LMI's verified gamma is more
         than 0.5 % above what the back-off from the Riccati optimum gives (one existence
@@ -153,8 +154,11 @@ def _lmi_then_riccati(plant: Plant, opts: SynthesisOptions, on_stall: bool) -> d
         lmi_info = res["info"] if res is not None else failure.details.get("info", {}) \
             if failure is not None else {}
         guess = lmi_info.get("gamma_opt") or lmi_info.get("gamma_first") or 1.0
+        # the LMI chain's back-offs, then its acceptance limit max_gamma_ratio (a verified
+        # level up to there is accepted with a GammaExcessWarning, as a bounded-Lyapunov step)
         backoffs = tuple(sorted({opts.gamma_backoff, opts.widened_backoff,
-                                 opts.larger_backoff}))
+                                 opts.larger_backoff, max(opts.larger_backoff,
+                                                          opts.max_gamma_ratio)}))
         with limited_blas_threads(opts.blas_threads):  # 33x33 solves: threads only spin
             fb = riccati_fallback(plant, backoffs, float(guess), opts.verify_rtol)
         fb["reason"] = reason
@@ -164,6 +168,13 @@ def _lmi_then_riccati(plant: Plant, opts: SynthesisOptions, on_stall: bool) -> d
             res = _fallback_result(fb, lmi_info, ric)
             caught = [m for m in caught
                       if not issubclass(m.category, (GammaGapWarning, GammaExcessWarning))]
+            b = fb["attempt"]["backoff"]
+            if b > opts.larger_backoff * GAMMA_EXCESS_TOLERANCE:
+                res["info"]["gamma_excess"] = (
+                    f"step {STEP!r} certifies gamma {fb['gamma']:.6g} = {b:.3g} x the Riccati "
+                    f"optimum {fb['gamma_riccati']:.6g}; the smaller back-offs failed ("
+                    f"{'; '.join(a.get('failed', '') for a in fb['attempts'][:-1])})")
+                warnings.warn(res["info"]["gamma_excess"], GammaExcessWarning, stacklevel=3)
         elif failure is not None:
             failure.details["riccati_fallback"] = _summary(fb)
     for m in caught:
