@@ -165,3 +165,26 @@ def test_order16_plant_certified_at_max_gamma_ratio_with_a_warning():
     assert info["gamma_opt"] == pytest.approx(2.407e9, rel=1e-3)
     assert info["closed_loop_norm"] <= gamma * (1 + 1e-3)
     assert np.max(np.linalg.eigvals(CL.A).real) < 0
+
+
+def test_stalled_mode_replaces_a_verified_lmi_controller_only_by_a_lower_gamma():
+    """Spinning-disk vertex 0 (SB10AD reports 134, not the optimum): the LMI chain verifies
+    0.7433 at its widened back-off (1.01 x its optimum 0.7360); the Riccati bisection gives
+    0.7356 and its central controller verifies at 1.003 x that, 0.7379."""
+    import json
+
+    import control
+    from conftest import bench_dir
+
+    d = json.loads((bench_dir() / "LPV_LPVTools_spinning_disk.json").read_text())
+    p = d["points"][0]
+    P = control.ss(np.array(p["A"]), np.hstack([p["B1"], p["B2"]]),
+                   np.vstack([p["C1"], p["C2"]]),
+                   np.block([[np.array(p["D11"]), np.array(p["D12"])],
+                             [np.array(p["D21"]), np.array(p["D22"])]]))
+    K, CL, gamma, info = hinfsyn(P, d["nmeas"], d["ncon"], riccati_fallback="stalled")
+    assert info["verified"] and info["step"] == "riccati_central"
+    assert gamma < info["lmi"]["gamma"] and info["lmi"]["verified"]
+    assert gamma == pytest.approx(1.003 * info["gamma_opt"])
+    assert info["closed_loop_norm"] <= gamma * (1 + 1e-3)
+    assert np.max(np.linalg.eigvals(CL.A).real) < 0

@@ -146,7 +146,9 @@ def _lmi_then_riccati(plant: Plant, opts: SynthesisOptions, on_stall: bool) -> d
     lmi_ok = res is not None and bool(res["info"].get("verified"))
     reason = ("LMI " + type(failure).__name__ + ": " + str(failure)[:300]) if failure else \
         "LMI result not verified" if not lmi_ok else ""
+    # an LMI gamma at the absolute floor gamma_atol (an optimum of ~0) is not a stall
     if on_stall and lmi_ok and res is not None and \
+            res["gamma"] > opts.larger_backoff * opts.gamma_atol and \
             stalled(plant, float(res["gamma"]), opts.gamma_backoff):
         reason = f"LMI gamma {res['gamma']:.6g} stalled above the Riccati optimum"
     fb = None
