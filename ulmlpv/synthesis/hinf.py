@@ -84,7 +84,11 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
         ``attempts``, ``closed_loop_norm`` (the achieved norm, beside the certified
         ``gamma``), ``gamma_lower_bound`` (SB10AD's optimum, when slycot is installed),
         ``rcond`` (see :class:`HinfInfo`: as an array, ``info`` is this 4-vector, the one
-        place where python-control returns something else).
+        place where python-control returns something else). When the Riccati fallback
+        won (``step == "riccati_central"``), ``gamma_opt`` is the Riccati optimum it
+        backed off from, ``lmi`` holds the LMI pipeline's figures and
+        ``riccati_fallback`` the bisection and the back-offs tried; ``rcond`` is then
+        that of ``I - Y X / gamma**2`` (twice) and of the Riccati X, Y.
 
     Raises
     ------
