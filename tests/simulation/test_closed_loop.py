@@ -155,7 +155,6 @@ def test_batch_parallel_equals_sequential_through_the_actuation_layer(sedan):
     """The prange batch gives each run the layer's own initial state (it once passed 3 zeros
     where the layer keeps 4 entries, the tip-out timer among them)."""
     from ulmlpv.simulation.actuation import actuation_params
-
     from ulmlpv.simulation.profiles import Profile
 
     act = actuation_params(True, 0.05, 2.0, 0.5, 2.0, 0.5, 300.0, 300.0, 200.0, 300.0, tip_out_brake_delay_s=0.3)

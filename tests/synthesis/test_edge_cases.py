@@ -132,7 +132,7 @@ def test_failure_carries_the_riccati_optimum_and_leaves_no_subprocess(monkeypatc
         None, "NumericalError", 0, 0.0, 0.0, np.nan, "test"))
     d = load("SP_Example2_11")
     with pytest.raises(InfeasibleError) as err:
-        hinfsyn(to_ss(d), 1, 1)
+        hinfsyn(to_ss(d), 1, 1, riccati_fallback=False)  # the fallback would rescue it
     assert err.value.details["riccati"]["lower_bound"] == pytest.approx(
         d["gamma_recomputed"]["slycot_sb10ad"], rel=1e-5)
     assert jobs and jobs[0].proc.poll() is not None

@@ -118,7 +118,12 @@ def test_bench_plants_the_lmi_chain_cannot_solve(seed):
 
 def test_without_the_fallback_the_lmi_error_stands():
     with pytest.raises(VerificationError):
-        hinfsyn(_bench_plant(31), 1, 1)  # the default: off
+        hinfsyn(_bench_plant(31), 1, 1, riccati_fallback=False)
+
+
+def test_the_default_falls_back_to_riccati():
+    K, CL, gamma, info = hinfsyn(_bench_plant(31), 1, 1)
+    assert info["verified"] and info["step"] == "riccati_central"
 
 
 def test_strongly_unstable_plant_still_raises():

@@ -57,15 +57,15 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
         the disturbance is solved by :mod:`ulmlpv.synthesis.full_information` first) and
         ``frequency_scaling`` to ``"auto"`` (:mod:`ulmlpv.synthesis.frequency`).
         ``riccati_fallback`` (only here, not an option of the polytopic entry point):
-        ``False`` (default: the LMI pipeline alone, as before), ``"failure"`` (or
-        ``True``): without a pole region, when the LMI pipeline raises or does not
-        verify, the central Riccati controller at the back-offs from the Riccati
+        ``"failure"`` (default; or ``True``): without a pole region, when the LMI
+        pipeline raises or does not verify, the central Riccati controller at the back-offs from the Riccati
         optimum (:mod:`ulmlpv.synthesis.riccati_fallback`; the back-offs, then
         ``max_gamma_ratio`` with a :class:`GammaExcessWarning`), through the same
         verification gate, is returned instead (``info["step"]`` is
         ``"riccati_central"``); ``"stalled"``: also when the LMI's verified gamma is more
         than 0.5 % above what the back-off from the Riccati optimum gives (one existence
-        test decides; the LMI controller is replaced only by a lower verified gamma).
+        test decides; the LMI controller is replaced only by a lower verified gamma);
+        ``False``: the LMI pipeline alone (its error is raised).
 
     Returns
     -------
@@ -97,7 +97,7 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     VerificationError
         No controller of the fallback chain passed the a-posteriori checks.
     """
-    mode = _fallback_mode(options.pop("riccati_fallback", False))
+    mode = _fallback_mode(options.pop("riccati_fallback", "failure"))
     opts = SynthesisOptions.from_kwargs({"full_information": True,
                                          "frequency_scaling": "auto", **options})
     plant = partition(P, nmeas, ncon)
