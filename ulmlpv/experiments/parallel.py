@@ -140,6 +140,7 @@ def run_tasks(
     label: str = "runs",
     quiet: bool = False,
     pool: ProcessPoolExecutor | None = None,
+    on_result: Callable[[int, Any], None] | None = None,
 ) -> list[Any]:
     """``[fn(t) for t in tasks]``, possibly in parallel, in task order.
 
@@ -167,6 +168,9 @@ def run_tasks(
     pool : ProcessPoolExecutor, optional
         Workers already started (:func:`process_pool`); used for ``backend="process"`` and
         more than one task instead of a pool of its own.
+    on_result : callable, optional
+        ``on_result(index, result)``, called in this thread as each task's result arrives
+        (process backend), so the caller can use it while the others still run.
     """
     if backend not in BACKENDS:
         raise UsageError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -176,10 +180,10 @@ def run_tasks(
         if backend == "dask":
             return _run_dask(fn, tasks, jobs, scheduler, prog)
         if pool is not None and len(tasks) > 1:
-            return _collect(pool, fn, tasks, prog)
+            return _collect(pool, fn, tasks, prog, on_result)
         if jobs <= 1 or len(tasks) <= 1:
-            return _serial(fn, tasks, prog)
-        return _run_pool(fn, tasks, jobs, prog)
+            return _serial(fn, tasks, prog, on_result)
+        return _run_pool(fn, tasks, jobs, prog, on_result)
     finally:
         prog.close()
 
@@ -216,28 +220,32 @@ def run_threaded(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int = 
         prog.close()
 
 
-def _run_pool(fn, tasks, jobs, prog):
+def _run_pool(fn, tasks, jobs, prog, on_result=None):
     with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=mp.get_context("spawn"),
                              initializer=_worker_init, initargs=(os.getpid(),)) as ex:
-        return _collect(ex, fn, tasks, prog)
+        return _collect(ex, fn, tasks, prog, on_result)
 
 
-def _serial(fn, tasks, prog):
+def _serial(fn, tasks, prog, on_result=None):
     """The tasks one after the other in this thread."""
     out = []
-    for t in tasks:
+    for i, t in enumerate(tasks):
         out.append(fn(t))
+        if on_result is not None:
+            on_result(i, out[-1])
         prog.step()
     return out
 
 
-def _collect(ex, fn, tasks, prog):
+def _collect(ex, fn, tasks, prog, on_result=None):
     """Submit every task to the executor ``ex`` and gather the results in task order."""
     out: list[Any] = [None] * len(tasks)
     futs = {ex.submit(fn, t): i for i, t in enumerate(tasks)}
     try:
         for f in as_completed(futs):
             out[futs[f]] = f.result()
+            if on_result is not None:
+                on_result(futs[f], out[futs[f]])
             prog.step()
     except BaseException:
         for f in futs:

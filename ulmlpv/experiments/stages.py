@@ -305,8 +305,8 @@ def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "l
     """:func:`synth_stage` for several scenarios at once (e.g. the alphas of a tuning grid).
 
     Every missing design of every scenario is synthesised in one parallel batch (``--jobs``),
-    then published under its own key; a scenario with a design refused by its pre-check
-    stops before any solve.
+    each published under its own key as soon as it is verified; a scenario with a design
+    refused by its pre-check stops before any solve.
 
     Parameters
     ----------
@@ -333,26 +333,19 @@ def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "l
                or ctx.cache.get(cache_key(SYNTH_STAGES[n], cfg, up), warn=ctx.warn) is None]
     specs: dict[int, dict] = {}
     computed: dict[tuple, DesignResult | DesignFailure] = {}
-    with process_pool(min(ctx.jobs, len(missing)), preload=(__name__,)) as pool:  # design_task lives here
-        idents = [identify(ctx, ld) for ld in loadeds]
-        assert [o.key for o in idents] == id_keys
-
-        def spec_of(i: int, n: str) -> DesignSpec:
-            if i not in specs:
-                specs[i] = design_specs(loadeds[i].scenario, load_nominal(idents[i]))
-            return specs[i][n]
-
-        if missing:
-            computed.update(_solve_missing(ctx, loadeds, missing, spec_of, pool))
     outcomes: dict[int, dict] = {i: {} for i in range(len(loadeds))}
     failed: dict[int, DesignFailure] = {}
-    for i, n, cfg, up in plan:
-        if isinstance(computed.get((i, n)), DesignFailure):
-            failed.setdefault(i, computed[(i, n)])
-        if i in failed or (i, n) in missing and (i, n) not in computed:
-            continue
+    configs = {(i, n): (cfg, up) for i, n, cfg, up in plan}
 
-        def write(folder: Path, i=i, n=n) -> dict:
+    def spec_of(i: int, n: str) -> DesignSpec:
+        if i not in specs:
+            specs[i] = design_specs(loadeds[i].scenario, load_nominal(idents[i]))
+        return specs[i][n]
+
+    def publish(i: int, n: str) -> None:
+        cfg, up = configs[(i, n)]
+
+        def write(folder: Path) -> dict:
             if (i, n) not in computed:  # the entry vanished or was corrupt since the check: compute it now
                 computed[(i, n)] = design_task((n, spec_of(i, n), synthesis_options(loadeds[i].scenario), None))
             r = computed[(i, n)]
@@ -363,12 +356,33 @@ def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "l
         done = computed.get((i, n))
         prior = float(done.info.get("seconds", 0.0)) if isinstance(done, DesignResult) else 0.0
         outcomes[i][n] = ctx.run_stage(SYNTH_STAGES[n], cfg, write, upstream=up, prior_seconds=prior)
+
+    def arrived(i: int, n: str, r: DesignResult | DesignFailure) -> None:
+        # a verified design is published as soon as it arrives, while the others still solve (its
+        # artefacts and design plot then cost the critical path nothing); a valid entry even if a
+        # sibling design of its scenario fails
+        if isinstance(r, DesignResult):
+            computed[(i, n)] = r
+            publish(i, n)
+
+    with process_pool(min(ctx.jobs, len(missing)), preload=(__name__,)) as pool:  # design_task lives here
+        idents = [identify(ctx, ld) for ld in loadeds]
+        assert [o.key for o in idents] == id_keys
+        if missing:
+            computed.update(_solve_missing(ctx, loadeds, missing, spec_of, pool, arrived))
+    for i, n, _, _ in plan:
+        if isinstance(computed.get((i, n)), DesignFailure):
+            failed.setdefault(i, computed[(i, n)])
+        if n in outcomes[i] or i in failed or (i, n) in missing and (i, n) not in computed:
+            continue
+        publish(i, n)
     return [failed[i] if i in failed else SynthOutcome(idents[i], outcomes[i]) for i in range(len(loadeds))]
 
 
-def _solve_missing(ctx: Context, loadeds: list[LoadedScenario], missing: list[tuple], spec_of, pool) -> dict:
+def _solve_missing(ctx: Context, loadeds: list[LoadedScenario], missing: list[tuple], spec_of, pool,
+                   arrived=None) -> dict:
     """Pre-check every missing design, then solve those of the scenarios with none refused, in one
-    batch (on ``pool``'s workers when there are several)."""
+    batch (on ``pool``'s workers when there are several); ``arrived(i, name, result)`` as each ends."""
     spec0 = spec_of(missing[0][0], "lpv_only")
     ctx.log(f"synth: {len(missing)} design(s) ({', '.join(sorted({n for _, n in missing}))}); box b in "
             f"[{spec0.b_range[0]:.4g}, {spec0.b_range[1]:.4g}] N/%, P_d in {list(spec0.speed_range)} m/s")
@@ -383,7 +397,8 @@ def _solve_missing(ctx: Context, loadeds: list[LoadedScenario], missing: list[tu
     todo = [m for m in missing if m[0] not in refused]
     tasks = [(n, spec_of(i, n), synthesis_options(loadeds[i].scenario), checks[(i, n)]) for i, n in todo]
     results = run_tasks(design_task, tasks, jobs=max(1, min(ctx.jobs, len(tasks))), label="synth",
-                        quiet=ctx.quiet, pool=pool)
+                        quiet=ctx.quiet, pool=pool,
+                        on_result=None if arrived is None else lambda k, r: arrived(*todo[k], r))
     computed.update(zip(todo, results))
     return computed
 
