@@ -5,7 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import slycot_gamma
+from conftest import bench_dir, slycot_gamma
 from test_random_plants import random_plant
 
 from ulmlpv.errors import InfeasibleError, VerificationError
@@ -179,7 +179,6 @@ def test_stalled_mode_replaces_a_verified_lmi_controller_only_by_a_lower_gamma()
     import json
 
     import control
-    from conftest import bench_dir
 
     d = json.loads((bench_dir() / "LPV_LPVTools_spinning_disk.json").read_text())
     p = d["points"][0]
