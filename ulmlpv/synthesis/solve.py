@@ -23,7 +23,8 @@ import scipy.sparse as sp
 from ulmlpv.synthesis.blas_threads import limited_blas_threads
 from ulmlpv.synthesis.lmi import LMIProblem, svec_index
 
-__all__ = ["SolveResult", "solve", "DEFAULT_TOLERANCES", "DEFAULT_BLAS_THREADS", "SOLVER_THREADS"]
+__all__ = ["SolveResult", "solve", "DEFAULT_TOLERANCES", "DEFAULT_BLAS_THREADS", "SOLVER_THREADS",
+           "SMALL_PROBLEM_NV"]
 
 #: Clarabel tolerances used unless overridden (tighter than Clarabel's 1e-8 gap defaults
 #: do not help: the limit is the conditioning of the LMI at the optimum).
@@ -39,6 +40,11 @@ DEFAULT_TOLERANCES = {
 #: count taken from the machine would make the controllers depend on it; 2 is what the
 #: published designs were computed with (the project's 2-core machine, where 0 meant 2).
 SOLVER_THREADS = 2
+#: Problems with at most this many variables are solved on one thread: below it the
+#: factorisation is not split (measured: the vehicle designs' projected LMIs, 111 variables, give
+#: bit for bit the same iterates at 1 and 2 threads) and the second thread only costs its
+#: hand-offs (those solves 1.2-1.8x faster on one). The full LMIs (about 600) take SOLVER_THREADS.
+SMALL_PROBLEM_NV = 200
 #: OpenBLAS threads while Clarabel iterates (:mod:`ulmlpv.synthesis.blas_threads`): the
 #: idle pool busy-waited on the factorisation's cores; one thread gives the same numbers.
 DEFAULT_BLAS_THREADS = 1
@@ -130,7 +136,7 @@ def _solve_clarabel(prob, tol, verbose):
     P = sp.csc_matrix((prob.nv, prob.nv))
     settings = clarabel.DefaultSettings()
     settings.verbose = verbose
-    settings.max_threads = SOLVER_THREADS
+    settings.max_threads = 1 if prob.nv <= SMALL_PROBLEM_NV else SOLVER_THREADS
     for k, v in tol.items():
         setattr(settings, k, v)
     solver = clarabel.DefaultSolver(P, q, A, b, cl_cones, settings)
