@@ -42,3 +42,17 @@ def test_chunks_keep_task_order(tasks, monkeypatch):
     shuffled = [tasks[i] for i in (3, 0, 4, 1, 2)]
     out = run_simulations(shuffled, jobs=1, quiet=True)
     assert [r["profile"] for r in out] == [f"random-{i}" for i in (3, 0, 4, 1, 2)]
+
+
+def test_even_chunks_split_a_group_evenly_and_keep_every_index_once():
+    from ulmlpv.experiments.batch import even_chunks
+
+    assert [len(c) for c in even_chunks(list(range(20)), 16)] == [10, 10]
+    assert [len(c) for c in even_chunks(list(range(40)), 16)] == [14, 13, 13]
+    assert even_chunks(list(range(5)), 16) == [list(range(5))]
+    assert even_chunks([], 4) == []
+    for n in range(1, 50):
+        for size in (1, 3, 16):
+            chunks = even_chunks(list(range(n)), size)
+            assert sum(chunks, []) == list(range(n)) and max(map(len, chunks)) <= size
+            assert max(map(len, chunks)) - min(map(len, chunks)) <= 1

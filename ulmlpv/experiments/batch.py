@@ -66,7 +66,7 @@ def run_simulations(tasks: Sequence[SimTask], *, backend: str = "process", jobs:
         groups.setdefault(_group_key(t), []).append(i)
     # enough chunks to keep every worker busy, each at most CHUNK runs
     size = max(1, min(CHUNK, -(-len(tasks) // max(1, jobs))))
-    chunks = [index[j:j + size] for index in groups.values() for j in range(0, len(index), size)]
+    chunks = [c for index in groups.values() for c in even_chunks(index, size)]
     results = run_threaded(simulate_chunk, [[tasks[i] for i in c] for c in chunks], jobs=jobs, label=label,
                            quiet=quiet)
     out: list[dict | None] = [None] * len(tasks)
@@ -74,6 +74,28 @@ def run_simulations(tasks: Sequence[SimTask], *, backend: str = "process", jobs:
         for i, summary in zip(c, summaries):
             out[i] = summary
     return out
+
+
+def even_chunks(index: list[int], size: int) -> list[list[int]]:
+    """``index`` in as few chunks of at most ``size`` as possible, of equal length to within one.
+
+    20 runs at size 16 become 10 + 10, not 16 + 4: a thread is not left with a long last chunk
+    while the others idle.
+
+    Parameters
+    ----------
+    index : list of int
+        Task indices of one group.
+    size : int
+        Largest chunk (>= 1).
+    """
+    n = len(index)
+    k = -(-n // size)
+    base, extra = divmod(n, k) if k else (0, 0)
+    bounds = [0]
+    for i in range(k):
+        bounds.append(bounds[-1] + base + (1 if i < extra else 0))
+    return [index[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 def simulate_chunk(tasks: Sequence[SimTask], threads: int = 1) -> list[dict]:
