@@ -456,7 +456,8 @@ class TuneAlphaConfig(_Strict):
     method: Literal["algorithm1", "bounded", "grid"] = "algorithm1"
     alpha0: float = Field(5.0, gt=0.0, le=1.0e4)
     delta_alpha: float | Literal["auto"] = Field(
-        "auto", description="step size of eq. 17; auto: the Newton step on log(alpha) from the same differences")
+        "auto", description="step size of eq. 17; auto: the Newton step on log(alpha), from the same differences "
+                    "for the first step and from a parabola fitted to every evaluation after it")
     fd_step: float = Field(0.15, gt=0.0, lt=1.0, description="relative finite-difference step")
     max_steps: int = Field(10, ge=1, le=1000)
     gamma_w: float = Field(10.0, ge=0.0, le=1.0e6, description="weight of |e| in eq. 16")
