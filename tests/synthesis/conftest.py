@@ -1,5 +1,7 @@
 """Shared helpers of the synthesis tests: benchmark plants and the slycot reference."""
 
+import functools
+import importlib.util
 import json
 import subprocess
 import sys
@@ -21,6 +23,23 @@ def bench_dir() -> Path:
 
 def load(name: str) -> dict:
     return json.loads((bench_dir() / f"{name}.json").read_text())
+
+
+@functools.cache
+def _bench_random_plants():
+    path = HERE.parents[1] / "benchmarks" / "bench_random_plants.py"
+    spec = importlib.util.spec_from_file_location("bench_random_plants", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def bench_random_plant(seed: int, family: str):
+    """Plant ``seed`` of ``benchmarks/bench_random_plants.py``, drawn by the benchmark's own code
+    (so a test and the README's bench figures are about the same plant); ``family`` is checked."""
+    fam, P = _bench_random_plants().plant(seed)
+    assert fam == family, (seed, fam, family)
+    return P
 
 
 def lti_names():

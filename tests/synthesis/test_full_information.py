@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.linalg as sla
-from conftest import load, slycot_gamma, to_ss
+from conftest import bench_random_plant, load, slycot_gamma, to_ss
 
 from ulmlpv.synthesis import hinfsyn
 from ulmlpv.synthesis.full_information import applicable, law, observer_controller
@@ -119,22 +119,8 @@ def test_why_the_projected_lmis_fail_on_design_2(factor):
 
 
 def _mixsens(seed):
-    """``augw(G, W_S, 1)`` with a random stable G and a squared near-integrating W_S (the
-    family of benchmarks/bench_random_plants.py, same draws for the same seed)."""
-    import control
-    from control import augw, ss, tf
-
-    rng = np.random.default_rng(20261214 + seed)
-    s = tf([1, 0], 1)
-    g = tf(1, 1)
-    for _ in range(int(rng.integers(1, 4))):
-        g = g / (rng.uniform(0.05, 10.0) * s + 1)
-    g = float(10.0 ** rng.uniform(0, 2.5)) * g
-    M, wb, a = rng.uniform(1.2, 2.0), 10.0 ** rng.uniform(-1, 1), 10.0 ** rng.uniform(-4, -2)
-    ws = (s / M ** 0.5 + wb) ** 2 / (s + wb * a) ** 2
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
-        return augw(ss(g), ss(ws), control.ss([], [], [], [[1.0]]))
+    """``augw(G, W_S, 1)`` with a random stable G and a squared near-integrating W_S: the bench's plant."""
+    return bench_random_plant(seed, "mixsens")
 
 
 @pytest.mark.slow

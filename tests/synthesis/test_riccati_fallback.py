@@ -5,7 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import bench_dir, slycot_gamma
+from conftest import bench_dir, bench_random_plant, slycot_gamma
 from test_random_plants import random_plant
 
 from ulmlpv.errors import InfeasibleError, VerificationError
@@ -35,28 +35,8 @@ def _general_d(P, seed):
 
 
 def _bench_plant(seed):
-    """The "regular" (seed % 4 == 0) and "unstable" (seed % 4 == 3) plants of
-    benchmarks/bench_random_plants.py (same draws for the same seed)."""
-    import control
-
-    rng = np.random.default_rng(20261214 + seed)
-    n = int(2 + (seed * 7) % 9)
-    unstable = seed % 4 == 3
-    A = rng.standard_normal((n, n)) + rng.uniform(-1.0, 0.5) * np.eye(n)
-    B = np.hstack([rng.standard_normal((n, 2)), rng.standard_normal((n, 1))])
-    C = np.vstack([rng.standard_normal((2, n)), rng.standard_normal((1, n))])
-    D = np.block([[0.1 * rng.standard_normal((2, 2)), np.array([[0.0], [1.0]])],
-                  [np.array([[0.0, 1.0]]), np.zeros((1, 1))]])
-    spread = 2.0 if seed % 8 == 0 and not unstable else 0.0
-    T = np.diag(10.0 ** rng.uniform(-spread, spread, n))
-    Ti = np.linalg.inv(T)
-    A, B, C = Ti @ A @ T, Ti @ B, C @ T
-    if unstable:  # shifted to a largest real part in [6, 20], then a spread of 1e4
-        A = A + (20.0 * rng.uniform(0.3, 1.0) - np.max(np.linalg.eigvals(A).real)) * np.eye(n)
-        T = np.diag(10.0 ** rng.uniform(-2, 2, n))
-        Ti = np.linalg.inv(T)
-        A, B, C = Ti @ A @ T, Ti @ B, C @ T
-    return control.ss(A, B, C, D)
+    """The "regular" (seed % 4 == 0) and "unstable" (seed % 4 == 3) plants of the bench."""
+    return bench_random_plant(seed, ("regular", "", "", "unstable")[seed % 4])
 
 
 @pytest.mark.parametrize("seed,n,spread", [(1, 3, 0.0), (5, 3, 3.0), (101, 4, 3.0)])
