@@ -515,10 +515,7 @@ def _synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | N
     run.info["coordinates_cond"] = float(np.linalg.cond(Tcoord)) if Tcoord.size else 1.0
     result = conclude_chain(result, attempts, run.info, run.timings, t_start, opts,
                             "controller chain", stacklevel=3)
-    if ric_job is not None:
-        _cross_check(riccati.collect(ric_job), run.info, opts, run.region)
-    result["info"] = run.info
-    return result
+    return _with_cross_check(result, run, ric_job)
 
 
 def _full_information_route(plants: list[Plant], opts: SynthesisOptions,
@@ -548,8 +545,15 @@ def _full_information_route(plants: list[Plant], opts: SynthesisOptions,
     quiet = SynthesisOptions.from_kwargs({**opts.__dict__, "raise_on_failure": False})
     result = conclude_chain(result, attempts, run.info, run.timings, t_start, quiet,
                             "full-information chain", stacklevel=4)
+    return _with_cross_check(result, run, ric_job)
+
+
+def _with_cross_check(result: dict[str, Any], run: _Run, ric_job: riccati.RiccatiJob | None
+                      ) -> dict[str, Any]:
+    """Stage 6 on a concluded chain: SB10AD's figures into ``run.info`` (when its job ran), which
+    becomes ``result["info"]``."""
     if ric_job is not None:
-        _cross_check(riccati.collect(ric_job), run.info, opts, run.region)
+        _cross_check(riccati.collect(ric_job), run.info, run.opts, run.region)
     result["info"] = run.info
     return result
 

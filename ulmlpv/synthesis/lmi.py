@@ -176,6 +176,14 @@ def bblock(rows: list[list[Any]]) -> FloatArray:
     return out
 
 
+def _append_rows(lists: tuple[list, list, list], name: str, M: np.ndarray, m0: np.ndarray) -> None:
+    """Append affine rows ``m0 + M x`` (sparse M, dense m0) and their label to ``lists``."""
+    mats, consts, names = lists
+    mats.append(sp.csc_matrix(np.atleast_2d(M)))
+    consts.append(np.atleast_1d(np.asarray(m0, dtype=float)))
+    names.append(name)
+
+
 @dataclass
 class _LMI:
     name: str
@@ -312,9 +320,7 @@ class LMIProblem:
         g0 : ndarray, shape (k,)
             Constant term.
         """
-        self.lin_G.append(sp.csc_matrix(np.atleast_2d(G)))
-        self.lin_g0.append(np.atleast_1d(np.asarray(g0, dtype=float)))
-        self.lin_names.append(name)
+        _append_rows((self.lin_G, self.lin_g0, self.lin_names), name, G, g0)
 
     def add_equality(self, name: str, E: np.ndarray, e0: np.ndarray) -> None:
         """Add ``e0 + E x = 0`` elementwise.
@@ -328,9 +334,7 @@ class LMIProblem:
         e0 : ndarray, shape (k,)
             Constant term.
         """
-        self.eq_E.append(sp.csc_matrix(np.atleast_2d(E)))
-        self.eq_e0.append(np.atleast_1d(np.asarray(e0, dtype=float)))
-        self.eq_names.append(name)
+        _append_rows((self.eq_E, self.eq_e0, self.eq_names), name, E, e0)
 
     def selector(self, var: str, index=None) -> np.ndarray:
         """Row vector ``e`` with ``e @ x`` = the scalar variable (or one entry of a matrix).
