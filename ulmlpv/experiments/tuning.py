@@ -343,11 +343,9 @@ def algorithm1(ev: Evaluator, alpha0: float, delta_alpha: float | None, fd_step:
         if not (math.isfinite(Jp) and math.isfinite(Jm)):
             log(f"tune-alpha: step {m}: the finite difference at alpha = {alpha:.4g} met a diverged run; stop")
             break
-        new = ev.clamp(algorithm1_step(alpha, J, ap, Jp, am, Jm, delta_alpha))
-        if delta_alpha is None:
-            fit = model_minimum({a: r["J"] for a, r in ev.cache.items() if math.isfinite(r["J"])}, alpha)
-            if fit is not None:
-                new = ev.clamp(fit)
+        fit = None if delta_alpha is not None else model_minimum(
+            {a: r["J"] for a, r in ev.cache.items() if math.isfinite(r["J"])}, alpha)
+        new = ev.clamp(fit if fit is not None else algorithm1_step(alpha, J, ap, Jp, am, Jm, delta_alpha))
         log(f"tune-alpha: step {m}: alpha {alpha:.4g}, J {J:.5g}, dJ/dalpha {(Jp - Jm) / (ap - am):.4g} "
             f"(neighbours {am:.4g}, {ap:.4g}) -> {new:.4g}")
         if delta_alpha is None and abs(math.log(new / alpha)) < 0.5 * fd_step:
