@@ -709,8 +709,7 @@ def _evaluate_step(run: _Run, Ps: list[Plant], sc: Scaling, D22: FloatArray,
         att["grid"] = gres
         ok = gres["ok"]
     add_time(timings, "verify", t0)
-    att["controller_poles_max_modulus"] = float(max(
-        (np.max(np.abs(np.linalg.eigvals(k.A))) if k.A.size else 0.0) for k in Kd))
+    att["controller_poles_max_modulus"] = max(k.max_pole_modulus() for k in Kd)
     return ok, gamma, {"controllers": Kd, "controllers0": Ks}
 
 

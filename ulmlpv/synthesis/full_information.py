@@ -413,7 +413,7 @@ def synthesise_full_information(plant: Plant, opts: Any, timings: dict[str, floa
         gamma = sc.unscale_gamma(float(kw.get("gamma_fixed", vals.get("g", np.nan))))
         chk = check_closed_loop(plant, Kd, gamma, rtol=opts.verify_rtol)
         att["vertices"] = [chk]
-        att["controller_poles_max_modulus"] = float(np.max(np.abs(np.linalg.eigvals(Kd.A))))
+        att["controller_poles_max_modulus"] = Kd.max_pole_modulus()
         add_time(timings, "verify", t0)
         return lmi_ok and chk["ok"], gamma, {"controllers": [Kd], "controllers0": [K0]}
 

@@ -86,6 +86,10 @@ class ControllerMatrices:
         import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
         return control.ss(self.A, self.B, self.C, self.D)
 
+    def max_pole_modulus(self) -> float:
+        """Largest modulus of the controller's poles, rad/s (0 for a static controller)."""
+        return float(np.max(np.abs(np.linalg.eigvals(self.A)))) if self.A.size else 0.0
+
     @staticmethod
     def combine(controllers: list[ControllerMatrices], weights: Any) -> ControllerMatrices:
         """Convex combination of controller matrices (same realisation basis).

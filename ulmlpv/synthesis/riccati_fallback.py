@@ -19,12 +19,10 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import numpy as np
-
 from ulmlpv.errors import NumericalError
 from ulmlpv.synthesis.central import controller_at, existence, riccati_optimum
 from ulmlpv.synthesis.chain import without_d22
-from ulmlpv.synthesis.plant import ControllerMatrices, Plant
+from ulmlpv.synthesis.plant import Plant
 from ulmlpv.synthesis.reconstruct import d22_transform
 from ulmlpv.synthesis.verify import check_closed_loop
 
@@ -91,8 +89,9 @@ def riccati_fallback(plant: Plant, backoffs: tuple[float, ...], guess: float,
     out: dict[str, Any] = {"verified": False, "attempts": []}
     g_ric, bracket = riccati_optimum(P0, guess, rtol=BISECTION_RTOL)
     out.update(gamma_riccati=g_ric, bracket=bracket)
-    for b in backoffs if g_ric is not None else ():
-        assert g_ric is not None  # (for mypy: the loop is empty otherwise)
+    for b in backoffs:
+        if g_ric is None:  # no level up to the bisection's ceiling
+            break
         gamma = b * g_ric
         att: dict[str, Any] = {"step": STEP, "backoff": b, "gamma": gamma}
         out["attempts"].append(att)
@@ -109,7 +108,7 @@ def riccati_fallback(plant: Plant, backoffs: tuple[float, ...], guess: float,
         chk = check_closed_loop(plant, K, gamma, rtol=verify_rtol)
         att["vertices"] = [chk]
         att["conditioning"] = rep.get("conditioning", {})
-        att["controller_poles_max_modulus"] = _max_modulus(K)
+        att["controller_poles_max_modulus"] = K.max_pole_modulus()
         att["verified"] = bool(chk["ok"])
         if chk["ok"]:
             out.update(verified=True, gamma=gamma, controller=K, controller0=K0, attempt=att)
@@ -120,7 +119,3 @@ def riccati_fallback(plant: Plant, backoffs: tuple[float, ...], guess: float,
     out["seconds"] = time.perf_counter() - t0
     return out
 
-
-def _max_modulus(K: ControllerMatrices) -> float:
-    """Largest controller pole modulus, rad/s (0 for a static controller)."""
-    return float(np.max(np.abs(np.linalg.eigvals(K.A)))) if K.A.size else 0.0
