@@ -20,7 +20,7 @@ from ulmlpv.vehicle import (
     tyre,
 )
 from ulmlpv.vehicle import torque_converter as tc
-from ulmlpv.vehicle.numerics import solve4
+from ulmlpv.vehicle.numerics import lu_solve
 
 
 def fd(f, x, h=1e-6):
@@ -119,12 +119,16 @@ def test_brakes_resistance_sensors():
     assert sensors.quantise(0.0149, 0.01) == pytest.approx(0.01) and sensors.quantise(0.3, 0.0) == 0.3
 
 
-def test_solve4_matches_numpy():
+def test_lu_solve_matches_numpy():
     rng = np.random.default_rng(0)
-    for _ in range(20):
-        a = rng.normal(size=(4, 4)) + 4 * np.eye(4)
-        b = rng.normal(size=4)
-        assert np.allclose(solve4(a.copy(), b.copy()), np.linalg.solve(a, b))
+    for n in (1, 4, 11):
+        for _ in range(20):
+            a = rng.normal(size=(n, n)) + n * np.eye(n)
+            b = rng.normal(size=n)
+            assert np.allclose(lu_solve(a.copy(), b.copy()), np.linalg.solve(a, b), rtol=1e-12, atol=1e-14)
+    # pivoting: a zero leading entry
+    a = np.array([[0.0, 1.0], [1.0, 0.0]])
+    assert np.array_equal(lu_solve(a, np.array([2.0, 3.0])), [3.0, 2.0])
 
 
 def test_presets_and_overrides():
