@@ -45,6 +45,24 @@ def test_pedal_metrics():
     assert pedal_activity(np.array([0.0, 1.0, 3.0]), 0.5) == pytest.approx(3.0)
 
 
+def test_pedal_switches_counts_side_changes_across_the_dead_zone():
+    """The vectorised count equals the sample-by-sample definition (dead zone, NaN, ends)."""
+    def by_sample(u, band):
+        state, n = 0, 0
+        for x in u:
+            side = 1 if x > band else (-1 if x < -band else 0)
+            n += bool(side and state and side != state)
+            state = side or state
+        return n
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        u = np.round(rng.normal(0.0, 3.0, size=rng.integers(0, 60)), 1)
+        u[rng.random(u.size) < 0.1] = np.nan
+        for band in (0.0, 1.0, 2.5):
+            assert pedal_switches(u, band) == by_sample(u, band)
+
+
 def test_rare_event_metric_has_no_interval_instead_of_a_warning():
     import warnings
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ulmlpv.report.fields import MIN_CI_RUNS
+from ulmlpv.simulation.metrics import switch_indices
 
 
 @dataclass(frozen=True)
@@ -108,12 +109,4 @@ def pedal_switches(u: np.ndarray, band: float = 1.0) -> int:
     band : float
         The dead zone (%) around zero pedal.
     """
-    state = 0
-    n = 0
-    for x in np.asarray(u, float):
-        s = 1 if x > band else (-1 if x < -band else 0)
-        if s and state and s != state:
-            n += 1
-        if s:
-            state = s
-    return n
+    return int(switch_indices(u, band).size)

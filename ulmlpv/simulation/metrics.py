@@ -97,8 +97,28 @@ def time_outside_band(t, v, t_ref, v_ref, dv: float = 0.894, dt: float = 1.0) ->
     return float(np.mean(out))
 
 
+def switch_indices(u, band: float = 1.0) -> np.ndarray:
+    """Sample indices at which the pedal changes between throttle and brake outside a +-band (%) dead zone.
+
+    A sample inside the dead zone (or NaN) keeps the side of the last one outside it.
+
+    Parameters
+    ----------
+    u : array_like
+        Signed pedal per sample, %.
+    band : float
+        Half-width of the dead zone around zero pedal, %.
+    """
+    u = np.asarray(u, float)
+    s = np.where(u > band, 1, np.where(u < -band, -1, 0))
+    idx = np.flatnonzero(s)
+    if idx.size < 2:
+        return np.zeros(0, np.int64)
+    return idx[1:][s[idx[1:]] != s[idx[:-1]]]
+
+
 def switch_times(t, u, band: float = 1.0) -> np.ndarray:
-    """Times (s) at which the pedal changes between throttle and brake outside a +-band (%) dead zone.
+    """Times (s) of :func:`switch_indices`.
 
     Parameters
     ----------
@@ -109,13 +129,7 @@ def switch_times(t, u, band: float = 1.0) -> np.ndarray:
     band : float
         Half-width of the dead zone around zero pedal, %.
     """
-    t = np.asarray(t, float)
-    s = np.where(np.asarray(u, float) > band, 1, np.where(np.asarray(u, float) < -band, -1, 0))
-    idx = np.flatnonzero(s)
-    if idx.size < 2:
-        return np.zeros(0)
-    flips = idx[1:][s[idx[1:]] != s[idx[:-1]]]
-    return t[flips]
+    return np.asarray(t, float)[switch_indices(u, band)]
 
 
 def fraction_after_events(times, events, window: float) -> float:
