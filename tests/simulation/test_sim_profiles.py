@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ulmlpv.errors import ConfigError
+from ulmlpv.simulation.metrics import band_limits
 from ulmlpv.simulation import (
     constant_profile,
     cycle_names,
@@ -157,3 +158,22 @@ def test_band_limits_are_the_window_extrema():
         ends = np.interp([t[m] - 1.0, t[m] + 1.0], ts, vs)
         assert lo[m] == min(ends.min(), inside.min(initial=np.inf))
         assert hi[m] == max(ends.max(), inside.max(initial=-np.inf))
+
+
+def test_band_limits_equal_the_window_scan():
+    """The sliding-window pass gives the extrema of a direct scan of every window, NaN ignored,
+    for increasing times (the one-pass route) and for shuffled ones (the scan route)."""
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        t_ref = np.cumsum(rng.uniform(0.01, 0.5, size=rng.integers(2, 80)))
+        v_ref = rng.normal(10.0, 3.0, size=t_ref.size)
+        v_ref[rng.random(t_ref.size) < 0.1] = np.nan
+        t = np.sort(rng.uniform(t_ref[0] - 2.0, t_ref[-1] + 2.0, size=rng.integers(1, 120)))
+        for times in (t, rng.permutation(t)):
+            lo, hi = band_limits(times, t_ref, v_ref, dt=1.0)
+            ends = np.stack([np.interp(times - 1.0, t_ref, v_ref), np.interp(times + 1.0, t_ref, v_ref)])
+            for m, tm in enumerate(times):
+                inside = v_ref[(t_ref > tm - 1.0) & (t_ref < tm + 1.0)]
+                vals = np.concatenate([ends[:, m], inside[np.isfinite(inside)]])
+                if np.all(np.isfinite(ends[:, m])):
+                    assert lo[m] == np.min(vals) and hi[m] == np.max(vals)

@@ -74,19 +74,55 @@ def band_limits(t, t_ref, v_ref, dt: float = 1.0):
 
 @njit(cache=True, nogil=True)
 def _window_extrema(v_ref, i0, i1, vmin, vmax):
-    """vmin[m], vmax[m] widened by v_ref[i0[m]:i1[m]], in place (compiled: the loop over the
-    window was 10 ms of held GIL per 120 s run)."""
-    for m in range(i0.shape[0]):
-        lo = vmin[m]
-        hi = vmax[m]
-        for idx in range(i0[m], i1[m]):
-            x = v_ref[idx]
-            if x < lo:
-                lo = x
-            if x > hi:
-                hi = x
-        vmin[m] = lo
-        vmax[m] = hi
+    """vmin[m], vmax[m] widened by v_ref[i0[m]:i1[m]], in place.
+
+    Windows that slide forward (i0 and i1 non-decreasing, as for increasing t) take one pass
+    with monotone queues of indices, O(len(t) + len(v_ref)); any other order scans each
+    window (a +-1 s window over a 100 Hz trace was 2.3 ms a 120 s run that way).
+    """
+    n = i0.shape[0]
+    sliding = True
+    for m in range(1, n):
+        if i0[m] < i0[m - 1] or i1[m] < i1[m - 1]:
+            sliding = False
+            break
+    if not sliding:
+        for m in range(n):
+            for idx in range(i0[m], i1[m]):
+                x = v_ref[idx]
+                if x < vmin[m]:
+                    vmin[m] = x
+                if x > vmax[m]:
+                    vmax[m] = x
+        return
+    qlo = np.empty(v_ref.shape[0], np.int64)  # indices of increasing values: the front is the window's min
+    qhi = np.empty(v_ref.shape[0], np.int64)  # indices of decreasing values: the front is its max
+    lo_a = lo_b = hi_a = hi_b = 0             # queue fronts and ends
+    nxt = 0                                   # next trace index to enter a window
+    for m in range(n):
+        while nxt < i1[m]:
+            x = v_ref[nxt]
+            if x != x:  # NaN never widens a window (as in the scan)
+                nxt += 1
+                continue
+            while lo_b > lo_a and v_ref[qlo[lo_b - 1]] >= x:
+                lo_b -= 1
+            qlo[lo_b] = nxt
+            lo_b += 1
+            while hi_b > hi_a and v_ref[qhi[hi_b - 1]] <= x:
+                hi_b -= 1
+            qhi[hi_b] = nxt
+            hi_b += 1
+            nxt += 1
+        while lo_b > lo_a and qlo[lo_a] < i0[m]:
+            lo_a += 1
+        while hi_b > hi_a and qhi[hi_a] < i0[m]:
+            hi_a += 1
+        if lo_b > lo_a and i1[m] > i0[m]:
+            if v_ref[qlo[lo_a]] < vmin[m]:
+                vmin[m] = v_ref[qlo[lo_a]]
+            if v_ref[qhi[hi_a]] > vmax[m]:
+                vmax[m] = v_ref[qhi[hi_a]]
 
 
 def time_outside_band(t, v, t_ref, v_ref, dv: float = 0.894, dt: float = 1.0) -> float:
