@@ -10,11 +10,15 @@ so that one rule holds everywhere:
 * writes are **atomic**: a temporary file in the same folder, fsync, rename; a reader never
   sees half a file.
 * npz archives hold numeric and string arrays only (no pickle, in either direction).
+* tables of run metrics (one row per run) are CSV with floats to 6 significant digits and
+  empty cells for missing or NaN values, and Parquet at full precision (:func:`write_rows`),
+  without pandas (its import alone was most of a comparison's write time).
 """
 
 from __future__ import annotations
 
 import contextlib
+import csv
 import json
 import math
 import os
@@ -110,6 +114,50 @@ def write_json(path: Path, obj: Any) -> None:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+
+
+def _csv_cell(v: Any) -> str:
+    """One CSV cell: '' for None and NaN, floats as %.6g, bools as True/False."""
+    if v is None:
+        return ""
+    if isinstance(v, (bool, np.bool_)):
+        return str(bool(v))
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return "" if math.isnan(v) else "%.6g" % v
+    return str(v)
+
+
+def write_rows(path: Path, rows: list[dict], columns: tuple[str, ...] | list[str], *, parquet: bool = False) -> None:
+    """``rows`` as ``path`` (CSV) and, if asked, as ``path`` with suffix ``.parquet``; missing keys are empty.
+
+    Parameters
+    ----------
+    path : Path
+        The CSV file.
+    rows : list of dict
+        One dict per row.
+    columns : sequence of str
+        The columns, in order.
+    parquet : bool
+        Also write the Parquet table (full precision; missing values are nulls).
+    """
+    path = Path(path)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(columns)
+        for r in rows:
+            w.writerow([_csv_cell(r.get(c)) for c in columns])
+    if parquet:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        def column(c):
+            vals = [r.get(c) for r in rows]
+            return [None if isinstance(v, float) and math.isnan(v) else v for v in vals]
+
+        pq.write_table(pa.table({c: column(c) for c in columns}), path.with_suffix(".parquet"))
 
 
 def save_npz(path: Path, **arrays: Any) -> None:

@@ -32,7 +32,7 @@ from ulmlpv.experiments.runs import Context
 from ulmlpv.experiments.stages import stage_config, synth_stage
 from ulmlpv.experiments.summary import summarise
 from ulmlpv.experiments.tasks import tasks_for
-from ulmlpv.io import write_json
+from ulmlpv.io import write_json, write_rows
 from ulmlpv.report.compare import report_markdown
 from ulmlpv.report.fields import METRICS
 from ulmlpv.report.figures import event_figures, paper_figures, preload_matplotlib
@@ -246,8 +246,4 @@ def tuning_digest(tuned: dict) -> dict:
 
 def _write_runs_table(folder: Path, runs: list[dict]) -> None:
     """``runs.csv`` and ``runs.parquet``: one row per run."""
-    import pandas as pd
-
-    df = pd.DataFrame([{k: r[k] for k in RUN_COLUMNS} for r in runs])
-    df.to_csv(folder / "runs.csv", index=False, float_format="%.6g")
-    df.to_parquet(folder / "runs.parquet", index=False)
+    write_rows(folder / "runs.csv", runs, RUN_COLUMNS, parquet=True)

@@ -17,6 +17,7 @@ from ulmlpv.errors import DivergenceError
 from ulmlpv.experiments.parallel import run_tasks
 from ulmlpv.experiments.runs import Context
 from ulmlpv.experiments.tasks import OSCILLATION_SWITCH_RATE, SHIFT_WINDOW_S, SimTask, simulate_task
+from ulmlpv.io import write_rows
 
 #: Controllers with a ULM loop (the only ones whose oscillation alpha explains).
 ULM_CONTROLLERS = ("lpv_ulm", "ip")
@@ -169,11 +170,8 @@ def keep_failed_runs(ctx: Context, runs: list[dict], tasks: list[SimTask] | None
     """
     if ctx.record is None:
         return None
-    import pandas as pd
-
     folder = ctx.record.path.parent
-    pd.DataFrame([{k: r.get(k) for k in FAILED_RUN_COLUMNS} for r in runs]).to_csv(
-        folder / "runs.csv", index=False, float_format="%.6g")
+    write_rows(folder / "runs.csv", runs, FAILED_RUN_COLUMNS)
     d = folder / "diverged"
     d.mkdir(parents=True, exist_ok=True)
     bad = [i for i, r in enumerate(runs) if r["diverged"] or r["oscillating"]]
