@@ -125,7 +125,7 @@ def _csv_cell(v: Any) -> str:
     if isinstance(v, (int, np.integer)):
         return str(int(v))
     if isinstance(v, (float, np.floating)):
-        return "" if math.isnan(v) else "%.6g" % v
+        return "" if math.isnan(v) else f"{v:.6g}"
     return str(v)
 
 

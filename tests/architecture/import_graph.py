@@ -37,7 +37,9 @@ LAYERS: list[tuple[str, ...]] = [
 LAZY_PACKAGES = {"ulmlpv.cli", "ulmlpv.__main__"}
 LAZY_THIRD_PARTY = {"slycot", "dask", "distributed", "matplotlib", "pandas", "pyarrow", "control", "cvxpy",
                     # one function each uses them, and they cost a warm-cache command ~0.3 s
-                    "scipy.optimize", "scipy.io"}
+                    "scipy.optimize", "scipy.io",
+                    # the LMI data only: 0.08 s of every command that is served from the cache
+                    "scipy.sparse"}
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ulmlpv.errors import ConfigError
-from ulmlpv.simulation.metrics import band_limits
 from ulmlpv.simulation import (
     constant_profile,
     cycle_names,
@@ -19,6 +18,7 @@ from ulmlpv.simulation import (
     step_profile,
     time_outside_band,
 )
+from ulmlpv.simulation.metrics import band_limits
 
 
 @settings(max_examples=25, deadline=None)

@@ -20,11 +20,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 __all__ = ["Variable", "LMIProblem", "bblock", "sym_basis", "svec_index", "transpose", "scalar_eye"]
 
@@ -178,6 +180,8 @@ def bblock(rows: list[list[Any]]) -> FloatArray:
 
 def _append_rows(lists: tuple[list, list, list], name: str, M: np.ndarray, m0: np.ndarray) -> None:
     """Append affine rows ``m0 + M x`` (sparse M, dense m0) and their label to ``lists``."""
+    import scipy.sparse as sp
+
     mats, consts, names = lists
     mats.append(sp.csc_matrix(np.atleast_2d(M)))
     consts.append(np.atleast_1d(np.asarray(m0, dtype=float)))
@@ -305,6 +309,8 @@ class LMIProblem:
         for off, S in blocks:
             dense[:, off:off + S.shape[0]] += S.T
         dense[np.abs(dense) < _DENORMAL] = 0.0
+        import scipy.sparse as sp
+
         coeff = sp.csc_matrix(dense)
         self.lmis.append(_LMI(name, func, m, coeff, const, list(var_names)))
 

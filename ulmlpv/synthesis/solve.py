@@ -18,7 +18,6 @@ from typing import Any
 
 import clarabel
 import numpy as np
-import scipy.sparse as sp
 
 from ulmlpv.synthesis.blas_threads import limited_blas_threads
 from ulmlpv.synthesis.lmi import LMIProblem, svec_index
@@ -71,6 +70,8 @@ class SolveResult:
 
 def _cone_data(prob: LMIProblem):
     """Stack all constraints into ``A x + s = b``, ``s`` in a product cone (zero, nonnegative, PSD)."""
+    import scipy.sparse as sp
+
     nv = prob.nv
     A_blocks, b_blocks, cones = [], [], []
     if prob.eq_E:
@@ -94,6 +95,8 @@ def _cone_data(prob: LMIProblem):
 
 
 def _pad(M, nv):
+    import scipy.sparse as sp
+
     M = sp.csc_matrix(M)
     return sp.hstack([M, sp.csc_matrix((M.shape[0], nv - M.shape[1]))], format="csc")
 
@@ -128,6 +131,8 @@ def solve(prob: LMIProblem, backend: str = "clarabel", tolerances: dict[str, Any
 
 
 def _solve_clarabel(prob, tol, verbose):
+    import scipy.sparse as sp
+
     t0 = time.perf_counter()
     A, b, cones = _cone_data(prob)
     make = {"zero": clarabel.ZeroConeT, "nonneg": clarabel.NonnegativeConeT, "psd": clarabel.PSDTriangleConeT}
@@ -154,6 +159,7 @@ def _solve_clarabel(prob, tol, verbose):
 
 def _solve_cvxpy(prob, tol, verbose):
     import cvxpy as cp  # heavy (0.7 s), needed only when this runs
+    import scipy.sparse as sp
 
     t0 = time.perf_counter()
     nv = prob.nv
