@@ -8,7 +8,10 @@ Prints a table of real-time factors (simulated seconds per wall-clock second):
   threads of one process (what a stage does: the loop releases the GIL);
 * the plain-Python reference: the very same functions with ``NUMBA_DISABLE_JIT=1`` (each
   ``@njit`` function is then its ``.py_func``), run in a subprocess on a short horizon and
-  extrapolated as a rate.
+  extrapolated as a rate;
+* the LPV controller's trapezoidal state update at order 11 (the vehicle designs' order),
+  :func:`ulmlpv.design.scheduled.trapezoid_step`, against the same update through
+  ``np.linalg.solve`` (LAPACK ``dgesv``, what the kernel called before 2026-12-15), in ns a sample.
 
 Usage: ``python benchmarks/bench_simulation.py [--batch 32] [--ref-seconds 10]``.
 Exit code 1 if the compiled one-scenario factor is below 25x the reference.
@@ -94,6 +97,7 @@ def main(argv=None) -> int:
 
     import numba
 
+    ns_new, ns_lapack, dev = _trapezoid_update_ns()
     rows = [
         ("one scenario: WLTC 1800 s, 1 kHz plant, 100 Hz PI (compiled)", one, f"{min(walls):.2f} s wall"),
         (f"batch {args.batch} x {args.batch_duration:g} s, sequential (compiled)", batch_sim / w_seq, f"{w_seq:.2f} s"),
@@ -112,7 +116,48 @@ def main(argv=None) -> int:
     print(f"extrapolated plain-Python time for the 1800 s WLTC: {sim_s / ref_rtf / 60:.1f} min")
     print(f"batch: prange {'faster' if w_par < w_seq else 'slower'} than sequential "
           f"({w_seq / w_par:.2f}x) on {os.cpu_count()} cores")
+    print(f"LPV controller update, order 11: trapezoid_step {ns_new:.0f} ns, the same through np.linalg.solve "
+          f"(LAPACK dgesv) {ns_lapack:.0f} ns ({ns_lapack / ns_new:.1f}x); states differ by {dev:.1e} (rounding)")
     return 0 if ratio >= 25.0 else 1
+
+
+def _trapezoid_update_ns(nx: int = 11, n: int = 200_000) -> tuple[float, float, float]:
+    """ns per trapezoidal update (lu_solve, then LAPACK) on one stable random system, best of 5; and
+    the largest state difference of the two after n steps."""
+    import numba
+    import numpy as np
+
+    from ulmlpv.design.scheduled import trapezoid_step
+
+    @numba.njit
+    def ours(A0, B, x, y, h, n):
+        A = np.empty_like(A0)
+        for k in range(n):
+            A[:] = A0
+            y[0] = np.sin(0.01 * k)
+            trapezoid_step(A, B, x, y, h)
+        return x
+
+    @numba.njit
+    def lapack(A, B, x, y, h, n):
+        for k in range(n):
+            y[0] = np.sin(0.01 * k)
+            M = np.eye(A.shape[0]) - 0.5 * h * A
+            x = np.linalg.solve(M, x + 0.5 * h * (A @ x) + h * (B @ y))
+        return x
+
+    rng = np.random.default_rng(0)
+    A = -5.0 * np.eye(nx) + rng.normal(size=(nx, nx))
+    B = rng.normal(size=(nx, 1))
+    best = {}
+    out = {}
+    for name, f in (("ours", ours), ("lapack", lapack)):
+        f(A, B, np.zeros(nx), np.zeros(1), 0.01, 10)
+        for _ in range(5):
+            t0 = time.perf_counter()
+            out[name] = f(A, B, np.zeros(nx), np.zeros(1), 0.01, n)
+            best[name] = min(best.get(name, 1e9), (time.perf_counter() - t0) / n * 1e9)
+    return best["ours"], best["lapack"], float(np.max(np.abs(out["ours"] - out["lapack"])))
 
 
 if __name__ == "__main__":
