@@ -95,6 +95,27 @@ def test_ulm_loop_is_an_integrator():
     assert np.min(np.abs(np.linalg.eigvals(P.A))) < 1e-9
 
 
+@pytest.mark.parametrize("kind, acceleration, gain_ratio", [
+    ("lag", "raw", None), ("paper", "raw", None), ("paper", "filtered", None), ("paper", "estimated", None),
+    ("paper", "filtered", 2.0), ("paper", "estimated", 2.0)])
+def test_ulm_integral_mode_is_controllable_and_observable(kind, acceleration, gain_ratio):
+    """The ULM loop's mode at s = 0 (e' = -alpha u_LPV at low frequency, tests/ulm/test_extended.py)
+    is controllable from u_c and observable from y for every filter, with a PBH margin well above the
+    pre-check's tolerance, at the corners of a car's box: no fixed mode, so the pre-check passes.
+    With eq. 19 as printed the paper filter's margins were 1e-8..1e-7 here and every synthesis was refused."""
+    from ulmlpv.synthesis.precheck import PBH_TOL, fixed_modes, pbh_margin
+
+    for b, P_d in _corners([(10.8, 216.0), (1.0, 40.0)]):
+        P = generalised_plant(MODEL, W, 0.05, b, P_d, UlmSetup(alpha=5.0, kind=kind, T=0.05, acceleration=acceleration,
+                                                              alpha_gain_ratio=gain_ratio))
+        lam = np.linalg.eigvals(P.A)
+        l0 = lam[np.argmin(np.abs(lam))]
+        assert abs(l0) < 1e-9
+        assert pbh_margin(P.A, P.B2, l0, True) > 10 * PBH_TOL
+        assert pbh_margin(P.A, P.C2, l0, False) > 10 * PBH_TOL
+        assert fixed_modes(P.A, P.B2, P.C2, max_modulus=50.0) == []
+
+
 def test_w_ref_relative_degree_is_enforced():
     from ulmlpv.errors import ConfigError
 

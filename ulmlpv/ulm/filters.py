@@ -97,17 +97,26 @@ def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]
 
 
 def paper_filter(T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(A, B, C_lp, C_der) of the paper's eq. 19 realisation with time constant T (s).
+    """(A, B, C_lp, C_der) of the paper's filter (eqs. 18-19) with time constant T (s), scaled.
 
-    C_der x = G_f[s] with G_f(s) = s / (T^2 s^2 + 2 T s + 1) (eq. 18, the derivative estimate),
-    C_lp x = the input's low-passed copy 1 / (T s + 1)^2 (-T^2 times the second state).
+    The state is ``zeta = [T ydot_hat, y_lp]``: the paper's eq. 19 state x (x_1 = ydot_hat,
+    x_2 = -y_lp / T^2) after the similarity transform zeta = S x, S = diag(T, -T^2)::
+
+        A = [[-2/T, -1/T], [1/T, 0]],  B = [1/T, 0]^T,  C_der = [1/T, 0],  C_lp = [0, 1]
+
+    C_der zeta = G_f[s] with G_f(s) = s / (T^2 s^2 + 2 T s + 1) (eq. 18, the derivative estimate),
+    C_lp zeta = the input's low-passed copy 1 / (T s + 1)^2, the same transfers as eq. 19.
+    Why not eq. 19 as printed: its entries span 1/T^2 (B) to T^2 (C_lp), and inside the ULM loop
+    of the generalised plant that spread (x 330 at T = 0.05 s) pushed ||[A, B2]|| from ~2e2 to
+    ~7e3, so the relative PBH margin of the ULM's integral mode at s = 0 (controllable, the same
+    mode as with the lag) fell below the pre-check's tolerance and every synthesis was refused.
+    Here every entry is O(1/T), as with the lag's 1/tau.
     """
     if T <= 0:
         raise ValueError("T must be positive")
-    # eq. 19: the first state is the derivative estimate, the second times -T^2 the low-pass
-    A = np.array([[-2.0 / T, 1.0], [-1.0 / T**2, 0.0]])
-    B = np.array([[1.0 / T**2], [0.0]])
-    return A, B, np.array([0.0, -T * T]), np.array([1.0, 0.0])
+    A = np.array([[-2.0 / T, -1.0 / T], [1.0 / T, 0.0]])
+    B = np.array([[1.0 / T], [0.0]])
+    return A, B, np.array([0.0, 1.0]), np.array([1.0 / T, 0.0])
 
 
 @dataclass(frozen=True)
@@ -122,7 +131,8 @@ class UlmFilter:
     * ``delay``: z[k] = s[k-1] (order 1);
     * ``lag``: 1 / (tau s + 1) by ZOH, A_d = exp(-h/tau) (order 1);
     * ``paper``: eqs. 18-19 with T (order 2): low-pass 1/(T s + 1)^2 and derivative
-      G_f(s) = s/(T^2 s^2 + 2 T s + 1), both by ZOH of the eq. 19 realisation.
+      G_f(s) = s/(T^2 s^2 + 2 T s + 1), both by ZOH of the (scaled) eq. 19 realisation
+      (:func:`paper_filter`).
 
     The continuous form used for synthesis has the same structure with the time constant
     that gives the discrete filter's mean delay (``h C_lp (I - A_d)^-2 B_d``): in the ULM loop
