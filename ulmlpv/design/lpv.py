@@ -214,7 +214,8 @@ def _vertex_text(spec: DesignSpec, rho) -> str:
 
 
 def _with_alpha(spec: DesignSpec, alpha: float) -> DesignSpec:
-    return replace(spec, ulm=UlmSetup(alpha, spec.ulm.form, spec.ulm.kind, spec.ulm.tau, spec.ulm.h))
+    """The same design at another fixed alpha (paper units); the filter (kind, tau, T, acceleration) kept."""
+    return replace(spec, ulm=replace(spec.ulm, alpha=alpha))
 
 
 def _placeable(spec: DesignSpec, r_max: float | None = None) -> dict:
@@ -228,7 +229,8 @@ def _placeable(spec: DesignSpec, r_max: float | None = None) -> dict:
 def _remedies(spec: DesignSpec) -> list[str]:
     """Changes that pass the placement check (tried in order; a few small LMIs each)."""
     out = []
-    if spec.ulm is not None and spec.alpha_range is None:
+    # a fixed alpha only: with alpha_gain_ratio set, ulm.alpha is unused and no alpha is a remedy
+    if spec.ulm is not None and spec.alpha_range is None and spec.ulm.alpha_gain_ratio is None:
         for a in (2 * spec.ulm.alpha, 4 * spec.ulm.alpha, 10 * spec.ulm.alpha):
             if "infeasible" not in _placeable(_with_alpha(spec, a)).values():
                 out.append(f"ulm.alpha = {a:g} passes this check (a larger alpha mutes the ULM loop)")
