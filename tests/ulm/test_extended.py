@@ -16,7 +16,7 @@ def _const_tables(b):
                       np.array([0.0, 100.0]), np.full(2, b))
 
 
-def _kernel(b, alpha, form, kind, tau, lpv=(-1.0, 2.0, 0.5), T=0.05, acceleration="raw"):
+def _kernel(b, alpha, form, kind, tau, lpv=(-1.0, 2.0, 0.5), T=0.05, acceleration="raw", pedal_taus=None):
     a, bb, c = lpv
     nv = 4
     A = np.full((nv, 1, 1), a)
@@ -26,7 +26,7 @@ def _kernel(b, alpha, form, kind, tau, lpv=(-1.0, 2.0, 0.5), T=0.05, acceleratio
     filt = UlmFilter(kind, tau, T, H).discrete() if kind == "paper" or acceleration != "raw" else None
     p = pack_params(A, B, C, D, [[b - 1, b + 1], [0, 50]], _const_tables(b), h=H, use_ulm=True, form=form,
                     phi=lag_pole(H, kind, tau) if kind != "paper" else 0.0, alpha=alpha, band=0.5,
-                    ulm_filter=filt, acceleration=acceleration)
+                    ulm_filter=filt, acceleration=acceleration, pedal_taus=pedal_taus)
     return KernelController("t", H, p)
 
 
@@ -167,3 +167,91 @@ def test_paper_filter_continuous_model_matches_runtime_within_tolerance(T, accel
         errs.append(np.max(np.abs(yc - yd)) / np.max(np.abs(yd)))
     assert max(errs) < 0.06, errs
 
+
+
+def _run_kernel(ctrl, b, P_d, t, v_ref, a_ref, u_nom, d, x0):
+    """The kernel in closed loop with the ZOH design model: v, u, u_LPV per sample."""
+    A, Bu, Bd, Ca, Da = MODEL.matrices(b, P_d)
+    Ad, Bud_d = zoh(A, np.hstack([Bu, Bd]), H)
+    x = np.array(x0, float)
+    cs = ctrl.initial_state(x[0])
+    out = np.zeros(1 + len(ctrl.out_names))
+    u_prev = 0.0
+    V, U, ULPV = [], [], []
+    for k in range(len(t)):
+        a_m = (Ca @ x)[0] + d[k]
+        meas = np.array([t[k], v_ref[k], a_ref[k], x[0], a_m, 3, 200.0, u_prev, 0.0, u_nom[k]])
+        ctrl.kernel(cs, ctrl.params, meas, out)
+        V.append(x[0])
+        U.append(out[0])
+        ULPV.append(out[1])
+        x = Ad @ x + Bud_d[:, 0] * out[0] + Bud_d[:, 1] * d[k]
+        u_prev = out[0]
+    return np.array(V), np.array(U), np.array(ULPV)
+
+
+@pytest.mark.parametrize("side", [+1.0, -1.0])
+@pytest.mark.parametrize("acceleration", ["raw", "filtered"])
+def test_pedal_model_runtime_code_equals_discrete_extended_model(side, acceleration):
+    """With the pedal model (throttle lag 0.21 s, brake lag 0.12 s) the kernel is the discrete extended
+    model with the lag of the side in use (the pedal and u_nomref stay on one side here)."""
+    b, P_d, alpha, N = 30.0, 12.0, 20.0, 600
+    taus = (0.21, 0.12)
+    t = np.arange(N) * H
+    rng = np.random.default_rng(0)
+    # a gentle reference and a road load that needs the pedal on one side: -0.5 m/s^2 throttle, +0.5 brake
+    v_ref = 10 + 0.3 * np.sin(0.5 * t)
+    a_ref = 0.15 * np.cos(0.5 * t)
+    d = -side * 0.5 + 0.05 * rng.standard_normal(N)
+    u_nom = side * (25 + 3 * np.sin(0.3 * t))
+    ctrl = _kernel(b, alpha, "feedforward", "lag", 0.1, acceleration=acceleration, pedal_taus=taus)
+    x0 = [10.0, side * 750.0]
+    V, U, ULPV = _run_kernel(ctrl, b, P_d, t, v_ref, a_ref, u_nom, d, x0)
+    assert np.all(side * U[1:] > 0) and np.max(np.abs(U)) < 100  # one side, no saturation
+    ext = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1,
+                            filter_acceleration=acceleration == "filtered", pedal_tau=taus[0] if side > 0 else taus[1])
+    from ulmlpv.ulm.extended import simulate_linear
+
+    xe = np.zeros(ext.A.shape[0])
+    xe[:2] = x0
+    sim = simulate_linear(ext, np.column_stack([a_ref, u_nom, d]), ULPV, x0=xe)
+    np.testing.assert_allclose(sim["y"][:, 0], V, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(sim["y"][:, 1], U, rtol=0, atol=1e-8)
+    # and the pedal model matters: the wrong side's lag is not the kernel
+    other = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1,
+                              filter_acceleration=acceleration == "filtered", pedal_tau=taus[1] if side > 0 else taus[0])
+    xo = np.zeros(other.A.shape[0])
+    xo[:2] = x0
+    assert np.max(np.abs(simulate_linear(other, np.column_stack([a_ref, u_nom, d]), ULPV, x0=xo)["y"][:, 1] - U)) > 1e-3
+
+
+def test_pedal_model_continuous_synthesis_model_matches_runtime_within_tolerance():
+    """The continuous pedal lag (mean delay of the discrete one, h / (1 - exp(-h/T_p))) in the synthesis
+    model against the run-time discrete model, alpha = 5, G a 0.1 s lag, T_p = 0.21 s: speed responses
+    to a disturbance step and an LPV increment step within 2.2 % of their peak, the tolerance of G alone
+    (measured 0.63 %; without the pedal model 1.97 %)."""
+    from ulmlpv.ulm.extended import LinearModel
+
+    b, P_d, alpha, N = 30.0, 12.0, 5.0, 800
+    cont = extended_continuous(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1, pedal_tau=0.21)
+    disc = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1, pedal_tau=0.21)
+    Ad, Bd = zoh(cont.A, np.hstack([cont.B, cont.Bu]), H)
+    cz = LinearModel(Ad, Bd[:, :3], Bd[:, 3:], cont.C, cont.D, cont.Du, H)
+    n = cont.A.shape[0]
+    errs = []
+    for w, ul in [
+        (np.column_stack([np.zeros(N), np.zeros(N), np.full(N, 0.3)]), np.zeros(N)),
+        (np.zeros((N, 3)), np.full(N, 1.0)),
+    ]:
+        yc = _response(cz, w, ul, np.zeros(n))[:, 0]
+        yd = _response(disc, w, ul, np.zeros(n))[:, 0]
+        errs.append(np.max(np.abs(yc - yd)) / np.max(np.abs(yd)))
+    assert max(errs) < 0.022, errs
+
+
+def test_pedal_model_slows_the_ulm_integrator():
+    """The ULM loop u = G[P[u]] + ... keeps its pole at s = 0 (P has unit DC gain) and its integral
+    gain is 1 / (mean delay of G and P together): the pedal model adds its lag to the loop."""
+    ext = extended_continuous(MODEL, 30.0, 12.0, 5.0, "feedforward", H, "lag", 0.1, pedal_tau=0.21)
+    assert np.min(np.abs(np.linalg.eigvals(ext.A))) < 1e-9
+    assert ext.state_names[-2:] == ("p_u", "p_n")

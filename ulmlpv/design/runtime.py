@@ -57,6 +57,9 @@ class UlmRuntime:
         r > 0: alpha_pct = r b / m follows the pedal gain (needs ``mass``); None: alpha fixed or scheduled.
     mass : float
         Vehicle mass of the nominal model, kg (only with ``alpha_gain_ratio``).
+    pedal_taus : (float, float) or None
+        The ULM's pedal model: throttle and brake lags (s) in front of G's pedal inputs
+        (:mod:`ulmlpv.ulm.pedal`); None: none.
     """
 
     form: str = "feedforward"
@@ -67,6 +70,7 @@ class UlmRuntime:
     shift_release: float = 0.0
     alpha_gain_ratio: float | None = None
     mass: float = 0.0
+    pedal_taus: tuple[float, float] | None = None
 
 
 def alpha_range(result: DesignResult) -> tuple[float, float] | None:
@@ -176,7 +180,7 @@ def runtime_controller(result: DesignResult, tables: GainTables, *, ulm: UlmRunt
         a, rho_extra = runtime_alpha(result, alpha, ulm)
         kw = dict(form=ulm.form, phi=ulm.phi, alpha=a, rho_extra=rho_extra, shift_hold=ulm.shift_hold,
                   shift_release=ulm.shift_release,
-                  ulm_filter=ulm.filter, acceleration=ulm.acceleration)
+                  ulm_filter=ulm.filter, acceleration=ulm.acceleration, pedal_taus=ulm.pedal_taus)
         if ulm.alpha_gain_ratio is not None:
             kw.update(alpha_gain_ratio=ulm.alpha_gain_ratio, mass=ulm.mass)
     p = pack_params(result.AK, result.BK, result.CK, result.DK, result.bounds, tables, h=result.h,

@@ -19,6 +19,9 @@ Fliess-Join iP/iPI) is the same law with different data::
   alpha is fixed, or follows the scheduled pedal gain (``alpha_gain_ratio`` r > 0):
   alpha_pct = r b / m, so the ULM loop gain b / (m alpha_pct) = 1/r at every gear and pedal
   side (:func:`ulmlpv.ulm.law.alpha_following_gain`).
+* pedal model (``pedal_taus``): G's two pedal inputs, the applied pedal and u_nomref, first
+  pass through the plant's actuator lags, throttle and brake side apart
+  (:mod:`ulmlpv.ulm.pedal`), so that alpha G[P[u]] predicts what a_m shows of the pedal.
 * shift awareness (``shift_hold`` >= 0): while the TCU flags a shift (``meas[M_SHIFT]``), or
   the gear signal changes, and ``shift_hold`` seconds after, Delta_hat is held at its last
   value (:func:`ulmlpv.ulm.law.held_estimate`): the torque interruption is not read as a
@@ -52,6 +55,7 @@ import numpy as np
 from ulmlpv.boundary import M_AM, M_AREF, M_EXTRA, M_GEAR, M_SHIFT, M_UPREV, M_VM, M_VREF, PEDAL_LIMIT_PCT
 from ulmlpv.jit import njit
 from ulmlpv.ulm.law import FORMS, alpha_following_gain, alpha_pct, delta_hat, held_estimate
+from ulmlpv.ulm.pedal import pedal_gain, split_step
 from ulmlpv.vehicle.numerics import bracket
 
 # header slots of cparams
@@ -67,14 +71,18 @@ H_SHIFT_RELEASE = H_OFF + N_OFFSETS  # ramp of Delta_hat back to the live estima
 N_FILT = 10  # A_d (2x2), B_d (2), C_lp (2), C_der (2) of the ULM filter G, padded to order 2
 #: Length of the header; its last slots hold the gain-table sizes and the gain filter
 #: (tests/design/test_scheduled.py checks that no two named slots coincide).
-HEADER = 33
+HEADER = 35
+#: c = 1 - exp(-h/T) of the ULM's pedal model, throttle and brake side (0: no pedal model; ulmlpv.ulm.pedal)
+H_PEDAL_CT, H_PEDAL_CB = HEADER - 6, HEADER - 5
 H_NTG_U, H_NTG_V, H_NBG = HEADER - 4, HEADER - 3, HEADER - 2  # throttle pedal / speed, brake pedal grid sizes
 H_GAIN_SMOOTH = HEADER - 1  # 1 - exp(-h / tau_b) of the LPV matrices' gain filter (0: unfiltered)
 
 # cstate layout: x (nx entries), then at nx + S_*:
 (S_ZU0, S_ZN0, S_UNOM_PREV, S_MODE, S_DH_HELD, S_HOLD_TIMER, S_GEAR_PREV, S_ZU1, S_ZN1, S_ZA0, S_ZA1, S_ZR0, S_ZR1,
  S_SA_PREV, S_AREF_PREV, S_B_LPV) = range(16)
-N_CSTATE_EXTRA = 16
+# the pedal model's lags (ulmlpv.ulm.pedal): applied pedal and u_nomref, throttle and brake side
+S_PU_T, S_PU_B, S_PN_T, S_PN_B = range(16, 20)
+N_CSTATE_EXTRA = 20
 OUT_NAMES = ("u_lpv", "u_ulm", "u_ff", "rho_b", "rho_pd", "delta_hat", "ulm_hold")
 
 
@@ -362,6 +370,23 @@ def _frozen_controller(p, rho):
 
 
 @njit(cache=True)
+def _pedal_model_step(cstate, p, u_prev):
+    """G's two pedal inputs this sample: (u[k-1], u_nomref[k-1]) without a pedal model, else their
+    pedal-model outputs p[k-1] (:mod:`ulmlpv.ulm.pedal`), whose lags then take in u[k-1], u_nomref[k-1]."""
+    nx = int(p[H_NX])
+    n_prev = cstate[nx + S_UNOM_PREV]
+    c_t = p[H_PEDAL_CT]
+    if c_t <= 0.0:
+        return u_prev, n_prev
+    c_b = p[H_PEDAL_CB]
+    u_in = cstate[nx + S_PU_T] + cstate[nx + S_PU_B]
+    n_in = cstate[nx + S_PN_T] + cstate[nx + S_PN_B]
+    cstate[nx + S_PU_T], cstate[nx + S_PU_B] = split_step(cstate[nx + S_PU_T], cstate[nx + S_PU_B], u_prev, c_t, c_b)
+    cstate[nx + S_PN_T], cstate[nx + S_PN_B] = split_step(cstate[nx + S_PN_T], cstate[nx + S_PN_B], n_prev, c_t, c_b)
+    return u_in, n_in
+
+
+@njit(cache=True)
 def _ulm_step(cstate, p, meas, rho0, u_nomref):
     """The ULM's filters and estimate for this sample; returns (u_ULM %, Delta_hat m/s^2, hold flag)."""
     nx = int(p[H_NX])
@@ -375,8 +400,9 @@ def _ulm_step(cstate, p, meas, rho0, u_nomref):
     if p[H_ALPHA_RATIO] > 0.0:
         ap = alpha_following_gain(rho0, p[H_MASS], p[H_ALPHA_RATIO])
     F = _view(p, O_FILT, N_FILT)
-    g, _ = _filter_step(cstate, nx + S_ZU0, nx + S_ZU1, F, u_prev)
-    gn, _ = _filter_step(cstate, nx + S_ZN0, nx + S_ZN1, F, cstate[nx + S_UNOM_PREV])
+    u_in, n_in = _pedal_model_step(cstate, p, u_prev)
+    g, _ = _filter_step(cstate, nx + S_ZU0, nx + S_ZU1, F, u_in)
+    gn, _ = _filter_step(cstate, nx + S_ZN0, nx + S_ZN1, F, n_in)
     acc = int(p[H_ACC_MODE])
     if acc == 0:
         dh = delta_hat(a_m, a_ref, g, gn, ap)
@@ -481,6 +507,7 @@ def pack_params(
     band: float = 0.5, u_floor: float = 5.0, rho_extra: float | None = None,
     shift_hold: float | None = None, shift_release: float = 0.0, alpha_gain_ratio: float | None = None,
     mass: float = 0.0, ulm_filter=None, acceleration: str = "raw", gain_tau: float = 0.0, axes=None,
+    pedal_taus: tuple[float, float] | None = None,
 ) -> np.ndarray:
     """Flatten a controller into the kernel's parameter vector (header ``H_*``, blocks ``O_*``).
 
@@ -533,6 +560,9 @@ def pack_params(
     axes : sequence of array_like or None
         A tensor table of controllers (a grid design): axis values per parameter, the matrices
         in C order of the table (:func:`table_weights`); None: the box vertices.
+    pedal_taus : (float, float) or None
+        The ULM's pedal model (:mod:`ulmlpv.ulm.pedal`): the throttle and brake lags (s) that G's
+        two pedal inputs pass through first; None: none (G reads the pedal itself).
 
     Raises
     ------
@@ -588,6 +618,8 @@ def pack_params(
             raise ValueError("alpha_gain_ratio and mass must be positive")
         p[H_ALPHA_RATIO] = alpha_gain_ratio
         p[H_MASS] = mass
+    if pedal_taus is not None:
+        p[H_PEDAL_CT], p[H_PEDAL_CB] = (pedal_gain(h, float(t)) for t in pedal_taus)
     p[H_NTG_U] = len(tables.pedal)
     p[H_NTG_V] = len(tables.speed)
     p[H_NBG] = len(tables.brake_pedal)

@@ -20,8 +20,11 @@ Two realisations share that one substitution:
 :func:`extended_continuous` the synthesis model: G in continuous form with the discrete
                             filter's mean delay (for the lag: :func:`ulmlpv.ulm.filters.equivalent_tau`).
 
-State X = [v, F, g_u, g_nom (, z_a, z_r)]; exogenous inputs w = [a_ref, u_nomref, d];
-control input u_LPV (% pedal); outputs [v, u, a_m].
+State X = [v, F, g_u, g_nom (, z_a, z_r) (, p_u, p_n)]; exogenous inputs w = [a_ref, u_nomref, d];
+control input u_LPV (% pedal); outputs [v, u, a_m]. With a pedal model (``pedal_tau``,
+:mod:`ulmlpv.ulm.pedal`) p_u and p_n are its lags of the applied pedal and of u_nomref, and
+g_u, g_nom filter them instead of the pedal itself (at a frozen point one side is in use: the
+lag of that side).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import numpy as np
 
 from ulmlpv.ulm.filters import UlmFilter, zoh
 from ulmlpv.ulm.law import alpha_pct, ulm_law_rows
+from ulmlpv.ulm.pedal import continuous_tau, pedal_gain
 
 
 @dataclass(frozen=True)
@@ -123,12 +127,14 @@ def _outputs(Ca, Da, Gx, Gw):
     return C, D, Du
 
 
-def _assemble(Ap, Bu, Bd, Ca, Da, Gx, Gw, Af, Bf, mode: str):
+def _assemble(Ap, Bu, Bd, Ca, Da, Gx, Gw, Af, Bf, mode: str, pedal=None):
     """Substitute u = Gx X + Gw w + u_LPV into the plant rows (Ap, Bu, Bd) and the filter rows.
 
     Every filter block reads ``z_next = Af z + Bf s`` with its input s a row over (X, w, u_LPV):
     derivatives for the continuous model, next samples for the discrete one.
     z_u <- u, z_n <- u_nomref, z_a <- a_m ("filtered") or v ("estimated"), z_r <- a_ref.
+    With ``pedal`` = (a_p, b_p), the pedal model's lags (the last two states) p_u <- u and
+    p_n <- u_nomref read ``p_next = a_p p + b_p s``, and z_u <- p_u, z_n <- p_n.
     """
     q = Af.shape[0]
     n = Gx.shape[1]
@@ -149,8 +155,21 @@ def _assemble(Ap, Bu, Bd, Ca, Da, Gx, Gw, Af, Bf, mode: str):
         Beu[blk, 0] += Bf * su
 
     zx, zw = np.zeros(n), np.zeros(3)
-    block(0, Gx[0], Gw[0], 1.0)
-    block(1, zx, np.array([0.0, 1.0, 0.0]), 0.0)
+    if pedal is None:
+        block(0, Gx[0], Gw[0], 1.0)
+        block(1, zx, np.array([0.0, 1.0, 0.0]), 0.0)
+    else:
+        a_p, b_p = pedal
+        iu, i_n = n - 2, n - 1
+        for i, sx, sw, su in ((iu, Gx[0], Gw[0], 1.0), (i_n, zx, np.array([0.0, 1.0, 0.0]), 0.0)):
+            Ae[i, i] += a_p
+            Ae[i] += b_p * sx
+            Be[i] += b_p * sw
+            Beu[i, 0] += b_p * su
+        for j, i in ((0, iu), (1, i_n)):
+            unit = zx.copy()
+            unit[i] = 1.0
+            block(j, unit, zw, 0.0)
     if mode != "raw":
         if mode == "filtered":
             sx = zx.copy()
@@ -174,6 +193,7 @@ def _mode(acceleration: str, filter_acceleration: bool) -> str:
 def extended_continuous(
     model: DesignModel, b: float, P_d: float, alpha: float, form: str, h: float, kind: str, tau: float,
     *, T: float = 0.05, acceleration: str = "measured", filter_acceleration: bool = False,
+    pedal_tau: float | None = None,
 ) -> LinearModel:
     """The continuous extended model used for synthesis (original coordinates).
 
@@ -204,14 +224,18 @@ def extended_continuous(
         a_m measured, or estimated by G_f on the speed (needs ``kind="paper"``).
     filter_acceleration : bool
         Pass the measured a_m (and a_ref) through G as well.
+    pedal_tau : float or None
+        The ULM's pedal model: the lag (s) of the pedal side in use in front of G's pedal inputs
+        (:mod:`ulmlpv.ulm.pedal`); None: none.
     """
     return _extended(model, b, P_d, alpha, form, h, _setup(kind, tau, T, h, acceleration),
-                     _mode(acceleration, filter_acceleration), discrete=False)
+                     _mode(acceleration, filter_acceleration), discrete=False, pedal_tau=pedal_tau)
 
 
 def extended_discrete(
     model: DesignModel, b: float, P_d: float, alpha: float, form: str, h: float, kind: str, tau: float,
     *, T: float = 0.05, acceleration: str = "measured", filter_acceleration: bool = False,
+    pedal_tau: float | None = None,
 ) -> LinearModel:
     """The discrete extended model: exactly what the run-time code computes at sample time h.
 
@@ -242,25 +266,43 @@ def extended_discrete(
         a_m measured, or estimated by G_f on the speed (needs ``kind="paper"``).
     filter_acceleration : bool
         Pass the measured a_m (and a_ref) through G as well.
+    pedal_tau : float or None
+        The ULM's pedal model: the lag (s) of the pedal side in use in front of G's pedal inputs
+        (:mod:`ulmlpv.ulm.pedal`); None: none.
     """
     return _extended(model, b, P_d, alpha, form, h, _setup(kind, tau, T, h, acceleration),
-                     _mode(acceleration, filter_acceleration), discrete=True)
+                     _mode(acceleration, filter_acceleration), discrete=True, pedal_tau=pedal_tau)
+
+
+def _pedal_rows(h: float, pedal_tau: float | None, discrete: bool):
+    """(a_p, b_p) of the pedal model's lag, p_next = a_p p + b_p s (:mod:`ulmlpv.ulm.pedal`), or None."""
+    if pedal_tau is None:
+        return None
+    if discrete:
+        c = pedal_gain(h, pedal_tau)
+        return 1.0 - c, c
+    tp = continuous_tau(h, pedal_tau)
+    return -1.0 / tp, 1.0 / tp
 
 
 def _extended(model: DesignModel, b: float, P_d: float, alpha: float, form: str, h: float,
-              f: UlmFilter, mode: str, discrete: bool) -> LinearModel:
+              f: UlmFilter, mode: str, discrete: bool, pedal_tau: float | None = None) -> LinearModel:
     """The one substitution of the law into the plant and filter rows (module doc), with the
     plant and G discretised (ZOH at ``h``) or continuous."""
     A, Bu, Bd, Ca, Da = model.matrices(b, P_d)
     Af, Bf, Clp, Cder = f.discrete() if discrete else f.continuous()
     Gx, Gw = ulm_law_rows(Ca, Da, alpha_pct(alpha), form, Clp, Cder, mode)
+    pedal = _pedal_rows(h, pedal_tau, discrete)
+    names = _names(f.order, mode)
+    if pedal is not None:  # p_u, p_n appended; the law does not read them directly
+        Gx = np.hstack([Gx, np.zeros((1, 2))])
+        names = names + ("p_u", "p_n")
     if discrete:
         Ad, Bud_d = zoh(A, np.hstack([Bu, Bd]), h)
         A, Bu, Bd = Ad, Bud_d[:, :1], Bud_d[:, 1:]
-    Ae, Be, Beu = _assemble(A, Bu, Bd, Ca, Da, Gx, Gw, Af, Bf, mode)
+    Ae, Be, Beu = _assemble(A, Bu, Bd, Ca, Da, Gx, Gw, Af, Bf, mode, pedal)
     C, D, Du = _outputs(Ca, Da, Gx, Gw)
-    return LinearModel(Ae, Be, Beu, C, D, Du, h if discrete else None, _names(f.order, mode),
-                       _INPUTS, _OUTPUTS)
+    return LinearModel(Ae, Be, Beu, C, D, Du, h if discrete else None, names, _INPUTS, _OUTPUTS)
 
 
 def simulate_linear(sys: LinearModel, w: np.ndarray, u_lpv: np.ndarray,
