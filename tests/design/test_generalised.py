@@ -16,8 +16,11 @@ def _corners(bounds):
     return list(box_vertices(bounds))
 
 
-def _plant(rho, ulm_alpha=None, scheduled_alpha=False, gain_ratio=None, paper=False):
+def _plant(rho, ulm_alpha=None, scheduled_alpha=False, gain_ratio=None, paper=False, pedal=False):
     b, P_d = rho[0], rho[1]
+    if pedal:  # car.yaml's ULM with the pedal model
+        return generalised_plant(MODEL, W, 0.05, b, P_d, UlmSetup(alpha=5.0, acceleration="filtered",
+                                                                  alpha_gain_ratio=2.0, pedal_tau=0.2))
     if paper:
         return generalised_plant(MODEL, W, 0.05, b, P_d, UlmSetup(alpha=5.0, kind="paper", T=0.05,
                                                                   acceleration="filtered", alpha_gain_ratio=2.0))
@@ -30,7 +33,7 @@ def _plant(rho, ulm_alpha=None, scheduled_alpha=False, gain_ratio=None, paper=Fa
 
 
 @pytest.mark.parametrize("case", ["lpv_only", "ulm", "ulm_scheduled_alpha", "ulm_alpha_following_gain",
-                                  "ulm_paper_filtered"])
+                                  "ulm_paper_filtered", "ulm_pedal_model"])
 def test_plant_is_multilinear_in_the_box(case):
     """Vertex plants with multilinear coordinates reproduce the plant inside the box exactly."""
     bounds = [(8.0, 150.0), (1.0, 40.0)]
@@ -44,6 +47,8 @@ def test_plant_is_multilinear_in_the_box(case):
         kw = {"gain_ratio": 2.0}
     if case == "ulm_paper_filtered":  # the paper's filter on u, u_nomref and a_m, alpha following the gain
         kw = {"paper": True}
+    if case == "ulm_pedal_model":  # the pedal model's lags in force units
+        kw = {"pedal": True}
     verts = [_plant(c, **kw) for c in _corners(bounds)]
     rng = np.random.default_rng(1)
     for _ in range(5):
@@ -66,20 +71,24 @@ def test_parameter_independent_input_and_measurement_matrices():
             np.testing.assert_array_equal(getattr(v, name), getattr(verts[0], name))
 
 
-@pytest.mark.parametrize("kind, T, acceleration", [("lag", 0.05, "raw"), ("paper", 0.05, "raw"),
-                                                    ("paper", 0.03, "filtered"), ("paper", 0.05, "estimated")])
-def test_ulm_plant_matches_extended_model_at_frozen_parameters(kind, T, acceleration):
+@pytest.mark.parametrize("kind, T, acceleration, pedal_tau",
+                         [("lag", 0.05, "raw", None), ("paper", 0.05, "raw", None), ("paper", 0.03, "filtered", None),
+                          ("paper", 0.05, "estimated", None), ("lag", 0.05, "raw", 0.21),
+                          ("lag", 0.05, "filtered", 0.21)])
+def test_ulm_plant_matches_extended_model_at_frozen_parameters(kind, T, acceleration, pedal_tau):
     """The generalised plant's ULM loop (force coordinates) has the extended model's dynamics:
-    same transfer from the LPV increment to v at frozen (b, P_d), for every filter of the family."""
+    same transfer from the LPV increment to v at frozen (b, P_d), for every filter of the family,
+    with and without the pedal model."""
     b, P_d, alpha = 30.0, 12.0, 5.0
     P = generalised_plant(MODEL, W, 0.05, b, P_d, UlmSetup(alpha=alpha, h=0.01, tau=0.1, kind=kind, T=T,
-                                                          acceleration=acceleration))
+                                                          acceleration=acceleration, pedal_tau=pedal_tau))
     ext = extended_continuous(MODEL, b, P_d, alpha, "feedforward", 0.01, kind, 0.1, T=T,
                               acceleration="estimated" if acceleration == "estimated" else "measured",
-                              filter_acceleration=acceleration == "filtered")
+                              filter_acceleration=acceleration == "filtered", pedal_tau=pedal_tau)
     names = P.state_names
     idx = [names.index(n) for n in ("v", "F")] + [i for i, n in enumerate(names)
                                                   if n.rstrip("0123456789") in ("gamma", "psi", "chi", "xi")]
+    idx += [names.index(n) for n in ("pi_u", "pi_n") if n in names]
     assert len(idx) == ext.A.shape[0]
     iu = names.index("u_f")
     A = P.A[np.ix_(idx, idx)]

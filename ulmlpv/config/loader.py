@@ -599,12 +599,15 @@ def section(scenario, dotted: str) -> Any:
     -----
     With ``synthesis.method: polytopic`` (the default) the ``synthesis`` section leaves out
     ``method`` and ``grid``: the polytopic design does not read them, and every cache key
-    stays what it was before the grid method existed.
+    stays what it was before the grid method existed. Likewise ``ulm.pedal_model: none`` (the default)
+    is left out of the ``ulm`` section.
     """
     node: Any = scenario.model_dump(mode="json")
     syn = node["synthesis"]
     if syn["method"] == "polytopic":  # the grid options are not read: keep the keys of before they existed
         del syn["method"], syn["grid"]
+    if node["ulm"].get("pedal_model") == "none":  # the default: keep the keys of before the pedal model existed
+        del node["ulm"]["pedal_model"]
     for part in dotted.split("."):
         node = node[part]
     return node

@@ -123,6 +123,11 @@ class UlmConfig(_Strict):
         description="after the shift hold, ramp the estimate linearly back onto the live one over this long, s "
                     "(0 = a step: what the filters saw of the shift enters u_ULM at once); needs shift_hold_s",
     )
+    pedal_model: Literal["none", "identified"] = Field(
+        "none", description="the ULM's model of the pedal: 'identified' puts the identified actuator lag (throttle "
+                            "and brake side apart, nominal step tests) in front of G's two pedal inputs at run time "
+                            "and the nominal model's T in the synthesis model; 'none' = G reads the pedal itself",
+    )
     ip_kp: float = Field(1.0, ge=0.0, le=100.0, description="iP/iPI baseline: K_P, 1/s")
     ip_ki: float = Field(0.25, ge=0.0, le=100.0, description="iP/iPI baseline: K_I, 1/s^2 (0 = iP)")
 

@@ -48,6 +48,7 @@ from ulmlpv.synthesis.plant import Plant
 from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter
 from ulmlpv.ulm.law import FORMS, alpha_pct
+from ulmlpv.ulm.pedal import continuous_tau
 
 FORCE_SCALE = 1e-3  # forces carried in kN inside the generalised plant (conditioning)
 W_NAMES = ("w_r", "w_n", "w_d", "w_u", "w_a", "w_g", "w_na")
@@ -101,6 +102,10 @@ class UlmSetup:
     ``alpha_gain_ratio`` r: alpha follows the pedal gain, alpha_pct = r b / m at each frozen b
     (``alpha`` is then unused). The ULM terms carry b / alpha_pct = m / r: the loop gain no
     longer depends on b, and the plant stays multilinear in (b, P_d) with no extra parameter.
+
+    ``pedal_tau`` T_p: the ULM's pedal model (:mod:`ulmlpv.ulm.pedal`), a lag 1/(T_p' s + 1) in
+    front of G's two pedal inputs, T_p' the continuous equivalent of the run-time discrete lag
+    (:func:`ulmlpv.ulm.pedal.continuous_tau`); its states are carried in force units too.
     """
 
     alpha: float
@@ -111,6 +116,7 @@ class UlmSetup:
     alpha_gain_ratio: float | None = None
     T: float = 0.05
     acceleration: str = "raw"  # "raw" a_m, "filtered" a_m through G, "estimated" G_f[v_m]
+    pedal_tau: float | None = None  # the ULM's pedal model, s (ulmlpv.ulm.pedal); None: G reads the pedal
 
     @property
     def filter(self) -> UlmFilter:
@@ -172,6 +178,8 @@ class _States:
     ia: slice | None = None
     ir: slice | None = None
     iaf: int | None = None
+    iqu: int | None = None  # the pedal model of the applied pedal, b * p_u, kN
+    iqn: int | None = None  # the pedal model of u_nomref, b * p_n, kN
 
     @property
     def n(self) -> int:
@@ -185,10 +193,13 @@ def _state_layout(weights: Weights, ulm: UlmSetup | None, q: int, filtered: bool
     r = sb.add("x_ref", weights.W_ref.n)
     iv = sb.add("v", 1).start
     iF = sb.add("F", 1).start
-    ig = ip = ia = ir = None
+    ig = ip = ia = ir = iqu = iqn = None
     if ulm is not None:
         ig = sb.add("gamma", q)  # b * z_u, kN
         ip = sb.add("psi", q)  # b * z_n, kN
+        if ulm.pedal_tau is not None:
+            iqu = sb.add("pi_u", 1).start  # b * p_u, kN: the pedal model's lag of the applied pedal
+            iqn = sb.add("pi_n", 1).start  # b * p_n, kN: of u_nomref
         if ulm.acceleration != "raw":
             ia = sb.add("chi", q)  # (b / alpha_pct) * z_a, kN (z_a filters a_m, or v for G_f)
             ir = sb.add("xi", q)  # (b / alpha_pct) * z_r, kN (z_r filters a_ref)
@@ -197,7 +208,7 @@ def _state_layout(weights: Weights, ulm: UlmSetup | None, q: int, filtered: bool
     xn = sb.add("x_n", weights.W_n.n)
     z2 = sb.add("x_z2", weights.W_z2.n)
     iaf = sb.add("x_af", 1).start if filtered else None
-    return _States(tuple(sb.names), r, iv, iF, iu, z1, xn, z2, ig, ip, ia, ir, iaf)
+    return _States(tuple(sb.names), r, iv, iF, iu, z1, xn, z2, ig, ip, ia, ir, iaf, iqu, iqn)
 
 
 def _reference_signals(Wr: SSBlock, st: _States, model: DesignModel, P_d: float):
@@ -261,10 +272,20 @@ def _ulm_filter_rows(A, B1, st: _States, ulm: UlmSetup, b: float, ap: float, wei
         A[blk] += np.outer(Bf, sx)
         B1[blk] += np.outer(Bf, sw)
 
-    filter_rows(st.ig, fs * bu, fs * bu_w)
     u_nom_w = np.zeros(len(W_NAMES))
     u_nom_w[WU] = b * weights.W_unomref
-    filter_rows(st.ip, fs * F_cmd, fs * u_nom_w)
+    if ulm.pedal_tau is None:
+        filter_rows(st.ig, fs * bu, fs * bu_w)
+        filter_rows(st.ip, fs * F_cmd, fs * u_nom_w)
+    else:  # G reads the pedal model's lags, which read b u and F_cmd = b u_nomref
+        tp = continuous_tau(ulm.h, ulm.pedal_tau)
+        for iq, blk, sx, sw in ((st.iqu, st.ig, bu, bu_w), (st.iqn, st.ip, F_cmd, u_nom_w)):
+            A[iq] += fs * sx / tp
+            A[iq, iq] -= 1.0 / tp
+            B1[iq] += fs * sw / tp
+            unit = np.zeros(st.n)
+            unit[iq] = 1.0
+            filter_rows(blk, unit, np.zeros(len(W_NAMES)))
     if ulm.acceleration == "raw":
         return
     Wn = weights.W_n

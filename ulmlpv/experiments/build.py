@@ -24,6 +24,7 @@ from ulmlpv.errors import ConfigError
 from ulmlpv.synthesis.chain import STAGE_TOLERANCE_PRESETS
 from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter, lag_pole
+from ulmlpv.ulm.pedal import identified_lags
 from ulmlpv.vehicle import Vehicle, presets
 from ulmlpv.vehicle.identification import identify_nominal
 from ulmlpv.vehicle.interface import GuardedPlant, load_plant_class
@@ -230,7 +231,7 @@ def design_specs(sc, nm) -> dict:
     weights = Weights.from_config(sc.design.weights)
     u = sc.ulm
     ulm = UlmSetup(u.alpha, u.form, u.filter.kind, u.filter.tau, h, u.alpha_gain_ratio, u.filter.T,
-                   acceleration_mode(u))
+                   acceleration_mode(u), pedal_tau=nm.T if u.pedal_model == "identified" else None)
     pr = sc.synthesis.pole_region
     common = dict(
         model=model, weights=weights, tau_in=sc.design.input_filter_tau, b_range=gain_box(sc, nm),
@@ -290,6 +291,24 @@ def ulm_filter(sc):
     return UlmFilter(f.kind, f.tau, f.T, sc.simulation.controller_dt)
 
 
+def pedal_lags(sc, nm) -> tuple[float, float] | None:
+    """The ULM's run-time pedal model: (T_throttle, T_brake) of the identified nominal model, s, or None.
+
+    The synthesis model has the nominal model's one T in its place (the design model's own
+    actuator, :func:`design_specs`): at frozen b the design cannot tell throttle from brake.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario (``ulm.pedal_model``).
+    nm : NominalModel
+        The identified nominal model (its step tests' lags in ``meta``).
+    """
+    if sc.ulm.pedal_model == "none":
+        return None
+    return identified_lags(nm.meta, nm.T)
+
+
 def gain_tables(nm, kind: str):
     """The nominal model's throttle and brake gain tables (N per % pedal) for the run-time kernel.
 
@@ -341,7 +360,7 @@ def runtime_controllers(sc, designs: dict, nm, names=None) -> dict:
     ulm = UlmRuntime(form=u.form, phi=phi, filter=ulm_filter(sc).discrete(), acceleration=acceleration_mode(u),
                      shift_hold=u.shift_hold_s, shift_release=u.shift_release_s,
                      alpha_gain_ratio=u.alpha_gain_ratio,
-                     mass=nm.mass if u.alpha_gain_ratio is not None else 0.0)
+                     mass=nm.mass if u.alpha_gain_ratio is not None else 0.0, pedal_taus=pedal_lags(sc, nm))
     tables = gain_tables(nm, sc.nominal.gain_kind)
     common = dict(band=sc.design.brake_hysteresis_pct, u_floor=sc.nominal.gain_floor_pct,
                   gain_tau=sc.design.gain_schedule_tau_s)
@@ -379,6 +398,6 @@ def ip_controller(sc, tables, ulm):
         The scenario's run-time ULM settings; form and gain-following are overridden here.
     """
     u = sc.ulm
-    ip_ulm = replace(ulm, form="disturbance", alpha_gain_ratio=None, mass=0.0)
+    ip_ulm = replace(ulm, form="disturbance", alpha_gain_ratio=None, mass=0.0, pedal_taus=None)  # model-free
     return runtime_controller(ip_design(u.ip_kp, u.ip_ki, u.alpha, sc.simulation.controller_dt), tables, ulm=ip_ulm,
                               band=sc.design.brake_hysteresis_pct)
