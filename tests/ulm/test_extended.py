@@ -208,8 +208,9 @@ def test_pedal_model_runtime_code_equals_discrete_extended_model(side, accelerat
     x0 = [10.0, side * 750.0]
     V, U, ULPV = _run_kernel(ctrl, b, P_d, t, v_ref, a_ref, u_nom, d, x0)
     assert np.all(side * U[1:] > 0) and np.max(np.abs(U)) < 100  # one side, no saturation
+    own, wrong = (taus[0], taus[1]) if side > 0 else (taus[1], taus[0])
     ext = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1,
-                            filter_acceleration=acceleration == "filtered", pedal_tau=taus[0] if side > 0 else taus[1])
+                            filter_acceleration=acceleration == "filtered", pedal_tau=own)
     from ulmlpv.ulm.extended import simulate_linear
 
     xe = np.zeros(ext.A.shape[0])
@@ -219,7 +220,7 @@ def test_pedal_model_runtime_code_equals_discrete_extended_model(side, accelerat
     np.testing.assert_allclose(sim["y"][:, 1], U, rtol=0, atol=1e-8)
     # and the pedal model matters: the wrong side's lag is not the kernel
     other = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1,
-                              filter_acceleration=acceleration == "filtered", pedal_tau=taus[1] if side > 0 else taus[0])
+                              filter_acceleration=acceleration == "filtered", pedal_tau=wrong)
     xo = np.zeros(other.A.shape[0])
     xo[:2] = x0
     assert np.max(np.abs(simulate_linear(other, np.column_stack([a_ref, u_nom, d]), ULPV, x0=xo)["y"][:, 1] - U)) > 1e-3

@@ -47,10 +47,34 @@ def test_pedal_model_option_moves_only_the_ulm_keys():
     from ulmlpv.config.loader import load_scenario
     from ulmlpv.experiments.stages import synth_config
 
-    base = load_scenario("scenarios/car.yaml", [])
-    none = load_scenario("scenarios/car.yaml", ["ulm.pedal_model=none"])
-    ident = load_scenario("scenarios/car.yaml", ["ulm.pedal_model=identified"])
+    base = load_scenario("scenarios/paper.yaml", [])
+    none = load_scenario("scenarios/paper.yaml", ["ulm.pedal_model=none"])
+    ident = load_scenario("scenarios/paper.yaml", ["ulm.pedal_model=identified"])
     assert "pedal_model" not in synth_config(base, "lpv_ulm")["ulm"]
     assert synth_config(none, "lpv_ulm") == synth_config(base, "lpv_ulm")
     assert synth_config(ident, "lpv_ulm")["ulm"]["pedal_model"] == "identified"
     assert synth_config(ident, "lpv_only") == synth_config(base, "lpv_only")
+
+
+def test_scenario_pedal_model_reaches_design_and_kernel_but_not_the_ipi():
+    """identified: the synthesis model gets the nominal T, the LPV+ULM kernel the per-side lags, and
+    the model-free iPI none of it."""
+    from types import SimpleNamespace
+
+    from ulmlpv.config.loader import load_scenario
+    from ulmlpv.design import scheduled as S
+    from ulmlpv.design.runtime import UlmRuntime
+    from ulmlpv.experiments import build
+
+    nm = SimpleNamespace(T=0.164, meta={"T_throttle": 0.211, "T_brake": 0.117})
+    sc = load_scenario("scenarios/paper.yaml", ["ulm.pedal_model=identified"]).scenario
+    assert build.pedal_lags(sc, nm) == (0.211, 0.117)
+    assert build.pedal_lags(load_scenario("scenarios/paper.yaml", []).scenario, nm) is None
+    tables = S.GainTables(np.array([0.0, 100.0]), np.array([0.0, 50.0]), np.full((2, 2), 30.0),
+                          np.array([0.0, 100.0]), np.full(2, 80.0))
+    ip = build.ip_controller(sc, tables, UlmRuntime(pedal_taus=(0.211, 0.117)))
+    assert ip.params[S.H_PEDAL_CT] == 0.0 and ip.params[S.H_PEDAL_CB] == 0.0
+    p = S.pack_params(np.zeros((4, 1, 1)), np.zeros((4, 1, 1)), np.zeros((4, 1, 1)), np.zeros((4, 1, 1)),
+                      [[10.0, 90.0], [0.0, 50.0]], tables, h=H, use_ulm=True, pedal_taus=(0.211, 0.117))
+    assert p[S.H_PEDAL_CT] == pytest.approx(pedal_gain(H, 0.211))
+    assert p[S.H_PEDAL_CB] == pytest.approx(pedal_gain(H, 0.117))

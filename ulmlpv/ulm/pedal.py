@@ -89,6 +89,8 @@ def identified_lags(meta: dict, fallback: float) -> tuple[float, float]:
     fallback : float
         The nominal model's one T, s (a model read from a file may not carry the two lags).
     """
-    t, b = meta.get("T_throttle"), meta.get("T_brake")
-    ok = all(isinstance(x, (int, float)) and math.isfinite(x) and x > 0 for x in (t, b))
-    return (float(t), float(b)) if ok else (float(fallback), float(fallback))
+    lags = [x for x in (meta.get("T_throttle"), meta.get("T_brake"))
+            if isinstance(x, (int, float)) and math.isfinite(x) and x > 0]
+    if len(lags) == 2:
+        return float(lags[0]), float(lags[1])
+    return float(fallback), float(fallback)
