@@ -19,6 +19,14 @@ ulm:
   # dropped it into the brake (bmw_m8, seed 99: 20 such upshifts against 4).
   shift_hold_s: 0.0
   shift_release_s: 0.3
+  # The ULM's pedal model: G's two pedal inputs pass through the identified actuator lags first
+  # (throttle / brake apart; bmw_m8 0.21 / 0.12 s, sedan 0.11 / 0.14 s), and the synthesis model has
+  # the nominal T in their place. Without it a fast pedal cut through the bmw_m8's slower throttle read
+  # as a surplus of acceleration and was cut further: kick-down, tip-out, brake blip, upshift
+  # (seed 7: 13 brake applications under 1 s against LPV+FF's 4). Fresh seeds 2026 and 7, both
+  # vehicles: every drivability target met; the MAE reduction vs LPV+FF falls from 21-27 % to
+  # 16-18 % (the ULM loop, now modelling the actuator lag, is about 2.6x slower). h_pedalmodel notes.
+  pedal_model: identified
 design:
   # The LPV matrices (every LPV controller alike) take a rise of the scheduled pedal gain b at
   # once and a fall through a 1 s lag: unfiltered they jump 2-3x when the pedal changes side,

@@ -23,6 +23,9 @@ synthesis:
 compare:
   tuned_baselines: false
   baselines: [lpv_only]
+ulm:
+  # car.yaml's pedal model (2026-12-15) is newer than this file's README figures: kept off here
+  pedal_model: none
 simulation:
   controllers: [lpv_ulm, lpv_only]
   # car.yaml's tip-out interlock (2026-12-15) is newer than this file's README figures: kept off here
