@@ -25,7 +25,7 @@ ulm:
   # as a surplus of acceleration and was cut further: kick-down, tip-out, brake blip, upshift
   # (seed 7: 13 brake applications under 1 s against LPV+FF's 4). Fresh seeds 2026 and 7, both
   # vehicles: every drivability target met; the MAE reduction vs LPV+FF falls from 21-27 % to
-  # 16-18 % (the ULM loop, now modelling the actuator lag, is about 2.6x slower). h_pedalmodel notes.
+  # 16-18 % (the ULM loop, now modelling the actuator lag, is about 2.6x slower; README, issue #12).
   pedal_model: identified
 design:
   # The LPV matrices (every LPV controller alike) take a rise of the scheduled pedal gain b at
