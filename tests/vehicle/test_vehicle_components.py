@@ -125,10 +125,14 @@ def test_lu_solve_matches_numpy():
         for _ in range(20):
             a = rng.normal(size=(n, n)) + n * np.eye(n)
             b = rng.normal(size=n)
-            assert np.allclose(lu_solve(a.copy(), b.copy()), np.linalg.solve(a, b), rtol=1e-12, atol=1e-14)
+            x = b.copy()
+            assert lu_solve(a.copy(), x) is None
+            assert np.allclose(x, np.linalg.solve(a, b), rtol=1e-12, atol=1e-14)
     # pivoting: a zero leading entry
     a = np.array([[0.0, 1.0], [1.0, 0.0]])
-    assert np.array_equal(lu_solve(a, np.array([2.0, 3.0])), [3.0, 2.0])
+    x = np.array([2.0, 3.0])
+    lu_solve(a, x)
+    assert np.array_equal(x, [3.0, 2.0])
 
 
 def test_presets_and_overrides():

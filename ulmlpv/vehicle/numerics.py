@@ -218,7 +218,13 @@ def lu_solve(a, b):
     a : ndarray, shape (n, n)
         The matrix, overwritten by its elimination.
     b : ndarray, shape (n,)
-        The right-hand side, overwritten by the solution, which is also returned.
+        The right-hand side, overwritten by the solution.
+
+    Nothing is returned, on purpose: the plant step, compiled without reference counting
+    (``_nrt=False``), and the controller, compiled with it, share this function, and numba
+    caches one machine code for both; a returned array is a new reference in one convention
+    and not in the other (returning ``b`` freed the controller's right-hand side twice:
+    glibc "unaligned tcache chunk" aborts in compare after a synth had cached the plant's copy).
     """
     n = a.shape[0]
     for k in range(n):
@@ -248,7 +254,6 @@ def lu_solve(a, b):
         for j in range(k + 1, n):
             s -= a[k, j] * b[j]
         b[k] = s / a[k, k]
-    return b
 
 
 def as_f8(values) -> np.ndarray:
