@@ -22,6 +22,7 @@ import csv
 import json
 import math
 import os
+import threading
 import uuid
 from pathlib import Path
 from typing import Any
@@ -127,6 +128,25 @@ def _csv_cell(v: Any) -> str:
     if isinstance(v, (float, np.floating)):
         return "" if math.isnan(v) else f"{v:.6g}"
     return str(v)
+
+
+def preload_pyarrow() -> threading.Thread:
+    """Import pyarrow on a background thread, with the pandas it loads on its first array, and return it (started).
+
+    A stage that will write a table starts this before its runs: the compiled runs release the
+    GIL, so the imports (0.2-0.3 s, pandas most of it: ``pa.array`` imports it when installed)
+    overlap them instead of following them.
+    """
+    th = threading.Thread(target=_pyarrow_first_array, name="ulmlpv-pyarrow-import", daemon=True)
+    th.start()
+    return th
+
+
+def _pyarrow_first_array() -> None:
+    import pyarrow as pa
+    import pyarrow.parquet  # noqa: F401
+
+    pa.array([0.0])
 
 
 def write_rows(path: Path, rows: list[dict], columns: tuple[str, ...] | list[str], *, parquet: bool = False) -> None:

@@ -32,7 +32,7 @@ from ulmlpv.experiments.runs import Context
 from ulmlpv.experiments.stages import stage_config, synth_stage
 from ulmlpv.experiments.summary import summarise
 from ulmlpv.experiments.tasks import tasks_for
-from ulmlpv.io import write_json, write_rows
+from ulmlpv.io import preload_pyarrow, write_json, write_rows
 from ulmlpv.report.compare import report_markdown
 from ulmlpv.report.fields import METRICS
 from ulmlpv.report.figures import event_figures, paper_figures, preload_matplotlib
@@ -173,6 +173,7 @@ def compare(ctx: Context, loaded: LoadedScenario, fail_below: float | None = Non
     def write(folder: Path) -> dict:
         clock = Stopwatch()
         preload_matplotlib()
+        preload_pyarrow()
         specs = profile_specs(sc, cycle_repeats=max(sc.compare.runs, 1))
         tasks = tasks_for(sc, des.nominal, des.paths, names, specs, keep=lambda k: k == 0)
         ctx.log(f"compare: {len(specs)} profiles x {len(names)} controllers = {len(tasks)} runs")

@@ -33,7 +33,7 @@ from ulmlpv.experiments.parallel import process_pool, run_tasks
 from ulmlpv.experiments.profiles import profile_specs
 from ulmlpv.experiments.runs import Context, StageOutcome
 from ulmlpv.experiments.tasks import tasks_for
-from ulmlpv.io import to_jsonable, write_json
+from ulmlpv.io import preload_pyarrow, to_jsonable, write_json
 from ulmlpv.report.figures import design_plot, paper_figures, preload_matplotlib
 from ulmlpv.vehicle.nominal import NominalModel
 
@@ -503,6 +503,7 @@ def simulate_stage(ctx: Context, loaded: LoadedScenario) -> Simulated:
     def write(folder: Path) -> dict:
         clock = Stopwatch()
         preload_matplotlib()
+        preload_pyarrow()
         tasks = tasks_for(sc, syn.nominal_file, syn.paths, names, profile_specs(sc), keep=True)
         runs = run_simulations(tasks, backend=ctx.backend, jobs=ctx.jobs, scheduler=ctx.scheduler,
                                label="simulate", quiet=ctx.quiet)
