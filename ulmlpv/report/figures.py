@@ -30,6 +30,8 @@ PLOT_BUCKETS = 3000
 DESIGN_PLOT_MARGINS = {"left": 0.045, "right": 0.99, "bottom": 0.12, "top": 0.93, "wspace": 0.2}
 #: Subplot margins of :func:`paper_figures` (figure fractions, 11 x 13 in, five stacked panels).
 PAPER_FIGURE_MARGINS = {"left": 0.075, "right": 0.985, "bottom": 0.04, "top": 0.955, "hspace": 0.22}
+#: The event zoom's margins: what tight_layout chose for it, fixed (tight_layout measured every label).
+EVENT_FIGURE_MARGINS = {"left": 0.073, "right": 0.983, "bottom": 0.059, "top": 0.953, "hspace": 0.12}
 
 
 def preload_matplotlib() -> threading.Thread:
@@ -342,7 +344,7 @@ def event_zoom(path: Path, series: dict, t0: float, t1: float, title: str = "") 
         a.legend(fontsize=7, loc="best")
     ax[-1].set_xlabel("t (s)")
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.subplots_adjust(**EVENT_FIGURE_MARGINS)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
