@@ -20,7 +20,7 @@ from ulmlpv.vehicle import (
     tyre,
 )
 from ulmlpv.vehicle import torque_converter as tc
-from ulmlpv.vehicle.numerics import lu_solve
+from ulmlpv.vehicle.numerics import lu_solve, solve4
 
 
 def fd(f, x, h=1e-6):
@@ -128,6 +128,11 @@ def test_lu_solve_matches_numpy():
             x = b.copy()
             assert lu_solve(a.copy(), x) is None
             assert np.allclose(x, np.linalg.solve(a, b), rtol=1e-12, atol=1e-14)
+    a = rng.normal(size=(4, 4)) + 4 * np.eye(4)
+    b = rng.normal(size=4)
+    x4, xn = b.copy(), b.copy()
+    assert solve4(a.copy(), x4) is None and lu_solve(a.copy(), xn) is None
+    assert np.array_equal(x4, xn)  # the same elimination, the size a constant
     # pivoting: a zero leading entry
     a = np.array([[0.0, 1.0], [1.0, 0.0]])
     x = np.array([2.0, 3.0])

@@ -47,7 +47,7 @@ from ulmlpv.vehicle.engine import (
     pedal_fraction,
 )
 from ulmlpv.vehicle.gearbox import desired_gear, schedule_tables, shift_torque_factor
-from ulmlpv.vehicle.numerics import clip, delay_steps, lag_factor, lag_step, lu_solve, ring_read
+from ulmlpv.vehicle.numerics import clip, delay_steps, lag_factor, lag_step, ring_read, solve4
 from ulmlpv.vehicle.resistance import aero_force, grade_force, rolling_force
 from ulmlpv.vehicle.torque_converter import fluid_torques, lockup_torque
 from ulmlpv.vehicle.tyre import magic_formula, normal_loads, slip_ratio
@@ -206,7 +206,7 @@ X_TAX = _X.add("tax")    # axle drive torque of the last step, N·m
 X_SCR = _X.add("scratch", 20)  # linear-solve workspace (no per-step allocation)
 # Constants of a step that depend only on (dt, grade, p), kept from the last step: the seven
 # lag blend factors (one exp each) and the grade's sin/cos (atan, sin, cos) were 6 % of a
-# plant step (WLTC with the PI driver 0.645 -> 0.607 s, every logged value bit for bit the
+# plant step (WLTC with the PI driver 0.637 -> 0.597 s, every logged value bit for bit the
 # same). Refreshed whenever dt or grade changes.
 X_MEMO_DT = _X.add("memo_dt")        # dt the lag factors below were computed for (0: none)
 X_MEMO_GRADE = _X.add("memo_grade")  # grade the sin/cos below were computed for (NaN: none)
@@ -592,7 +592,7 @@ def _implicit_speeds(x, p, dt, y, f, jac, inertia):
     bb[1] = dt * f1
     bb[2] = dt * f2
     bb[3] = dt * f3
-    lu_solve(a, bb)
+    solve4(a, bb)
     return bb[0], bb[1], bb[2], bb[3]
 
 

@@ -206,27 +206,9 @@ def ring_read(buf, idx, nbuf, k):
     return buf[j]
 
 
-@njit(cache=True)
-def lu_solve(a, b):
-    """Solve the small system a @ x = b in place by Gaussian elimination with partial pivoting.
-
-    For the plant's 4x4 implicit step and the controller's trapezoidal update (n ~ 10): at
-    these sizes a LAPACK ``dgesv`` call costs about 1.2 us against 0.2 us here (benchmarks).
-
-    Parameters
-    ----------
-    a : ndarray, shape (n, n)
-        The matrix, overwritten by its elimination.
-    b : ndarray, shape (n,)
-        The right-hand side, overwritten by the solution.
-
-    Nothing is returned, on purpose: the plant step, compiled without reference counting
-    (``_nrt=False``), and the controller, compiled with it, share this function, and numba
-    caches one machine code for both; a returned array is a new reference in one convention
-    and not in the other (returning ``b`` freed the controller's right-hand side twice:
-    glibc "unaligned tcache chunk" aborts in compare after a synth had cached the plant's copy).
-    """
-    n = a.shape[0]
+@njit(cache=True, inline="always")
+def _eliminate(a, b, n):
+    """Gaussian elimination with partial pivoting of the n x n system a x = b, in place (x in b)."""
     for k in range(n):
         p = k
         big = abs(a[k, k])
@@ -254,6 +236,45 @@ def lu_solve(a, b):
         for j in range(k + 1, n):
             s -= a[k, j] * b[j]
         b[k] = s / a[k, k]
+
+
+@njit(cache=True)
+def lu_solve(a, b):
+    """Solve the small system a @ x = b in place by Gaussian elimination with partial pivoting.
+
+    For the controller's trapezoidal update (n ~ 10; the plant's 4 x 4 step has :func:`solve4`):
+    at these sizes a LAPACK ``dgesv`` call costs about 1.2 us of overhead (bench_simulation.py).
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, n)
+        The matrix, overwritten by its elimination.
+    b : ndarray, shape (n,)
+        The right-hand side, overwritten by the solution.
+
+    Nothing is returned, on purpose: a compiled function called both from the plant step,
+    compiled without reference counting (``_nrt=False``), and from NRT code gets one cached
+    machine code, and a returned array is a new reference in one convention and not in the
+    other (when the plant and the controller shared this function and it returned ``b``, the
+    controller's right-hand side was freed twice: glibc aborts in compare after a synth had
+    cached the plant's copy).
+    """
+    _eliminate(a, b, a.shape[0])
+
+
+@njit(cache=True)
+def solve4(a, b):
+    """:func:`lu_solve` for the plant's 4 x 4 implicit step: the constant size lets the loops unroll
+    (the generic size cost the PI-driven WLTC 3-4 %). Nothing is returned, as for :func:`lu_solve`.
+
+    Parameters
+    ----------
+    a : ndarray, shape (4, 4)
+        The matrix, overwritten.
+    b : ndarray, shape (4,)
+        The right-hand side, overwritten by the solution.
+    """
+    _eliminate(a, b, 4)
 
 
 def as_f8(values) -> np.ndarray:
