@@ -108,6 +108,29 @@ def _response(sysd, w, ulpv, x0):
     return simulate_linear(sysd, w, ulpv, x0)["y"]
 
 
+def _continuous_vs_discrete(alpha, kind, tau, **kw):
+    """Largest speed difference, relative to the peak, between the continuous synthesis model
+    (ZOH-discretised exactly for stepwise-constant inputs) and the discrete run-time model,
+    for a disturbance step and for an LPV increment step (b = 30 N/%, P_d = 12 m/s, 8 s)."""
+    from ulmlpv.ulm.extended import LinearModel
+
+    b, P_d, N = 30.0, 12.0, 800
+    cont = extended_continuous(MODEL, b, P_d, alpha, "feedforward", H, kind, tau, **kw)
+    disc = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, kind, tau, **kw)
+    Ad, Bd = zoh(cont.A, np.hstack([cont.B, cont.Bu]), H)
+    cz = LinearModel(Ad, Bd[:, :3], Bd[:, 3:], cont.C, cont.D, cont.Du, H)
+    n = cont.A.shape[0]
+    errs = []
+    for w, ul in [
+        (np.column_stack([np.zeros(N), np.zeros(N), np.full(N, 0.3)]), np.zeros(N)),
+        (np.zeros((N, 3)), np.full(N, 1.0)),
+    ]:
+        yc = _response(cz, w, ul, np.zeros(n))[:, 0]
+        yd = _response(disc, w, ul, np.zeros(n))[:, 0]
+        errs.append(np.max(np.abs(yc - yd)) / np.max(np.abs(yd)))
+    return errs
+
+
 @pytest.mark.parametrize("alpha", [2.0, 5.0, 10.0])
 @pytest.mark.parametrize("tau", [0.05, 0.1, 0.2, 0.5])
 def test_continuous_synthesis_model_matches_runtime_within_tolerance(alpha, tau):
@@ -118,23 +141,7 @@ def test_continuous_synthesis_model_matches_runtime_within_tolerance(alpha, tau)
     that is 2.2 % at the paper's alpha = 5 with tau = 0.1 s. The remaining error is the one-sample
     lag of sampling a_m, which no continuous lag captures; measured 1.97 % there.
     """
-    b, P_d = 30.0, 12.0
-    N = 800
-    cont = extended_continuous(MODEL, b, P_d, alpha, "feedforward", H, "lag", tau)
-    disc = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "lag", tau)
-    # exact ZOH discretisation of the continuous model for stepwise-constant inputs
-    Ad, Bd = zoh(cont.A, np.hstack([cont.B, cont.Bu]), H)
-    from ulmlpv.ulm.extended import LinearModel
-
-    cz = LinearModel(Ad, Bd[:, :3], Bd[:, 3:], cont.C, cont.D, cont.Du, H)
-    errs = []
-    for w, ul in [
-        (np.column_stack([np.zeros(N), np.zeros(N), np.full(N, 0.3)]), np.zeros(N)),
-        (np.zeros((N, 3)), np.full(N, 1.0)),
-    ]:
-        yc = _response(cz, w, ul, np.zeros(4))[:, 0]
-        yd = _response(disc, w, ul, np.zeros(4))[:, 0]
-        errs.append(np.max(np.abs(yc - yd)) / np.max(np.abs(yd)))
+    errs = _continuous_vs_discrete(alpha, "lag", tau)
     assert max(errs) < 0.011 / (alpha * tau), errs
 
 
@@ -147,24 +154,8 @@ def test_paper_filter_continuous_model_matches_runtime_within_tolerance(T, accel
     6 % of their peak (measured 1.9 / 3.5 / 1.6 % for the three cases: the remaining error is the
     sampling of a_m and of the filter's inner dynamics, which no continuous filter of the same
     order captures)."""
-    from ulmlpv.ulm.extended import LinearModel
-
-    b, P_d, alpha, N = 30.0, 12.0, 5.0, 800
-    kw = dict(T=T, acceleration="estimated" if acceleration == "estimated" else "measured",
-              filter_acceleration=acceleration == "filtered")
-    cont = extended_continuous(MODEL, b, P_d, alpha, "feedforward", H, "paper", 0.1, **kw)
-    disc = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "paper", 0.1, **kw)
-    Ad, Bd = zoh(cont.A, np.hstack([cont.B, cont.Bu]), H)
-    cz = LinearModel(Ad, Bd[:, :3], Bd[:, 3:], cont.C, cont.D, cont.Du, H)
-    n = cont.A.shape[0]
-    errs = []
-    for w, ul in [
-        (np.column_stack([np.zeros(N), np.zeros(N), np.full(N, 0.3)]), np.zeros(N)),
-        (np.zeros((N, 3)), np.full(N, 1.0)),
-    ]:
-        yc = _response(cz, w, ul, np.zeros(n))[:, 0]
-        yd = _response(disc, w, ul, np.zeros(n))[:, 0]
-        errs.append(np.max(np.abs(yc - yd)) / np.max(np.abs(yd)))
+    errs = _continuous_vs_discrete(5.0, "paper", 0.1, T=T, filter_acceleration=acceleration == "filtered",
+                                   acceleration="estimated" if acceleration == "estimated" else "measured")
     assert max(errs) < 0.06, errs
 
 
@@ -231,22 +222,7 @@ def test_pedal_model_continuous_synthesis_model_matches_runtime_within_tolerance
     model against the run-time discrete model, alpha = 5, G a 0.1 s lag, T_p = 0.21 s: speed responses
     to a disturbance step and an LPV increment step within 2.2 % of their peak, the tolerance of G alone
     (measured 0.63 %; without the pedal model 1.97 %)."""
-    from ulmlpv.ulm.extended import LinearModel
-
-    b, P_d, alpha, N = 30.0, 12.0, 5.0, 800
-    cont = extended_continuous(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1, pedal_tau=0.21)
-    disc = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1, pedal_tau=0.21)
-    Ad, Bd = zoh(cont.A, np.hstack([cont.B, cont.Bu]), H)
-    cz = LinearModel(Ad, Bd[:, :3], Bd[:, 3:], cont.C, cont.D, cont.Du, H)
-    n = cont.A.shape[0]
-    errs = []
-    for w, ul in [
-        (np.column_stack([np.zeros(N), np.zeros(N), np.full(N, 0.3)]), np.zeros(N)),
-        (np.zeros((N, 3)), np.full(N, 1.0)),
-    ]:
-        yc = _response(cz, w, ul, np.zeros(n))[:, 0]
-        yd = _response(disc, w, ul, np.zeros(n))[:, 0]
-        errs.append(np.max(np.abs(yc - yd)) / np.max(np.abs(yd)))
+    errs = _continuous_vs_discrete(5.0, "lag", 0.1, pedal_tau=0.21)
     assert max(errs) < 0.022, errs
 
 
