@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 
 from ulmlpv.jit import njit
-from ulmlpv.ulm.filters import equivalent_tau
+from ulmlpv.ulm.filters import equivalent_tau, lag_pole
 
 PEDAL_MODELS = ("none", "identified")
 
@@ -40,9 +40,7 @@ def pedal_gain(h: float, tau: float) -> float:
     tau : float
         Time constant of the pedal lag, s (> 0).
     """
-    if not (h > 0 and tau > 0):
-        raise ValueError(f"pedal lag: h and tau must be positive, got h = {h}, tau = {tau}")
-    return 1.0 - math.exp(-h / tau)
+    return 1.0 - lag_pole(h, "lag", tau)  # the discrete lag of G_u's own "lag" kind
 
 
 def continuous_tau(h: float, tau: float) -> float:
