@@ -25,6 +25,7 @@ import car_targets as ct  # noqa: E402  (the sibling benchmark: same profiles, r
 from ulmlpv.config.loader import load_scenario  # noqa: E402
 from ulmlpv.experiments import build  # noqa: E402
 from ulmlpv.experiments.parallel import run_seeds  # noqa: E402
+from ulmlpv.simulation.events import downshift_times, upshift_times  # noqa: E402
 from ulmlpv.simulation.profiles import random_profile  # noqa: E402
 
 
@@ -32,8 +33,7 @@ def brake_applications(t, brake, throttle, gear, short_s: float = 1.0) -> list[d
     """One dict per brake application: start (s), duration (s), peak (%), time since the throttle's
     release (s), distance to the nearest upshift (s), a downshift in the 3 s before (bool)."""
     on = np.asarray(brake) > 0
-    ups = t[np.nonzero(np.diff(gear) > 0)[0] + 1]
-    downs = t[np.nonzero(np.diff(gear) < 0)[0] + 1]
+    ups, downs = upshift_times(t, gear), downshift_times(t, gear)
     starts = np.nonzero(on[1:] & ~on[:-1])[0] + 1
     out = []
     for k in starts:
@@ -48,8 +48,7 @@ def brake_applications(t, brake, throttle, gear, short_s: float = 1.0) -> list[d
 
 def gear_activity(t, gear) -> tuple[int, int, int]:
     """(downshifts, upshifts, downshifts followed by an upshift within 3 s)."""
-    ups = t[np.nonzero(np.diff(gear) > 0)[0] + 1]
-    downs = t[np.nonzero(np.diff(gear) < 0)[0] + 1]
+    ups, downs = upshift_times(t, gear), downshift_times(t, gear)
     return len(downs), len(ups), int(sum(np.any((ups > d) & (ups < d + 3.0)) for d in downs))
 
 

@@ -4,6 +4,7 @@ import numpy as np
 
 from ulmlpv.simulation.events import (
     brake_near_upshifts,
+    downshift_times,
     fastest_reversal_hz,
     gear_changes_per_minute,
     pedal_turning_points,
@@ -20,6 +21,7 @@ def test_upshifts_and_brake_within_a_second_of_them_while_accelerating():
     brake[(T > 5.3) & (T < 5.5)] = 40.0      # brake spike just after the upshift, reference accelerating
     brake[(T > 11.8) & (T < 12.2)] = 60.0    # braking near the downshift: not counted
     np.testing.assert_allclose(upshift_times(T, gear), [5.0])
+    np.testing.assert_allclose(downshift_times(T, gear), [12.0])
     ev = brake_near_upshifts(T, gear, brake, a_ref)
     assert ev["upshifts"] == 1 and ev["events"] == 1 and ev["max_brake"] == 40.0
     brake[(T > 5.3) & (T < 5.5)] = 4.0       # below the 5 % threshold

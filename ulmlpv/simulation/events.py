@@ -27,10 +27,27 @@ def upshift_times(t, gear) -> np.ndarray:
     gear : array_like
         Gear per sample.
     """
+    return _gear_steps(t, gear, 1.0)
+
+
+def downshift_times(t, gear) -> np.ndarray:
+    """Times (s) of the samples at which the gear number decreases.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times, s.
+    gear : array_like
+        Gear per sample.
+    """
+    return _gear_steps(t, gear, -1.0)
+
+
+def _gear_steps(t, gear, sign: float) -> np.ndarray:
+    """Times of the samples at which sign * gear increases."""
     t = np.asarray(t, float)
-    g = np.asarray(gear, float)
-    idx = np.nonzero(np.diff(g) > 0.5)[0] + 1
-    return t[idx]
+    g = sign * np.asarray(gear, float)
+    return t[np.nonzero(np.diff(g) > 0.5)[0] + 1]
 
 
 def brake_near_upshifts(t, gear, brake, a_ref, window: float = 1.0, a_min: float = 0.05,
