@@ -86,7 +86,7 @@ from ulmlpv.synthesis.grid_lmi import (
     theta_names,
 )
 from ulmlpv.synthesis.lmi import LMIProblem, bblock
-from ulmlpv.synthesis.plant import ControllerMatrices, Plant, partition
+from ulmlpv.synthesis.plant import ControllerMatrices, Plant, partition, weighted_sum
 from ulmlpv.synthesis.polytope import multilinear_weights
 from ulmlpv.synthesis.reconstruct import d22_transform, reconstruct, split_mn
 from ulmlpv.synthesis.scaling import Scaling
@@ -373,7 +373,7 @@ def _controller_at(st: _ControllerState, rho: Any, rho_dot: Any = None
     else:
         rw = np.ones(1)
     th = st.theta  # (N, n_theta, 4) arrays
-    Ah, Bh, Ch, Dh = (sum(wg * wr * th[g][j][q] for g, wg in gw for j, wr in enumerate(rw))
+    Ah, Bh, Ch, Dh = (weighted_sum((wg * wr, th[g][j][q]) for g, wg in gw for j, wr in enumerate(rw))
                       for q in range(4))
     n = X.shape[0]
     if st.mode == "N":

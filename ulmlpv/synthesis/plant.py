@@ -9,6 +9,7 @@ The controller convention is python-control's: positive feedback ``u = K y``.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
@@ -19,7 +20,7 @@ from ulmlpv.errors import UsageError
 if TYPE_CHECKING:
     import control
 
-__all__ = ["Plant", "ControllerMatrices", "partition", "from_matrices", "BLOCKS"]
+__all__ = ["Plant", "ControllerMatrices", "partition", "from_matrices", "weighted_sum", "BLOCKS"]
 
 #: The nine blocks of a generalised plant, in the order of :class:`Plant`'s fields.
 BLOCKS = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
@@ -102,8 +103,30 @@ class ControllerMatrices:
             Convex weights (non-negative, summing to 1; not checked here).
         """
         w = np.asarray(weights, dtype=float)
-        return ControllerMatrices(*(sum(wi * getattr(k, f) for wi, k in zip(w, controllers))
-                            for f in "ABCD"))
+        return ControllerMatrices(*(weighted_sum(zip(w, (getattr(k, f) for k in controllers)))
+                                    for f in "ABCD"))
+
+
+def weighted_sum(terms: Iterable[tuple[Any, Any]]) -> np.ndarray:
+    """``sum(w * M for w, M in terms)`` as a float array, accumulated left to right.
+
+    Parameters
+    ----------
+    terms : iterable of (float, array_like)
+        Weights and the matrices they multiply (all of one shape; at least one term).
+
+    Returns
+    -------
+    ndarray
+        The weighted sum, in the order the terms come (the rounding of a plain ``sum``).
+    """
+    total: np.ndarray | None = None
+    for w, m in terms:
+        term = w * np.asarray(m, dtype=float)
+        total = 0.0 + term if total is None else total + term  # 0 + term: sum's signed zeros
+    if total is None:
+        raise UsageError("weighted_sum needs at least one term")
+    return total
 
 
 def from_matrices(A: Any, B1: Any, B2: Any, C1: Any, C2: Any, D11: Any, D12: Any, D21: Any,

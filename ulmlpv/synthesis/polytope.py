@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from ulmlpv.errors import UsageError
 from ulmlpv.synthesis.core import GridCheck, SynthesisOptions, synthesise
 from ulmlpv.synthesis.formulation import PoleRegion
-from ulmlpv.synthesis.plant import BLOCKS, ControllerMatrices, Plant, partition
+from ulmlpv.synthesis.plant import BLOCKS, ControllerMatrices, Plant, partition, weighted_sum
 from ulmlpv.synthesis.reconstruct import d22_transform
 from ulmlpv.synthesis.verify import check_frozen_loops
 
@@ -109,7 +109,7 @@ def interpolate_plants(plants: list[Plant], weights: Any) -> Plant:
         Convex weights (e.g. :func:`multilinear_weights`).
     """
     w = np.asarray(weights, dtype=float)
-    return Plant(*(sum(wk * getattr(p, f) for wk, p in zip(w, plants)) for f in BLOCKS))
+    return Plant(*(weighted_sum(zip(w, (getattr(p, f) for p in plants))) for f in BLOCKS))
 
 
 def add_input_filter(vertices: list[control.StateSpace], tau: float, ncon: int, nmeas: int,
