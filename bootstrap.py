@@ -5,13 +5,15 @@
     python3 bootstrap.py test    # install what is missing, then the whole test suite
 
 Needs nothing but Python >= 3.11 with venv and pip. The venv lives in .venv/;
-it is reinstalled only when pyproject.toml changes (a stamp file records its hash).
+it is reinstalled only when pyproject.toml or constraints.txt changes (a stamp file
+records their hash). Every package is installed at the version constraints.txt pins.
 Extra arguments after the command are passed on (to pytest, or to ``ulmlpv compare``).
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
 import subprocess
 import sys
@@ -22,6 +24,7 @@ ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 STAMP = VENV / ".bootstrap-stamp"
 EXTRAS = "test,slycot,dask"
+CONSTRAINTS = ROOT / "constraints.txt"
 
 
 def _python() -> Path:
@@ -36,7 +39,8 @@ def _run(cmd: list[str], **kw) -> int:
 def ensure_venv() -> Path:
     if sys.version_info < (3, 11):
         sys.exit(f"ulmlpv needs Python >= 3.11, this is {sys.version.split()[0]}")
-    want = hashlib.sha256((ROOT / "pyproject.toml").read_bytes() + EXTRAS.encode()).hexdigest()
+    want = hashlib.sha256((ROOT / "pyproject.toml").read_bytes() + CONSTRAINTS.read_bytes()
+                          + EXTRAS.encode()).hexdigest()
     py = _python()
     if py.exists() and STAMP.exists() and STAMP.read_text().strip() == want:
         return py
@@ -45,10 +49,20 @@ def ensure_venv() -> Path:
         venv.EnvBuilder(with_pip=True, clear=False).create(VENV)
     if _run([py, "-m", "pip", "install", "--quiet", "--upgrade", "pip"]) != 0:
         sys.exit("pip upgrade failed")
-    if _run([py, "-m", "pip", "install", "--quiet", "-e", f"{ROOT}[{EXTRAS}]"]) != 0:
+    if _run([py, "-m", "pip", "install", "--quiet", "-c", CONSTRAINTS, "-e", f"{ROOT}[{EXTRAS}]"]) != 0:
         sys.exit("installing ulmlpv and its dependencies failed")
     STAMP.write_text(want)
     return py
+
+
+def _pin_blas_kernel(env: dict[str, str]) -> None:
+    """The OpenBLAS kernel ulmlpv pins at import (ulmlpv/blas_kernel.py, standard library
+    only), set for the child processes too, whatever they import first."""
+    spec = importlib.util.spec_from_file_location("_blas_kernel", ROOT / "ulmlpv" / "blas_kernel.py")
+    if spec is not None and spec.loader is not None:
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        mod.pin(env)
 
 
 def main(argv: list[str]) -> int:
@@ -58,6 +72,7 @@ def main(argv: list[str]) -> int:
     py = ensure_venv()
     env = dict(os.environ)
     env.setdefault("MPLBACKEND", "Agg")
+    _pin_blas_kernel(env)
     if argv[0] == "test":
         # one pytest worker per core (pytest-xdist, in the test extra); "-n 0" on the command line runs serially
         workers = [] if any(a.startswith(("-n", "--numprocesses")) for a in argv[1:]) \

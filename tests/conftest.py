@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+import ulmlpv  # noqa: F401  (before anything loads numpy: ulmlpv.blas_kernel pins OpenBLAS's kernels)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -11,4 +11,9 @@ imports its stage when it runs, so that ``ulmlpv --help`` starts quickly) and fo
 optional packages (matplotlib, pandas, pyarrow, dask).
 """
 
+from ulmlpv import blas_kernel
+
+# before anything loads numpy: the same OpenBLAS kernels on every x86-64 machine
+blas_kernel.pin()
+
 __version__ = "0.1.0"

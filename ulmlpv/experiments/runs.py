@@ -25,6 +25,7 @@ from ulmlpv import __version__
 from ulmlpv.experiments.artefacts import STAGE_FILES
 from ulmlpv.experiments.cache import Cache, cache_key
 from ulmlpv.io import write_json
+from ulmlpv.synthesis.blas_threads import openblas_kernels
 
 RESULTS_ENV = "ULMLPV_RESULTS_DIR"
 
@@ -52,6 +53,8 @@ def _versions() -> dict[str, str]:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             pass
+    # the BLAS kernels change the last digits of a solve (ulmlpv.blas_kernel)
+    out["openblas_kernel"] = ",".join(openblas_kernels())
     return out
 
 

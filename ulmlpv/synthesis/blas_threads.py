@@ -25,7 +25,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-__all__ = ["BlasPool", "openblas_pools", "limited_blas_threads", "MAPS"]
+__all__ = ["BlasPool", "openblas_pools", "openblas_kernels", "limited_blas_threads", "MAPS"]
 
 #: The process's memory map, where the shared libraries loaded so far are listed (Linux).
 MAPS = Path("/proc/self/maps")
@@ -51,11 +51,15 @@ class BlasPool:
         ``get() -> int``: the pool's thread count.
     set : ctypes function
         ``set(int)``: resize the pool.
+    kernel : str
+        The kernel family OpenBLAS runs (``"Haswell"``, ``"SkylakeX"``, ...; see
+        :mod:`ulmlpv.blas_kernel`), ``""`` when the library does not say.
     """
 
     path: str
     get: Callable[[], Any]
     set: Callable[[int], Any]
+    kernel: str = ""
 
 
 def _loaded_openblas(maps: str) -> list[str]:
@@ -92,7 +96,11 @@ def _pool(path: str) -> BlasPool | None:
                 get.restype = ctypes.c_int
                 put.argtypes = [ctypes.c_int]
                 put.restype = None
-                return BlasPool(path, get, put)
+                core = getattr(lib, f"{prefix}_get_corename{suffix}", None)
+                if core is not None:
+                    core.restype = ctypes.c_char_p
+                kernel = (core() or b"").decode() if core is not None else ""
+                return BlasPool(path, get, put, kernel)
     return None
 
 
@@ -111,6 +119,18 @@ def openblas_pools() -> tuple[BlasPool, ...]:
     except OSError:
         return ()
     return tuple(p for p in map(_pool, _loaded_openblas(maps)) if p is not None)
+
+
+def openblas_kernels() -> tuple[str, ...]:
+    """The kernel families of the loaded OpenBLAS libraries, each once, sorted.
+
+    Returns
+    -------
+    tuple of str
+        Empty off Linux or when no OpenBLAS is loaded (numpy's and scipy's wheels each load
+        one; :mod:`ulmlpv.blas_kernel` makes them agree).
+    """
+    return tuple(sorted({p.kernel for p in openblas_pools() if p.kernel}))
 
 
 @contextmanager
