@@ -12,8 +12,17 @@ from ulmlpv.synthesis.solve import SolveResult
 
 
 def test_fallback_steps_order_widened_step_and_floor():
-    names = [n for n, _ in chain.fallback_steps(1.0, SynthesisOptions(), 0.0)]
-    assert names == ["backoff", "widened_backoff", "larger_backoff", "bounded_lyapunov", "optimal"]
+    steps = chain.fallback_steps(1.0, SynthesisOptions(), 0.0)
+    names = [n for n, _ in steps]
+    excess = [b for b in chain.EXCESS_BACKOFFS if 1.05 < b < 2.0] + [2.0]
+    assert names == ["backoff", "widened_backoff", "larger_backoff"] + ["excess_backoff"] * len(excess) \
+        + ["bounded_lyapunov", "optimal"]
+    assert [kw["gamma_fixed"] for _, kw in steps[:-2]] == [1.003, 1.01, 1.05] + excess
+    # the excess back-offs stop at max_gamma_ratio, which is one of them
+    names = [n for n, _ in chain.fallback_steps(1.0, SynthesisOptions(max_gamma_ratio=1.05), 0.0)]
+    assert "excess_backoff" not in names
+    ladder = chain.backoff_ladder(SynthesisOptions(max_gamma_ratio=1.25))
+    assert [b for _, b in ladder] == [1.003, 1.01, 1.05] + [b for b in chain.EXCESS_BACKOFFS if b < 1.25] + [1.25]
     # the widened step only lies strictly between the two back-offs
     names = [n for n, _ in chain.fallback_steps(1.0, SynthesisOptions(gamma_backoff=1.02), 0.0)]
     assert "widened_backoff" not in names
@@ -31,19 +40,20 @@ def test_timed_solve_retries_with_regularisation(monkeypatch):
         return SolveResult(None, "NumericalError", 3, 0.5, 0.25, np.nan, "test")
 
     monkeypatch.setattr(chain, "solve", failing)
-    for retries in (0, 1, 2):
+    ladder = ({"static_regularization_constant": 1e-7}, {"static_regularization_constant": 1e-6})
+    for retries in ((), ladder[:1], ladder):
         calls.clear()
         timings: dict = {}
         r = chain.timed_solve(LMIProblem(), SynthesisOptions(), timings, "k", retries)
-        assert len(calls) == 1 + retries
+        assert len(calls) == 1 + len(retries)
         assert timings["k_solver"] == 0.5 * len(calls) and timings["k_setup"] == 0.25 * len(calls)
         if retries:
             assert r.extra["retried_after"] == "NumericalError"
-            assert calls[1] == chain.REGULARISATION_RETRIES[0]
+            assert calls[1:] == list(retries)
     # the user's tolerances win over the retry's
     calls.clear()
     chain.timed_solve(LMIProblem(), SynthesisOptions(tolerances={"static_regularization_constant": 1e-5}),
-                      {}, "k", 1)
+                      {}, "k", ladder[:1])
     assert calls[1]["static_regularization_constant"] == 1e-5
 
 

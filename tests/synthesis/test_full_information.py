@@ -78,7 +78,9 @@ def test_robust_siso_design_2_at_the_optimum():
 
 
 def test_general_route_still_runs_when_asked():
-    """``full_information=False`` takes the projected LMIs (the polytopic default)."""
+    """``full_information=False`` takes the projected LMIs (the polytopic default). Their chain
+    may fail on this plant; the result is then the Riccati fallback's, which keeps the LMI
+    route's figures under ``info["lmi"]``."""
     P, nmeas, ncon = _siso2()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -87,7 +89,8 @@ def test_general_route_still_runs_when_asked():
         except Exception as exc:  # noqa: BLE001 - the general route may fail here
             info = exc.details["info"]
     assert "full_information" not in info
-    assert info["first_gamma_solve"] == "projected"
+    lmi = info["lmi"] if info.get("step") == "riccati_central" else info
+    assert lmi["first_gamma_solve"] == "projected"
 
 
 @pytest.mark.parametrize("factor", [1.003, 2.0, 1000.0])

@@ -78,16 +78,21 @@ def test_a_fallback_far_above_the_optimum_is_not_silent(monkeypatch):
 
     _fail_conditioning_solves(monkeypatch)
     P = to_ss(load("SP_Example2_11"))
-    # the general route's chain (SP 2.11 would go by the full-information route)
+    # the general route's chain (SP 2.11 would go by the full-information route), without
+    # the Riccati fallback (which runs on a gamma excess and would replace the result)
     # measured: the bounded Lyapunov step certifies 1.20 x gamma_opt on this plant
     with pytest.warns(GammaExcessWarning, match="bounded_lyapunov"):
-        K, CL, g, info = hinfsyn(P, 1, 1, full_information=False)
+        K, CL, g, info = hinfsyn(P, 1, 1, full_information=False, riccati_fallback=False)
     assert info["step"] == "bounded_lyapunov" and info["verified"]
     assert info["gamma_ratio"] == pytest.approx(g / info["gamma_opt"])
     assert info["gamma_ratio"] > 1.1 and "gamma_excess" in info
+    # with the Riccati fallback (the default) the central controller replaces that excess
+    K, CL, g_fb, info = hinfsyn(P, 1, 1, full_information=False)
+    assert info["step"] == "riccati_central" and info["verified"] and g_fb < g
+    assert "gamma_excess" in info["riccati_fallback"]["reason"]
     # beyond max_gamma_ratio the step is refused, and the refusal says why
     K, CL, g, info = hinfsyn(P, 1, 1, max_gamma_ratio=1.1, raise_on_failure=False,
-                             full_information=False)
+                             full_information=False, riccati_fallback=False)
     bounded = next(a for a in info["attempts"] if a["step"] == "bounded_lyapunov")
     assert "max_gamma_ratio" in bounded["failed"]
     assert info["step"] != "bounded_lyapunov"

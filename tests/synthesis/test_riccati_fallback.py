@@ -135,18 +135,22 @@ def _order16(k):
     return control.ss(A, B, C, D)
 
 
-def test_order16_plant_certified_at_max_gamma_ratio_with_a_warning():
+def test_order16_plant_certified_beyond_larger_backoff_with_a_warning():
     """Order-16 case 0 of the benchmark (11 unstable poles): LMIs infeasible, SB10AD fails
     (its bisection starts at 1e8), the Riccati optimum is 2.41e9; the central controller
     misses the smaller back-offs in double precision (cond X ~5e14; at 1.003 x the
-    closed-loop norm is 1.6e10, 6.4 x the level) and verifies at max_gamma_ratio = 2 x,
-    with a GammaExcessWarning."""
+    closed-loop norm is 1.6e10, 6.4 x the level) and verifies at one of the excess
+    back-offs (measured: 1.75 x), with a GammaExcessWarning."""
     from ulmlpv.synthesis import GammaExcessWarning
+    from ulmlpv.synthesis.chain import backoff_ladder
+    from ulmlpv.synthesis.core import SynthesisOptions
 
     with pytest.warns(GammaExcessWarning, match="riccati_central"):
         K, CL, gamma, info = hinfsyn(_order16(0), 1, 1, riccati_fallback="failure")
     assert info["verified"] and info["step"] == "riccati_central"
-    assert gamma == pytest.approx(2.0 * info["gamma_opt"])
+    excess = [b for name, b in backoff_ladder(SynthesisOptions()) if name == "excess_backoff"]
+    b = info["verification"]["backoff"]
+    assert b in excess and gamma == pytest.approx(b * info["gamma_opt"])
     assert info["gamma_opt"] == pytest.approx(2.407e9, rel=1e-3)
     assert info["closed_loop_norm"] <= gamma * (1 + 1e-3)
     assert np.max(np.linalg.eigvals(CL.A).real) < 0

@@ -3,8 +3,8 @@
 
 * **solves**: every solve is timed into ``timings[key + "_solver"]`` / ``"_setup"`` and
   recorded in ``info["solves"]``; a solve that stops with ``NumericalError`` or
-  ``InsufficientProgress`` is retried with stronger KKT regularisation
-  (:data:`REGULARISATION_RETRIES`);
+  ``InsufficientProgress`` is retried with stronger KKT regularisation (each pipeline's
+  ladder, :data:`REGULARISATION_RETRIES` for the polytopic one);
 * **plant scaling**: D22 dropped (restored by :func:`ulmlpv.synthesis.reconstruct.d22_transform`),
   the common state/input/output scaling (:mod:`ulmlpv.synthesis.scaling`), then one power of
   two on z so that the optimum is ~1 (:func:`scale_z`);
@@ -39,14 +39,16 @@ from ulmlpv.synthesis.plant import Plant
 from ulmlpv.synthesis.scaling import Scaling, compute_scaling, identity_scaling
 from ulmlpv.synthesis.solve import SolveResult, solve
 
-__all__ = ["GAMMA_LYAP_BOUNDS", "REGULARISATION_RETRIES", "CTRL_BOUND_EXPONENT",
+__all__ = ["GAMMA_LYAP_BOUNDS", "Retries", "STATIC_REGULARISATION", "REGULARISATION_RETRIES",
+           "CTRL_BOUND_EXPONENT", "EXCESS_BACKOFFS",
            "STAGE_KEYS", "EARLY_STOP_GAP", "EARLY_STOP_TOLERANCES", "NO_REFINEMENT_TOLERANCES",
            "STAGE_TOLERANCE_PRESETS",
            "solver_settings",
            "REFINE_MIN_DECREASE", "GAMMA_EXCESS_TOLERANCE", "BALANCE_MAX_COND", "Step",
            "timed_solve", "solve_recorded", "add_time", "scale_plants", "scale_z",
            "solve_gamma", "is_certificate", "certificate_ok", "lyapunov_balance",
-           "similarity", "coupling_target", "fallback_steps", "solve_step", "run_chain",
+           "similarity", "coupling_target", "backoff_ladder", "fallback_steps", "solve_step",
+           "run_chain",
            "conclude_chain", "GammaExcessWarning"]
 
 FloatArray = NDArray[np.float64]
@@ -57,13 +59,14 @@ Step = tuple[str, dict[str, Any]]
 #: Lyapunov bounds ``X, Y <= b I`` tried in turn by the gamma solves: a bound makes the
 #: problem compact when the unbounded one stalls (singular plants).
 GAMMA_LYAP_BOUNDS: tuple[float | None, ...] = (None, 1e4, 1e6)
-#: Clarabel settings tried in turn when a solve stops with one of
-#: :data:`RETRY_STATUSES`: stronger static regularisation of the KKT system, then also
-#: without chordal decomposition (on Wu96 the decomposed problem stopped at the first
-#: iteration with a zero step). The polytopic pipeline uses the first, the grid both.
-REGULARISATION_RETRIES: tuple[dict[str, Any], ...] = (
-    {"static_regularization_constant": 1e-7},
-    {"static_regularization_constant": 1e-7, "chordal_decomposition_enable": False})
+#: Clarabel settings tried in turn when a solve stops with one of :data:`RETRY_STATUSES`
+#: (each pipeline names its own ladder; see ``GRID_RETRIES`` in :mod:`ulmlpv.synthesis.grid`
+#: and ``FI_RETRIES`` in :mod:`ulmlpv.synthesis.full_information`).
+Retries = tuple[dict[str, Any], ...]
+#: Stronger static regularisation of the KKT system than Clarabel's 1e-8.
+STATIC_REGULARISATION: dict[str, Any] = {"static_regularization_constant": 1e-7}
+#: The polytopic pipeline's ladder.
+REGULARISATION_RETRIES: Retries = (STATIC_REGULARISATION,)
 #: The timing keys of the solves of the polytopic and grid pipelines, which
 #: ``stage_tolerances`` may name: the first gamma solve, the refinement passes, the
 #: full-LMI gamma solve with the pole region, the coupling-margin solves, the controller.
@@ -100,6 +103,14 @@ RETRY_STATUSES = ("NumericalError", "InsufficientProgress")
 #: ``||Theta|| <= lyap_bound ** CTRL_BOUND_EXPONENT`` in the ``"bounded_lyapunov"`` step:
 #: the controller variables scale like ``X^1.5`` under a state scaling of the pair.
 CTRL_BOUND_EXPONENT = 1.5
+#: Back-offs of the ``"excess_backoff"`` steps, tried after ``larger_backoff`` for those
+#: above it and below ``max_gamma_ratio`` (then ``max_gamma_ratio`` itself): a controller at
+#: a known multiple of the optimum (with a :class:`GammaExcessWarning`) before the
+#: bounded-Lyapunov step, whose gamma is
+#: whatever its bound allows. Measured on the LMI Control Toolbox missile autopilot with
+#: OpenBLAS's Haswell kernels: every full-LMI solve at 1.003, 1.01 and 1.05 x gamma_opt
+#: stopped with NumericalError, 1.12 x verified, the bounded-Lyapunov step certified 17 x.
+EXCESS_BACKOFFS = (1.1, 1.15, 1.2, 1.3, 1.5, 1.75, 2.0)
 #: A refinement pass counts only if it lowers gamma by this fraction (solver noise below).
 REFINE_MIN_DECREASE = 1e-6
 #: A winning gamma more than this factor above ``larger_backoff * gamma_opt`` warns.
@@ -141,8 +152,8 @@ def solver_settings(opts: Any, key: str) -> dict[str, Any]:
 
 
 def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str,
-                retries: int = 1) -> SolveResult:
-    """Solve ``prob``, retrying with :data:`REGULARISATION_RETRIES` on a numerical stop.
+                retries: Retries = REGULARISATION_RETRIES) -> SolveResult:
+    """Solve ``prob``, retrying with the settings of ``retries`` on a numerical stop.
 
     Parameters
     ----------
@@ -156,8 +167,9 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
         every try.
     key : str
         Stage name of the timings.
-    retries : int
-        How many of :data:`REGULARISATION_RETRIES` to try (clarabel back-end only).
+    retries : tuple of dict
+        Clarabel settings tried in turn while the solve has no solution and stopped with
+        one of :data:`RETRY_STATUSES` (clarabel back-end only; ``()``: no retry).
 
     Returns
     -------
@@ -166,7 +178,7 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
     """
     tol = solver_settings(opts, key)
     r = solve(prob, backend=opts.backend, tolerances=tol, blas_threads=opts.blas_threads)
-    for retry in REGULARISATION_RETRIES[:retries] if opts.backend == "clarabel" else ():
+    for retry in retries if opts.backend == "clarabel" else ():
         if r.x is not None or r.status not in RETRY_STATUSES:
             break
         r2 = solve(prob, backend=opts.backend, tolerances={**retry, **tol},
@@ -181,7 +193,8 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
 
 
 def solve_recorded(build: Callable[[], LMIProblem], opts: Any, timings: dict[str, float],
-                   info: dict[str, Any], key: str, stage: str, form: str, retries: int = 1,
+                   info: dict[str, Any], key: str, stage: str, form: str,
+                   retries: Retries = REGULARISATION_RETRIES,
                    **fields: Any) -> tuple[LMIProblem, SolveResult]:
     """Build a problem (timed as ``"build"``), solve it and record the solve in ``info``.
 
@@ -202,7 +215,7 @@ def solve_recorded(build: Callable[[], LMIProblem], opts: Any, timings: dict[str
         Stage name in the record.
     form : {"projected", "full"}
         Which LMIs were solved.
-    retries : int
+    retries : tuple of dict
         See :func:`timed_solve`.
     **fields
         Extra entries of the record (``lyap_bound``, ``coupling_min``).
@@ -301,7 +314,7 @@ def scale_z(sc: Scaling, P0: list[Plant], Ps: list[Plant], g_opt: float, opts: A
 
 def solve_gamma(build: Callable[[float | None], LMIProblem], opts: Any,
                 timings: dict[str, float], info: dict[str, Any], stage: str, form: str,
-                retries: int = 1) -> tuple[LMIProblem, SolveResult]:
+                retries: Retries = REGULARISATION_RETRIES) -> tuple[LMIProblem, SolveResult]:
     """Minimise gamma, trying the Lyapunov bounds of :data:`GAMMA_LYAP_BOUNDS` in turn.
 
     Parameters
@@ -318,7 +331,7 @@ def solve_gamma(build: Callable[[float | None], LMIProblem], opts: Any,
         Timing key and record name.
     form : {"projected", "full"}
         Which LMIs ``build`` gives.
-    retries : int
+    retries : tuple of dict
         See :func:`timed_solve`.
 
     Returns
@@ -493,6 +506,32 @@ def coupling_target(projected: Callable[..., LMIProblem], g: float, opts: Any,
     return c_req, rep
 
 
+def backoff_ladder(opts: Any) -> list[tuple[str, float]]:
+    """The back-off factors of the controller chain, in the order they are tried.
+
+    Parameters
+    ----------
+    opts : SynthesisOptions
+        ``gamma_backoff``, ``widened_backoff``, ``larger_backoff``, ``max_gamma_ratio``.
+
+    Returns
+    -------
+    list of (step name, factor)
+        ``"backoff"``, ``"widened_backoff"`` (only when it lies strictly between the two
+        back-offs), ``"larger_backoff"``, then one ``"excess_backoff"`` per factor of
+        :data:`EXCESS_BACKOFFS` in ``(larger_backoff, max_gamma_ratio)`` and one at
+        ``max_gamma_ratio`` (when above ``larger_backoff``).
+    """
+    ladder = [("backoff", opts.gamma_backoff)]
+    if opts.gamma_backoff < opts.widened_backoff < opts.larger_backoff:
+        ladder.append(("widened_backoff", opts.widened_backoff))
+    ladder.append(("larger_backoff", opts.larger_backoff))
+    top = opts.max_gamma_ratio
+    excess = [b for b in EXCESS_BACKOFFS if opts.larger_backoff < b < top]
+    excess += [top] if top > opts.larger_backoff else []
+    return ladder + [("excess_backoff", b) for b in excess]
+
+
 def fallback_steps(g_opt: float, opts: Any, g_floor: float) -> list[Step]:
     """The controller chain (module doc of :mod:`ulmlpv.synthesis.core`, stage 4).
 
@@ -501,34 +540,30 @@ def fallback_steps(g_opt: float, opts: Any, g_floor: float) -> list[Step]:
     g_opt : float
         The LMI optimum, scaled units.
     opts : SynthesisOptions
-        ``gamma_backoff``, ``widened_backoff``, ``larger_backoff``, ``lyap_bound``.
+        ``gamma_backoff``, ``widened_backoff``, ``larger_backoff``, ``max_gamma_ratio``,
+        ``lyap_bound``.
     g_floor : float
         Absolute floor of the back-off levels, scaled units (``gamma_atol / cz``).
 
     Returns
     -------
     list of (name, builder keyword arguments)
-        ``"backoff"``, ``"widened_backoff"`` (only when it lies strictly between the two
-        back-offs), ``"larger_backoff"``, ``"bounded_lyapunov"``, ``"optimal"``.
+        The back-off steps of :func:`backoff_ladder` at fixed gamma with the conditioning
+        objective, then ``"bounded_lyapunov"`` and ``"optimal"``.
     """
-    def backoff(b: float) -> dict[str, Any]:
-        return {"gamma_fixed": max(g_opt * b, g_floor), "objective": "conditioning"}
-
-    steps: list[Step] = [("backoff", backoff(opts.gamma_backoff))]
-    if opts.gamma_backoff < opts.widened_backoff < opts.larger_backoff:
-        steps.append(("widened_backoff", backoff(opts.widened_backoff)))
-    steps += [("larger_backoff", backoff(opts.larger_backoff)),
-              ("bounded_lyapunov", {"objective": "gamma", "lyap_bound": opts.lyap_bound,
-                                    "ctrl_bound": opts.lyap_bound ** CTRL_BOUND_EXPONENT}),
-              ("optimal", {"objective": "gamma"})]
-    return steps
+    steps: list[Step] = [(name, {"gamma_fixed": max(g_opt * b, g_floor),
+                                 "objective": "conditioning"})
+                         for name, b in backoff_ladder(opts)]
+    return steps + [("bounded_lyapunov", {"objective": "gamma", "lyap_bound": opts.lyap_bound,
+                                          "ctrl_bound": opts.lyap_bound ** CTRL_BOUND_EXPONENT}),
+                    ("optimal", {"objective": "gamma"})]
 
 
 def solve_step(name: str, kw: dict[str, Any], att: dict[str, Any],
                build: Callable[[dict[str, Any]], LMIProblem],
                coupling: Callable[[float], tuple[float | None, dict[str, Any]]],
-               opts: Any, timings: dict[str, float], info: dict[str, Any], retries: int = 1
-               ) -> tuple[LMIProblem, SolveResult]:
+               opts: Any, timings: dict[str, float], info: dict[str, Any],
+               retries: Retries = REGULARISATION_RETRIES) -> tuple[LMIProblem, SolveResult]:
     """Solve one step of the chain: with the coupling target first, without it if that fails.
 
     Parameters
@@ -551,7 +586,7 @@ def solve_step(name: str, kw: dict[str, Any], att: dict[str, Any],
         Solver seconds under ``"controller"``.
     info : dict
         Every solve is recorded in ``info["solves"]``.
-    retries : int
+    retries : tuple of dict
         See :func:`timed_solve`.
 
     Returns

@@ -44,6 +44,8 @@ from numpy.typing import NDArray
 from ulmlpv.errors import NumericalError
 from ulmlpv.synthesis.chain import (
     REFINE_MIN_DECREASE,
+    STATIC_REGULARISATION,
+    Retries,
     Step,
     add_time,
     certificate_ok,
@@ -61,7 +63,7 @@ from ulmlpv.synthesis.verify import check_closed_loop
 
 __all__ = ["applicable", "fi_problem", "observer_controller", "law", "normalising_transform",
            "synthesise_full_information", "D21_MAX_COND", "HURWITZ_RTOL", "X_FLOOR_RTOL",
-           "CONDITIONING_CTRL_WEIGHT", "FI_MIN_GAIN", "FI_DISK_FACTORS"]
+           "CONDITIONING_CTRL_WEIGHT", "FI_MIN_GAIN", "FI_DISK_FACTORS", "FI_RETRIES"]
 
 FloatArray = NDArray[np.float64]
 #: ``D21`` worse conditioned than this is not treated as invertible (the estimator would
@@ -87,6 +89,12 @@ FI_MIN_GAIN = 1e-5
 #: or 1e4 on one plant or another; dividing the disk LMI by r was worse): hence two
 #: factors before none.
 FI_DISK_FACTORS = (1e3, 1e4)
+#: Regularisation retries of the back-off solves: the polytopic pipeline's, then a static
+#: regularisation of 1e-6. The conditioning problems are small (17 variables for a SISO
+#: mixed-sensitivity plant of order 5) and their KKT systems ill-conditioned: on the random
+#: mixed-sensitivity seed 1 with OpenBLAS's Haswell kernels, 4 of the chain's solves stopped
+#: with NumericalError at 1e-7 and reached AlmostSolved at 1e-6.
+FI_RETRIES: Retries = (STATIC_REGULARISATION, {"static_regularization_constant": 1e-6})
 
 
 def applicable(P: Plant) -> tuple[bool, str]:
@@ -390,7 +398,8 @@ def synthesise_full_information(plant: Plant, opts: Any, timings: dict[str, floa
         build = partial(fi_problem, P, opts.eps, kw.get("gamma_fixed"), kw["objective"],
                         x_floor, kw["r_max"])
         p, res = solve_recorded(build, opts, timings, info, "controller",
-                                f"controller:{name}", "full_information", r_max=kw["r_max"])
+                                f"controller:{name}", "full_information", FI_RETRIES,
+                                r_max=kw["r_max"])
         att.update(status=res.status, iterations=res.iterations, disk=kw["r_max"])
         return p, res
 

@@ -59,7 +59,8 @@ from numpy.typing import NDArray
 from ulmlpv.errors import InfeasibleError, NumericalError, UsageError
 from ulmlpv.synthesis.chain import (
     REFINE_MIN_DECREASE,
-    REGULARISATION_RETRIES,
+    STATIC_REGULARISATION,
+    Retries,
     add_time,
     certificate_ok,
     conclude_chain,
@@ -108,9 +109,11 @@ FloatArray = NDArray[np.float64]
 FALLBACK_COUPLING = 1.05
 #: Guard of the finite-difference step at a zero rate.
 _TINY = 1e-300
-#: Regularisation retries of every grid solve (both of
-#: :data:`ulmlpv.synthesis.chain.REGULARISATION_RETRIES`).
-GRID_RETRIES = len(REGULARISATION_RETRIES)
+#: Regularisation retries of every grid solve: stronger static regularisation, then also
+#: without chordal decomposition (on Wu96 the decomposed problem stopped at the first
+#: iteration with a zero step).
+GRID_RETRIES: Retries = (STATIC_REGULARISATION,
+                         {**STATIC_REGULARISATION, "chordal_decomposition_enable": False})
 
 
 @dataclass

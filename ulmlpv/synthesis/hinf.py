@@ -9,7 +9,7 @@ import numpy as np
 
 from ulmlpv.errors import InfeasibleError, UsageError, VerificationError
 from ulmlpv.synthesis.blas_threads import limited_blas_threads
-from ulmlpv.synthesis.chain import GAMMA_EXCESS_TOLERANCE, GammaExcessWarning
+from ulmlpv.synthesis.chain import GAMMA_EXCESS_TOLERANCE, GammaExcessWarning, backoff_ladder
 from ulmlpv.synthesis.core import GammaGapWarning, SynthesisOptions, synthesise
 from ulmlpv.synthesis.plant import Plant, partition
 from ulmlpv.synthesis.riccati_fallback import STEP, riccati_fallback, stalled
@@ -58,11 +58,13 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
         ``frequency_scaling`` to ``"auto"`` (:mod:`ulmlpv.synthesis.frequency`).
         ``riccati_fallback`` (only here, not an option of the polytopic entry point):
         ``"failure"`` (default; or ``True``): without a pole region, when the LMI
-        pipeline raises or does not verify, the central Riccati controller at the back-offs from the Riccati
-        optimum (:mod:`ulmlpv.synthesis.riccati_fallback`; the back-offs, then
-        ``max_gamma_ratio`` with a :class:`GammaExcessWarning`), through the same
-        verification gate, is returned instead (``info["step"]`` is
-        ``"riccati_central"``); ``"stalled"``: also when the LMI's verified gamma is more
+        pipeline raises, does not verify or certifies only beyond ``larger_backoff``
+        (with a :class:`GammaExcessWarning`), the central Riccati controller at the
+        back-offs from the Riccati optimum (:mod:`ulmlpv.synthesis.riccati_fallback`;
+        those of :func:`~ulmlpv.synthesis.chain.backoff_ladder`, the ones beyond
+        ``larger_backoff`` with a :class:`GammaExcessWarning`), through the same
+        verification gate, is returned instead when it verifies at a lower gamma
+        (``info["step"]`` is ``"riccati_central"``); ``"stalled"``: also when the LMI's verified gamma is more
         than 0.5 % above what the back-off from the Riccati optimum gives (one existence
         test decides; the LMI controller is replaced only by a lower verified gamma);
         ``False``: the LMI pipeline alone (its error is raised).
@@ -132,8 +134,8 @@ def _fallback_mode(value: Any) -> str:
 
 def _lmi_then_riccati(plant: Plant, opts: SynthesisOptions, on_stall: bool) -> dict[str, Any]:
     """The LMI pipeline, then :func:`~ulmlpv.synthesis.riccati_fallback.riccati_fallback`
-    when it raised, did not verify or (``on_stall``)
-    :func:`~ulmlpv.synthesis.riccati_fallback.stalled`.
+    when it raised, did not verify, certified a gamma beyond ``larger_backoff`` (its
+    ``gamma_excess``) or (``on_stall``) :func:`~ulmlpv.synthesis.riccati_fallback.stalled`.
 
     The LMI's error is raised again (with ``details["riccati_fallback"]``) when the
     fallback does not verify either; its warnings are shown unless the fallback replaced
@@ -150,6 +152,10 @@ def _lmi_then_riccati(plant: Plant, opts: SynthesisOptions, on_stall: bool) -> d
     lmi_ok = res is not None and bool(res["info"].get("verified"))
     reason = ("LMI " + type(failure).__name__ + ": " + str(failure)[:300]) if failure else \
         "LMI result not verified" if not lmi_ok else ""
+    # a verified LMI level far above its optimum (a GammaExcessWarning) may be beaten by the
+    # central controller's back-offs
+    if not reason and res is not None and "gamma_excess" in res["info"]:
+        reason = f"LMI gamma_excess: {res['info']['gamma_excess']}"
     # an LMI gamma at the absolute floor gamma_atol (an optimum of ~0) is not a stall
     if on_stall and lmi_ok and res is not None and \
             res["gamma"] > opts.larger_backoff * opts.gamma_atol and \
@@ -160,11 +166,9 @@ def _lmi_then_riccati(plant: Plant, opts: SynthesisOptions, on_stall: bool) -> d
         lmi_info = res["info"] if res is not None else failure.details.get("info", {}) \
             if failure is not None else {}
         guess = lmi_info.get("gamma_opt") or lmi_info.get("gamma_first") or 1.0
-        # the LMI chain's back-offs, then its acceptance limit max_gamma_ratio (a verified
-        # level up to there is accepted with a GammaExcessWarning, as a bounded-Lyapunov step)
-        backoffs = tuple(sorted({opts.gamma_backoff, opts.widened_backoff,
-                                 opts.larger_backoff, max(opts.larger_backoff,
-                                                          opts.max_gamma_ratio)}))
+        # the LMI chain's back-offs, up to its acceptance limit max_gamma_ratio (a verified
+        # level beyond larger_backoff comes with a GammaExcessWarning, as in the LMI chain)
+        backoffs = tuple(b for _, b in backoff_ladder(opts))
         with limited_blas_threads(opts.blas_threads):  # 33x33 solves: threads only spin
             fb = riccati_fallback(plant, backoffs, float(guess), opts.verify_rtol)
         fb["reason"] = reason
@@ -208,8 +212,8 @@ def _fallback_result(fb: dict[str, Any], lmi_info: dict[str, Any],
         "step": STEP, "verified": True, "gamma": fb["gamma"],
         "gamma_opt": fb["gamma_riccati"], "gamma_ratio": att["backoff"],
         "verification": att, "riccati_fallback": _summary(fb),
-        "lmi": {k: lmi_info[k] for k in ("gamma_opt", "gamma_first", "step", "gamma",
-                                          "verified", "attempts", "solves", "timings")
+        "lmi": {k: lmi_info[k] for k in ("gamma_opt", "gamma_first", "first_gamma_solve", "step",
+                                          "gamma", "verified", "attempts", "solves", "timings")
                 if k in lmi_info},
         "timings": {**lmi_info.get("timings", {}), "riccati_fallback": fb["seconds"]},
         "n_vertices": 1}
