@@ -15,8 +15,10 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import os
+import signal
 import subprocess
 import sys
+import time
 import venv
 from pathlib import Path
 
@@ -34,6 +36,47 @@ def _python() -> Path:
 def _run(cmd: list[str], **kw) -> int:
     print("+ " + " ".join(str(c) for c in cmd), file=sys.stderr, flush=True)
     return subprocess.call([str(c) for c in cmd], **kw)
+
+
+def _run_stoppable(cmd: list[str], **kw) -> int:
+    """Run ``cmd`` as the leader of its own process group and wait; SIGINT or SIGTERM to this
+    process are passed to the whole group (the test workers and every CLI they started), which
+    gets SIGKILL if it is still there 10 s later, so that stopping the test command leaves
+    nothing running. The handler only forwards the signal; the waiting is done here, outside
+    it (a wait inside the handler would contend with the interrupted one for its lock)."""
+    print("+ " + " ".join(str(c) for c in cmd), file=sys.stderr, flush=True)
+    own_group = hasattr(os, "killpg")
+    proc = subprocess.Popen([str(c) for c in cmd], start_new_session=own_group, **kw)
+    stopped: list[tuple[int, float]] = []
+
+    def signal_group(signum: int) -> None:
+        try:
+            if own_group:
+                os.killpg(proc.pid, signum)
+            elif signum == signal.SIGKILL:
+                proc.kill()
+            else:
+                proc.terminate()
+        except ProcessLookupError:
+            pass
+
+    def stop(signum, frame):
+        stopped.append((signum, time.monotonic()))
+        signal_group(signum)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, stop)
+    while True:
+        try:
+            rc = proc.wait(timeout=0.2)
+            break
+        except subprocess.TimeoutExpired:
+            if stopped and time.monotonic() - stopped[0][1] > 10:
+                signal_group(getattr(signal, "SIGKILL", signal.SIGTERM))
+    if not stopped:
+        return rc
+    signal_group(getattr(signal, "SIGKILL", signal.SIGTERM))  # what outlived its leader
+    sys.exit(128 + stopped[0][0])
 
 
 def ensure_venv() -> Path:
@@ -77,10 +120,10 @@ def main(argv: list[str]) -> int:
         # one pytest worker per core (pytest-xdist, in the test extra); "-n 0" on the command line runs serially
         workers = [] if any(a.startswith(("-n", "--numprocesses")) for a in argv[1:]) \
             else ["-n", str(max(1, min(os.cpu_count() or 1, 4)))]
-        return _run([py, "-m", "pytest", *workers, *argv[1:]], cwd=ROOT, env=env)
+        return _run_stoppable([py, "-m", "pytest", *workers, *argv[1:]], cwd=ROOT, env=env)
     # the main job: the comparison stage runs synth and simulate as its upstream stages
     ulmlpv = [py, "-m", "ulmlpv"]
-    return _run([*ulmlpv, "compare", "scenarios/paper.yaml", *argv[1:]], cwd=ROOT, env=env)
+    return _run_stoppable([*ulmlpv, "compare", "scenarios/paper.yaml", *argv[1:]], cwd=ROOT, env=env)
 
 
 if __name__ == "__main__":
