@@ -1,10 +1,10 @@
-"""Identification of a pure-Python 1 kHz plant through reset/step (issue #13: 294 s by hand).
+"""Identification of a pure-Python 1 kHz plant through reset/step.
 
     python benchmarks/bench_identify.py [--slow-us 145]
 
 Plants: ``tests/plants/shiftcar.py`` as written (a few us per step), and the same car made
-slow by busy work in every step (``--slow-us`` microseconds, the cost per step of the
-issue's third-party plant: 294 s for the ~2.0 M steps of the fixed 4 s procedure).
+slow by busy work in every step (``--slow-us`` microseconds, the cost per step of a slow
+third-party plant).
 Reference measured in the same run: the fixed-settle procedure (4 s per point, 1 s
 average, as on the built-in roller) on the fast plant. Prints wall time, plant steps and
 steps per second; the slow plant's fixed-settle time is its step count at the measured

@@ -1,4 +1,4 @@
-"""How early the synthesis pre-check refuses a design no controller can place (issue #13, item 3).
+"""How early the synthesis pre-check refuses a design no controller can place.
 
     python benchmarks/bench_precheck.py
 

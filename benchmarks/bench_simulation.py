@@ -11,7 +11,7 @@ Prints a table of real-time factors (simulated seconds per wall-clock second):
   extrapolated as a rate;
 * the LPV controller's trapezoidal state update at order 11 (the vehicle designs' order),
   :func:`ulmlpv.design.scheduled.trapezoid_step`, against the same update through
-  ``np.linalg.solve`` (LAPACK ``dgesv``, what the kernel called before 2026-12-15), in ns a sample.
+  ``np.linalg.solve`` (LAPACK ``dgesv``), in ns a sample.
 
 Usage: ``python benchmarks/bench_simulation.py [--batch 32] [--ref-seconds 10]``.
 Exit code 1 if the compiled one-scenario factor is below 25x the reference.

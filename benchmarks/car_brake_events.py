@@ -1,4 +1,4 @@
-"""Brake applications and kick-downs of LPV+ULM and LPV+FF on car_targets' random profiles (issue #12).
+"""Brake applications and kick-downs of LPV+ULM and LPV+FF on car_targets' random profiles.
 
 Usage::
 

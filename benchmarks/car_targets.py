@@ -1,4 +1,4 @@
-"""Drivability targets of issue #12, measured for every controller of the comparison alike.
+"""Drivability targets (docs/results.md), measured for every controller of the comparison alike.
 
 Usage::
 

@@ -1,4 +1,4 @@
-# scenarios/car.yaml through the grid method (issue #17): the same weights, generalised plant,
+# scenarios/car.yaml through the grid method (docs/method.md §6): the same weights, generalised plant,
 # pole region and gain-following alpha, the LPV controllers synthesised by hinfsyn_grid with a
 # parameter-dependent Lyapunov matrix instead of one quadratic Lyapunov function on the box.
 #
@@ -24,10 +24,10 @@ compare:
   tuned_baselines: false
   baselines: [lpv_only]
 ulm:
-  # car.yaml's pedal model (2026-12-15) is newer than this file's README figures: kept off here
+  # without car.yaml's pedal model (the grid and polytopic designs compared on the simpler ULM)
   pedal_model: none
 simulation:
   controllers: [lpv_ulm, lpv_only]
-  # car.yaml's tip-out interlock (2026-12-15) is newer than this file's README figures: kept off here
+  # and without its tip-out interlock
   actuation:
     tip_out_brake_delay_s: 0.0

@@ -1,4 +1,4 @@
-# alpha scheduled through the grid method (issue #17): scenarios/paper.yaml with 1/alpha a third
+# alpha scheduled through the grid method (docs/method.md §6): scenarios/paper.yaml with 1/alpha a third
 # scheduling parameter, so one synthesis serves every run-time alpha in ulm.alpha_range = [2, 20].
 #
 # The pole disk is 80 rad/s (0.8/h) instead of paper.yaml's 50 (0.5/h): at b = 216 N/% and
@@ -8,7 +8,7 @@
 # X is affine in P_d (|dP_d/dt| <= 4 m/s^2), Y constant (the controller needs no rho_dot); b
 # jumps at throttle/brake switches (unbounded rate) and stays out of the basis; 1/alpha is frozen
 # at run time (rate 0). A basis with 1/alpha too certifies gamma 0.77 instead of 34 on the design
-# grid, but its controller is unstable between the grid points (README, issue #17).
+# grid, but its controller is unstable between the grid points.
 extends: paper
 name: grid-alpha
 description: paper.yaml with alpha scheduled over [2, 20] by the grid method
@@ -16,7 +16,7 @@ ulm:
   schedule_alpha: true
   alpha_range: [2.0, 20.0]
 synthesis:
-  # Clarabel's iterative refinement on: the preset this file's README figures were measured with
+  # Clarabel's iterative refinement on in the full-LMI solves
   solver_preset: exact
   pole_region:
     max_modulus: 80.0

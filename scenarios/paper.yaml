@@ -22,8 +22,8 @@ simulation:
     v_max: 30
   controllers: [lpv_ulm, lpv_only]
 compare:
-  # the headline is against baselines tuned for themselves (ulmlpv tune-baseline, issue #11);
-  # lpv_only_untuned is LPV-only with LPV+ULM's weights, the earlier baseline, kept as a labelled row
+  # the headline is against baselines tuned for themselves (ulmlpv tune-baseline);
+  # lpv_only_untuned is LPV-only with LPV+ULM's weights, kept as a labelled row
   tuned_baselines: true
   baselines: [lpv_only, lpv_ff, lpv_2dof, ip, lpv_only_untuned]
 tune_baseline:

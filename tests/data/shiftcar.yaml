@@ -2,7 +2,7 @@
 # alpha = 20: at the paper's alpha = 5 the pre-check refuses the ULM design for this plant
 # (its ULM loop mode sits at -66..-134 rad/s, outside |s| < 50; see the README, "Your own
 # plant"); at alpha = 10 it synthesises but the LPV+ULM loop winds up into a throttle/brake
-# limit cycle (2.2 switches/s, pedal saturated 73 % of the time; measured 2026-12-14).
+# limit cycle (2.2 switches/s, pedal saturated 73 % of the time).
 name: shiftcar-test
 vehicle:
   plant: plants.shiftcar:ShiftCar

@@ -172,7 +172,7 @@ def test_grid_synthesis_table_equals_the_grid_controller_at_table_points():
 
 @pytest.mark.slow
 def test_vehicle_lpv_only_through_the_grid_method_runs_as_tabulated():
-    """The car's LPV-only design on a 2 x 2 grid (69 s at load 13 on this machine: marked slow)."""
+    """The car's LPV-only design on a 2 x 2 grid (about a minute: marked slow)."""
     sc = load_scenario(ROOT / "scenarios" / "grid.yaml", ["synthesis.grid.points={b: 2, P_d: 2}"]).scenario
     spec = design_specs(sc, nominal_model(sc))["lpv_only"]
     assert spec.grid is not None and spec.grid.basis == ("P_d",)

@@ -1,4 +1,4 @@
-"""The 2-DOF baseline's generalised plant and its run-time kernel (issue #11)."""
+"""The 2-DOF baseline's generalised plant and its run-time kernel."""
 
 import numpy as np
 

@@ -1,4 +1,4 @@
-"""tune-baseline: the procedure's pieces, its cache key and its seeds (issue #11)."""
+"""tune-baseline: the procedure's pieces, its cache key and its seeds."""
 
 from pathlib import Path
 

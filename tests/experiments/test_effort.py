@@ -20,7 +20,7 @@ def test_interpolation_and_no_extrapolation():
 
 
 def test_reading_lpv_ulm_curve_at_the_baseline_activity():
-    """LPV+ULM over alpha (measured 2026-12-14 on the tuning runs) against LPV+FF at k = 0.5."""
+    """LPV+ULM over alpha (measured on the tuning runs) against LPV+FF at k = 0.5."""
     upa, umae = [52.43, 74.57, 115.90], [0.03477, 0.03299, 0.03229]
     r = matched_at_baseline(upa, umae, 57.53, 0.05533)
     assert r["mae_ulm_at_effort"] == pytest.approx(0.03477 + (57.53 - 52.43) * (0.03299 - 0.03477) / (74.57 - 52.43))

@@ -1,6 +1,6 @@
 """A small pure-Python vehicle that is not the built-in kernel: the suite's second plant.
 
-Traits (those of the third-party plant of issue #13): a fast force actuator (first-order
+Traits (those of a typical third-party plant): a fast force actuator (first-order
 lag ``T_ACT`` = 20 ms), a 6-speed automatic whose every shift interrupts the drive force
 for ``SHIFT_S`` = 0.15 s, and a brake gain about 5x the throttle gain in top gear.
 

@@ -1,4 +1,4 @@
-"""Issue #10.11 and #10.12: ``cache verify`` against what a stage writes; the smaller defects."""
+"""``cache verify`` against what a stage writes; the smaller defects."""
 
 import json
 

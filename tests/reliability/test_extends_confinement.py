@@ -1,4 +1,4 @@
-"""Issue #10.10: ``extends:`` stays inside the allowed folders and never echoes a foreign file."""
+"""``extends:`` stays inside the allowed folders and never echoes a foreign file."""
 
 import pytest
 from conftest import run_cli

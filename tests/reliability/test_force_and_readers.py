@@ -1,4 +1,4 @@
-"""Issue #10.2/#10.3: --force never destroys a good entry first; readers survive clear and --force."""
+"""--force never destroys a good entry first; readers survive clear and --force."""
 
 import json
 import subprocess

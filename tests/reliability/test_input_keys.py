@@ -1,4 +1,4 @@
-"""Issue #10.1: every file a stage reads enters its key by content; one rule for relative paths."""
+"""Every file a stage reads enters its key by content; one rule for relative paths."""
 
 import json
 import os

@@ -1,4 +1,4 @@
-"""Issue #10.8: SIGKILL of the parent leaves no pool worker (nor resource tracker) behind."""
+"""SIGKILL of the parent leaves no pool worker (nor resource tracker) behind."""
 
 import os
 import signal

@@ -1,4 +1,4 @@
-"""Issue #10.4: a user plant's faults are the user's: exit 2 at load/probe, exit 3 in a run."""
+"""A user plant's faults are the user's: exit 2 at load/probe, exit 3 in a run."""
 
 import json
 

@@ -1,4 +1,4 @@
-"""Issue #10.5: every configuration error is found before any work starts, and nothing is written."""
+"""Every configuration error is found before any work starts, and nothing is written."""
 
 import json
 

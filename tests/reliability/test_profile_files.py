@@ -1,4 +1,4 @@
-"""Issue #10.7: profile CSVs: encoding, BOM, size limits, plausible speeds, spans, with file and line."""
+"""Profile CSVs: encoding, BOM, size limits, plausible speeds, spans, with file and line."""
 
 import pytest
 from conftest import ROOT, run_cli

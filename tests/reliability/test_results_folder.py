@@ -1,4 +1,4 @@
-"""Issue #10.6 and #10.9: unwritable results folders name the path and the cause (exit 2), and
+"""Unwritable results folders name the path and the cause (exit 2), and
 ``--format json`` prints one JSON object on every exit, usage errors included."""
 
 import json

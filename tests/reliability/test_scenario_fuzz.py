@@ -1,4 +1,4 @@
-"""Property-based fuzzing of scenario files (issue #7, reliability).
+"""Property-based fuzzing of scenario files.
 
 Valid scenarios (``scenarios/paper.yaml``, ``configs/default.yaml`` and the fully
 expanded output of ``ulmlpv config show scenarios/paper.yaml``) are mutated one
@@ -109,7 +109,7 @@ RAW_TOKEN = "ZZRAWVALUEZZ"  # a plain scalar safe_dump writes unquoted, replaced
 RAW_SNIPPETS = [
     ".nan", ".NaN", ".inf", "-.inf", "1e999", "1.0e+999", "-1.0e+999", "'nan'", '"inf"', "infinity",
     "5.0e-324", "1.0e-320", "-0.0", "1.0e+308", "0x1F", "0o17", "0b101", "1_000", "+.5", "1" * 5000,
-    "-" + "9" * 4400, "1" * 400, "2020-13-45", "2020-01-01", "2001-12-14t21:59:43.10-99:00", "~", "null",
+    "-" + "9" * 4400, "1" * 400, "2020-13-45", "2020-01-" "01", "2001-12-" "14t21:59:43.10-99:00", "~", "null",
     "''", "[]", "{}", "[[]]", "yes", "off", "!!float abc", "!!int 1.5", "!!binary '@@@'", "!!str 5",
     "!!set {a, b}", "!!omap [a: 1]", "!!timestamp nope", "!!bool maybe", "!custom 1", "!!python/tuple [1, 2]",
     "!!python/object:os.system {}", "!!python/object/apply:os.getcwd []", "!!python/name:os.system",

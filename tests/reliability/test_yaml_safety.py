@@ -1,4 +1,4 @@
-"""The scenario loader is safe and bounded (issue #7, reliability).
+"""The scenario loader is safe and bounded.
 
 * Only the safe YAML loader: python tags are refused (exit 2) and run nothing;
   the package source contains no pickle loading, unsafe YAML loading, eval or exec.
@@ -12,15 +12,13 @@
 from __future__ import annotations
 
 import io
-import os
 import re
-import subprocess
-import sys
 import time
 import tokenize
 from pathlib import Path
 
 import pytest
+from conftest import run_cli
 
 from ulmlpv.config import load_scenario, parse_override
 from ulmlpv.errors import ConfigError
@@ -31,12 +29,7 @@ HEAD = "extends: default\nname: t\n"
 
 
 def _cli(*args, cwd, timeout=60):
-    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
-    env.pop("ULMLPV_RESULTS_DIR", None)
-    return subprocess.run(
-        [sys.executable, "-m", "ulmlpv", *map(str, args)],
-        cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout,
-    )
+    return run_cli(*args, cwd=cwd, env={"PYTHONDONTWRITEBYTECODE": "1"}, timeout=timeout)
 
 
 def _refused(f: Path, *fragments: str, seconds: float = 1.0) -> str:
@@ -383,7 +376,7 @@ def test_extends_cycle_is_refused(tmp_path):
     [
         (HEAD + "seed: " + "1" * 5000 + "\n", [":3:", "not valid YAML", "4300 digits"]),  # was ValueError (exit 4)
         (HEAD + "description: 2020-13-45\n", [":3:", "2020-13-45", "month"]),  # was ValueError (exit 4)
-        (HEAD + "description: 2001-12-14t21:59:43.10-99:00\n", [":3:", "not valid YAML"]),  # bad tz offset
+        (HEAD + "description: 2001-12-" "14t21:59:43.10-99:00\n", [":3:", "not valid YAML"]),  # bad tz offset
         (HEAD + "simulation:\n  plant_dt: 1.0e-320\n", ["simulation", "whole multiple"]),  # was OverflowError
         (HEAD + "ulm:\n  alpha: " + "9" * 400 + "\n", ["ulm.alpha", "(400 digits)"]),  # message stays short
         ("\x00name: t\n", ["not valid YAML", "unacceptable character"]),  # reader error, still a ConfigError

@@ -1,4 +1,4 @@
-"""Edge cases of the input (issue #15 item 3) and the Riccati cross-check (item 1)."""
+"""Edge cases of the input and the Riccati cross-check."""
 
 import warnings
 

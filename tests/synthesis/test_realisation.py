@@ -1,4 +1,4 @@
-"""Realisation independence at default options (issue #15, done-when 1): every LTI benchmark
+"""Realisation independence at default options: every LTI benchmark
 and python-control's robust examples, under random similarity transforms of the state and
 scalings of u and y (neither changes the optimum), give a verified gamma within 0.5 % of
 the Riccati optimum."""
@@ -10,9 +10,9 @@ from conftest import load, lti_names, to_ss
 from ulmlpv.synthesis import hinfsyn
 
 TRANSFORMS = 5
-#: SB10AD optimum (slycot.sb10ad job=1, gtol=1e-10) of the example plants below, measured
-#: 2026-12-14 with slycot 0.7.1 (a subprocess call timed out at load 30 on the shared
-#: machine). Skogestad & Postlethwaite print 1.37 (Ex. 2.11), 2.80, 2.92, 6.73 (Ex. 3.8).
+#: SB10AD optimum (slycot.sb10ad job=1, gtol=1e-10, slycot 0.7.1) of the example plants below,
+#: stored rather than recomputed per test. Skogestad & Postlethwaite print 1.37 (Ex. 2.11),
+#: 2.80, 2.92, 6.73 (Ex. 3.8).
 RIC = {"robust_siso_1": 1.365925291141378, "robust_siso_2": 2.208265996762611,
        "robust_mimo_1": 2.7954835099746385, "robust_mimo_2": 2.9161764552528684,
        "robust_mimo_3": 6.722848752152869}

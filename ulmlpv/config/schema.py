@@ -96,7 +96,7 @@ class FilterConfig(_Strict):
 
 
 class UlmConfig(_Strict):
-    """Error-based ultra-local model (paper §2, docs/design.md §3). Read by: synth, simulate."""
+    """Error-based ultra-local model (paper §2, docs/method.md §3). Read by: synth, simulate."""
 
     alpha: float = Field(
         5.0, gt=0.0, le=1.0e4, description="m/s^2 per full pedal (pedal normalised to [-1, 1], as the paper's Fig. 7)"
@@ -170,7 +170,7 @@ def _strip(c: list[float]) -> list[float]:
 
 
 class WeightsConfig(_Strict):
-    """Weights of Fig. 3 (docs/design.md §5). A weight with ``num: [0]`` switches its input off.
+    """Weights of Fig. 3 (docs/method.md §5). A weight with ``num: [0]`` switches its input off.
 
     W_ref   reference model: unit input -> v_ref (m/s); relative degree >= 3 so that
             a_ref and jerk exist inside the generalised plant.
@@ -196,7 +196,7 @@ class WeightsConfig(_Strict):
     W_na: TransferFunction = TransferFunction(num=[0.05], den=[1.0])
 
     def check_shapes(self) -> None:
-        """The shapes docs/design.md §5 requires beyond each weight being proper: W_ref of relative
+        """The shapes docs/method.md §5 requires beyond each weight being proper: W_ref of relative
         degree >= :data:`MIN_REF_RELATIVE_DEGREE` (so that a_ref and the jerk exist), and the
         weights of :data:`STATIC_WEIGHTS` static gains.
 
@@ -313,7 +313,7 @@ class GridSynthesisConfig(_Strict):
 
 
 class SynthesisConfig(_Strict):
-    """LMI synthesis options (docs/design.md §6). Read by: synth.
+    """LMI synthesis options (docs/method.md §6). Read by: synth.
 
     ``method`` and ``grid`` enter the cache key only when ``method`` is ``grid``
     (:func:`ulmlpv.config.loader.section`), so polytopic scenarios keep their keys.
@@ -327,7 +327,7 @@ class SynthesisConfig(_Strict):
     solver_preset: Literal["exact", "no_refinement", "early_stop"] = Field(
         "no_refinement", description="no_refinement (default): Clarabel's iterative refinement of the KKT "
         "solutions off in the two full-LMI solves, about 1.3-2x faster on the vehicle designs; exact: "
-        "refinement on, the controllers published before 2026-12-15 (gamma within 0.04 %); early_stop: "
+        "refinement on (gamma within 0.04 % of no_refinement's); early_stop: "
         "the full-LMI gamma solve stopped at a 1e-6 gap (ulmlpv.synthesis.chain)")
     method: Literal["polytopic", "grid"] = Field(
         "polytopic", description="polytopic: quadratic Lyapunov function on the box vertices; grid: "
@@ -410,7 +410,7 @@ class BootstrapConfig(_Strict):
 
 
 class CompareConfig(_Strict):
-    """Monte Carlo comparison (docs/design.md §7). Read by: compare."""
+    """Monte Carlo comparison (docs/method.md §7). Read by: compare."""
 
     runs: int = Field(20, ge=0, le=100000, description="seeded random profiles (0: only simulation.files)")
     baselines: list[Literal["lpv_only", "lpv_ff", "lpv_2dof", "ip", "lpv_only_untuned"]] = Field(
@@ -423,7 +423,7 @@ class CompareConfig(_Strict):
 
 
 class TuneBaselineConfig(_Strict):
-    """Tuning of each LPV baseline's own weights (issue #11). Read by: tune-baseline, compare.
+    """Tuning of each LPV baseline's own weights. Read by: tune-baseline, compare.
 
     Grid: W_z1 = (0.5 s + k)/(s + k/100) for k in ``z1_corner`` (1/s; the default weights have
     k = 0.5) times W_z2 = level for level in ``z2_level``; every point a cached synthesis. Each
@@ -456,7 +456,7 @@ class TuneBaselineConfig(_Strict):
 
 
 class TuneAlphaConfig(_Strict):
-    """alpha tuning (paper Algorithm 1, docs/design.md §8). Read by: tune-alpha."""
+    """alpha tuning (paper Algorithm 1, docs/method.md §8). Read by: tune-alpha."""
 
     method: Literal["algorithm1", "bounded", "grid"] = "algorithm1"
     alpha0: float = Field(5.0, gt=0.0, le=1.0e4)

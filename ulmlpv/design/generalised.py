@@ -3,14 +3,14 @@
 Exogenous inputs ``w = [w_r, w_n, w_d, w_u, w_a]``:
 
 * ``w_r``  drives the reference model W_ref; v_ref, a_ref = s v_ref, jerk = s^2 v_ref and
-  u_nomref (the nominal inverse of the reference, docs/design.md §3) are all generated from
-  its state, so they are consistent and never independent worst-case inputs (docs/design.md §5);
+  u_nomref (the nominal inverse of the reference, docs/method.md §3) are all generated from
+  its state, so they are consistent and never independent worst-case inputs (docs/method.md §5);
 * ``w_n``  speed-measurement noise through W_n (m/s);
 * ``w_d``  acceleration disturbance through W_d (m/s^2): grade, model error;
 * ``w_u``  error of the nominal inverse u_nomref through W_unomref (% pedal);
 * ``w_a``  error of the a_ref the ULM uses, through W_ydotref (m/s^2);
 * ``w_g``  road grade through W_grade (m/s^2 of g sin(grade)): it enters dv/dt but not a_m,
-  because an accelerometer measures specific force and does not see the grade (docs/design.md §3);
+  because an accelerometer measures specific force and does not see the grade (docs/method.md §3);
   W_d, by contrast, is a force-type disturbance (model error) that the accelerometer sees;
 * ``w_na`` accelerometer noise through W_na (m/s^2); it enters only where the LPV
   controller itself measures a_m (the 2-DOF baseline).
@@ -23,7 +23,7 @@ Performance outputs ``z = [W_z1 e, W_z2 u_c]`` with e = v_ref - v (the report sa
 W_z2 weights u_LPV). Measurement (the same for LPV+ULM and LPV-only) ``y = v_ref - v_m``,
 v_m = v + noise; the 2-DOF baseline (``measure_accel=True``) measures in addition the
 acceleration error ``a_ref - a_m`` with a_m = (F - k P_d v)/m + W_d w_d + W_na w_na, so it
-has the sensor the ULM uses (docs/design.md §7).
+has the sensor the ULM uses (docs/method.md §7).
 
 Scheduling ``rho = (b, P_d)`` [+ 1/alpha when alpha is scheduled]: b is the
 pedal-to-force gain in use (A_t while throttling, A_b while braking; the paper's
@@ -56,7 +56,7 @@ W_NAMES = ("w_r", "w_n", "w_d", "w_u", "w_a", "w_g", "w_na")
 
 @dataclass(frozen=True)
 class Weights:
-    """State-space blocks of the six weights (docs/design.md §5)."""
+    """State-space blocks of the six weights (docs/method.md §5)."""
 
     W_ref: SSBlock
     W_z1: SSBlock
@@ -238,7 +238,7 @@ def _measured_acceleration(st: _States, model: DesignModel, P_d: float, weights:
 def _force_input(st: _States, b: float, ap: float | None, ulm: UlmSetup | None, weights: Weights,
                  F_cmd, a_ref, a_m, a_m_w, Clp, Cder):
     """b u (N) as rows over the state and over w: b u_f alone (LPV-only), or with the ULM law
-    u = u_f + c_ff u_nomref + G[u] - G[u_nom] + (a_ref - a_m)/alpha_pct (docs/design.md §3)."""
+    u = u_f + c_ff u_nomref + G[u] - G[u_nom] + (a_ref - a_m)/alpha_pct (docs/method.md §3)."""
     fs = FORCE_SCALE
     bu = np.zeros(st.n)
     bu_w = np.zeros(len(W_NAMES))

@@ -1,4 +1,4 @@
-"""Effort-matched comparison: a baseline's MAE at the pedal activity LPV+ULM uses (issue #11).
+"""Effort-matched comparison: a baseline's MAE at the pedal activity LPV+ULM uses.
 
 A controller's weight sweep gives points (PA_i, MAE_i): pedal activity mean |du/dt| (%/s)
 and mean absolute tracking error (m/s). Its *frontier* is the set of points not dominated

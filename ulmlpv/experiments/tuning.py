@@ -1,6 +1,6 @@
 """``ulmlpv tune-alpha``: the paper's Algorithm 1, a bounded scalar minimiser, and a sweep (Fig. 2).
 
-Cost (paper eq. 16, docs/design.md §8), per run i and over its samples k::
+Cost (paper eq. 16, docs/method.md §8), per run i and over its samples k::
 
     J_i = mean_k( gamma_w |v_ref - v| + |u| / 100 )       (pedal normalised to 1, as the paper)
     J   = mean_i J_i

@@ -1,11 +1,10 @@
 """One BLAS thread while Clarabel iterates: the OpenBLAS pools of numpy and scipy are capped.
 
 Clarabel calls LAPACK/BLAS (scipy's OpenBLAS) on the small dense blocks of its PSD cones at
-every iteration. Between those calls OpenBLAS's worker threads busy-wait, and on the
-project's 2-core machine they took a core's worth of time from the factorisation (perf:
-23 % of the samples of an LPV+ULM full-LMI solve in ``blas_thread_server``; 21.7 s of user
-time for an 18.4 s solve, 17.7 s with one thread) and from the other design running beside
-it (``ulmlpv synth --jobs 2``). The blocks are too small for OpenBLAS to split, so one
+every iteration. Between those calls OpenBLAS's worker threads busy-wait, and on 2 cores
+they take a core's worth of time from the factorisation (perf: about a quarter of the samples
+of an LPV+ULM full-LMI solve in ``blas_thread_server``) and from the other design running
+beside it (``ulmlpv synth --jobs 2``). The blocks are too small for OpenBLAS to split, so one
 thread gives the same numbers to the last digit (checked on both vehicle designs: gamma and
 controller matrices bitwise equal); the sparse factorisation (faer) keeps its own threads.
 

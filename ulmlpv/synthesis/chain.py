@@ -81,21 +81,18 @@ EARLY_STOP_GAP = 1e-6
 EARLY_STOP_TOLERANCES: dict[str, dict[str, Any]] = {
     "gamma_region": {"tol_gap_rel": EARLY_STOP_GAP, "tol_gap_abs": EARLY_STOP_GAP}}
 #: ``stage_tolerances`` preset (the library's ``hinfsyn_polytopic`` default is off; the scenario
-#: default ``synthesis.solver_preset`` uses it since 2026-12-15) that switches off
-#: Clarabel's iterative refinement of the KKT solutions in the two full-LMI stages: the
-#: refinement's sparse products were 0.06-0.09 s of the 0.22-0.23 s of an LPV+ULM
-#: full-LMI iteration (measured with one BLAS thread), and the a-posteriori checks of the
-#: certificate and the closed loops stay the gate. On the vehicle designs (both verified):
-#: gamma +0.037 % / -0.027 %, 73 / 108 full-LMI iterations instead of 84 / 87, the pair of
-#: designs at once in 15.9 s instead of 30.3 s (load 0.7-4; 20.7 s / 32.2 s at load ~4;
-#: ``benchmarks/bench_synthesis.py --options --parallel``). Combined with
-#: :data:`EARLY_STOP_TOLERANCES` gamma moved by -1.5 % / +2.1 % (129 / 73 iterations):
-#: the two do not add up, use one.
+#: default ``synthesis.solver_preset`` uses it) that switches off Clarabel's iterative
+#: refinement of the KKT solutions in the two full-LMI stages: the refinement's sparse
+#: products are about a third of an LPV+ULM full-LMI iteration, and the a-posteriori checks
+#: of the certificate and the closed loops stay the gate. On the vehicle designs (both
+#: verified) gamma moves by +0.037 % / -0.027 % and the pair of designs synthesises about 2x
+#: faster (``benchmarks/bench_synthesis.py --options --parallel`` measures both). Combined
+#: with :data:`EARLY_STOP_TOLERANCES` gamma moved by -1.5 % / +2.1 %: the two do not add
+#: up, use one.
 NO_REFINEMENT_TOLERANCES: dict[str, dict[str, Any]] = {
     stage: {"iterative_refinement_enable": False} for stage in ("gamma_region", "controller")}
 #: The ``stage_tolerances`` presets by the name a scenario gives them (``synthesis.solver_preset``;
-#: the scenario default is "no_refinement" since 2026-12-15): "exact" reproduces the controllers
-#: published before that to the last digit.
+#: the scenario default is "no_refinement"): "exact" keeps Clarabel's iterative refinement on.
 STAGE_TOLERANCE_PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "exact": {}, "no_refinement": NO_REFINEMENT_TOLERANCES, "early_stop": EARLY_STOP_TOLERANCES}
 #: Solver statuses after which a solve is retried.

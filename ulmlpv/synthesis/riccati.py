@@ -8,7 +8,7 @@ pole region can only raise the optimum, so the bound stays valid with one.
 
 SB10AD is called with ``job=1`` (bisection, tolerance ``gtol``) through slycot, in a
 subprocess with a timeout: ``control.hinfsyn`` (``job=3``) ran past 30 s on a third of the
-random test plants and SB10AD can hang on singular plants (docs/design.md §6). The call is started
+random test plants and SB10AD can hang on singular plants (docs/method.md §6). The call is started
 before the LMI solves (:func:`start`) and collected after them (:func:`collect`), so on
 two cores it costs nothing but the subprocess itself.
 """

@@ -29,7 +29,7 @@ from ulmlpv.synthesis.verify import check_closed_loop
 __all__ = ["stalled", "riccati_fallback", "REPLACE_GAIN", "BISECTION_RTOL", "STEP"]
 
 #: The LMI result counts as stalled when the Riccati test passes at a level this fraction
-#: below ``gamma / gamma_backoff`` (the 0.5 % of issue #15's target).
+#: below ``gamma / gamma_backoff`` (0.5 %: a result that far above the optimum is worth replacing).
 REPLACE_GAIN = 0.005
 #: Relative width of the bracket at which the bisection stops (below any back-off).
 BISECTION_RTOL = 1e-6

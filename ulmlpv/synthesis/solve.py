@@ -36,8 +36,8 @@ DEFAULT_TOLERANCES = {
 #: Threads of Clarabel's sparse factorisation (its ``max_threads``; 0 would take one per core).
 #: The factorisation's sums run in an order that depends on the thread count (measured: 55
 #: against 51 iterations and gamma 4e-5 apart on the LPV+ULM design at 2 and 1 threads), so a
-#: count taken from the machine would make the controllers depend on it; 2 is what the
-#: published designs were computed with (the project's 2-core machine, where 0 meant 2).
+#: count taken from the machine would make the controllers depend on it; 2 is fixed so that
+#: every machine computes the same controllers (with :mod:`ulmlpv.blas_kernel`).
 SOLVER_THREADS = 2
 #: Problems with at most this many variables are solved on one thread: below it the
 #: factorisation is not split (measured: the vehicle designs' projected LMIs, 111 variables, give

@@ -4,7 +4,7 @@ Eq. 20 as printed has inconsistent block sizes; it is not transcribed here.
 Instead the ULM law is written once as ``u = G_x X + G_w w + u_LPV``
 (:func:`ulmlpv.ulm.law.ulm_law_rows`) and substituted into
 
-* the design model (docs/design.md §2, item 3) at frozen scheduling values (b, P_d)::
+* the design model (docs/method.md §2, item 3) at frozen scheduling values (b, P_d)::
 
       v' = (F - k_d P_d v) / m + d          a_m = v'  (d: acceleration disturbance)
       F' = (b u - F) / T                    b: pedal-to-force gain, N per % pedal

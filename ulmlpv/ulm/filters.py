@@ -1,7 +1,7 @@
 """Filters of the error-based ultra-local model.
 
 G_u  the one causal filter applied both to the past applied pedal and to
-     u_nomref (docs/design.md §3). ``kind="delay"``: a one-sample delay; ``kind="lag"``:
+     u_nomref (docs/method.md §3). ``kind="delay"``: a one-sample delay; ``kind="lag"``:
      a first-order lag of time constant tau, discretised exactly (ZOH) and
      *always* including the one-sample delay of paper Fig. 4. Discrete recursion
      at the controller sample time h::

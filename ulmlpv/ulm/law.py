@@ -1,4 +1,4 @@
-"""The error-based ultra-local model law (paper eqs. 7-9; docs/design.md §3), as one equation.
+"""The error-based ultra-local model law (paper eqs. 7-9; docs/method.md §3), as one equation.
 
 Conventions (kept everywhere in ulmlpv):
 
@@ -10,7 +10,7 @@ Conventions (kept everywhere in ulmlpv):
   Fig. 7), so inside the law ``alpha_pct = alpha / 100`` (m/s^2 per %);
 * ``a_m`` is the measured longitudinal acceleration: an accelerometer's specific force
   dv/dt + g sin(grade) = (F_propulsion - F_resistance)/m. It does *not* see the grade as a
-  disturbance (docs/design.md §3, corrected): Delta_hat cannot absorb it, the LPV integral must.
+  disturbance (docs/method.md §3, corrected): Delta_hat cannot absorb it, the LPV integral must.
 
 The law at controller sample k (``G`` the one causal filter G_u of
 :mod:`ulmlpv.ulm.filters`, applied to the past *applied* pedal and to u_nomref)::
