@@ -72,3 +72,57 @@ def test_tune_alpha_filter_grid_reaches_the_scenario_and_is_checked(cli, paper_y
     res = cli("tune-alpha", paper_yaml, "--filter-grid", "0.1", "--method", "bounded", "--set", "ulm.filter.kind=delay",
               "--results-dir", tmp_path, "--quiet")
     assert res.returncode == 2 and "has none" in res.stderr and "Traceback" not in res.stderr
+
+
+def _record(results, command, status, stages=()):
+    from ulmlpv.experiments.runs import RunRecord, StageOutcome
+
+    rec = RunRecord(results, command, [command, "scenarios/paper.yaml"])
+    for name, hit in stages:
+        rec.add_stage(StageOutcome(name, name[0] * 64, results / "cache" / name, hit, 1.5, {}))
+    rec.save()
+    if status != "running":
+        rec.finish(status, None if status == "ok" else "stopped", exit_code=0 if status == "ok" else 130)
+    return rec
+
+
+def test_runs_list_and_show(cli, tmp_path):
+    ok = _record(tmp_path, "compare", "ok", [("identify", True), ("synth", False)])
+    killed = _record(tmp_path, "synth", "running")
+    (tmp_path / "runs" / "not-a-run").mkdir()  # no run.json: skipped
+    res = cli("runs", "list", "--results-dir", tmp_path, "--format", "json")
+    assert res.returncode == 0, res.stderr
+    runs = json.loads(res.stdout)["runs"]
+    assert [r["id"] for r in runs] == [ok.id, killed.id]
+    assert runs[0]["status"] == "ok" and runs[0]["stages"] == 2 and runs[0]["cache_hits"] == 1
+    assert runs[1]["status"] == "running" and runs[1]["seconds"] is None
+    table = cli("runs", "list", "--results-dir", tmp_path, "--last", "1")
+    assert killed.id in table.stdout and ok.id not in table.stdout
+
+    shown = cli("runs", "show", ok.id[:-3], "--results-dir", tmp_path)
+    assert shown.returncode == 0, shown.stderr
+    assert "ulmlpv compare scenarios/paper.yaml" in shown.stdout and "status    ok, exit 0" in shown.stdout
+    assert "identify" in shown.stdout and "hit" in shown.stdout and "computed" in shown.stdout
+    latest = json.loads(cli("runs", "show", "latest", "--results-dir", tmp_path, "--format", "json").stdout)
+    assert latest["run"]["id"] == killed.id and latest["run"]["status"] == "running"
+
+
+def test_runs_show_unknown_or_ambiguous_id_is_exit_2(cli, tmp_path):
+    a, b = _record(tmp_path, "synth", "ok"), _record(tmp_path, "synth", "ok")
+    common = a.id[: next(i for i, (x, y) in enumerate(zip(a.id, b.id)) if x != y)]
+    for run_id, says in (("nope", "no run 'nope'"), (common, "matches 2 runs")):
+        res = cli("runs", "show", run_id, "--results-dir", tmp_path, "--format", "json")
+        assert res.returncode == 2 and "Traceback" not in res.stderr
+        assert says in json.loads(res.stdout)["error"]
+    empty = cli("runs", "list", "--results-dir", tmp_path / "none", "--format", "json")
+    assert empty.returncode == 0 and json.loads(empty.stdout)["runs"] == []
+
+
+def test_help_lists_every_command_with_examples(cli):
+    top = cli("--help").stdout
+    for name in ("identify", "synth", "simulate", "tune-alpha", "tune-baseline", "compare", "config", "cache", "runs"):
+        assert name in top, name
+    for name in ("identify", "synth", "simulate", "tune-alpha", "tune-baseline", "compare"):
+        text = cli(name, "--help").stdout
+        assert "Example" in text and "SCENARIO" in text, name
+    assert "KEY=VALUE" in cli("compare", "--help").stdout

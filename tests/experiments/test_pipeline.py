@@ -16,12 +16,12 @@ FAST = ROOT / "tests" / "data" / "fast.yaml"
 UDDS = ROOT / "ulmlpv" / "data" / "drive-cycles" / "udds.csv"
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def results(tmp_path_factory):
     return tmp_path_factory.mktemp("results")
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def synth_out(results):
     res = run_cli("synth", FAST, "--results-dir", results, "--format", "json", "-j", "2", timeout=900)
     assert res.returncode == 0, res.stderr[-2000:]
@@ -133,6 +133,43 @@ def test_compare_machine_interface_and_gate(synth_out, results):
     ok = run_cli("compare", FAST, "--results-dir", results, "--fail-below", "1", "--format", "md")
     assert ok.returncode == 0 and "| lpv_only |" in ok.stdout
     assert "n/a (3 runs)" in ok.stdout  # fast.yaml's 3 runs: no interval (the 5-run rule)
+
+
+def test_synth_progress_counts_its_designs(synth_out, results):
+    res = run_cli("synth", FAST, "--results-dir", results)
+    assert res.returncode == 0, res.stderr[-2000:]
+    lines = [ln for ln in res.stderr.splitlines() if ln.startswith("[design ")]
+    assert [ln.split("]")[0] for ln in lines] == ["[design 1 of 2", "[design 2 of 2"]
+    assert all("from the cache" in ln and "elapsed" in ln for ln in lines)
+    quiet = run_cli("synth", FAST, "--results-dir", results, "--quiet")
+    assert quiet.returncode == 0 and "[design" not in quiet.stderr
+
+
+def test_compare_out_folder_latest_link_and_report_path(synth_out, results, tmp_path):
+    out = tmp_path / "report"
+    res = run_cli("compare", FAST, "--results-dir", results, "-j", "2", "--runs", "5", "--out", out)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert Path(res.stdout.strip().splitlines()[-1]) == out / "report.md"
+    latest = results / "latest" / "compare"
+    assert latest.is_symlink()
+    entry = latest.resolve()
+    assert entry.parent == (results / "cache").resolve()
+    assert (out / "report.md").read_text() == (entry / "report.md").read_text()
+    assert (out / "compare.json").is_file() and (out / "runs.csv").is_file()
+    assert [f.name for f in entry.glob("*.png")] and all((out / f.name).is_file() for f in entry.glob("*.png"))
+    assert not (out / "meta.json").exists()
+    # a file where the folder should be: refused before any work, nothing written
+    blocker = tmp_path / "a-file"
+    blocker.write_text("keep")
+    bad = run_cli("compare", FAST, "--results-dir", tmp_path / "fresh", "--out", blocker)
+    assert bad.returncode == 2 and "--out" in bad.stderr and "Traceback" not in bad.stderr
+    assert blocker.read_text() == "keep" and not (tmp_path / "fresh" / "cache").exists()
+    # the run is listed and shown with the stages it ran
+    listed = json.loads(run_cli("runs", "list", "--results-dir", results, "--format", "json").stdout)["runs"]
+    mine = [r for r in listed if r["command"] == "compare" and r["status"] == "ok"][-1]
+    shown = run_cli("runs", "show", mine["id"][:-2], "--results-dir", results)
+    assert shown.returncode == 0, shown.stderr
+    assert f"run       {mine['id']}" in shown.stdout and "compare" in shown.stdout and "hit" in shown.stdout
 
 
 def test_backends_give_identical_metrics(synth_out, results):

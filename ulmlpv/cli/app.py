@@ -44,9 +44,18 @@ class Backend(StrEnum):
     dask = "dask"
 
 
+class TuneMethod(StrEnum):
+    algorithm1 = "algorithm1"
+    bounded = "bounded"
+    grid = "grid"
+
+
 app = typer.Typer(
     name="ulmlpv",
-    help="LPV H-infinity control with an error-based ultra-local model: synth, simulate, tune-alpha, compare.",
+    help="LPV H-infinity control with an error-based ultra-local model. The stage commands (identify, synth, "
+         "simulate, tune-alpha, tune-baseline, compare) read a YAML scenario, run the stages they need, cache every "
+         "artefact under results/cache/<key>/ and link the latest under results/latest/<command>. Start with: "
+         "ulmlpv compare scenarios/paper.yaml",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -55,37 +64,46 @@ app = typer.Typer(
 config_app = typer.Typer(help="Inspect the resolved scenario.", no_args_is_help=True)
 cache_app = typer.Typer(help="List, verify or clear the artefact cache.", no_args_is_help=True)
 app.add_typer(config_app, name="config")
+runs_app = typer.Typer(help="List the run records (results/runs/<id>/run.json) or show one.", no_args_is_help=True)
 app.add_typer(cache_app, name="cache")
+app.add_typer(runs_app, name="runs")
 
 # ----------------------------------------------------------------------------- options
-ScenarioArg = Annotated[Path, typer.Argument(help="scenario YAML file, e.g. scenarios/paper.yaml")]
+ScenarioArg = Annotated[Path, typer.Argument(metavar="SCENARIO", help="scenario YAML file, e.g. scenarios/paper.yaml")]
 SetOpt = Annotated[
     list[str] | None,
-    typer.Option("--set", help="override dotted.key=value (value parsed as YAML); repeatable"),
+    typer.Option("--set", metavar="KEY=VALUE", help="override a scenario value, e.g. ulm.alpha=8 (parsed as YAML); "
+                                                 "repeatable"),
 ]
-SeedOpt = Annotated[int | None, typer.Option("--seed", help="root seed (overrides the scenario's)")]
-JobsOpt = Annotated[int, typer.Option("--jobs", "-j", min=1, max=256, help="parallel workers")]
+SeedOpt = Annotated[int | None, typer.Option("--seed", metavar="N", help="root seed (overrides the scenario's)")]
+JobsOpt = Annotated[int, typer.Option("--jobs", "-j", metavar="N", min=1, max=256, help="parallel workers")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="recompute, ignore cached artefacts")]
 NoCacheOpt = Annotated[bool, typer.Option("--no-cache", help="neither read nor write the cache")]
 ResultsOpt = Annotated[
     Path | None,
-    typer.Option("--results-dir", help="results folder (default results/, or $ULMLPV_RESULTS_DIR)"),
+    typer.Option("--results-dir", metavar="DIR", help="results folder (default results/, or $ULMLPV_RESULTS_DIR)"),
 ]
 FormatOpt = Annotated[Format, typer.Option("--format", help="output on stdout")]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="no progress on stderr")]
 ProfileOpt = Annotated[
     list[Path] | None,
-    typer.Option("--profile", help="t_s,v_kmh CSV to run on instead of the scenario's profiles; repeatable"),
+    typer.Option("--profile", metavar="FILE",
+                 help="t_s,v_kmh CSV to run on instead of the scenario's profiles; repeatable"),
 ]
 BackendOpt = Annotated[Backend, typer.Option("--backend", help="parallel engine")]
 SchedulerOpt = Annotated[
-    str | None, typer.Option("--scheduler", help="Dask scheduler address tcp://host:port (default: local cluster)")
+    str | None, typer.Option("--scheduler", metavar="ADDR",
+                             help="Dask scheduler address tcp://host:port (default: local cluster)")
+]
+OutOpt = Annotated[
+    Path | None,
+    typer.Option("--out", metavar="DIR", help="also copy the report, figures and tables into DIR (created if missing)"),
 ]
 
 
 class _Common:
     def __init__(self, set_, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend="process", scheduler=None,
-                 labels=None):
+                 labels=None, out=None):
         self.overrides = list(set_ or [])
         #: how the options that become overrides were typed (error messages name them so)
         self.labels = dict(labels or {})
@@ -101,6 +119,7 @@ class _Common:
         self.quiet = quiet
         self.backend = getattr(backend, "value", backend)
         self.scheduler = scheduler
+        self.out = out
 
 
 # ----------------------------------------------------------------------------- runner
@@ -190,6 +209,10 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
     old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         loaded = _load_checked(command, scenario, common, results_dir)
+        if common.out is not None:
+            from ulmlpv.experiments.outputs import check_out_dir
+
+            common.out = check_out_dir(common.out)
     except UlmlpvError as exc:
         for sig, h in old.items():
             signal.signal(sig, h)
@@ -202,8 +225,9 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
         _fill_record(record, scenario, loaded)
         ctx = _context(common, loaded, results_dir, record)
         result = body(ctx, loaded) or {}
+        report = _publish(command, ctx, results_dir, common.out)
         record.finish("ok", exit_code=result.get("exit_code", EXIT_OK))
-        _print_result(command, common.fmt, ctx, record, result)
+        _print_result(command, common.fmt, ctx, record, result, report)
         code = result.get("exit_code", EXIT_OK)
     except KeyboardInterrupt:  # raised by a library that installs its own SIGINT handling
         code = EXIT_INTERRUPTED
@@ -224,6 +248,19 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
             signal.signal(sig, h)
     if code != EXIT_OK:
         raise typer.Exit(code)
+
+
+def _publish(command: str, ctx, results_dir: Path, out: Path | None) -> Path | None:
+    """``results/latest/<command>``, the ``--out`` copies; returns the report path (stdout's last line)."""
+    from ulmlpv.experiments.outputs import copy_outputs, link_latest, report_path
+
+    report = report_path(command, ctx.outcomes)
+    link_latest(command, ctx.outcomes, results_dir)
+    if out is not None:
+        copy_outputs(command, ctx.outcomes, out)
+        if report is not None and (out / report.name).is_file():
+            report = out / report.name
+    return report
 
 
 def _load_checked(command: str, scenario: Path, common: _Common, results_dir: Path):
@@ -297,8 +334,9 @@ def _rendered(data: dict, text: str, markdown: str, table: dict | None = None) -
     return out
 
 
-def _print_result(command: str, fmt: Format, ctx, record, result: dict) -> None:
-    """Print a command's result on stdout in the requested format."""
+def _print_result(command: str, fmt: Format, ctx, record, result: dict, report: Path | None = None) -> None:
+    """Print a command's result on stdout in the requested format; in table and md formats the
+    report path is the last line."""
     from ulmlpv.io import to_jsonable
     from ulmlpv.report.rich import print_rich
     from ulmlpv.report.stages import stages_markdown, stages_text
@@ -309,6 +347,7 @@ def _print_result(command: str, fmt: Format, ctx, record, result: dict) -> None:
             "status": "ok" if result.get("exit_code", 0) == 0 else "gate_failed",
             "command": command,
             "run_record": str(record.path),
+            "report": str(report) if report is not None else None,
             "stages": stages,
         }
         out.update({k: v for k, v in result.items() if k not in ("text", "markdown", "exit_code", "table")})
@@ -316,15 +355,21 @@ def _print_result(command: str, fmt: Format, ctx, record, result: dict) -> None:
         return
     if fmt is Format.md:
         print(result.get("markdown") or stages_markdown(stages))
-        return
-    if result.get("table") and sys.stdout.isatty():
+    elif result.get("table") and sys.stdout.isatty():
         print_rich(result["table"])
-        return
-    print(result.get("text") or stages_text(stages))
+    else:
+        print(result.get("text") or stages_text(stages))
+    if report is not None:
+        print(report)
 
 
 # ----------------------------------------------------------------------------- commands
-@app.command(help="Synthesise and verify the LPV+ULM and LPV-only controllers of a scenario.")
+@app.command(help="Synthesise and verify the LPV+ULM and LPV-only controllers of a scenario: identifies the nominal "
+                  "model first, then one polytopic H-infinity design each, verified at every vertex and inside the "
+                  "box. Writes controller.npz/.mat, verification.json, summary.json and design.png per design into "
+                  "results/cache/<key>/ (results/latest/synth links the LPV+ULM one). Cold on scenarios/paper.yaml: "
+                  "about 30 s on 2 cores.",
+             epilog="\b\nExample:\n  ulmlpv synth scenarios/paper.yaml -j 2 --out designs/")
 def synth(
     scenario: ScenarioArg,
     set_: SetOpt = None,
@@ -333,6 +378,7 @@ def synth(
     force: ForceOpt = False,
     no_cache: NoCacheOpt = False,
     results_dir: ResultsOpt = None,
+    out: OutOpt = None,
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
@@ -354,6 +400,8 @@ def synth(
         ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
     results_dir : Path, optional
         ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    out : Path, optional
+        ``--out``: also copy the report, figures and tables into this folder.
     fmt : Format
         ``--format``: table, json or md on stdout.
     quiet : bool
@@ -366,12 +414,14 @@ def synth(
         syn = synth_stage(ctx, loaded)
         return _rendered(syn.to_dict(), synth_text(syn.summary, syn.paths), synth_markdown(syn.summary))
 
-    c = _Common(set_, seed, jobs, force, no_cache, results_dir, fmt, quiet)
+    c = _Common(set_, seed, jobs, force, no_cache, results_dir, fmt, quiet, out=out)
     _run_stage_command("synth", scenario, c, body)
 
 
-@app.command(help="Identify the nominal model on the scenario's plant (bench tests, cached); "
-                  "write it for inspection.")
+@app.command(help="Identify the nominal model on the scenario's plant: throttle and brake step tests, then the "
+                  "settled force map on a chassis-dyno bench (cached; writes nominal.json into results/cache/<key>/, "
+                  "and to -o FILE). About 10 s for the built-in vehicle.",
+             epilog="\b\nExample:\n  ulmlpv identify scenarios/paper.yaml -o nominal.json")
 def identify(
     scenario: ScenarioArg,
     output: Annotated[Path | None, typer.Option("--output", "-o", help="also write the nominal JSON here")] = None,
@@ -418,7 +468,10 @@ def identify(
     _run_stage_command("identify", scenario, c, body)
 
 
-@app.command(help="Run the scenario's controllers on its reference profiles (or on --profile files).")
+@app.command(help="Run the scenario's controllers on its reference profiles (or on --profile files), after the "
+                  "syntheses they need. Writes runs.json, timeseries.parquet (every logged signal) and figures into "
+                  "results/cache/<key>/ (results/latest/simulate).",
+             epilog="\b\nExample:\n  ulmlpv simulate scenarios/paper.yaml --profile ulmlpv/data/drive-cycles/udds.csv")
 def simulate(
     scenario: ScenarioArg,
     profile: ProfileOpt = None,
@@ -428,6 +481,7 @@ def simulate(
     force: ForceOpt = False,
     no_cache: NoCacheOpt = False,
     results_dir: ResultsOpt = None,
+    out: OutOpt = None,
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
@@ -451,6 +505,8 @@ def simulate(
         ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
     results_dir : Path, optional
         ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    out : Path, optional
+        ``--out``: also copy the report, figures and tables into this folder.
     fmt : Format
         ``--format``: table, json or md on stdout.
     quiet : bool
@@ -465,20 +521,25 @@ def simulate(
 
     overrides = _with_profiles(set_, profile)
     c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet,
-                labels=_profile_labels(overrides, profile))
+                labels=_profile_labels(overrides, profile), out=out)
     _run_stage_command("simulate", scenario, c, body)
 
 
-@app.command("tune-alpha", help="Tune alpha (paper Algorithm 1, a bounded minimiser, or a sweep drawing Fig. 2).")
+@app.command("tune-alpha", help="Tune alpha: paper Algorithm 1 (descent), a bounded minimiser, or a sweep that draws "
+                                "Fig. 2 (--grid; --filter-grid adds the ULM filter's T_i). One cached synthesis per "
+                                "alpha. Writes tune.json (a sweep also its J(alpha) figure) into results/cache/<key>/ "
+                                "(results/latest/tune-alpha).",
+             epilog="\b\nExample:\n  ulmlpv tune-alpha scenarios/paper.yaml --grid -j 2")
 def tune_alpha(
     scenario: ScenarioArg,
     method: Annotated[
-        str | None, typer.Option("--method", help="algorithm1 | bounded | grid (default: the scenario's)")
+        TuneMethod | None, typer.Option("--method", help="the tuning method (default: the scenario's)")
     ] = None,
     grid: Annotated[bool, typer.Option("--grid", help="plain sweep over tune_alpha.grid (paper Fig. 2)")] = False,
     filter_grid: Annotated[
-        str | None, typer.Option("--filter-grid", help="comma-separated T_i values (s) of the ULM filter: the sweep "
-                                                       "over alpha x T_i (implies --grid)")
+        str | None, typer.Option("--filter-grid", metavar="T1,T2,...",
+                                 help="comma-separated T_i values (s) of the ULM filter: the sweep over alpha x T_i "
+                                      "(implies --grid)")
     ] = None,
     set_: SetOpt = None,
     seed: SeedOpt = None,
@@ -488,6 +549,7 @@ def tune_alpha(
     force: ForceOpt = False,
     no_cache: NoCacheOpt = False,
     results_dir: ResultsOpt = None,
+    out: OutOpt = None,
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
@@ -497,7 +559,7 @@ def tune_alpha(
     ----------
     scenario : Path
         The scenario YAML file.
-    method : str, optional
+    method : TuneMethod, optional
         ``--method``: algorithm1, bounded or grid instead of ``tune_alpha.method``.
     grid : bool
         ``--grid``: the plain sweep over ``tune_alpha.grid`` (wins over ``--method``).
@@ -520,6 +582,8 @@ def tune_alpha(
         ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
     results_dir : Path, optional
         ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    out : Path, optional
+        ``--out``: also copy the report, figures and tables into this folder.
     fmt : Format
         ``--format``: table, json or md on stdout.
     quiet : bool
@@ -538,19 +602,27 @@ def tune_alpha(
     if grid or filter_grid:
         overrides.append("tune_alpha.method=grid")
     elif method:
-        overrides.append(f"tune_alpha.method={method}")
-    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler)
+        overrides.append(f"tune_alpha.method={getattr(method, 'value', method)}")
+    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler, out=out)
     _run_stage_command("tune-alpha", scenario, c, body)
 
 
-@app.command(help="Compare LPV+ULM with its LPV baselines (tuned if compare.tuned_baselines) and iP on the same "
-                  "profiles; --runs N random profiles, and each drive cycle N times over noise seeds.")
+@app.command(help="Compare LPV+ULM with its baselines on the same profiles and noise: first tunes each LPV "
+                  "baseline's weights (compare.tuned_baselines) and synthesises every controller it needs (11 on "
+                  "scenarios/paper.yaml), then runs them all; --runs N random profiles, and each drive cycle N times "
+                  "over noise seeds. Writes report.md, compare.json, runs.csv/.parquet and figures into "
+                  "results/cache/<key>/ (results/latest/compare); the report path is the last line on stdout. Cold "
+                  "on scenarios/paper.yaml: about 2.5 min on 2 cores, under a second from the cache.",
+             epilog="\b\nExamples:\n  ulmlpv compare scenarios/paper.yaml --out report/\n"
+                    "  ulmlpv compare scenarios/paper.yaml --seed 1 --robustness -j 2")
 def compare(
     scenario: ScenarioArg,
-    runs: Annotated[int | None, typer.Option("--runs", min=1, help="number of seeded random profiles")] = None,
+    runs: Annotated[int | None, typer.Option("--runs", metavar="N", min=1,
+                                             help="number of seeded random profiles")] = None,
     profile: ProfileOpt = None,
     fail_below: Annotated[
-        float | None, typer.Option("--fail-below", help="exit 1 if the MAE reduction vs LPV-only is below PCT")
+        float | None, typer.Option("--fail-below", metavar="PCT",
+                                   help="exit 1 if the MAE reduction vs LPV-only is below PCT")
     ] = None,
     robustness: Annotated[
         bool, typer.Option("--robustness", help="also run the robustness cases (truth plant changed, models fixed)")
@@ -563,6 +635,7 @@ def compare(
     force: ForceOpt = False,
     no_cache: NoCacheOpt = False,
     results_dir: ResultsOpt = None,
+    out: OutOpt = None,
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
@@ -596,6 +669,8 @@ def compare(
         ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
     results_dir : Path, optional
         ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    out : Path, optional
+        ``--out``: also copy the report, figures and tables into this folder.
     fmt : Format
         ``--format``: table, json or md on stdout.
     quiet : bool
@@ -621,7 +696,7 @@ def compare(
     if runs is not None:
         overrides.append(f"compare.runs={runs}")
         labels[f"compare.runs={runs}"] = f"--runs {runs}"
-    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler, labels)
+    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler, labels, out=out)
     _run_stage_command("compare", scenario, c, body)
 
 
@@ -636,7 +711,10 @@ def _profile_labels(overrides: list[str], profile: list[Path] | None) -> dict[st
 
 @app.command("tune-baseline", help="Tune each LPV baseline's weights (W_z1 corner, W_z2 level) for its own MAE under "
                                    "a pedal-activity cap, on the tuning profiles (tune_baseline section); every grid "
-                                   "point a cached synthesis.")
+                                   "point a cached synthesis (8 on scenarios/paper.yaml). Writes tune_baseline.json "
+                                   "and pareto.png (MAE against pedal activity) into results/cache/<key>/ "
+                                   "(results/latest/tune-baseline).",
+             epilog="\b\nExample:\n  ulmlpv tune-baseline scenarios/paper.yaml -j 2")
 def tune_baseline(
     scenario: ScenarioArg,
     set_: SetOpt = None,
@@ -647,6 +725,7 @@ def tune_baseline(
     force: ForceOpt = False,
     no_cache: NoCacheOpt = False,
     results_dir: ResultsOpt = None,
+    out: OutOpt = None,
     fmt: FormatOpt = Format.table,
     quiet: QuietOpt = False,
 ):
@@ -672,6 +751,8 @@ def tune_baseline(
         ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
     results_dir : Path, optional
         ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    out : Path, optional
+        ``--out``: also copy the report, figures and tables into this folder.
     fmt : Format
         ``--format``: table, json or md on stdout.
     quiet : bool
@@ -684,7 +765,7 @@ def tune_baseline(
         r = run_tune_baseline(ctx, loaded)
         return _rendered(r.to_dict(), tune_baseline_text(r.summary), tune_baseline_markdown(r.summary))
 
-    c = _Common(list(set_ or []), seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler)
+    c = _Common(list(set_ or []), seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler, out=out)
     _run_stage_command("tune-baseline", scenario, c, body)
 
 
@@ -736,19 +817,25 @@ def config_show(
         print(yaml.safe_dump(data, sort_keys=False), end="")
 
 
-# ----------------------------------------------------------------------------- cache
+# ----------------------------------------------------------------------------- cache and runs
+def _results_root(results_dir: Path | None, fmt: Format, sub: str) -> Path:
+    """The results folder; it, or its ``sub`` folder, not being a folder is an error (exit 2)."""
+    from ulmlpv.experiments.runs import default_results_dir
+
+    root = results_dir or default_results_dir()
+    for p in (root, root / sub):
+        if p.exists() and not p.is_dir():
+            _emit_error(fmt, EXIT_USAGE, f"results folder {root}: {p} is not a folder")
+            raise typer.Exit(EXIT_USAGE)
+    return root
+
+
 def _cache(results_dir: Path | None, fmt: Format = Format.table):
     """The cache of a results folder; a results path that is not a folder is an error (exit 2)."""
     from ulmlpv.experiments.artefacts import STAGE_FILES
     from ulmlpv.experiments.cache import Cache
-    from ulmlpv.experiments.runs import default_results_dir
 
-    root = results_dir or default_results_dir()
-    for p in (root, root / "cache"):
-        if p.exists() and not p.is_dir():
-            _emit_error(fmt, EXIT_USAGE, f"results folder {root}: {p} is not a folder")
-            raise typer.Exit(EXIT_USAGE)
-    return Cache(root / "cache", required=STAGE_FILES)
+    return Cache(_results_root(results_dir, fmt, "cache") / "cache", required=STAGE_FILES)
 
 
 @cache_app.command("ls", help="List cache entries: stage, key, created, size.")
@@ -857,6 +944,92 @@ def cache_clear(
         print(json.dumps({"status": "ok", "removed": n, "kept_in_use": kept}))
     else:
         print(f"removed {n} entries" + (f"; kept {kept} in use by a running command" if kept else ""))
+
+
+@runs_app.command("list", help="List the runs of a results folder, oldest first: id, command, status, start, "
+                                "wall time, stages (cache hits). Example: ulmlpv runs list --last 5")
+def runs_list(
+    results_dir: ResultsOpt = None,
+    fmt: FormatOpt = Format.table,
+    last: Annotated[int | None, typer.Option("--last", metavar="N", min=1, help="only the N newest runs")] = None,
+):
+    """``ulmlpv runs list``.
+
+    Parameters
+    ----------
+    results_dir : Path, optional
+        ``--results-dir``: the results folder whose runs to list.
+    fmt : Format
+        ``--format``: a table, or JSON.
+    last : int, optional
+        ``--last``: only the newest ``last`` runs.
+    """
+    from ulmlpv.experiments.runs import list_runs
+    from ulmlpv.report.stages import columns
+
+    runs = list_runs(_results_root(results_dir, fmt, "runs"))
+    if last is not None:
+        runs = runs[-last:]
+    if fmt is Format.json:
+        rows = [{"id": r.id, "command": r.command, "status": r.status, "started": r.started, "seconds": r.seconds,
+                 "exit_code": r.exit_code, "stages": r.stages, "cache_hits": r.cache_hits, "record": str(r.path)}
+                for r in runs]
+        print(json.dumps({"status": "ok", "runs": rows}))
+        return
+    print(columns(["id", "command", "status", "started", "seconds", "stages", "hits"],
+                  [[r.id, r.command, r.status, r.started, "-" if r.seconds is None else round(float(r.seconds), 1),
+                    r.stages, r.cache_hits] for r in runs]))
+    print(f"{len(runs)} runs", file=sys.stderr)
+
+
+@runs_app.command("show", help="Show one run: its command line, status, versions and stages with their keys, "
+                                "cache hits and folders. RUN_ID is an id, a unique prefix of one, or 'latest'. "
+                                "Example: ulmlpv runs show latest")
+def runs_show(
+    run_id: Annotated[str, typer.Argument(metavar="RUN_ID", help="a run id, a unique prefix of one, or latest")],
+    results_dir: ResultsOpt = None,
+    fmt: FormatOpt = Format.table,
+):
+    """``ulmlpv runs show``.
+
+    Parameters
+    ----------
+    run_id : str
+        The run's id, a unique prefix of it, or ``latest``.
+    results_dir : Path, optional
+        ``--results-dir``: the results folder.
+    fmt : Format
+        ``--format``: a summary, or the record as JSON.
+    """
+    from ulmlpv.experiments.runs import load_run
+    from ulmlpv.report.stages import columns
+
+    try:
+        data = load_run(_results_root(results_dir, fmt, "runs"), run_id)
+    except ConfigError as exc:
+        _emit_error(fmt, EXIT_USAGE, str(exc))
+        raise typer.Exit(EXIT_USAGE) from None
+    if fmt is Format.json:
+        print(json.dumps({"status": "ok", "run": data}))
+        return
+    versions = data.get("versions") or {}
+    lines = [
+        f"run       {data.get('id')}",
+        f"command   ulmlpv {' '.join(str(a) for a in data.get('argv') or [data.get('command', '?')])}",
+        f"status    {data.get('status')}" + (f" ({data['reason']})" if data.get("reason") else "")
+        + (f", exit {data['exit_code']}" if data.get("exit_code") is not None else ""),
+        f"started   {data.get('started')}" + (f", finished {data['finished']}" if data.get("finished") else "")
+        + (f", {data['seconds']:.1f} s" if isinstance(data.get("seconds"), (int, float)) else ""),
+        f"commit    {data.get('git_commit') or 'unknown'}",
+        "versions  " + ", ".join(f"{k} {v}" for k, v in versions.items()),
+    ]
+    print("\n".join(lines))
+    stages = [s for s in data.get("stages") or [] if isinstance(s, dict)]
+    if stages:
+        print()
+        print(columns(["stage", "key", "cache", "seconds", "folder"],
+                      [[s.get("stage", "?"), str(s.get("key", ""))[:12], "hit" if s.get("cache_hit") else "computed",
+                        round(float(s.get("seconds") or 0.0), 2), s.get("path", "")] for s in stages]))
 
 
 def version_callback(value: bool):

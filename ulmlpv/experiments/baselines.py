@@ -1,6 +1,6 @@
-"""``ulmlpv tune-baseline``: each LPV baseline's own weights, by a stated procedure (issue #11).
+"""``ulmlpv tune-baseline``: each LPV baseline's own weights, by a stated procedure.
 
-"Same weights" is not a fair baseline: the ULM loop changes the H-infinity problem (docs/design.md §7).
+"Same weights" is not a fair baseline: the ULM loop changes the H-infinity problem (docs/method.md §7).
 Procedure, for every baseline b in ``tune_baseline.controllers``::
 
     grid   W_z1 = (0.5 s + k)/(s + k/100),  k in z1_corner  (1/s; the default weights: k = 0.5)
@@ -202,6 +202,20 @@ def _synth_task(task):
     return None
 
 
+def tuning_designs(sc: Scenario) -> int:
+    """How many designs :func:`tune_baseline_stage` goes through (cache hits included): every
+    grid point for each design structure, and LPV+ULM at each alpha.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The evaluation scenario (its ``tune_baseline`` section and ``ulm.alpha``).
+    """
+    t = sc.tune_baseline
+    alphas = dict.fromkeys([float(sc.ulm.alpha), *map(float, t.ulm_alphas)])
+    return len(grid_points(t)) * len(design_structures(list(t.controllers))) + len(alphas)
+
+
 def presynthesise(ctx: Context, jobs: list[tuple]) -> Context:
     """Compute the uncached designs of ``[(loaded, name), ...]`` on ``ctx.jobs`` workers.
 
@@ -255,6 +269,7 @@ def tune_baseline_stage(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
     t = sc.tune_baseline
     controllers = list(t.controllers)
     structures = design_structures(controllers)
+    ctx.progress.plan(tuning_designs(sc))
     ident = identify(ctx, loaded)
     nominal = ident.path / "nominal.json"
     _check_disjoint(sc)

@@ -1,9 +1,9 @@
-"""``ulmlpv compare``: LPV+ULM against its baselines on the same profiles and noise (docs/design.md §7).
+"""``ulmlpv compare``: LPV+ULM against its baselines on the same profiles and noise (docs/method.md §7).
 
 Baselines: LPV-only (the paper's 38 % is measured against it), LPV + nominal feedforward
 (the honest measure of what the ULM itself adds), the 2-DOF LPV design that measures the
 acceleration error as the ULM does, the Fliess-Join iPI, and LPV-only with LPV+ULM's own
-weights (``lpv_only_untuned``, the earlier baseline). With ``compare.tuned_baselines`` each
+weights (``lpv_only_untuned``). With ``compare.tuned_baselines`` each
 LPV baseline runs with the weights :mod:`ulmlpv.experiments.baselines` chose for it on its tuning runs.
 Every controller runs on the same seeded random profiles and drive cycles with the same noise
 realisation per run; each drive cycle is repeated ``compare.runs`` times over noise seeds.
@@ -20,8 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ulmlpv.config.loader import LoadedScenario
+from ulmlpv.config.schema import Scenario
 from ulmlpv.errors import EXIT_GATE, EXIT_OK, ConfigError
-from ulmlpv.experiments.baselines import tune_baseline_stage, tuned_loaded
+from ulmlpv.experiments.baselines import tune_baseline_stage, tuned_loaded, tuning_designs
 from ulmlpv.experiments.batch import Stopwatch, run_simulations
 from ulmlpv.experiments.build import DESIGN_OF, plant_description
 from ulmlpv.experiments.effort import matched_at_baseline, matched_reduction
@@ -68,6 +69,24 @@ class CompareDesigns:
     tuned: dict | None
 
 
+def planned_designs(sc: Scenario, names: list[str]) -> int:
+    """How many designs :func:`compare_designs` goes through (cache hits included): the
+    scenario's own, and with tuned baselines the tuning's and each tuned baseline's.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+    names : list of str
+        The compared controllers.
+    """
+    lpv = [n for n in names if n in DESIGN_OF]
+    plain = [n for n in lpv if not (sc.compare.tuned_baselines and n in TUNED)]
+    wanted = [n for n in lpv if n not in plain]
+    own = len(dict.fromkeys(DESIGN_OF[n] for n in plain))
+    return own + (tuning_designs(sc) + len(wanted) if wanted else 0)
+
+
 def compare_designs(ctx: Context, loaded: LoadedScenario, names: list[str]) -> CompareDesigns:
     """Synthesise (or reuse) every design the compared controllers run on.
 
@@ -84,6 +103,7 @@ def compare_designs(ctx: Context, loaded: LoadedScenario, names: list[str]) -> C
         The compared controllers.
     """
     sc = loaded.scenario
+    ctx.progress.plan(planned_designs(sc, names))
     tuned = None
     lpv = [n for n in names if n in DESIGN_OF]
     plain = [n for n in lpv if not (sc.compare.tuned_baselines and n in TUNED)]

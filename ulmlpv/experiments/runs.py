@@ -9,6 +9,7 @@ change, so a killed run leaves a readable record that says ``running``.
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import subprocess
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ulmlpv import __version__
+from ulmlpv.errors import ConfigError
 from ulmlpv.experiments.artefacts import STAGE_FILES
 from ulmlpv.experiments.cache import Cache, cache_key
 from ulmlpv.io import write_json
@@ -182,6 +184,206 @@ class RunRecord:
         write_json(self.path, self.data)
 
 
+@dataclass(frozen=True)
+class RunInfo:
+    """One run record as listed by ``ulmlpv runs list``.
+
+    Parameters
+    ----------
+    id : str
+        The run's id (``<UTC stamp>-<command>-<6 hex>``).
+    command : str
+        The command that ran (``compare``, ``synth``, ...).
+    status : str
+        ``running``, ``ok``, ``failed`` or ``interrupted``.
+    started : str
+        Start time, UTC ISO 8601.
+    seconds : float or None
+        Wall time (s); None while running or when the run was killed.
+    exit_code : int or None
+        The command's exit code; None while running.
+    stages : int
+        Stages recorded.
+    cache_hits : int
+        Of which served from the cache.
+    path : Path
+        The record's ``run.json``.
+    """
+
+    id: str
+    command: str
+    status: str
+    started: str
+    seconds: float | None
+    exit_code: int | None
+    stages: int
+    cache_hits: int
+    path: Path
+
+    @classmethod
+    def of(cls, data: dict, path: Path) -> RunInfo:
+        """The listing of a record's data (missing fields read as unknown).
+
+        Parameters
+        ----------
+        data : dict
+            The record (``run.json``).
+        path : Path
+            Where it was read from.
+        """
+        stages = data.get("stages") if isinstance(data.get("stages"), list) else []
+        return cls(
+            id=str(data.get("id", path.parent.name)),
+            command=str(data.get("command", "?")),
+            status=str(data.get("status", "?")),
+            started=str(data.get("started", "?")),
+            seconds=data.get("seconds"),
+            exit_code=data.get("exit_code"),
+            stages=len(stages),
+            cache_hits=sum(1 for s in stages if isinstance(s, dict) and s.get("cache_hit")),
+            path=path,
+        )
+
+
+def _read_record(path: Path) -> dict | None:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def list_runs(results_dir: Path) -> list[RunInfo]:
+    """The run records of a results folder, oldest first.
+
+    Records that cannot be read (a folder without ``run.json``, a file that is not
+    JSON) are skipped; a missing ``runs/`` folder lists nothing.
+
+    Parameters
+    ----------
+    results_dir : Path
+        The results folder.
+
+    Returns
+    -------
+    list of RunInfo
+        Sorted by start time, then id.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> list_runs(Path("no-such-results-folder"))
+    []
+    """
+    root = results_dir / "runs"
+    if not root.is_dir():
+        return []
+    out = []
+    for d in root.iterdir():
+        rec = d / "run.json"
+        data = _read_record(rec) if rec.is_file() else None
+        if data is not None:
+            out.append(RunInfo.of(data, rec))
+    return sorted(out, key=lambda r: (r.started, r.id))
+
+
+def load_run(results_dir: Path, run_id: str) -> dict:
+    """The full record of one run, by id or by a prefix unique among the runs (``latest``: the newest).
+
+    Parameters
+    ----------
+    results_dir : Path
+        The results folder.
+    run_id : str
+        The id, a unique prefix of it, or ``latest``.
+
+    Returns
+    -------
+    dict
+        The record (``run.json``) as written.
+
+    Raises
+    ------
+    ConfigError
+        When no run, or more than one, matches (exit 2).
+    """
+    runs = list_runs(results_dir)
+    if run_id == "latest":
+        matches = runs[-1:]
+    else:
+        exact = [r for r in runs if r.id == run_id]
+        matches = exact or [r for r in runs if r.id.startswith(run_id)]
+    if not matches:
+        known = f"; the newest is {runs[-1].id}" if runs else ""
+        raise ConfigError(f"no run {run_id!r} in {results_dir / 'runs'} ({len(runs)} runs{known})")
+    if len(matches) > 1:
+        raise ConfigError(f"run id {run_id!r} matches {len(matches)} runs ({', '.join(r.id for r in matches[:3])}, "
+                          "...); give more of the id")
+    data = _read_record(matches[0].path)
+    assert data is not None
+    return data
+
+
+def _clock(seconds: float) -> str:
+    """``m:ss`` (or ``h:mm:ss``) of a duration."""
+    m, sec = divmod(int(round(seconds)), 60)
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
+
+
+@dataclass
+class Progress:
+    """A command's overall progress over its designs: "design k of n", elapsed time and ETA.
+
+    The command (or its outermost stage) says how many designs it will go through
+    (:meth:`plan`, cache hits included); every synthesis stage that finishes is one
+    :meth:`step`. The estimate of the time left is the mean time of the designs computed so
+    far times the designs left (an upper estimate when some of them are cache hits).
+    """
+
+    total: int | None = None
+    done: int = 0
+    computed: int = 0
+    computed_seconds: float = 0.0
+    started: float = field(default_factory=time.perf_counter)
+
+    def plan(self, total: int) -> None:
+        """Set the number of designs, unless an outer stage already has.
+
+        Parameters
+        ----------
+        total : int
+            Designs the command will go through, cache hits included.
+        """
+        if self.total is None and total > 0:
+            self.total = int(total)
+
+    def step(self, what: str, hit: bool, seconds: float) -> str:
+        """Count one finished design; the progress line to show.
+
+        Parameters
+        ----------
+        what : str
+            The stage (``synth``, ``synth-lpv_only``, ...).
+        hit : bool
+            Served from the cache.
+        seconds : float
+            Its own seconds.
+        """
+        self.done += 1
+        if not hit:
+            self.computed += 1
+            self.computed_seconds += seconds
+        total = self.total if self.total is not None and self.total >= self.done else None
+        head = f"design {self.done} of {total}" if total else f"design {self.done}"
+        line = (f"[{head}] {what} {'from the cache' if hit else f'computed in {seconds:.1f} s'}; "
+                f"{_clock(time.perf_counter() - self.started)} elapsed")
+        if total and self.computed and total > self.done:
+            left = (total - self.done) * self.computed_seconds / self.computed
+            line += f", at most about {_clock(left)} left"
+        return line
+
+
 @dataclass
 class Context:
     """Everything a stage needs besides its config: where to write and how."""
@@ -196,6 +398,7 @@ class Context:
     scheduler: str | None = None
     record: RunRecord | None = None
     outcomes: list[StageOutcome] = field(default_factory=list)
+    progress: Progress = field(default_factory=Progress)
 
     @property
     def cache(self) -> Cache:
@@ -271,6 +474,8 @@ class Context:
             hit, summary = False, summary_box
         out = StageOutcome(stage, key, path, hit, time.perf_counter() - t0 + (0.0 if hit else prior_seconds), summary)
         self.log(f"{stage}: {'cache hit' if hit else 'computed'} {key[:12]} ({out.seconds:.2f} s) -> {path}")
+        if stage.startswith("synth"):
+            self.log(self.progress.step(stage, hit, out.seconds))
         self.outcomes.append(out)
         if self.record is not None:
             self.record.add_stage(out)

@@ -323,6 +323,7 @@ def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "l
         Per scenario, in order; a :class:`DesignFailure` where one of its designs failed
         numerically (the other scenarios are unaffected).
     """
+    ctx.progress.plan(len(loadeds) * len(names))
     # the synthesis keys need only the identify keys, so the missing designs are known before
     # identification runs, and their workers start (importing the design modules) meanwhile
     id_keys = [cache_key("identify", stage_config(ld, "identify")) for ld in loadeds]
