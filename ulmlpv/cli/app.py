@@ -144,6 +144,10 @@ def _interrupt_handler(state: dict, fmt: Format):
             pass
         for child in multiprocessing.active_children():
             child.terminate()
+        if state.get("live") is not None:
+            import shutil
+
+            shutil.rmtree(state["live"], ignore_errors=True)
         _emit_error(fmt, code, "interrupted; completed stages are cached, rerun to continue")
         sys.stdout.flush()
         sys.stderr.flush()
@@ -224,7 +228,11 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
         state["record"] = record
         _fill_record(record, scenario, loaded)
         ctx = _context(common, loaded, results_dir, record)
-        result = body(ctx, loaded) or {}
+        from ulmlpv.experiments.live import board
+
+        with board(enabled=not common.quiet and sys.stderr.isatty()) as live_folder:
+            state["live"] = live_folder  # removed by the interrupt handler, which exits at once
+            result = body(ctx, loaded) or {}
         report = _publish(command, ctx, results_dir, common.out)
         record.finish("ok", exit_code=result.get("exit_code", EXIT_OK))
         _print_result(command, common.fmt, ctx, record, result, report)

@@ -27,9 +27,19 @@ from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
-from rich.progress import Progress
+from rich.progress import (
+    BarColumn,
+    Progress,
+    ProgressColumn,
+    Task,
+    TaskProgressColumn,
+    TextColumn,
+    TimeElapsedColumn,
+)
+from rich.text import Text
 
 from ulmlpv.errors import UsageError
+from ulmlpv.experiments import live
 
 BACKENDS = ("process", "dask")
 #: How often a worker's watchdog checks that its parent is alive (s).
@@ -37,8 +47,9 @@ WATCHDOG_PERIOD = 0.5
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
-def _worker_init(parent_pid: int, preload: tuple[str, ...] = ()) -> None:
-    """Make a pool worker die with its parent, then import ``preload`` (initializer of every pool process).
+def _worker_init(parent_pid: int, preload: tuple[str, ...] = (), live_board: str | None = None) -> None:
+    """Make a pool worker die with its parent, post to the parent's live board, then import ``preload``
+    (initializer of every pool process).
 
     The kernel's parent-death signal covers a SIGKILLed parent at once, even while the
     worker is busy in compiled code; the watchdog thread is the portable fallback
@@ -59,6 +70,7 @@ def _worker_init(parent_pid: int, preload: tuple[str, ...] = ()) -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="ulmlpv-parent-watchdog", daemon=True).start()
+    live.attach(live_board)
     for module in preload:
         importlib.import_module(module)
 
@@ -87,7 +99,7 @@ def process_pool(jobs: int, preload: tuple[str, ...] = ()) -> Iterator[ProcessPo
         yield None
         return
     with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init,
-                             initargs=(os.getpid(), tuple(preload))) as ex:
+                             initargs=(os.getpid(), tuple(preload), _board())) as ex:
         for _ in range(jobs):  # a submit with no idle worker starts one
             ex.submit(_ready)
         yield ex
@@ -99,8 +111,25 @@ def run_seeds(root: int, n: int) -> list[int]:
     return [int(c.generate_state(2, np.uint64)[0] >> np.uint64(1)) for c in children]
 
 
+def _board() -> str | None:
+    """The command's live board as a worker's initializer argument."""
+    folder = live.current()
+    return None if folder is None else str(folder)
+
+
+class _LiveColumn(ProgressColumn):
+    """The newest post of the running designs (:mod:`ulmlpv.experiments.live`), read at each refresh."""
+
+    def __init__(self, folder):
+        super().__init__()
+        self.folder = folder
+
+    def render(self, task: Task) -> Text:
+        return Text(live.newest(self.folder) or "", style="dim", no_wrap=True, overflow="ellipsis")
+
+
 class _Progress:
-    """A progress line on stderr (rich when stderr is a terminal)."""
+    """A progress line on stderr (rich when stderr is a terminal, with the live board's newest post)."""
 
     def __init__(self, total: int, label: str, quiet: bool):
         self.total, self.label, self.quiet = total, label, quiet
@@ -109,7 +138,12 @@ class _Progress:
         self._last = 0.0
         self._rich = None
         if not quiet and sys.stderr.isatty():
-            self._rich = Progress(transient=True)
+            folder = live.current()
+            if folder is None:
+                self._rich = Progress(transient=True)
+            else:  # a short bar leaves the width to the designs' live post
+                self._rich = Progress(TextColumn("{task.description}"), BarColumn(bar_width=12),
+                                      TaskProgressColumn(), TimeElapsedColumn(), _LiveColumn(folder), transient=True)
             self._rich.start()
             self._task = self._rich.add_task(label, total=total)
 
@@ -222,7 +256,7 @@ def run_threaded(fn: Callable[[Any], Any], tasks: Sequence[Any], *, jobs: int = 
 
 def _run_pool(fn, tasks, jobs, prog, on_result=None):
     with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=mp.get_context("spawn"),
-                             initializer=_worker_init, initargs=(os.getpid(),)) as ex:
+                             initializer=_worker_init, initargs=(os.getpid(), (), _board())) as ex:
         return _collect(ex, fn, tasks, prog, on_result)
 
 

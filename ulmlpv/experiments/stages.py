@@ -29,6 +29,7 @@ from ulmlpv.experiments.build import design_specs, gain_box, nominal_model, synt
 from ulmlpv.experiments.cache import cache_key
 from ulmlpv.experiments.failures import divergence_error, keep_failed_runs
 from ulmlpv.experiments.inputs import keyed
+from ulmlpv.experiments.live import posting
 from ulmlpv.experiments.parallel import process_pool, run_tasks
 from ulmlpv.experiments.profiles import profile_specs
 from ulmlpv.experiments.runs import Context, StageOutcome
@@ -269,7 +270,8 @@ def design_task(task: tuple) -> DesignResult | DesignFailure:
     """
     name, spec, opts, checks = task
     try:
-        return design(spec, name, extra_options=opts, checks=checks)
+        with posting(name):  # the live line of a terminal (ulmlpv.experiments.live)
+            return design(spec, name, extra_options=opts, checks=checks)
     except NumericalError as exc:
         return DesignFailure.of(exc)
 

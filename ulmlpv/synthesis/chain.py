@@ -24,6 +24,7 @@ verification of a step) is passed in as callables.
 
 from __future__ import annotations
 
+import logging
 import time
 import warnings
 from collections.abc import Callable
@@ -114,6 +115,10 @@ REFINE_MIN_DECREASE = 1e-6
 GAMMA_EXCESS_TOLERANCE = 1.01
 #: Balanced coordinates whose transformation is worse conditioned than this are refused.
 BALANCE_MAX_COND = 1e12
+
+
+#: Each solve and each controller step, as it ends (INFO; silent unless a handler is attached).
+LOG = logging.getLogger("ulmlpv.synthesis")
 
 
 class GammaExcessWarning(UserWarning):
@@ -227,6 +232,8 @@ def solve_recorded(build: Callable[[], LMIProblem], opts: Any, timings: dict[str
     r = timed_solve(prob, opts, timings, key, retries)
     info["solves"].append({"stage": stage, "form": form, **fields, "status": r.status,
                            "iterations": r.iterations, "seconds": r.solve_time})
+    LOG.info("%s solve %d: %s, %d it, %.1f s", stage, len(info["solves"]), r.status, r.iterations,
+             r.solve_time + r.setup_time)
     return prob, r
 
 
@@ -662,7 +669,8 @@ def run_chain(steps: list[Step], solve_one: Callable[[str, dict[str, Any], dict[
     """
     attempts: list[dict[str, Any]] = []
     result = None
-    for name, kw in steps:
+    for k, (name, kw) in enumerate(steps, 1):
+        LOG.info("optimum gamma %.5g; controller step %d of %d (%s)", g_ref, k, len(steps), name)
         att: dict[str, Any] = {"step": name}
         attempts.append(att)
         prob, r = solve_one(name, kw, att)
@@ -674,6 +682,7 @@ def run_chain(steps: list[Step], solve_one: Callable[[str, dict[str, Any], dict[
             continue
         ok, gamma, entries = evaluated
         ok = _accept(att, ok, gamma, g_ref, opts)
+        LOG.info("step %s: gamma %.5g %s", name, gamma, "verified" if ok else "rejected")
         result = {"gamma": gamma, **entries, "step": name, "verified": bool(ok), "attempt": att}
         if ok:
             break
