@@ -14,7 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "ulmlpv"
-DESIGN = ROOT / "docs" / "design.md"
+DESIGN = ROOT / "docs" / "method.md"
 
 
 def _tool(name: str) -> list[str]:
@@ -94,16 +94,16 @@ def test_package_docstrings_say_what_is_inside():
     assert not short, "package docstrings of fewer than 8 words:\n" + "\n".join(short)
 
 
-def test_design_note_citations_resolve():
+def test_method_page_citations_resolve():
     sections = set(re.findall(r"^## (\d+)\.", DESIGN.read_text(), re.M))
     bad = []
     for path in sorted(PACKAGE.rglob("*.py")):
         text = path.read_text()
         for m in re.finditer(r"DESIGN(?:\.md)?\s*§\s*([\d.]+)", text):
-            bad.append(f"{path.relative_to(ROOT)}: '{m.group(0)}' (cite docs/design.md §n)")
+            bad.append(f"{path.relative_to(ROOT)}: '{m.group(0)}' (cite docs/method.md §n)")
         for m in re.finditer(r"docs/design\.md\s*§\s*(\d+)", text):
             if m.group(1) not in sections:
-                bad.append(f"{path.relative_to(ROOT)}: {m.group(0)} is not a section of docs/design.md")
+                bad.append(f"{path.relative_to(ROOT)}: {m.group(0)} is not a section of docs/method.md")
     assert not bad, "\n".join(bad)
 
 

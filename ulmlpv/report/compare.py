@@ -17,7 +17,15 @@ DESCRIPTIONS = {
     "lpv_ff": "LPV-only + nominal feedforward u_nomref",
     "lpv_2dof": "2-DOF LPV measuring v_ref - v_m and a_ref - a_m, + nominal feedforward u_nomref",
     "ip": "Fliess-Join iPI (no LPV part, no nominal model)",
-    "lpv_only_untuned": "LPV-only with LPV+ULM's weights (untuned, the earlier baseline)",
+    "lpv_only_untuned": "LPV-only with LPV+ULM's weights (untuned)",
+}
+#: Short names of the baselines, for the headline table.
+BASELINE_NAMES = {
+    "lpv_only": "LPV-only",
+    "lpv_ff": "LPV + nominal feedforward",
+    "lpv_2dof": "2-DOF LPV (measures a_ref - a_m) + feedforward",
+    "ip": "Fliess-Join iPI (model-free)",
+    "lpv_only_untuned": "LPV-only with LPV+ULM's weights (untuned)",
 }
 #: Row titles of the metrics, with units.
 LABELS = {"mae": "MAE (m/s)", "rms": "RMS (m/s)", "max": "max |e| (m/s)", "outside_band": "outside band (%)",
@@ -79,6 +87,89 @@ def table_text(res: dict) -> str:
     return "\n".join(lines)
 
 
+def headline_markdown(res: dict) -> str:
+    """The headline as markdown: one row per baseline (MAE reduction of LPV+ULM with its interval,
+    LPV+ULM's effort over the baseline's), then the metric means per controller.
+
+    The cells are those of :func:`table_text` (the same formatters), so the two read alike to
+    the last printed digit.
+
+    Parameters
+    ----------
+    res : dict
+        The ``compare.json`` document.
+
+    Returns
+    -------
+    str
+        The two tables, a blank line between them, no trailing newline.
+    """
+    tuned = (res.get("tuning") or {}).get("chosen") or {}
+
+    def name(b: str) -> str:
+        label = BASELINE_NAMES.get(b, b)
+        c = tuned.get(b)
+        return label + (f", tuned (k = {c['z1_corner']:g})" if c else "")
+
+    ci = f"{100 * res['confidence']:.0f} %"
+    lines = md_table([f"LPV+ULM against ({res['n_runs']} runs)", f"MAE reduction [{ci} CI]",
+                      "LPV+ULM's effort over the baseline's"],
+                     [[name(b), reduction_cell(res[reduction_key(b)], "mae"), effort_cell(res[reduction_key(b)])]
+                      for b in bases(res)])
+    names = res["controllers"]
+    lines += [""] + md_table(["mean over the runs", *names],
+                             [[LABELS[m], *(metric_value(m, res["metrics"][n][m]) for n in names)]
+                              for m in ("mae", "pedal_activity", "switches")])
+    return "\n".join(lines)
+
+
+def cycles_markdown(res: dict) -> str:
+    """The drive cycles as markdown: per cycle its runs, the metric means per controller and the MAE
+    reduction of LPV+ULM against each baseline ("" without cycles).
+
+    Parameters
+    ----------
+    res : dict
+        The ``compare.json`` document.
+    """
+    if not res.get("cycles"):
+        return ""
+    names = res["controllers"]
+    rows = []
+    for cyc, g in res["cycles"].items():
+        m = g.get("metrics") or {}
+        mae = " / ".join(metric_value("mae", (m.get(n) or {}).get("mae")) for n in names) if m else "n/a"
+        act = " / ".join(metric_value("pedal_activity", (m.get(n) or {}).get("pedal_activity"))
+                         for n in names) if m else "n/a"
+        rows.append([cyc, g["n_runs"], mae, act,
+                     *(reduction_cell(g.get(reduction_key(b)), "mae") for b in bases(res))])
+    order = " / ".join(names)
+    return "\n".join(md_table(["cycle", "runs", f"MAE (m/s): {order}", f"pedal activity (%/s): {order}",
+                                *(f"MAE vs {b}" for b in bases(res))], rows))
+
+
+def tuning_markdown(res: dict) -> str:
+    """The tuned baselines as markdown: each baseline's chosen weights, its tuning MAE and pedal activity,
+    and the effort-matched reductions ("" without tuning).
+
+    Parameters
+    ----------
+    res : dict
+        The ``compare.json`` document (its ``tuning``).
+    """
+    tun = res.get("tuning")
+    if not tun:
+        return ""
+    ab = tun.get("effort_matched_at_baseline") or {}
+    return "\n".join(md_table(
+        ["baseline", "W_z1 corner k", "W_z2", "tuning MAE (m/s)", "tuning pedal activity (%/s)",
+         "reduction at LPV+ULM's activity", "reduction at the baseline's activity (LPV+ULM over alpha)"],
+        [[b, f"{c['z1_corner']:g}", f"{c['z2_level']:g}", f"{c['mae']:.4f}",
+          f"{c['pedal_activity']:.0f}" + ("" if c["cap_met"] else " (cap not met)"),
+          matched_cell(tun["effort_matched"].get(b)), matched_cell(ab.get(b), "mae_ulm_at_effort")]
+         for b, c in tun["chosen"].items()]))
+
+
 def report_markdown(sc: Scenario, res: dict, synth_summary: dict, representative: str, plant: str) -> str:
     """``report.md``: the setting, the metric means, the reductions, the drive cycles and the tuned baselines.
 
@@ -120,22 +211,11 @@ def report_markdown(sc: Scenario, res: dict, synth_summary: dict, representative
                     [[b, *(reduction_cell(res[reduction_key(b)], m) for m in ("mae", "rms", "max")),
                       effort_cell(res[reduction_key(b)])] for b in bases(res)])
     if res.get("cycles"):
-        out += ["", "## Drive cycles (each repeated over noise seeds)", ""]
-        out += md_table(["cycle", "runs", *(f"MAE vs {b}" for b in bases(res))],
-                        [[cyc, g["n_runs"], *(reduction_cell(g.get(reduction_key(b)), "mae") for b in bases(res))]
-                         for cyc, g in res["cycles"].items()])
+        out += ["", "## Drive cycles (each repeated over noise seeds)", "", cycles_markdown(res)]
     tun = res.get("tuning")
     if tun:
         out += ["", f"## Tuned baselines (tune-baseline: {tun['tuning_runs']} tuning runs, seed {tun['tuning_seed']}, "
-                f"pedal cap {tun['pedal_cap']:.1f} %/s = {tun['pedal_cap_source']})", ""]
-        ab = tun.get("effort_matched_at_baseline") or {}
-        out += md_table(["baseline", "W_z1 corner k", "W_z2", "tuning MAE (m/s)", "tuning pedal activity (%/s)",
-                         "reduction at LPV+ULM's activity",
-                         "reduction at the baseline's activity (LPV+ULM over alpha)"],
-                        [[b, f"{c['z1_corner']:g}", f"{c['z2_level']:g}", f"{c['mae']:.4f}",
-                          f"{c['pedal_activity']:.0f}" + ("" if c["cap_met"] else " (cap not met)"),
-                          matched_cell(tun["effort_matched"].get(b)), matched_cell(ab.get(b), "mae_ulm_at_effort")]
-                         for b, c in tun["chosen"].items()])
+                f"pedal cap {tun['pedal_cap']:.1f} %/s = {tun['pedal_cap_source']})", "", tuning_markdown(res)]
     out += ["", "The paper reports a 38 % reduction of the mean tracking error against LPV-only. The reduction "
             "against LPV + nominal feedforward is what the ultra-local model adds beyond plain feedforward.", "",
             f"Figures for a representative run: `figures_{representative}.png`; per-run metrics: `runs.csv`.", ""]

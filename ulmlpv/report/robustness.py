@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ulmlpv.report.fields import reduction_key
-from ulmlpv.report.format import md_table, reduction_cell
+from ulmlpv.report.format import md_table, metric_value, reduction_cell
 
 
 def _mae_cell(m: dict) -> str:
@@ -15,7 +15,7 @@ def _mae_cell(m: dict) -> str:
 
 
 def robustness_markdown(res: dict) -> str:
-    """Every controller's MAE and LPV+ULM's MAE reductions per case.
+    """Every controller's MAE and pedal activity, and LPV+ULM's MAE reductions, per case.
 
     Parameters
     ----------
@@ -31,6 +31,9 @@ def robustness_markdown(res: dict) -> str:
     for cname in res.get("case_order") or res["cases"]:
         c = res["cases"][cname]
         rows.append([cname, c["what"], *(_mae_cell(c["metrics"][n]) for n in names),
+                     " / ".join(metric_value("pedal_activity", c["metrics"][n].get("pedal_activity"))
+                                for n in names),
                      *(reduction_cell(c.get(reduction_key(b)), "mae") for b in base_names)])
-    header = ["case", "what", *(f"MAE {n}" for n in names), *(f"vs {b}" for b in base_names)]
+    header = ["case", "what", *(f"MAE {n}" for n in names), "pedal activity (%/s): " + " / ".join(names),
+              *(f"vs {b}" for b in base_names)]
     return "\n".join([title, "", *md_table(header, rows)])

@@ -1,4 +1,4 @@
-"""The minimal plant of the README runs through the identification bench as documented."""
+"""The minimal plant of docs/plants.md runs through the identification bench as documented."""
 
 import re
 import sys
@@ -15,16 +15,16 @@ from ulmlpv.vehicle import identify_nominal
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _readme_plant():
-    text = (ROOT / "README.md").read_text()
+def _docs_plant():
+    text = (ROOT / "docs" / "plants.md").read_text()
     code = re.search(r"```python\n(# myplants\.py\n.*?)```", text, re.S).group(1)
     mod = types.ModuleType("myplants")
-    exec(compile(code, "README.md:myplants.py", "exec"), mod.__dict__)
+    exec(compile(code, "docs/plants.md:myplants.py", "exec"), mod.__dict__)
     return mod
 
 
-def test_readme_plant_identifies_to_its_own_numbers(monkeypatch):
-    mod = _readme_plant()
+def test_docs_plant_identifies_to_its_own_numbers(monkeypatch):
+    mod = _docs_plant()
     nom = identify_nominal(mod.PointCar())
     assert nom.T == pytest.approx(0.05, rel=0.06)
     assert float(nom.F_b(20.0) - nom.F_b(60.0)) / 40.0 == pytest.approx(100.0, rel=0.02)
