@@ -15,7 +15,8 @@ keys, package version, a hash of the package source). An entry is written to a
 temporary folder and published by one atomic ``rename``; ``--force`` publishes by an
 atomic exchange (``renameat2(RENAME_EXCHANGE)``), so the old entry stays in place until
 its replacement is complete. Readers re-hash every file against ``meta.json`` and
-against the files their stage must write (``required``); a mismatch is reported and
+against the files their stage must write (``required``), and ``meta.json`` against its own
+``meta_sha256`` (the summary a hit serves is hashed content too); a mismatch is reported and
 recomputed, never loaded. A process that has loaded an entry holds a shared lock
 on it until it exits, and ``clear`` skips entries in use. No pickle anywhere.
 """
@@ -40,10 +41,12 @@ from typing import Any
 from ulmlpv import __version__
 from ulmlpv.config.schema import SCHEMA_VERSION
 from ulmlpv.errors import CacheError
-from ulmlpv.io import canonical_json, write_json
+from ulmlpv.io import canonical_json, to_jsonable, write_json
 from ulmlpv.jit import package_source_hash
 
 META = "meta.json"
+#: The field of ``meta.json`` that holds the sha256 of the rest of it.
+META_HASH = "meta_sha256"
 #: Open ``.use`` lock files of this process, by path: a shared lock stays held until exit.
 _IN_USE: dict[str, Any] = {}
 _RENAME_EXCHANGE = 2  # linux/fs.h
@@ -85,6 +88,19 @@ def file_sha256(path: Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def meta_sha256(meta: dict) -> str:
+    """The sha256 of an entry's metadata without its own hash field: what a hit serves
+    (the stage's summary, its config, the file list) is covered like the files are.
+
+    Parameters
+    ----------
+    meta : dict
+        The metadata as JSON data (``meta.json`` as read, or about to be written).
+    """
+    body = {k: v for k, v in meta.items() if k != META_HASH}
+    return hashlib.sha256(canonical_json(body).encode()).hexdigest()
 
 
 @dataclass
@@ -167,8 +183,11 @@ class Cache:
                 warn(f"cache entry {key[:12]} is corrupt ({reason}); recomputing")
             return None
         try:
-            return Entry(key, d, json.loads(meta_path.read_text()))
-        except (OSError, ValueError):  # replaced between the check and here: read it again
+            meta = json.loads(meta_path.read_text())
+            if meta.get(META_HASH) != meta_sha256(meta):
+                raise ValueError("meta.json changed since its check")
+            return Entry(key, d, meta)
+        except (OSError, ValueError, AttributeError):  # replaced between the check and here: read it again
             return self.get(key, warn=warn)
 
     def hold(self, key: str) -> None:
@@ -197,6 +216,14 @@ class Cache:
             meta = json.loads((d / META).read_text())
         except (OSError, ValueError) as exc:
             return f"meta.json unreadable: {exc}"
+        if not isinstance(meta, dict):
+            return "meta.json is not a JSON object"
+        try:
+            edited = meta.get(META_HASH) != meta_sha256(meta)
+        except ValueError:  # a NaN or an infinity: never written by publish
+            edited = True
+        if edited:
+            return "meta.json was changed after it was written (its sha256 does not match)"
         files = meta.get("files")
         if not isinstance(files, dict):
             return "meta.json has no file list"
@@ -266,14 +293,15 @@ class Cache:
                 if f.is_file():
                     rel = str(f.relative_to(tmp))
                     files[rel] = {"size": f.stat().st_size, "sha256": file_sha256(f)}
-            meta = {
+            meta = to_jsonable({
                 "key": key,
                 "stage": stage,
                 "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                 "version": __version__,
                 "files": files,
                 **extra,
-            }
+            })
+            meta[META_HASH] = meta_sha256(meta)
             write_json(tmp / META, meta)
             _fsync_dir(tmp)
             dest = self._dir(key)
