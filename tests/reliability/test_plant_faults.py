@@ -48,3 +48,30 @@ def test_fault_during_simulation_is_exit_3_with_time_and_traceback_in_run_folder
     assert "OverflowError" in tb and "toyplant" in tb
     rec = json.loads(next((tmp_path / "res" / "runs").glob("*/run.json")).read_text())
     assert rec["status"] == "failed" and rec["exit_code"] == 3
+
+
+@pytest.mark.parametrize("raise_", ["sys.exit(0)", "raise KeyboardInterrupt", "raise GeneratorExit"])
+def test_an_exit_from_the_plant_is_a_fault_not_a_success(tmp_path, raise_):
+    body = GOOD.replace("        self.t += dt\n",
+                        f"        self.t += dt\n        if self.t > 2.5:\n            import sys\n            {raise_}\n")
+    write_plant(tmp_path, body)
+    res = run_cli("simulate", scenario(tmp_path), "--results-dir", tmp_path / "res", "--format", "json",
+                  env=env(tmp_path))
+    assert res.returncode == 3, (res.returncode, res.stderr)
+    out = json.loads(res.stdout)
+    assert out["status"] == "error" and "plant toyplant:Toy: step(" in out["error"]
+    assert raise_.split("(")[0].split()[-1].replace("sys.exit", "SystemExit") in out["error"]
+    rec = json.loads(next((tmp_path / "res" / "runs").glob("*/run.json")).read_text())
+    assert rec["status"] == "failed" and rec["exit_code"] == 3
+
+
+@pytest.mark.parametrize("where", ["import", "init"])
+def test_an_exit_while_loading_the_plant_is_exit_2(tmp_path, where):
+    if where == "import":
+        write_plant(tmp_path, GOOD, "import sys\nsys.exit(0)\n")
+    else:
+        write_plant(tmp_path, "    def __init__(self):\n        import sys\n        sys.exit(0)\n" + GOOD)
+    res = run_cli("simulate", scenario(tmp_path), "--results-dir", tmp_path / "res", "--format", "json",
+                  env=env(tmp_path), timeout=60)
+    assert res.returncode == 2, (res.returncode, res.stderr)
+    assert "SystemExit" in json.loads(res.stdout)["error"] and not (tmp_path / "res").exists()

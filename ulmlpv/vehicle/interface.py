@@ -108,7 +108,7 @@ def load_plant_class(spec: str) -> type:
     except SyntaxError as exc:
         raise PlantError(f"plant {spec!r}: module {mod_name!r} has a syntax error: {exc.msg} "
                          f"({exc.filename}:{exc.lineno})") from None
-    except (Exception, SystemExit) as exc:  # user code at import time: any exception is the user's
+    except BaseException as exc:  # user code at import time: any exception, sys.exit() included, is the user's
         raise PlantError(f"plant {spec!r}: importing module {mod_name!r} raised {_describe(exc)}") from None
     cls = getattr(module, cls_name, None)
     if cls is None:
@@ -187,7 +187,7 @@ class GuardedPlant:
     def _call(self, method: str, call: str, *args, optional: bool):
         try:
             m = getattr(self._plant, method)(*args)
-        except Exception as exc:
+        except BaseException as exc:  # sys.exit() or KeyboardInterrupt in user code is a fault, not an exit
             raise self._fault(call, f"raised {_describe(exc)}", traceback.format_exc()) from None
         if m is None and optional:
             return m
@@ -243,7 +243,7 @@ def probe_plant(spec: str, dt: float, v0: float = 0.0) -> None:
     cls = load_plant_class(spec)
     try:
         plant = cls()
-    except Exception as exc:
+    except BaseException as exc:
         raise PlantError(f"plant {spec}: {cls.__name__}() raised {_describe(exc)}") from None
     guard = GuardedPlant(plant, spec)
     try:
