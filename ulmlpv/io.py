@@ -9,6 +9,8 @@ so that one rule holds everywhere:
   a key must not depend on a value that has no exact spelling.
 * writes are **atomic**: a temporary file in the same folder, fsync, rename; a reader never
   sees half a file.
+* an input file is opened only if it is a **regular file** (:func:`open_regular`): a FIFO, a
+  device or a socket is refused before a read can block on it or never end.
 * npz archives hold numeric and string arrays only (no pickle, in either direction).
 * tables of run metrics (one row per run) are CSV with floats to 6 significant digits and
   empty cells for missing or NaN values, and Parquet at full precision (:func:`write_rows`),
@@ -19,9 +21,11 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import json
 import math
 import os
+import stat
 import threading
 import uuid
 from pathlib import Path
@@ -31,7 +35,53 @@ import numpy as np
 
 from ulmlpv.errors import CacheError
 
-__all__ = ["to_jsonable", "canonical_json", "write_json", "save_npz", "load_npz"]
+__all__ = ["open_regular", "NotARegularFile", "to_jsonable", "canonical_json", "write_json", "save_npz", "load_npz"]
+
+
+#: What a file that is not a regular file is, by its stat type (the message of :class:`NotARegularFile`).
+_KINDS = ((stat.S_ISFIFO, "a named pipe (FIFO)"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"), (stat.S_ISDIR, "a directory"))
+
+
+class NotARegularFile(OSError):
+    """An input path names a FIFO, a device, a socket or a directory, not a regular file."""
+
+
+def open_regular(path: str | os.PathLike):
+    """Open a file for binary reading, only if it is a regular file.
+
+    The open does not block (``O_NONBLOCK``: a FIFO without a writer would wait forever) and
+    the type is read from the open descriptor, so nothing can swap the file in between.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+
+    Returns
+    -------
+    file object
+        Open for ``rb``, blocking reads.
+
+    Raises
+    ------
+    NotARegularFile
+        (an ``OSError``) naming what the path is instead.
+    OSError
+        As ``open`` raises it (missing, permission, ...).
+    """
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = next((k for test, k in _KINDS if test(mode)), "not a regular file")
+            err = errno.EISDIR if stat.S_ISDIR(mode) else errno.EINVAL
+            raise NotARegularFile(err, f"{kind}, not a regular file", str(path))
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 def to_jsonable(obj: Any) -> Any:

@@ -52,8 +52,8 @@ def test_fault_during_simulation_is_exit_3_with_time_and_traceback_in_run_folder
 
 @pytest.mark.parametrize("raise_", ["sys.exit(0)", "raise KeyboardInterrupt", "raise GeneratorExit"])
 def test_an_exit_from_the_plant_is_a_fault_not_a_success(tmp_path, raise_):
-    body = GOOD.replace("        self.t += dt\n",
-                        f"        self.t += dt\n        if self.t > 2.5:\n            import sys\n            {raise_}\n")
+    stop = f"        if self.t > 2.5:\n            import sys\n            {raise_}\n"
+    body = GOOD.replace("        self.t += dt\n", "        self.t += dt\n" + stop)
     write_plant(tmp_path, body)
     res = run_cli("simulate", scenario(tmp_path), "--results-dir", tmp_path / "res", "--format", "json",
                   env=env(tmp_path))

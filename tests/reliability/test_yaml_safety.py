@@ -4,7 +4,7 @@
   the package source contains no pickle loading, unsafe YAML loading, eval or exec.
 * Alias bombs ("billion laughs"), recursive aliases and deep nesting are refused
   within a second, as a ConfigError naming file and line.
-* File-system oddities (directory, symlink loop, broken symlink, /dev/zero, an
+* File-system oddities (directory, symlink loop, broken symlink, /dev/zero refused by type, an
   oversize file, odd ``extends:`` targets) and duplicate keys are ConfigErrors.
 * Regressions of bugs found by the fuzzing in ``test_scenario_fuzz.py``.
 """
@@ -327,8 +327,8 @@ def test_symlink_loop_and_broken_symlink(tmp_path):
 
 
 @pytest.mark.skipif(not Path("/dev/zero").exists(), reason="no /dev/zero")
-def test_endless_device_is_read_only_up_to_the_limit():
-    _refused(Path("/dev/zero"), "larger than", seconds=2.0)
+def test_an_endless_device_is_refused_by_type_not_read():
+    _refused(Path("/dev/zero"), "is a character device, not a regular file", seconds=2.0)
 
 
 def test_oversize_file_is_refused(tmp_path):

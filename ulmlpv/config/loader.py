@@ -32,6 +32,7 @@ from pydantic import ValidationError
 
 from ulmlpv.config.schema import Scenario
 from ulmlpv.errors import ConfigError
+from ulmlpv.io import NotARegularFile, open_regular
 
 MAX_FILE_BYTES = 1_000_000
 MAX_EXTENDS_DEPTH = 8
@@ -87,8 +88,11 @@ def _read_text(path: Path) -> str:
     # One bounded read: a device such as /dev/zero must not be read forever, and the
     # error depends on what open() says rather than on a racy exists()/is_dir().
     try:
-        with open(path, "rb") as fh:
+        with open_regular(path) as fh:
             data = fh.read(MAX_FILE_BYTES + 1)
+    except NotARegularFile as exc:
+        what = "is a directory" if exc.errno == errno.EISDIR else f"is {exc.strerror}"
+        raise ConfigError(f"{path}: {what}, expected a YAML scenario file") from None
     except FileNotFoundError:
         if path.is_symlink():
             raise ConfigError(f"{path}: no such file (a symbolic link whose target does not exist)") from None

@@ -22,6 +22,9 @@ from ulmlpv.errors import ConfigError
 
 SCHEMA_VERSION = 1
 
+#: The longest profile by default, s: random profiles' durations are bounded by it, profile files'
+#: spans by ``simulation.max_profile_s`` (this by default; WLTC is 1800 s).
+MAX_PROFILE_S = 1.0e4
 PositiveTime = Annotated[float, Field(gt=0.0, le=1.0e4)]
 
 
@@ -338,7 +341,7 @@ class SynthesisConfig(_Strict):
 # --------------------------------------------------------------------------- simulation
 class RandomProfilesConfig(_Strict):
     count: int = Field(10, ge=0, le=100000)
-    duration_s: PositiveTime = 120.0
+    duration_s: float = Field(120.0, gt=0.0, le=MAX_PROFILE_S, description="s")
     v_min: float = Field(5.0, ge=0.0, le=100.0, description="m/s")
     v_max: float = Field(30.0, gt=0.0, le=100.0, description="m/s")
     a_max: float = Field(1.5, gt=0.0, le=15.0, description="m/s^2")
@@ -389,6 +392,9 @@ class SimulationConfig(_Strict):
     controller_dt: float = Field(0.01, gt=0.0, le=1.0, description="s, multiple of plant_dt")
     random: RandomProfilesConfig = RandomProfilesConfig()
     files: list[str] = Field(default_factory=list, description="t_s,v_kmh CSV files")
+    max_profile_s: float = Field(
+        MAX_PROFILE_S, gt=0.0, le=1.0e5, description="longest time span of a profile file, s: a longer one is refused "
+        "by the pre-flight (its samples, series and memory grow with the span; WLTC is 1800 s)")
     actuation: ActuationConfig = ActuationConfig()
     controllers: list[Literal["lpv_ulm", "lpv_only", "lpv_ff", "lpv_2dof", "ip"]] = Field(
         default_factory=lambda: ["lpv_ulm", "lpv_only"], min_length=1

@@ -31,6 +31,7 @@ import sys
 from pathlib import Path
 
 from ulmlpv.errors import ConfigError
+from ulmlpv.io import open_regular
 from ulmlpv.simulation.profiles import cycle_dir
 from ulmlpv.vehicle.interface import load_plant_class
 
@@ -49,7 +50,7 @@ def file_digest(path: str | os.PathLike) -> tuple[str, int]:
     """
     h = hashlib.sha256()
     n = 0
-    with open(path, "rb") as f:
+    with open_regular(path) as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
             n += len(chunk)

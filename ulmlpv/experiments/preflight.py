@@ -76,6 +76,8 @@ def check_nominal(sc: Scenario) -> None:
     n = sc.nominal
     if n.source == "config":
         p = Path(n.file)
+        if p.exists() and not p.is_file():
+            raise ConfigError(f"nominal.file: {p} is not a regular file (a folder, a FIFO or a device)")
         if not p.is_file():
             raise ConfigError(f"nominal.file: {p} not found (a relative path is relative to the scenario file)")
         try:

@@ -129,7 +129,7 @@ def make_profile(sc: Scenario, spec: ProfileSpec) -> Profile:
         return random_profile(spec.profile_seed, duration=r.duration_s, dt=h, v_min=r.v_min, v_max=r.v_max,
                               a_max=r.a_max, jerk_max=r.jerk_max, hold_min=r.hold_min_s, hold_max=r.hold_max_s,
                               name=f"random-{spec.index}")
-    return drive_cycle(spec.path, dt=h)
+    return drive_cycle(spec.path, dt=h, max_span_s=sc.simulation.max_profile_s)
 
 
 def with_random_count(sc: Scenario, count: int, files: list[str] | None = None) -> Scenario:

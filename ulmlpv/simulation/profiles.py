@@ -25,7 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ulmlpv.config.schema import MAX_PROFILE_S
 from ulmlpv.errors import ConfigError
+from ulmlpv.io import open_regular
 from ulmlpv.vehicle.units import KMH_PER_MS
 
 MPH = 0.44704  # m/s
@@ -250,9 +252,9 @@ def load_cycle_csv(path) -> tuple[np.ndarray, np.ndarray]:
     """
     path = Path(path)
     try:
-        with open(path, "rb") as fh:
+        with open_regular(path) as fh:
             data = fh.read(MAX_CSV_BYTES + 1)
-    except OSError as exc:
+    except OSError as exc:  # NotARegularFile included: a FIFO would block the read forever
         raise ConfigError(f"{path}: cannot read drive cycle: {exc.strerror or exc}") from None
     if len(data) > MAX_CSV_BYTES:
         raise ConfigError(f"{path}: larger than the {MAX_CSV_BYTES // 1_000_000} MB limit for a profile CSV")
@@ -330,7 +332,8 @@ def smooth_trace(t_src: np.ndarray, v_src: np.ndarray, dt: float = 0.01, smooth_
     return t, v, a, jerk
 
 
-def drive_cycle(name_or_path: str, dt: float = 0.01, smooth_s: float = 1.0) -> Profile:
+def drive_cycle(name_or_path: str, dt: float = 0.01, smooth_s: float = 1.0,
+                max_span_s: float = MAX_PROFILE_S) -> Profile:
     """A shipped cycle by name (:func:`cycle_names`) or any ``t_s,v_kmh`` CSV path.
 
     Parameters
@@ -341,6 +344,14 @@ def drive_cycle(name_or_path: str, dt: float = 0.01, smooth_s: float = 1.0) -> P
         Sample time of the reference, s.
     smooth_s : float
         Smoothing width of :func:`smooth_trace`, s.
+    max_span_s : float
+        Longest time span accepted, s (``simulation.max_profile_s``): the profile, the run's
+        series and its memory grow with it, so a longer file is refused before any is allocated.
+
+    Raises
+    ------
+    ConfigError
+        Unknown cycle, a bad CSV (:func:`load_cycle_csv`), or a span under two steps or over ``max_span_s``.
     """
     p = Path(name_or_path)
     if p.suffix.lower() != ".csv":
@@ -348,6 +359,11 @@ def drive_cycle(name_or_path: str, dt: float = 0.01, smooth_s: float = 1.0) -> P
         if not p.is_file():
             raise ConfigError(f"unknown drive cycle {name_or_path!r}", hint=f"shipped: {', '.join(cycle_names())}")
     t_src, v_src = load_cycle_csv(p)
+    span = t_src[-1] - t_src[0]
+    if span > max_span_s:
+        raise ConfigError(f"{p}: the samples span {span:g} s (t_s {t_src[0]:g} .. {t_src[-1]:g}), more than the "
+                          f"{max_span_s:g} s limit of a profile ({span / dt:.3g} controller steps)",
+                          hint="cut the file, or raise simulation.max_profile_s (at most 1e5 s)")
     if t_src[-1] - t_src[0] < 2 * dt:
         raise ConfigError(f"{p}: the samples span {t_src[-1] - t_src[0]:g} s (t_s {t_src[0]:g} .. {t_src[-1]:g}), "
                           f"less than two controller steps ({2 * dt:g} s): nothing to run")
