@@ -120,6 +120,8 @@ class _Common:
         self.backend = getattr(backend, "value", backend)
         self.scheduler = scheduler
         self.out = out
+        #: ``identify -o``: checked with the pre-flight, then written by the stage
+        self.output: Path | None = None
 
 
 # ----------------------------------------------------------------------------- runner
@@ -217,6 +219,14 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
             from ulmlpv.experiments.outputs import check_out_dir
 
             common.out = check_out_dir(common.out)
+        if common.scheduler is not None:
+            from ulmlpv.experiments.parallel import check_scheduler
+
+            check_scheduler(common.scheduler, common.backend)
+        if common.output is not None:
+            from ulmlpv.experiments.outputs import check_output_file
+
+            common.output = check_output_file(common.output, loaded.inputs)
     except UlmlpvError as exc:
         for sig, h in old.items():
             signal.signal(sig, h)
@@ -468,11 +478,12 @@ def identify(
     from ulmlpv.report.stages import identify_markdown, identify_text
 
     def body(ctx, loaded):
-        r = identify_command(ctx, loaded, output)
+        r = identify_command(ctx, loaded, c.output)
         return _rendered(r.to_dict(), identify_text(r.summary, r.nominal_file),
                          identify_markdown(r.summary, r.nominal_file))
 
     c = _Common(set_, seed, 1, force, no_cache, results_dir, fmt, quiet)
+    c.output = output
     _run_stage_command("identify", scenario, c, body)
 
 

@@ -71,6 +71,52 @@ def check_out_dir(out: Path) -> Path:
     return out
 
 
+def check_output_file(output: Path, inputs: dict[str, list[dict]], name: str = "nominal.json",
+                      option: str = "-o") -> Path:
+    """An output file (``identify -o``) checked before any work: the file it will be, never an input.
+
+    Parameters
+    ----------
+    output : Path
+        The file asked for, or a folder to write ``name`` into.
+    inputs : dict
+        The scenario's input files (``LoadedScenario.inputs``: role -> records with ``path``).
+    name : str
+        The file's name inside a folder.
+    option : str
+        The option as typed, for the messages.
+
+    Returns
+    -------
+    Path
+        The absolute file that will be written.
+
+    Raises
+    ------
+    ConfigError
+        An input of the run (the scenario, a profile, the nominal file, the plant's code), a
+        folder that does not exist or cannot be written, or a path that is not a regular file
+        (exit 2; the message names the path).
+    """
+    dest = output.expanduser().absolute()
+    if dest.is_dir():
+        dest = dest / name
+    if dest.exists() and not dest.is_file():
+        raise ConfigError(f"{option} {dest}: exists and is not a regular file")
+    real = os.path.realpath(dest)
+    for role, recs in inputs.items():
+        for rec in recs:
+            if os.path.realpath(rec["path"]) == real:
+                raise ConfigError(f"{option} {dest}: is an input of this run (its {role} file); it would be "
+                                  "overwritten", hint="write the nominal model to another file")
+    parent = dest.parent
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {dest}: the folder {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK) or (dest.exists() and not os.access(dest, os.W_OK)):
+        raise ConfigError(f"{option} {dest}: not writable (permission denied or a read-only file system)")
+    return dest
+
+
 def _own(command: str, outcomes: Sequence[StageOutcome]) -> StageOutcome | None:
     """The outcome of the command's own stage (the last one of that stage)."""
     own = REPORT_STAGES.get(command, (command,))[0]

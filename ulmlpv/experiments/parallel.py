@@ -18,6 +18,7 @@ import importlib
 import multiprocessing as mp
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -25,6 +26,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from contextlib import contextmanager
 from typing import Any
+from urllib.parse import urlsplit
 
 import numpy as np
 from rich.progress import (
@@ -288,6 +290,47 @@ def _collect(ex, fn, tasks, prog, on_result=None):
     return out
 
 
+#: Address schemes of a Dask scheduler that :func:`check_scheduler` can probe.
+SCHEDULER_SCHEMES = ("tcp", "tls")
+#: How long the pre-flight waits for a scheduler's port to answer (s).
+SCHEDULER_PROBE_S = 5.0
+
+
+def check_scheduler(address: str, backend: str) -> None:
+    """``--scheduler`` checked before any work: with the Dask backend, well formed, and answering.
+
+    Parameters
+    ----------
+    address : str
+        ``tcp://host:port`` (or ``tls://``).
+    backend : str
+        The ``--backend`` it goes with.
+
+    Raises
+    ------
+    UsageError
+        (exit 2) a scheduler without the Dask backend, a malformed address, or a port that
+        does not accept a connection within :data:`SCHEDULER_PROBE_S` - naming the address.
+    """
+    if backend != "dask":
+        raise UsageError(f"--scheduler {address}: only the Dask backend uses a scheduler",
+                         hint="add --backend dask, or drop --scheduler")
+    try:
+        parts = urlsplit(address)
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:
+        raise UsageError(f"--scheduler {address}: not an address ({exc})", hint="tcp://host:port") from None
+    if parts.scheme not in SCHEDULER_SCHEMES or not host or port is None:
+        raise UsageError(f"--scheduler {address}: not a scheduler address",
+                         hint=f"{'|'.join(SCHEDULER_SCHEMES)}://host:port, e.g. tcp://127.0.0.1:8786")
+    try:
+        socket.create_connection((host, port), timeout=SCHEDULER_PROBE_S).close()
+    except OSError as exc:
+        why = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        raise UsageError(f"--scheduler {address}: cannot reach it ({why} within {SCHEDULER_PROBE_S:g} s)",
+                         hint="start it with: dask scheduler --port PORT") from None
+
+
 def _run_dask(fn, tasks, jobs, scheduler, prog):
     try:
         from dask.distributed import Client, LocalCluster
@@ -298,7 +341,12 @@ def _run_dask(fn, tasks, jobs, scheduler, prog):
         ) from None
     cluster = None
     if scheduler:
-        client = Client(scheduler, timeout="20s")
+        try:
+            client = Client(scheduler, timeout="20s")
+        except Exception as exc:  # an endpoint that is not Dask fails in many ways (even a MemoryError)
+            raise UsageError(f"--scheduler {scheduler}: no Dask scheduler answered there "
+                             f"({type(exc).__name__}: {str(exc)[:200]})",
+                             hint="check the address; start one with: dask scheduler --port PORT") from None
     else:
         cluster = LocalCluster(n_workers=max(1, jobs), threads_per_worker=1, processes=True,
                                dashboard_address=None)

@@ -10,6 +10,7 @@ a typed result. A stage that fails raises (nothing is published).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import time
@@ -23,13 +24,14 @@ from ulmlpv.config.loader import LoadedScenario, section
 from ulmlpv.config.schema import STAGE_SECTIONS, Scenario
 from ulmlpv.design.lpv import DesignResult, DesignSpec, design, export_mat, precheck, save_controller
 from ulmlpv.design.runtime import INV_ALPHA
-from ulmlpv.errors import NumericalError
+from ulmlpv.errors import ConfigError, NumericalError
 from ulmlpv.experiments.batch import Stopwatch, run_simulations
 from ulmlpv.experiments.build import design_specs, gain_box, nominal_model, synthesis_options
 from ulmlpv.experiments.cache import cache_key
 from ulmlpv.experiments.failures import divergence_error, keep_failed_runs
-from ulmlpv.experiments.inputs import keyed
+from ulmlpv.experiments.inputs import collect, keyed
 from ulmlpv.experiments.live import posting
+from ulmlpv.experiments.outputs import check_output_file
 from ulmlpv.experiments.parallel import process_pool, run_tasks
 from ulmlpv.experiments.profiles import profile_specs
 from ulmlpv.experiments.runs import Context, StageOutcome
@@ -112,16 +114,18 @@ def identify_command(ctx: Context, loaded: LoadedScenario, output: Path | None =
     output : Path, optional
         A file or folder to copy ``nominal.json`` to (atomically: never a half-written file).
     """
+    dest = None if output is None else check_output_file(Path(output), loaded.inputs or collect(loaded))
     out = identify(ctx, loaded)
     src = out.path / "nominal.json"
-    dest = None
-    if output is not None:
-        dest = Path(output)
-        if dest.is_dir():
-            dest = dest / "nominal.json"
+    if dest is not None:
         tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
-        shutil.copyfile(src, tmp)
-        os.replace(tmp, dest)
+        try:
+            shutil.copyfile(src, tmp)
+            os.replace(tmp, dest)
+        except OSError as exc:  # the target's folder, not the results folder
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            raise ConfigError(f"-o {dest}: cannot write it ({exc.strerror or exc})") from None
     return IdentifyResult(out.summary, str(dest or src))
 
 
