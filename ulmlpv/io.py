@@ -227,7 +227,9 @@ def write_rows(path: Path, rows: list[dict], columns: tuple[str, ...] | list[str
             vals = [r.get(c) for r in rows]
             return [None if isinstance(v, float) and math.isnan(v) else v for v in vals]
 
-        pq.write_table(pa.table({c: column(c) for c in columns}), path.with_suffix(".parquet"))
+        # Python opens the path: pyarrow cannot encode a file name that is not valid UTF-8
+        with open(path.with_suffix(".parquet"), "wb") as fh:
+            pq.write_table(pa.table({c: column(c) for c in columns}), fh)
 
 
 def save_npz(path: Path, **arrays: Any) -> None:

@@ -84,3 +84,15 @@ def test_json_on_every_exit(tmp_path, args):
     out = _one_json(res.stdout)
     assert out["status"] == "error" and out["exit_code"] == 2 and out["error"]
     assert "Traceback" not in res.stderr
+
+
+@pytest.mark.skipif(os.name != "posix", reason="byte file names are POSIX's")
+def test_a_results_folder_whose_name_is_not_utf8_under_the_c_locale(tmp_path):
+    name = os.fsdecode(b"res\xff")  # one undecodable byte, kept as a surrogate escape
+    res = run_cli("simulate", SCEN, "--results-dir", name, "--format", "json", cwd=tmp_path,
+                  env={"LC_ALL": "C", "LANG": "C"})
+    assert res.returncode == 0, res.stderr[-1500:]
+    out = json.loads(res.stdout)
+    folder = tmp_path / name / "cache"
+    assert out["status"] == "ok" and len(out["runs"]) == 4
+    assert [p for p in folder.rglob("*.parquet")] and [p for p in folder.rglob("*.png")]

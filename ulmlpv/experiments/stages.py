@@ -564,7 +564,8 @@ def write_series_table(path: Path, series: list[tuple[str, str, dict]]) -> None:
     for name in series[0][2]:
         columns[name] = np.concatenate([data[name] for _, _, data in series])
     # dictionary encoding only where it pays: tried on the float columns too it cost 6x the write
-    pq.write_table(pa.table(columns), path, use_dictionary=["controller", "profile"])
+    with open(path, "wb") as fh:  # Python opens the path: pyarrow cannot encode an undecodable file name
+        pq.write_table(pa.table(columns), fh, use_dictionary=["controller", "profile"])
 
 
 def read_series_table(path: Path, controller: str, profile: str) -> dict:
@@ -581,5 +582,6 @@ def read_series_table(path: Path, controller: str, profile: str) -> dict:
     """
     import pandas as pd
 
-    df = pd.read_parquet(path, filters=[("controller", "==", controller), ("profile", "==", profile)])
+    with open(path, "rb") as fh:
+        df = pd.read_parquet(fh, filters=[("controller", "==", controller), ("profile", "==", profile)])
     return {c: df[c].to_numpy() for c in df.columns if c not in ("controller", "profile")}
