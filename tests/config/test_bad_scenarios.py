@@ -8,7 +8,13 @@ CASES = {
     # id: (file content (str or bytes), expected fragments in stderr)
     "unknown_top_key": (GOOD_HEAD + "ulmm:\n  alpha: 5\n", ["ulmm", "unknown key", ":3"]),
     "unknown_nested_key": (GOOD_HEAD + "ulm:\n  filter:\n    tauu: 0.1\n", ["ulm.filter.tauu", "unknown key", ":5"]),
-    "wrong_type": (GOOD_HEAD + "ulm:\n  alpha: fast\n", ["ulm.alpha", "valid number", "'fast'", ":4"]),
+    "wrong_type": (GOOD_HEAD + "ulm:\n  alpha: fast\n", ["ulm.alpha", "expected a number", "'fast'", ":4"]),
+    "bool_as_number": (GOOD_HEAD + "seed: true\n", ["seed", "expected a number, got the boolean true", ":3"]),
+    "quoted_number": (GOOD_HEAD + "seed: '5'\n", ["seed", "got the string '5' (write it without quotes)", ":3"]),
+    "number_as_bool": (GOOD_HEAD + "compare:\n  tuned_baselines: 1\n", ["compare.tuned_baselines",
+                                                                         "expected true or false, got 1", ":4"]),
+    "string_in_a_number_list": (GOOD_HEAD + "tune_alpha:\n  grid: [3, '5']\n", ["tune_alpha.grid",
+                                                                               "got the string '5'"]),
     "alpha_zero": (GOOD_HEAD + "ulm:\n  alpha: 0\n", ["ulm.alpha", "greater than 0", ":4"]),
     "alpha_negative": (GOOD_HEAD + "ulm:\n  alpha: -5\n", ["ulm.alpha", "greater than 0"]),
     "filter_tau_zero": (GOOD_HEAD + "ulm:\n  filter:\n    tau: 0\n", ["ulm.filter.tau", "greater than 0", ":5"]),
@@ -117,3 +123,17 @@ def test_cross_section_checks_write_nothing(cli, tmp_path, content, fragment):
     results = tmp_path / "results"
     res = cli("simulate", f, "--results-dir", results)
     _assert_clean_failure(res, results, [fragment], f.name)
+
+
+def test_an_override_does_not_hide_a_malformed_section(tmp_path):
+    from ulmlpv.config import load_scenario
+    from ulmlpv.errors import ConfigError
+
+    f = tmp_path / "s.yaml"
+    f.write_text(GOOD_HEAD + "simulation: abc\n")
+    with pytest.raises(ConfigError) as err:
+        load_scenario(f, ["simulation.controllers=[ip]"])
+    assert "'simulation' in the scenario is str 'abc', not a section" in err.value.render()
+    g = tmp_path / "empty.yaml"  # an empty section is a section
+    g.write_text(GOOD_HEAD + "simulation:\n")
+    assert load_scenario(g, ["simulation.controllers=[ip]"]).scenario.simulation.controllers == ["ip"]

@@ -450,7 +450,13 @@ def apply_override(data: dict, parts: tuple[str, ...], value: Any, raw: str) -> 
             return
         ann = fields[p].annotation
         model = ann if isinstance(ann, type) and hasattr(ann, "model_fields") else None
-        if not isinstance(node.get(p), dict):
+        current = node.get(p)
+        if current is not None and not isinstance(current, dict):
+            # the override must not hide what the file says there: it is still validated where it stands
+            where = ".".join(parts[: i + 1])
+            raise ConfigError(f"--set {raw}: '{where}' in the scenario is {type(current).__name__} "
+                              f"{str(current)[:40]!r}, not a section", hint=f"fix '{where}' in the file")
+        if current is None:
             node[p] = {}
         node = node[p]
 
@@ -491,6 +497,8 @@ def _format_validation(exc, path: Path, sources: dict[tuple, Source], overrides:
             msg = "unknown key (not part of the scenario schema)"
         elif kind == "missing":
             msg = "required key is missing"
+        elif kind == "value_error" and str(err["msg"]).startswith("Value error, expected "):
+            msg = err["msg"].removeprefix("Value error, ")  # the schema's own refusal names what it found
         else:
             msg = err["msg"]
             if found is not None and not isinstance(found, dict):

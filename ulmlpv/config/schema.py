@@ -14,9 +14,10 @@ The pedal is the signed pedal position in percent, u in [-100, 100]
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+import types
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from ulmlpv.errors import ConfigError
 
@@ -28,8 +29,55 @@ MAX_PROFILE_S = 1.0e4
 PositiveTime = Annotated[float, Field(gt=0.0, le=1.0e4)]
 
 
+def _types_in(ann: Any) -> set[type]:
+    """The plain types an annotation admits (through Optional, unions, Annotated and Literal)."""
+    if isinstance(ann, type):
+        return {ann}
+    origin = get_origin(ann)
+    if origin is Literal:
+        return {type(a) for a in get_args(ann)}
+    if origin is Annotated:
+        return _types_in(get_args(ann)[0])
+    if origin in (Union, types.UnionType):
+        return set().union(*(_types_in(a) for a in get_args(ann)))
+    return set()
+
+
+def _no_coercion(ann: Any, value: Any) -> None:
+    """Refuse what pydantic's lax mode would convert silently: a boolean or a string where a
+    number belongs (``seed: true`` ran as seed 1, ``seed: "5"`` as 5), a non-boolean where a
+    boolean belongs; list items alike."""
+    origin = get_origin(ann)
+    if origin in (list, tuple) and isinstance(value, (list, tuple)):
+        args = [a for a in get_args(ann) if a is not Ellipsis]
+        for i, v in enumerate(value):
+            if args:
+                _no_coercion(args[min(i, len(args) - 1)], v)
+        return
+    kinds = _types_in(ann)
+    numeric = bool(kinds & {int, float})
+    if numeric and isinstance(value, bool) and bool not in kinds:
+        raise ValueError(f"expected a number, got the boolean {str(value).lower()}")
+    if numeric and isinstance(value, str) and str not in kinds:
+        try:
+            float(value)
+            hint = " (write it without quotes)"
+        except ValueError:
+            hint = ""
+        raise ValueError(f"expected a number, got the string {value!r}{hint}")
+    if kinds == {bool} and not isinstance(value, bool):
+        raise ValueError(f"expected true or false, got {value!r}")
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _strict_scalars(cls, value: Any, info: ValidationInfo) -> Any:
+        if info.field_name is not None:
+            _no_coercion(cls.model_fields[info.field_name].annotation, value)
+        return value
 
 
 # --------------------------------------------------------------------------- vehicle
