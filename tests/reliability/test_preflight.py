@@ -85,3 +85,31 @@ def test_user_plant_scenario_passes_preflight_quickly(tmp_path):
     finally:
         sys.path.remove(str(tmp_path))
     assert loaded.inputs["plant"] and loaded.inputs["nominal"]
+
+
+def test_an_unknown_robustness_preset_is_found_before_any_work(tmp_path):
+    import yaml
+
+    data = yaml.safe_load((ROOT / "scenarios" / "paper.yaml").read_text())
+    data["robustness"]["cases"]["other"] = {"preset": "nope"}
+    f = tmp_path / "rob.yaml"
+    f.write_text(yaml.safe_dump(data))
+    res = run_cli("compare", f, "--robustness", "--results-dir", tmp_path / "res", "--format", "json", timeout=60)
+    assert res.returncode == 2, res.stderr
+    err = json.loads(res.stdout)["error"]
+    assert "robustness.cases.other.preset: unknown preset 'nope'" in err and str(f) in err
+    assert not (tmp_path / "res" / "runs").exists()
+
+
+def test_a_pre_flight_error_names_the_override_that_caused_it(tmp_path):
+    res = run_cli("simulate", ROOT / "tests" / "data" / "ip_only.yaml", "--set", "simulation.controller_dt=0.02",
+                  "--results-dir", tmp_path / "res", timeout=60)
+    assert res.returncode == 2
+    assert res.stderr.startswith("error: --set simulation.controller_dt=0.02: simulation.controller_dt: 0.02 s")
+
+
+def test_unknown_cache_stage_lists_each_stage_once(tmp_path):
+    res = run_cli("cache", "clear", "--stage", "bogus", "--results-dir", tmp_path)
+    assert res.returncode == 2
+    known = res.stderr.split("known: ", 1)[1].strip().split(", ")
+    assert len(known) == len(set(known)) and "synth" in known and "synth-lpv_only" in known

@@ -122,6 +122,8 @@ class _Common:
         self.out = out
         #: ``identify -o``: checked with the pre-flight, then written by the stage
         self.output: Path | None = None
+        #: ``compare --robustness``: its cases are checked with the pre-flight
+        self.robustness = False
 
 
 # ----------------------------------------------------------------------------- runner
@@ -287,7 +289,7 @@ def _load_checked(command: str, scenario: Path, common: _Common, results_dir: Pa
     from ulmlpv.experiments.preflight import preflight
 
     loaded = load_scenario(scenario, common.overrides, labels=common.labels)
-    preflight(loaded, command, results_dir)
+    preflight(loaded, command, results_dir, robustness=common.robustness)
     return loaded
 
 
@@ -716,6 +718,7 @@ def compare(
         overrides.append(f"compare.runs={runs}")
         labels[f"compare.runs={runs}"] = f"--runs {runs}"
     c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler, labels, out=out)
+    c.robustness = robustness
     _run_stage_command("compare", scenario, c, body)
 
 
@@ -955,8 +958,8 @@ def cache_clear(
     if stage is not None:
         stages = stages_matching(stage)
         if not stages:
-            _emit_error(fmt, EXIT_USAGE, f"cache clear --stage {stage!r}: unknown stage; known: synth, "
-                        + ", ".join(STAGE_FILES))
+            known = ", ".join(dict.fromkeys(["synth", "tune", *STAGE_FILES]))
+            _emit_error(fmt, EXIT_USAGE, f"cache clear --stage {stage!r}: unknown stage; known: {known}")
             raise typer.Exit(EXIT_USAGE)
     n, kept = _cache(results_dir, fmt).clear(stages)
     if fmt is Format.json:

@@ -81,6 +81,26 @@ class LoadedScenario:
     files: list[Path] = field(default_factory=list)
     #: Filled by the pre-flight: {role: [(absolute path, sha256, bytes), ...]}.
     inputs: dict = field(default_factory=dict)
+    #: Key path -> the override that set it, as the user typed it (``--set k=v``, ``--seed N``).
+    override_labels: dict[tuple, str] = field(default_factory=dict)
+
+    def origin(self, dotted: str) -> str | None:
+        """Where a key's value came from: the override that set it (or a section around it), as
+        typed, else the file and line; None when it is a built-in default.
+
+        Parameters
+        ----------
+        dotted : str
+            The key path, e.g. ``simulation.controller_dt``.
+        """
+        key = tuple(dotted.split("."))
+        set_by = [k for k in self.override_labels if key[: len(k)] == k or k[: len(key)] == key]
+        if set_by:
+            return self.override_labels[max(set_by, key=len)]
+        for n in range(len(key), 0, -1):
+            if key[:n] in self.sources:
+                return str(self.sources[key[:n]])
+        return None
 
 
 # --------------------------------------------------------------------------- YAML
@@ -478,6 +498,10 @@ def _format_validation(exc, path: Path, sources: dict[tuple, Source], overrides:
             parts = tuple(head.split("."))
             if len(parts) > 1 and parts in sources or parts in overrides:
                 loc = parts
+            # an override the check names is what changed: blame it before the key the message starts with
+            named = [k for k in overrides if len(k) > 1 and ".".join(k) in str(err["msg"])]
+            if named and loc not in overrides:
+                loc = named[-1]
         # pydantic adds the model name for validator errors at a model; drop non-key parts
         dotted = ".".join(str(p) for p in loc) or "(top level)"
         src = None
@@ -497,8 +521,8 @@ def _format_validation(exc, path: Path, sources: dict[tuple, Source], overrides:
             msg = "unknown key (not part of the scenario schema)"
         elif kind == "missing":
             msg = "required key is missing"
-        elif kind == "value_error" and str(err["msg"]).startswith("Value error, expected "):
-            msg = err["msg"].removeprefix("Value error, ")  # the schema's own refusal names what it found
+        elif kind == "value_error" and (str(err["msg"]).startswith("Value error, expected ") or not err["loc"]):
+            msg = err["msg"].removeprefix("Value error, ")  # the schema's own words name what it found
         else:
             msg = err["msg"]
             if found is not None and not isinstance(found, dict):
@@ -594,7 +618,8 @@ def load_scenario(
     except ValidationError as exc:
         raise ConfigError(_format_validation(exc, p, sources, override_src, labels)) from None
     return LoadedScenario(scenario=scenario, path=p, raw=data, overrides=list(overrides or []), sources=sources,
-                          files=files)
+                          files=files,
+                          override_labels={k: _override_label(raw, labels) for k, raw in override_src.items()})
 
 
 def section(scenario, dotted: str) -> Any:

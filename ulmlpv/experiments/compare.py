@@ -230,7 +230,8 @@ def compare(ctx: Context, loaded: LoadedScenario, fail_below: float | None = Non
     code = EXIT_OK
     red = summary.get("reduction", {}).get("mae")
     if fail_below is not None and (red is None or red < fail_below):
-        ctx.warn(f"gate: MAE reduction vs LPV-only {red if red is not None else 'n/a'} % is below {fail_below} %")
+        shown = "n/a" if red is None else f"{red:.2f}"
+        ctx.warn(f"gate: MAE reduction vs LPV-only {shown} % is below {fail_below:g} %")
         code = EXIT_GATE
     return CompareResult(summary, str(out.path), report, code, rob, rob_path)
 

@@ -14,7 +14,8 @@ first problem as an exit-2 error; only then is anything written:
 4. the weights (``W_ref`` relative degree >= 3, static gains static:
    :meth:`ulmlpv.config.schema.WeightsConfig.check_shapes`);
 5. the profiles the command will run: at least one, every CSV parsed (limits, BOM,
-   plausibility) on the controller grid, the first random profile generated;
+   plausibility, span) on the controller grid, the first random profile generated; with
+   ``compare --robustness`` the robustness cases (:func:`check_robustness`);
 6. every input file hashed (:mod:`ulmlpv.experiments.inputs`, for the keys and the record);
 7. the results folder: a folder (not a file) that can be created and written.
 """
@@ -89,6 +90,26 @@ def check_nominal(sc: Scenario) -> None:
                               f"{str(exc)[:200]})") from None
 
 
+def check_robustness(sc: Scenario) -> None:
+    """``compare --robustness``: cases to run, the built-in vehicle, and every case's preset known.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    """
+    rb = sc.robustness
+    if not rb.cases:
+        raise ConfigError("compare --robustness: the scenario has no robustness.cases",
+                          hint="see scenarios/paper.yaml for an example section")
+    if sc.vehicle.plant:
+        raise ConfigError("compare --robustness needs the built-in vehicle (vehicle.preset), not a user plant")
+    for name, case in rb.cases.items():
+        if case.preset is not None and case.preset not in presets():
+            raise ConfigError(f"robustness.cases.{name}.preset: unknown preset {case.preset!r}",
+                              hint=f"known: {', '.join(presets())}")
+
+
 def check_timing(sc: Scenario) -> None:
     """``simulation.controller_dt`` inside :data:`CONTROLLER_DT_RANGE`.
 
@@ -159,7 +180,21 @@ def check_results_dir(results_dir: Path) -> None:
         raise UsageError(f"results folder {p} is not writable (permission denied or a read-only file system)")
 
 
-def preflight(loaded: LoadedScenario, command: str, results_dir: Path | None = None) -> None:
+def _located(exc: ConfigError, loaded: LoadedScenario) -> ConfigError:
+    """The error prefixed with where the key it names was set (``--set k=v`` as typed, or file:line)."""
+    head = exc.message.split(": ", 1)[0]
+    if " " in head or "." not in head:
+        return exc
+    where = loaded.origin(head)
+    if where is None or exc.message.startswith(where):
+        return exc
+    exc.message = f"{where}: {exc.message}"
+    exc.args = (exc.message, *exc.args[1:])
+    return exc
+
+
+def preflight(loaded: LoadedScenario, command: str, results_dir: Path | None = None,
+              robustness: bool = False) -> None:
     """Run every check of the module docstring for ``command`` (``synth``, ``simulate``, ...).
 
     Parameters
@@ -170,6 +205,8 @@ def preflight(loaded: LoadedScenario, command: str, results_dir: Path | None = N
         The CLI command.
     results_dir : Path, optional
         The results folder to check.
+    robustness : bool
+        ``compare --robustness``: check the robustness cases too (:func:`check_robustness`).
 
     Raises
     ------
@@ -177,11 +214,16 @@ def preflight(loaded: LoadedScenario, command: str, results_dir: Path | None = N
         (exit 2) the first problem found; nothing has been written.
     """
     sc = loaded.scenario
-    check_vehicle(sc)
-    check_nominal(sc)
-    check_timing(sc)
-    check_weights(sc)
-    check_profiles(sc, command)
+    try:
+        check_vehicle(sc)
+        check_nominal(sc)
+        check_timing(sc)
+        check_weights(sc)
+        check_profiles(sc, command)
+        if robustness:
+            check_robustness(sc)
+    except ConfigError as exc:
+        raise _located(exc, loaded) from None
     loaded.inputs = collect(loaded)
     if results_dir is not None:
         check_results_dir(results_dir)

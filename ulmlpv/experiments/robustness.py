@@ -17,8 +17,8 @@ from pathlib import Path
 
 from ulmlpv.config.loader import LoadedScenario
 from ulmlpv.config.schema import RobustnessCase, Scenario
-from ulmlpv.errors import ConfigError
 from ulmlpv.experiments.parallel import run_tasks
+from ulmlpv.experiments.preflight import check_robustness
 from ulmlpv.experiments.profiles import profile_specs, with_random_count
 from ulmlpv.experiments.runs import Context, StageOutcome
 from ulmlpv.experiments.stages import stage_config
@@ -100,11 +100,7 @@ def robustness_stage(ctx: Context, loaded: LoadedScenario, nominal: Path, paths:
     """
     sc0 = loaded.scenario
     rb = sc0.robustness
-    if not rb.cases:
-        raise ConfigError("compare --robustness: the scenario has no robustness.cases",
-                          hint="see scenarios/paper.yaml for an example section")
-    if sc0.vehicle.plant:
-        raise ConfigError("compare --robustness needs the built-in vehicle (vehicle.preset), not a user plant")
+    check_robustness(sc0)  # the pre-flight's check, for library callers
     sc = with_random_count(sc0, rb.runs, [])
     cases = {"nominal": RobustnessCase(), **rb.cases}
 
