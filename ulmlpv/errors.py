@@ -87,6 +87,16 @@ class PlantFault(NumericalError):
     """
 
 
+class WorkerLost(UlmlpvError, RuntimeError):
+    """A worker process died in the middle of a task (killed by a signal, out of memory).
+
+    The tasks finished before it are kept where their stage caches them; rerunning the command
+    continues from there.
+    """
+
+    exit_code = EXIT_NUMERICAL
+
+
 class CacheError(UlmlpvError, RuntimeError):
     """A cache entry is corrupt or cannot be written."""
 

@@ -1,4 +1,5 @@
 import functools
+import os
 
 import pytest
 
@@ -39,11 +40,19 @@ def test_a_started_pool_serves_run_tasks():
 
 
 def test_a_preload_that_fails_breaks_the_pool_loudly():
-    from concurrent.futures.process import BrokenProcessPool
+    from ulmlpv.errors import WorkerLost
 
-    with pytest.raises(BrokenProcessPool):
+    with pytest.raises(WorkerLost, match="failed to start"):
         with process_pool(2, preload=("ulmlpv.no_such_module",)) as pool:
             run_tasks(FN, TASKS, jobs=2, quiet=True, pool=pool)
+
+
+def test_a_worker_that_dies_is_an_error_never_a_hole():
+    from ulmlpv.errors import EXIT_NUMERICAL, WorkerLost
+
+    with pytest.raises(WorkerLost, match=r"died after \d of 4 tasks") as err:
+        run_tasks(os._exit, [0, 0, 0, 0], jobs=2, quiet=True, label="simulate")  # each worker exits mid-task
+    assert err.value.exit_code == EXIT_NUMERICAL and err.value.message.startswith("simulate: ")
 
 
 def test_dask_local_cluster_matches_serial():

@@ -102,3 +102,14 @@ def test_an_edited_summary_is_recomputed_not_served(tmp_path):
     assert again.returncode == 0, again.stderr[-2000:]
     assert json.loads(again.stdout)["runs"] == out["runs"]  # recomputed to the true numbers
     assert "corrupt" in again.stderr
+
+
+def test_a_symlink_to_identical_bytes_is_refused(tmp_path):
+    cache = Cache(tmp_path / "cache")
+    entry = _publish(cache, "f" * 64)
+    copy_ = tmp_path / "elsewhere.json"
+    copy_.write_bytes((entry.path / "runs.json").read_bytes())
+    (entry.path / "runs.json").unlink()
+    (entry.path / "runs.json").symlink_to(copy_)
+    assert "symbolic link" in dict(cache.verify().corrupt)["f" * 64]
+    assert cache.get("f" * 64) is None

@@ -234,6 +234,8 @@ class Cache:
                 return f"{name} (written by every {meta.get('stage')} entry) is not listed in meta.json"
         for f in d.rglob("*"):
             rel = str(f.relative_to(d))
+            if f.is_symlink():  # even to identical bytes: what it points at can change under the entry
+                return f"{rel} is a symbolic link (an entry holds its own files)"
             if f.is_file() and rel != META and rel not in files:
                 return f"{rel} is not listed in meta.json"
         for name, rec in files.items():

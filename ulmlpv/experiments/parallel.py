@@ -24,6 +24,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from typing import Any
 from urllib.parse import urlsplit
@@ -40,7 +41,7 @@ from rich.progress import (
 )
 from rich.text import Text
 
-from ulmlpv.errors import UsageError
+from ulmlpv.errors import UsageError, WorkerLost
 from ulmlpv.experiments import live
 
 BACKENDS = ("process", "dask")
@@ -283,11 +284,22 @@ def _collect(ex, fn, tasks, prog, on_result=None):
             if on_result is not None:
                 on_result(futs[f], out[futs[f]])
             prog.step()
+    except BrokenProcessPool as exc:
+        for f in futs:
+            f.cancel()
+        raise _lost(prog, str(exc)) from None
     except BaseException:
         for f in futs:
             f.cancel()
         raise
     return out
+
+
+def _lost(prog: _Progress, why: str = "") -> WorkerLost:
+    """The error of a pool whose worker died (a hole in the results is never returned)."""
+    return WorkerLost(f"{prog.label}: a worker process died after {prog.done} of {prog.total} tasks (killed by a "
+                      f"signal, out of memory, or it failed to start){f': {why}' if why else ''}",
+                      hint="what finished is cached: rerun to continue; with less memory, fewer --jobs")
 
 
 #: Address schemes of a Dask scheduler that :func:`check_scheduler` can probe.
@@ -356,7 +368,12 @@ def _run_dask(fn, tasks, jobs, scheduler, prog):
         index = {f.key: i for i, f in enumerate(futs)}
         out: list[Any] = [None] * len(tasks)
         for f in dask_completed(futs):
-            out[index[f.key]] = f.result()
+            try:
+                out[index[f.key]] = f.result()
+            except Exception as exc:  # KilledWorker: Dask retried the task on other workers and gave up
+                if type(exc).__name__ != "KilledWorker":
+                    raise
+                raise _lost(prog, str(exc)) from None
             prog.step()
         return out
     finally:
