@@ -75,3 +75,21 @@ def test_an_exit_while_loading_the_plant_is_exit_2(tmp_path, where):
                   env=env(tmp_path), timeout=60)
     assert res.returncode == 2, (res.returncode, res.stderr)
     assert "SystemExit" in json.loads(res.stdout)["error"] and not (tmp_path / "res").exists()
+
+
+@pytest.mark.parametrize("hang, stops_by", [("while True:\n                pass", "raised in the call"),
+                                            ("import time\n            time.sleep(600)", "the process ended")])
+def test_a_plant_call_that_hangs_is_stopped_by_the_time_limit(tmp_path, hang, stops_by):
+    stop = f"        if self.t > 2.5:\n            {hang}\n"
+    write_plant(tmp_path, GOOD.replace("        self.t += dt\n", "        self.t += dt\n" + stop))
+    scen = scenario(tmp_path)
+    limit = "  plant: toyplant:Toy\n  plant_timeout_s: 1\n"
+    scen.write_text(scen.read_text().replace("  plant: toyplant:Toy\n", limit))
+    res = run_cli("simulate", scen, "--results-dir", tmp_path / "res", "--format", "json", env=env(tmp_path),
+                  timeout=90)
+    assert res.returncode == 3, (res.returncode, res.stderr[-1500:])
+    out = json.loads(res.stdout)
+    assert "plant toyplant:Toy: step(" in out["error"], stops_by
+    assert "did not return within vehicle.plant_timeout_s = 1 s" in out["error"] and "t = 2.50" in out["error"]
+    rec = json.loads(next((tmp_path / "res" / "runs").glob("*/run.json")).read_text())
+    assert rec["status"] == "failed" and rec["exit_code"] == 3

@@ -160,6 +160,32 @@ def _interrupt_handler(state: dict, fmt: Format):
     return handler
 
 
+def _hang_handler(state: dict, fmt: Format):
+    """A user plant's call that overran ``vehicle.plant_timeout_s`` and did not stop: record the
+    run as failed, say so, stop the workers and exit 3 (from the watchdog thread)."""
+
+    def handler(message: str) -> None:
+        import multiprocessing
+        import os
+
+        from ulmlpv.errors import EXIT_NUMERICAL
+
+        record = state.get("record")
+        try:
+            if record is not None:
+                record.finish("failed", message, exit_code=EXIT_NUMERICAL)
+        except Exception:
+            pass
+        for child in multiprocessing.active_children():
+            child.terminate()
+        _emit_error(fmt, EXIT_NUMERICAL, message, str(record.path) if record is not None else None)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(EXIT_NUMERICAL)
+
+    return handler
+
+
 def _emit_error(fmt: Format, code: int, message: str, record_path: str | None = None) -> None:
     print(f"error: {message}", file=sys.stderr)
     if fmt is Format.json:
@@ -215,6 +241,9 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
     state: dict = {}
     handler = _interrupt_handler(state, common.fmt)  # from the start: the pre-flight imports and probes
     old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    from ulmlpv.vehicle.interface import set_hang_handler
+
+    set_hang_handler(_hang_handler(state, common.fmt))
     try:
         loaded = _load_checked(command, scenario, common, results_dir)
         if common.out is not None:

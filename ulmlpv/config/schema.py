@@ -107,6 +107,9 @@ class VehicleConfig(_Strict):
         description="user plant 'module:Class' (runs with your rights); overrides preset",
     )
     payload_kg: float = Field(0.0, ge=0.0, le=5000.0)
+    plant_timeout_s: float | None = Field(
+        None, gt=0.0, le=3600.0, description="a user plant's reset/step call that takes longer is a fault "
+        "(exit 3), s; null = no limit")
     sensors: SensorConfig = SensorConfig()
     road: RoadConfig = RoadConfig()
 

@@ -64,7 +64,7 @@ def build_vehicle(sc, seed: int = 0, sensed: bool = True, **preset_overrides):
         cls = load_plant_class(v.plant)
         kwargs = user_plant_kwargs(sc, cls)
         try:
-            plant = GuardedPlant(cls(**kwargs), v.plant)  # its faults are named as the user's (exit 3)
+            plant = GuardedPlant(cls(**kwargs), v.plant, v.plant_timeout_s)  # its faults are the user's (exit 3)
         except BaseException as exc:  # user code, sys.exit() included: report, do not crash
             raise ConfigError(f"vehicle.plant: {v.plant}() failed: {type(exc).__name__}: {exc}") from None
         if not sensed:

@@ -60,7 +60,7 @@ def check_vehicle(sc: Scenario) -> None:
     """
     v = sc.vehicle
     if v.plant:
-        probe_plant(v.plant, sc.simulation.plant_dt)
+        probe_plant(v.plant, sc.simulation.plant_dt, timeout_s=v.plant_timeout_s)
         return
     if v.preset not in presets():
         raise ConfigError(f"vehicle.preset: unknown preset {v.preset!r}", hint=f"known: {', '.join(presets())}")

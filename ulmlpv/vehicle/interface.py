@@ -34,16 +34,28 @@ constructor keywords ``payload_kg``, ``grade_pct``, ``wind_mps``, ``mu``
 
 Scenarios name a user plant as ``"package.module:ClassName"``. **Importing it runs that
 module's code with your user rights**: only name modules you trust.
+
+A plant call that does not return within ``vehicle.plant_timeout_s`` (off by default) is a
+fault: the watchdog raises in the call (Python code stops at its next bytecode), and when it
+has not returned :data:`HANG_GRACE_S` later (blocked in compiled code) the process ends through
+:func:`set_hang_handler`'s handler (the CLI's records the run as failed, exit 3). A call that
+holds the GIL in compiled code cannot be stopped from inside the process.
 """
 
 from __future__ import annotations
 
+import ctypes
 import importlib
 import math
+import os
+import sys
+import threading
+import time
 import traceback
+from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
-from ulmlpv.errors import ConfigError, PlantError, PlantFault
+from ulmlpv.errors import EXIT_NUMERICAL, ConfigError, PlantError, PlantFault
 
 #: Measurement fields the simulator reads (each must convert to a float; v and a finite).
 MEASUREMENT_FIELDS = ("v", "a", "gear", "engine_speed")
@@ -154,6 +166,73 @@ def check_measurement(m, where: str) -> None:
             raise ValueError(f"returned {f} = {x}")
 
 
+#: How long a timed-out plant call may take to stop after the watchdog raised in it (s).
+HANG_GRACE_S = 2.0
+
+
+class _Hung(BaseException):
+    """Raised by the watchdog inside a plant call that overran its time limit."""
+
+
+def _default_hang(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr, flush=True)
+    os._exit(EXIT_NUMERICAL)
+
+
+#: Called with the message when a timed-out call did not stop; must not return.
+_hang_handler: Callable[[str], None] = _default_hang
+
+
+def set_hang_handler(handler: Callable[[str], None] | None) -> None:
+    """Set what ends the process when a timed-out plant call does not stop (None: the default,
+    which prints the message and exits with code 3).
+
+    Parameters
+    ----------
+    handler : callable or None
+        ``handler(message)``; it must end the process (it runs on the watchdog thread).
+    """
+    global _hang_handler
+    _hang_handler = handler or _default_hang
+
+
+class _Watchdog:
+    """One thread per process watching the plant calls in progress (armed only with a time limit)."""
+
+    def __init__(self):
+        self.calls: dict[int, list] = {}  # thread id -> [deadline, message(), raised_at]
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+
+    def arm(self, timeout_s: float, message: Callable[[], str]) -> None:
+        self.calls[threading.get_ident()] = [time.monotonic() + timeout_s, message, None]
+        if self._thread is None:
+            with self._lock:
+                if self._thread is None:
+                    self._thread = threading.Thread(target=self._watch, name="ulmlpv-plant-watchdog", daemon=True)
+                    self._thread.start()
+
+    def disarm(self) -> None:
+        self.calls.pop(threading.get_ident(), None)
+
+    def _watch(self) -> None:
+        while True:
+            time.sleep(0.05)
+            now = time.monotonic()
+            for tid, call in list(self.calls.items()):
+                deadline, message, raised_at = call
+                if now < deadline:
+                    continue
+                if raised_at is None:
+                    call[2] = now
+                    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(tid), ctypes.py_object(_Hung))
+                elif now > raised_at + HANG_GRACE_S and self.calls.get(tid) is call:
+                    _hang_handler(message())
+
+
+_WATCHDOG = _Watchdog()
+
+
 class GuardedPlant:
     """A user plant with its faults named as the user's: every ``reset``/``step`` call is
     checked, and an exception or a bad measurement becomes :class:`~ulmlpv.errors.PlantFault`
@@ -161,12 +240,22 @@ class GuardedPlant:
     traceback travels in ``details["traceback"]`` (saved in the run folder, not printed).
 
     Attributes are read from and written to the wrapped plant (``grade``, ``wind``, ``v_max``).
+
+    Parameters
+    ----------
+    plant : object
+        The user plant (``reset``, ``step``).
+    spec : str
+        Its ``module:Class``, first in every message.
+    timeout_s : float, optional
+        Time limit of each call (``vehicle.plant_timeout_s``); None: none.
     """
 
-    def __init__(self, plant, spec: str):
+    def __init__(self, plant, spec: str, timeout_s: float | None = None):
         object.__setattr__(self, "_plant", plant)
         object.__setattr__(self, "_spec", spec)
         object.__setattr__(self, "_t", 0.0)
+        object.__setattr__(self, "_timeout", timeout_s)
 
     def __getattr__(self, name):
         return getattr(self._plant, name)
@@ -184,11 +273,21 @@ class GuardedPlant:
                      hint="a fault of the user plant class, not of ulmlpv",
                      details={"traceback": tb, "plant": self._spec, "time_s": self._t})
 
+    def _late(self) -> str:
+        return f"did not return within vehicle.plant_timeout_s = {self._timeout:g} s"
+
     def _call(self, method: str, call: str, *args, optional: bool):
+        if self._timeout is not None:
+            _WATCHDOG.arm(self._timeout, lambda: self._fault(call, self._late(), "").message)
         try:
             m = getattr(self._plant, method)(*args)
+        except _Hung:
+            raise self._fault(call, self._late(), traceback.format_exc()) from None
         except BaseException as exc:  # sys.exit() or KeyboardInterrupt in user code is a fault, not an exit
             raise self._fault(call, f"raised {_describe(exc)}", traceback.format_exc()) from None
+        finally:
+            if self._timeout is not None:
+                _WATCHDOG.disarm()
         if m is None and optional:
             return m
         try:
@@ -223,7 +322,7 @@ class GuardedPlant:
         return m
 
 
-def probe_plant(spec: str, dt: float, v0: float = 0.0) -> None:
+def probe_plant(spec: str, dt: float, v0: float = 0.0, timeout_s: float | None = None) -> None:
     """The pre-flight of a user plant: import, instantiate, ``reset(v0)`` and one ``step(0, dt)``.
 
     Parameters
@@ -234,6 +333,8 @@ def probe_plant(spec: str, dt: float, v0: float = 0.0) -> None:
         Plant step of the probe, s.
     v0 : float
         Start speed of the probe, m/s.
+    timeout_s : float, optional
+        The time limit of each call (``vehicle.plant_timeout_s``).
 
     Raises
     ------
@@ -245,7 +346,7 @@ def probe_plant(spec: str, dt: float, v0: float = 0.0) -> None:
         plant = cls()
     except BaseException as exc:
         raise PlantError(f"plant {spec}: {cls.__name__}() raised {_describe(exc)}") from None
-    guard = GuardedPlant(plant, spec)
+    guard = GuardedPlant(plant, spec, timeout_s)
     try:
         guard.reset(v0)
         guard.step(0.0, dt)
