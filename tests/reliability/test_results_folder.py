@@ -70,6 +70,31 @@ def test_file_size_limit_mid_run_is_exit_2_naming_the_file(tmp_path):
     assert verify.returncode == 0 and json.loads(verify.stdout)["corrupt"] == []
 
 
+def test_running_out_of_memory_is_named_not_an_internal_error(tmp_path):
+    """A 90 000 s profile (allowed by an explicit simulation.max_profile_s) under a 2.5 GB address-space limit."""
+    write_plant(tmp_path)
+    sc = scenario(tmp_path)
+    long = tmp_path / "long.csv"
+    long.write_text("t_s,v_kmh\n0,30\n90000,30\n")
+    import subprocess
+    import sys
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (2_500_000_000, 2_500_000_000))
+
+    e = dict(os.environ, MPLBACKEND="Agg", **env(tmp_path))
+    e.pop("ULMLPV_RESULTS_DIR", None)
+    res = subprocess.run([sys.executable, "-m", "ulmlpv", "simulate", str(sc), "--profile", str(long),
+                          "--set", "simulation.max_profile_s=1e5", "--results-dir", str(tmp_path / "res"),
+                          "--format", "json"], cwd=ROOT, env=e, capture_output=True, text=True, timeout=300,
+                         preexec_fn=limit)
+    assert res.returncode == 2, res.stderr[-1500:]
+    assert _one_json(res.stdout)["error"].startswith("out of memory")
+    assert "internal error" not in res.stderr and "Traceback" not in res.stderr
+    rec = json.loads(next((tmp_path / "res" / "runs").glob("*/run.json")).read_text())
+    assert rec["status"] == "failed" and rec["exit_code"] == 2
+
+
 @pytest.mark.parametrize("args", [
     ("compare", str(SCEN), "--runs", "0"),
     ("simulate", str(SCEN), "--jobs", "0"),

@@ -284,6 +284,12 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
         _emit_error(common.fmt, code, "interrupted; completed stages are cached, rerun to continue")
     except UlmlpvError as exc:
         code = _report_error(exc, record, common.fmt)
+    except MemoryError:  # like a full disk: the machine's limit, named, not a bug
+        code = EXIT_USAGE
+        why = ("out of memory: the run needs more than this machine (or its ulimit) gives it; use shorter "
+               "profiles (simulation.max_profile_s), fewer runs or fewer --jobs")
+        _finish(record, "failed", why, code)
+        _emit_error(common.fmt, code, why, str(record.path) if record else None)
     except Exception as exc:  # a full or read-only results folder, or a bug (traceback to the run folder)
         why = _write_failure(exc, results_dir) if isinstance(exc, OSError) else None
         if why is not None:
