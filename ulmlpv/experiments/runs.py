@@ -10,6 +10,7 @@ change, so a killed run leaves a readable record that says ``running``.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import platform
 import subprocess
@@ -399,6 +400,8 @@ class Context:
     record: RunRecord | None = None
     outcomes: list[StageOutcome] = field(default_factory=list)
     progress: Progress = field(default_factory=Progress)
+    #: Where progress lines and warnings go instead of stderr (the library's ``ulmlpv`` logger).
+    logger: logging.Logger | None = None
 
     @property
     def cache(self) -> Cache:
@@ -412,7 +415,9 @@ class Context:
         msg : str
             The line.
         """
-        if not self.quiet:
+        if self.logger is not None:
+            self.logger.info(msg)
+        elif not self.quiet:
             print(msg, file=sys.stderr, flush=True)
 
     def warn(self, msg: str) -> None:
@@ -423,6 +428,9 @@ class Context:
         msg : str
             The warning.
         """
+        if self.logger is not None:
+            self.logger.warning(msg)
+            return
         print(f"warning: {msg}", file=sys.stderr, flush=True)
 
     def run_stage(
