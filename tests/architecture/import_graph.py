@@ -26,8 +26,12 @@ LAYERS: list[tuple[str, ...]] = [
     ("ulmlpv.simulation",),
     ("ulmlpv.report",),
     ("ulmlpv.experiments",),
-    ("ulmlpv.cli", "ulmlpv.__main__"),
+    ("ulmlpv.api", "ulmlpv.cli", "ulmlpv.__main__"),
 ]
+
+#: The package's ``__getattr__`` hands out :mod:`ulmlpv.api` on first use (``ulmlpv.synth``):
+#: the one arrow from the ground floor to the top, lazy, so never part of an import-time circle.
+FRONT_DOOR = ("ulmlpv", "ulmlpv.api")
 
 #: Where an import may sit inside a function: the CLI (start-up time), and third-party
 #: packages that are optional (slycot, dask, distributed) or heavy and needed on one path
@@ -119,16 +123,21 @@ def layer_of(module: str) -> int:
     return rank
 
 
+def _front_door(e: Import) -> bool:
+    return (e.source, e.target) == FRONT_DOOR and e.in_function
+
+
 def upward(edges: list[Import]) -> list[Import]:
-    """Imports from a lower layer of a higher one."""
-    return [e for e in edges if e.target.startswith("ulmlpv") and layer_of(e.target) > layer_of(e.source)]
+    """Imports from a lower layer of a higher one (the lazy :data:`FRONT_DOOR` aside)."""
+    return [e for e in edges if e.target.startswith("ulmlpv") and layer_of(e.target) > layer_of(e.source)
+            and not _front_door(e)]
 
 
 def cycles(edges: list[Import]) -> list[list[str]]:
     """Strongly connected components of more than one module (Tarjan), each sorted."""
     graph: dict[str, set[str]] = {}
     for e in edges:
-        if e.target.startswith("ulmlpv"):
+        if e.target.startswith("ulmlpv") and not _front_door(e):
             graph.setdefault(e.source, set()).add(e.target)
             graph.setdefault(e.target, set())
     index: dict[str, int] = {}
@@ -169,7 +178,8 @@ def lazy(edges: list[Import]) -> list[Import]:
     """Imports inside functions that the house rules do not allow."""
     bad = []
     for e in edges:
-        if not e.in_function or any(e.source == p or e.source.startswith(p + ".") for p in LAZY_PACKAGES):
+        if not e.in_function or _front_door(e) or any(e.source == p or e.source.startswith(p + ".")
+                                                      for p in LAZY_PACKAGES):
             continue
         if any(e.target == p or e.target.startswith(p + ".") for p in LAZY_THIRD_PARTY):
             continue

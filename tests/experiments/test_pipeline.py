@@ -209,3 +209,54 @@ def test_tune_alpha_grid(synth_out, results):
     assert out["chosen_alpha"] in (5.0, 10.0)
     assert out["J_chosen"] == min(e["J"] for e in out["evaluations"])
     assert (Path(out["artefacts"]) / "alpha_curve.png").stat().st_size > 0
+
+
+def test_the_library_api_is_the_cli_s_cache(synth_out, results):
+    """ulmlpv.synth on the CLI's results folder: the same entry (bit for bit the same controller);
+    simulate and compare through the API: typed results, the same numbers as the CLI."""
+    import dataclasses
+
+    import ulmlpv
+    from ulmlpv.errors import UsageError
+
+    d = ulmlpv.synth(FAST, results_dir=results)
+    cli = _stage(synth_out, "synth")
+    assert d.cache_hit and d.key == cli["key"] and d.path == Path(cli["path"])
+    z = np.load(Path(cli["path"]) / "controller.npz", allow_pickle=False)
+    for m in ("AK", "BK", "CK", "DK"):
+        assert np.array_equal(getattr(d.controller, m), z[m])
+    assert d.verified and d.gamma == synth_out["synth"]["lpv_ulm"]["gamma"]
+    K = d.to_control(d.bounds.mean(axis=1))
+    assert K.ninputs == 1 and K.noutputs == 1
+    assert d.save(results.parent / "K.mat").stat().st_size > 0
+
+    run = ulmlpv.simulate(FAST, d, profile="udds", results_dir=results)
+    again = run_cli("simulate", FAST, "--profile", "udds", "--set", "simulation.controllers=[lpv_ulm]",
+                    "--results-dir", results, "--format", "json")
+    assert again.returncode == 0, again.stderr[-2000:]
+    cli_run = json.loads(again.stdout)["runs"][0]
+    assert run.profile == "udds" and run.mae == cli_run["mae"] and run.metrics["switches"] == cli_run["switches"]
+    frame = run.to_frame()
+    assert len(frame) == len(run.series["t"]) and "v_ref" in frame.columns
+    with pytest.raises(UsageError, match="another scenario"):
+        ulmlpv.simulate(FAST, dataclasses.replace(d, key="0" * 64), profile="udds", results_dir=results)
+
+    res = run_cli("compare", FAST, "--results-dir", results, "-j", "2", "--runs", "5", "--format", "json")
+    c = ulmlpv.compare(FAST, runs=5, results_dir=results)
+    doc = json.loads(res.stdout)
+    assert c.cache_hit and c.metrics == doc["metrics"]
+    r = c.reduction("lpv_only")
+    assert r.percent == doc["reduction_vs_lpv_only"]["mae"] and r.n == 5
+    with pytest.raises(UsageError, match="was not compared"):
+        c.reduction("nope")
+
+
+def test_import_ulmlpv_is_light_and_names_its_api():
+    import subprocess
+    import sys
+
+    code = ("import sys, ulmlpv; print(sorted(ulmlpv.__all__)); "
+            "print(any(m.startswith(('ulmlpv.experiments', 'ulmlpv.api')) or m == 'numpy' for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60).stdout.split("\n")
+    assert {"synth", "simulate", "compare", "identify", "load", "Design", "Simulation"} <= set(eval(out[0]))
+    assert out[1] == "False"
