@@ -4,7 +4,10 @@ code blocks print what they show, every relative link resolves, and the README s
 import contextlib
 import io
 import json
+import os
 import re
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -19,6 +22,9 @@ README = ROOT / "README.md"
 DOCS = sorted((ROOT / "docs").glob("*.md"))
 #: A python code block followed by the text block it prints.
 EXAMPLE = re.compile(r"```python\n(?P<code>.*?)```\s*```text\n(?P<out>.*?)```", re.S)
+#: The README's library quick start: an example that needs the headline's cache (run by the headline test).
+QUICKSTART = re.compile(r"<!-- library-quickstart[^>]*-->\n```python\n(?P<code>.*?)```\s*```text\n(?P<out>.*?)```",
+                        re.S)
 LINK = re.compile(r"\]\((?P<target>[^)#\s]+)(?:#(?P<anchor>[^)]*))?\)")
 MAX_README_LINES = 250
 
@@ -40,10 +46,24 @@ def test_readme_headline_is_what_the_demo_computes(tmp_path):
         if line.startswith("| ") and "%" in line:
             for cell in line.strip("| ").split(" | ")[1:]:
                 assert cell in printed, cell
+    # the library quick start, verbatim, on the same results folder: it prints what the README
+    # shows, and its second run is served from the cache (no entry is added)
+    quick = QUICKSTART.search(README.read_text())
+    assert quick is not None and len(quick["code"].strip().splitlines()) <= 10
+    assert "ulmlpv.experiments" not in quick["code"]
+    entries = []
+    for _ in range(2):
+        out = subprocess.run([sys.executable, "-c", quick["code"]], cwd=ROOT, capture_output=True, text=True,
+                             timeout=900, env={**os.environ, "ULMLPV_RESULTS_DIR": str(tmp_path)})
+        assert out.returncode == 0, out.stderr[-3000:]
+        assert out.stdout == quick["out"], (out.stdout, quick["out"])
+        entries.append(sorted(p.name for p in (tmp_path / "cache").iterdir()))
+    assert entries[0] == entries[1]
 
 
 def _examples(path: Path):
-    return [(m["code"], m["out"]) for m in EXAMPLE.finditer(path.read_text())]
+    text = QUICKSTART.sub("", path.read_text())  # the quick start runs in the headline test, on its cache
+    return [(m["code"], m["out"]) for m in EXAMPLE.finditer(text)]
 
 
 @pytest.mark.parametrize("path", [README, *DOCS], ids=lambda p: p.name)
