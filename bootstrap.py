@@ -25,7 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 STAMP = VENV / ".bootstrap-stamp"
-EXTRAS = "test,slycot,dask"
+EXTRAS = "test,slycot,dask,fmi"
 CONSTRAINTS = ROOT / "constraints.txt"
 
 
