@@ -39,7 +39,7 @@ FRONT_DOOR = ("ulmlpv", "ulmlpv.api")
 #: project's machine: control 1.1 s (it loads matplotlib.pyplot and scipy.signal), cvxpy
 #: 0.7 s, matplotlib.pyplot 0.4 s, pandas 0.35 s; a warm ``ulmlpv simulate`` is 0.3 s.
 LAZY_PACKAGES = {"ulmlpv.cli", "ulmlpv.__main__"}
-LAZY_THIRD_PARTY = {"slycot", "dask", "distributed", "matplotlib", "pandas", "pyarrow", "control", "cvxpy",
+LAZY_THIRD_PARTY = {"slycot", "dask", "distributed", "fmpy", "matplotlib", "pandas", "pyarrow", "control", "cvxpy",
                     # one function each uses them, and they cost a warm-cache command ~0.3 s
                     "scipy.optimize", "scipy.io",
                     # the LMI data only: 0.08 s of every command that is served from the cache

@@ -46,7 +46,7 @@ MAX_YAML_NODES = 100_000
 
 EXTENDS_PATH_ENV = "ULMLPV_EXTENDS_PATH"
 #: The scenario keys that hold file paths (resolved by the rule above).
-PATH_KEYS = (("nominal", "file"), ("simulation", "files"))
+PATH_KEYS = (("nominal", "file"), ("simulation", "files"), ("vehicle", "plant", "fmu"))
 
 
 def default_config_dir() -> Path:
@@ -566,6 +566,9 @@ def resolve_paths(data: dict, sources: dict[tuple, Source], override_src: dict[t
     nominal = data.get("nominal")
     if isinstance(nominal, dict) and isinstance(nominal.get("file"), str):
         nominal["file"] = absolute(nominal["file"], base_of(("nominal", "file")))
+    plant = (data.get("vehicle") or {}).get("plant") if isinstance(data.get("vehicle"), dict) else None
+    if isinstance(plant, dict) and isinstance(plant.get("fmu"), str):
+        plant["fmu"] = absolute(plant["fmu"], base_of(("vehicle", "plant", "fmu")))
     sim = data.get("simulation")
     if isinstance(sim, dict) and isinstance(sim.get("files"), list):
         base = base_of(("simulation", "files"))

@@ -97,14 +97,48 @@ class RoadConfig(_Strict):
     mu: float = Field(1.0, gt=0.0, le=1.5, description="road friction scale")
 
 
+class FmuInputs(_Strict):
+    """The FMU's pedal inputs: real variables of causality input, 0..``*_scale`` for 0..100 % pedal."""
+
+    throttle: str = Field(min_length=1, description="input variable driven by the throttle")
+    brake: str = Field(min_length=1, description="input variable driven by the brake")
+    throttle_scale: float = Field(1.0, gt=0.0, le=1.0e6, description="the input's value at full throttle")
+    brake_scale: float = Field(1.0, gt=0.0, le=1.0e6, description="the input's value at full brake")
+
+
+class FmuOutputs(_Strict):
+    """The FMU's measurements: real (or integer) variables of causality output."""
+
+    speed: str = Field(min_length=1, description="speed, m/s")
+    acceleration: str = Field(min_length=1, description="longitudinal acceleration as an accelerometer, m/s^2")
+    gear: str | None = Field(None, min_length=1, description="engaged gear (default: 1)")
+    engine_speed: str | None = Field(None, min_length=1, description="engine speed, rad/s (default: 0)")
+    shift: str | None = Field(None, min_length=1, description="1 while the gearbox shifts (default: 0)")
+
+
+class FmuPlantConfig(_Strict):
+    """A co-simulation FMU (FMI 2.0) as the truth plant (``pip install 'ulmlpv[fmi]'``)."""
+
+    fmu: str = Field(min_length=1, description="the .fmu file (relative to the scenario file)")
+    inputs: FmuInputs
+    outputs: FmuOutputs
+    parameters: dict[str, float] = Field(default_factory=dict, description="start values set before initialisation")
+    start_speed: str = Field(min_length=1, description="the parameter that sets the start speed (m/s), or "
+                             "'snapshot': drive up to each speed once and restore the FMU's state")
+    mass: str | float = Field(description="the parameter that holds the mass, or the mass in kg")
+    v_max: float = Field(50.0, gt=0.0, le=150.0, description="top speed, m/s (the divergence limit is 1.5 v_max)")
+    models_sensors: bool = Field(False, description="the FMU's outputs already carry its sensors' delay and noise: "
+                                 "ulmlpv then adds none (vehicle.sensors must be zero)")
+
+
 class VehicleConfig(_Strict):
     """The truth plant. Read by: synth (identification), simulate, compare, tune-alpha."""
 
     preset: str = Field("sedan", min_length=1, description="name from ulmlpv.vehicle.presets()")
-    plant: str | None = Field(
+    plant: Annotated[str, Field(pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")] | FmuPlantConfig | None = Field(
         None,
-        pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
-        description="user plant 'module:Class' (runs with your rights); overrides preset",
+        description="user plant 'module:Class' (runs with your rights), or an FMU (a mapping with 'fmu:'); "
+        "overrides preset",
     )
     payload_kg: float = Field(0.0, ge=0.0, le=5000.0)
     plant_timeout_s: float | None = Field(
@@ -112,6 +146,17 @@ class VehicleConfig(_Strict):
         "(exit 3), s; null = no limit")
     sensors: SensorConfig = SensorConfig()
     road: RoadConfig = RoadConfig()
+
+    @model_validator(mode="after")
+    def _sensors_once(self):
+        if isinstance(self.plant, FmuPlantConfig) and self.plant.models_sensors:
+            s = self.sensors
+            live = [k for k in ("speed_noise_std", "accel_noise_std", "speed_quantum", "accel_quantum", "delay_s")
+                    if getattr(s, k) != 0.0]
+            if live:
+                raise ValueError(f"vehicle.plant.models_sensors: the FMU models its sensors, so vehicle.sensors must "
+                                 f"add none; set {', '.join('vehicle.sensors.' + k for k in live)} to 0")
+        return self
 
 
 # --------------------------------------------------------------------------- nominal

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ulmlpv.config.schema import VehicleConfig
+from ulmlpv.config.schema import FmuPlantConfig, VehicleConfig
 from ulmlpv.design.generalised import UlmSetup, Weights
 from ulmlpv.design.grid_design import GridSettings
 from ulmlpv.design.lpv import DesignSpec
@@ -26,7 +26,8 @@ from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter, lag_pole
 from ulmlpv.ulm.pedal import identified_lags
 from ulmlpv.vehicle import Vehicle, presets
-from ulmlpv.vehicle.identification import identify_nominal
+from ulmlpv.vehicle.fmu import FmuPlant
+from ulmlpv.vehicle.identification import BENCH_DT, identify_nominal
 from ulmlpv.vehicle.interface import GuardedPlant, load_plant_class
 from ulmlpv.vehicle.nominal import NominalModel
 from ulmlpv.vehicle.sensed import SensedPlant
@@ -60,6 +61,13 @@ def build_vehicle(sc, seed: int = 0, sensed: bool = True, **preset_overrides):
         Nested ``section__key`` values of the built-in preset (keywords).
     """
     v = sc.vehicle
+    if isinstance(v.plant, FmuPlantConfig):
+        fmu = GuardedPlant(FmuPlant(v.plant), v.plant.fmu, v.plant_timeout_s)  # its faults are the FMU's (exit 3)
+        if not sensed or v.plant.models_sensors:  # the FMU's own sensors: ulmlpv adds none
+            return fmu
+        s = v.sensors
+        return SensedPlant(fmu, s.speed_noise_std, s.accel_noise_std, s.speed_quantum, s.accel_quantum,
+                           s.delay_s, seed=seed)
     if v.plant:
         cls = load_plant_class(v.plant)
         kwargs = user_plant_kwargs(sc, cls)
@@ -147,6 +155,9 @@ def plant_description(sc) -> str:
     s = v.sensors
     sensors = (f"sensors: speed noise {s.speed_noise_std} m/s, acceleration noise {s.accel_noise_std} m/s^2, "
                f"quantum {s.speed_quantum} m/s / {s.accel_quantum} m/s^2, delay {s.delay_s} s")
+    if isinstance(v.plant, FmuPlantConfig):
+        own = "its own sensors (models_sensors)" if v.plant.models_sensors else f"{sensors} (applied by ulmlpv)"
+        return f"FMU plant `{Path(v.plant.fmu).name}` (FMI 2.0 co-simulation); {own}"
     if v.plant:
         try:
             passed = user_plant_kwargs(sc, load_plant_class(v.plant))
@@ -181,8 +192,10 @@ def nominal_model(sc, vehicle=None, progress=None):
         nm = NominalModel.load(p)
     else:
         plant = vehicle or build_vehicle(sc, sensed=False)
+        # an FMU is stepped at the plant step it will run at (its communication step may be fixed)
+        dt = sc.simulation.plant_dt if isinstance(sc.vehicle.plant, FmuPlantConfig) else BENCH_DT
         nm = identify_nominal(plant, include_rolling=n.include_rolling_resistance, mass=n.mass_kg,
-                              progress=progress)
+                              progress=progress, dt=dt)
     if n.actuator_T is not None:
         nm.T = float(n.actuator_T)
     if n.mass_kg is not None:

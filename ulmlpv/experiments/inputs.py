@@ -30,6 +30,7 @@ import os
 import sys
 from pathlib import Path
 
+from ulmlpv.config.schema import FmuPlantConfig
 from ulmlpv.errors import ConfigError
 from ulmlpv.io import open_regular
 from ulmlpv.simulation.profiles import cycle_dir
@@ -114,7 +115,9 @@ def collect(loaded) -> dict[str, list[dict]]:
         out["profile"].append(_record("profile", profile_path(entry)))
     if sc.nominal.source == "config" and sc.nominal.file:
         out["nominal"].append(_record("nominal", Path(sc.nominal.file)))
-    if sc.vehicle.plant:
+    if isinstance(sc.vehicle.plant, FmuPlantConfig):
+        out["plant"].append(_record("plant", Path(sc.vehicle.plant.fmu)))
+    elif sc.vehicle.plant:
         load_plant_class(sc.vehicle.plant)  # imported, so that its files can be found
         total = 0
         for f in plant_files(sc.vehicle.plant):
@@ -165,5 +168,8 @@ def keyed(loaded, cfg: dict) -> dict:
         for r in inp["plant"]:
             h.update(os.path.relpath(r["path"], root).encode() if root else Path(r["path"]).name.encode())
             h.update(r["sha256"].encode())
-        cfg["vehicle"] = {**cfg["vehicle"], "plant_sha256": h.hexdigest()}
+        vehicle = {**cfg["vehicle"], "plant_sha256": h.hexdigest()}
+        if isinstance(vehicle.get("plant"), dict):  # an FMU: by its content, not where it lies
+            vehicle["plant"] = {k: v for k, v in vehicle["plant"].items() if k != "fmu"}
+        cfg["vehicle"] = vehicle
     return cfg

@@ -6,7 +6,9 @@ builds and checks everything that costs milliseconds, in this order, and raises 
 first problem as an exit-2 error; only then is anything written:
 
 1. the vehicle: a known ``vehicle.preset``, or the user plant imported, instantiated,
-   ``reset`` and stepped once (:func:`ulmlpv.vehicle.interface.probe_plant`);
+   ``reset`` and stepped once (:func:`ulmlpv.vehicle.interface.probe_plant`), or the FMU
+   checked, instantiated, ``reset`` and stepped once at ``simulation.plant_dt``
+   (:func:`ulmlpv.vehicle.fmu.probe_fmu`);
 2. the nominal model: ``nominal.file`` read and parsed; ``source: identify`` needs the
    built-in vehicle;
 3. timing: ``simulation.controller_dt`` inside what the simulator accepts
@@ -26,11 +28,12 @@ import os
 from pathlib import Path
 
 from ulmlpv.config.loader import LoadedScenario
-from ulmlpv.config.schema import Scenario
+from ulmlpv.config.schema import FmuPlantConfig, Scenario
 from ulmlpv.errors import ConfigError, UsageError
 from ulmlpv.experiments.inputs import collect
 from ulmlpv.experiments.profiles import make_profile, profile_specs, with_random_count
 from ulmlpv.vehicle import presets
+from ulmlpv.vehicle.fmu import probe_fmu
 from ulmlpv.vehicle.interface import probe_plant
 from ulmlpv.vehicle.nominal import NominalModel
 
@@ -59,6 +62,9 @@ def check_vehicle(sc: Scenario) -> None:
         The validated scenario.
     """
     v = sc.vehicle
+    if isinstance(v.plant, FmuPlantConfig):
+        probe_fmu(v.plant, sc.simulation.plant_dt, timeout_s=v.plant_timeout_s)
+        return
     if v.plant:
         probe_plant(v.plant, sc.simulation.plant_dt, timeout_s=v.plant_timeout_s)
         return

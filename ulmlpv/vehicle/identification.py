@@ -88,6 +88,9 @@ def _map(p, v_grid, pedals, n_steps, n_avg, dt, out):
             dyno_run(x, p, u, v_grid[j], dt, f)
             out[i, j] = np.mean(f[n_steps - n_avg:])
 
+#: The bench's plant step (s) for a plant without a communication step of its own.
+BENCH_DT = 1e-3
+
 
 def _bench_force(vehicle, v, u_seq, dt):
     x, p = vehicle.kernel_data()
@@ -196,7 +199,7 @@ def _is_builtin(plant) -> bool:
 
 
 def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_speeds=(10.0, 20.0),
-                     settle_s: float | None = None, average_s: float | None = None, dt: float = 1e-3,
+                     settle_s: float | None = None, average_s: float | None = None, dt: float = BENCH_DT,
                      include_rolling: bool = False, step_speed: float = 15.0,
                      throttle_step=(15.0, 30.0), brake_step=(0.0, 30.0), mass: float | None = None,
                      progress=None) -> NominalModel:

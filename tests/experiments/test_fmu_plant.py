@@ -1,0 +1,110 @@
+"""An FMI 2.0 co-simulation FMU as the truth plant: identified, designed for and compared on,
+with every FMU problem named before any work.
+
+The FMU is built at test time from ``tests/plants/fmu/car.c`` with the system C compiler
+(``tests/plants/fmu_car.py``); its truth: lag T = 0.1 s, throttle 60 N/%, brake 120 N/%.
+"""
+
+import json
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, run_cli
+
+pytest.importorskip("fmpy", reason="FMU plants need the fmi extra (pip install 'ulmlpv[fmi]')")
+sys.path.insert(0, str(ROOT / "tests" / "plants"))
+from fmu_car import build_car_fmu, compiler  # noqa: E402
+
+pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler to build the test FMU")
+
+PLANT = """\
+  plant:
+    fmu: {fmu}
+    inputs: {{throttle: gas, brake: brake}}
+    outputs: {{speed: v, acceleration: a}}
+    start_speed: v0
+    mass: mass
+"""
+
+
+def _scenario(folder: Path, fmu: str = "car.fmu", plant: str = PLANT, extra: str = "") -> Path:
+    p = folder / "fmu.yaml"
+    p.write_text("extends: default\nname: fmu-car\nseed: 7\nvehicle:\n" + plant.format(fmu=fmu) + textwrap.dedent("""\
+        synthesis:
+          grid_points: 3
+        simulation:
+          random:
+            count: 2
+            duration_s: 20
+          controllers: [lpv_ulm, lpv_only, lpv_ff]
+        compare:
+          runs: 2
+          tuned_baselines: false
+          baselines: [lpv_only, lpv_ff]
+        """) + textwrap.dedent(extra))
+    return p
+
+
+@pytest.fixture(scope="module")
+def car(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fmu")
+    build_car_fmu(folder)
+    return folder
+
+
+def test_identify_synth_and_compare_run_on_an_fmu_plant(car):
+    results = car / "results"
+    ident = run_cli("identify", _scenario(car), "--results-dir", results, "--format", "json", timeout=300)
+    assert ident.returncode == 0, ident.stderr[-2000:]
+    nominal = json.loads(Path(json.loads(ident.stdout)["nominal_file"]).read_text())
+    assert abs(nominal["T"] - 0.1) <= 0.005  # the lag within 5 % of the truth
+    b_lo, b_hi = json.loads(ident.stdout)["identify"]["b_range"]
+    assert abs(b_hi - 120.0) <= 6.0 and abs(b_lo - 60.0) <= 3.0  # brake and throttle gains, N/%
+    assert nominal["mass"] == 1500.0  # read from the FMU's parameter
+    res = run_cli("compare", _scenario(car), "--results-dir", results, "-j", "2", "--format", "json", timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    doc = json.loads(res.stdout)
+    assert doc["n_runs"] == 2 and set(doc["metrics"]) == {"lpv_ulm", "lpv_only", "lpv_ff"}
+    assert all(s["stage"] != "identify" or s["cache_hit"] for s in doc["stages"])
+    # the key holds the FMU's content: the same bytes elsewhere are a hit, other bytes are not
+    moved = car / "moved"
+    moved.mkdir(exist_ok=True)
+    (moved / "car.fmu").write_bytes((car / "car.fmu").read_bytes())
+    again = run_cli("identify", _scenario(moved), "--results-dir", results, "--format", "json", timeout=300)
+    assert json.loads(again.stdout)["stages"][0]["cache_hit"]
+
+
+@pytest.mark.parametrize("case, says", [
+    ("missing_output", "outputs.speed = 'vel' is not a variable of the FMU"),
+    ("wrong_causality", "inputs.throttle = 'v' has causality output, expected input"),
+    ("model_exchange", "a model-exchange FMU"),
+    ("fmi3", "FMI 3.0"),
+    ("no_file", "no such file"),
+    ("step", "the FMU's step is 0.001 s"),
+    ("sensors_twice", "the FMU models its sensors"),
+])
+def test_fmu_problems_are_exit_2_naming_what_is_wrong(car, tmp_path, case, says):
+    plant, folder, fmu = PLANT, car, "car.fmu"
+    if case == "missing_output":
+        plant = PLANT.replace("speed: v,", "speed: vel,")
+    elif case == "wrong_causality":
+        plant = PLANT.replace("throttle: gas", "throttle: v")
+    elif case == "model_exchange":
+        build_car_fmu(tmp_path, "me.fmu", model_exchange_only=True)
+        fmu = str(tmp_path / "me.fmu")
+    elif case == "fmi3":
+        build_car_fmu(tmp_path, "three.fmu", version="3.0")
+        fmu = str(tmp_path / "three.fmu")
+    elif case == "no_file":
+        folder, fmu = tmp_path, "nope.fmu"
+    elif case == "sensors_twice":
+        plant = PLANT + "    models_sensors: true\n"
+    scen = _scenario(folder, fmu, plant)
+    if case == "step":  # 0.5 ms: not a whole number of the FMU's 1 ms steps
+        scen.write_text(scen.read_text().replace("simulation:\n", "simulation:\n  plant_dt: 0.0005\n", 1))
+    res = run_cli("identify", scen, "--results-dir", tmp_path / "res", "--format", "json", timeout=120)
+    assert res.returncode == 2, (res.returncode, res.stderr[-1500:])
+    assert says in res.stderr, res.stderr[-1500:]
+    assert "Traceback" not in res.stderr and not (tmp_path / "res" / "runs").exists()
