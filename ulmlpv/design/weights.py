@@ -24,10 +24,6 @@ class SSBlock:
     def n(self) -> int:
         return self.A.shape[0]
 
-    @property
-    def is_zero(self) -> bool:
-        return not np.any(self.D) and not (self.n and np.any(self.C) and np.any(self.B))
-
 
 def tf_block(num, den) -> SSBlock:
     """Controllable canonical realisation of num(s)/den(s) (coefficients in descending powers).

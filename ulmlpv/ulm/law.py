@@ -61,22 +61,6 @@ def alpha_pct(alpha: float) -> float:
 
 
 @njit(cache=True)
-def filter_step(g_prev: float, u_prev: float, phi: float) -> float:
-    """One sample of G_u: g[k] = phi g[k-1] + (1 - phi) u[k-1].
-
-    Parameters
-    ----------
-    g_prev : float
-        Filter output of the previous sample, g[k-1] (% pedal).
-    u_prev : float
-        Filter input of the previous sample, u[k-1] (% pedal).
-    phi : float
-        Pole of the recursion (:func:`ulmlpv.ulm.filters.lag_pole`), in [0, 1).
-    """
-    return phi * g_prev + (1.0 - phi) * u_prev
-
-
-@njit(cache=True)
 def delta_hat(a_m: float, a_ref: float, g_u: float, g_nom: float, alpha_pct: float) -> float:
     """Estimate of Delta = F - F_nom (m/s^2) from the error dynamics edot = Delta + alpha u_tilde.
 

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ulmlpv.jit import njit
 
 
@@ -275,14 +273,3 @@ def solve4(a, b):
         The right-hand side, overwritten by the solution.
     """
     _eliminate(a, b, 4)
-
-
-def as_f8(values) -> np.ndarray:
-    """Contiguous float64 copy (what every kernel expects).
-
-    Parameters
-    ----------
-    values : array_like
-        Any numeric array or sequence.
-    """
-    return np.ascontiguousarray(np.asarray(values, dtype=np.float64))
