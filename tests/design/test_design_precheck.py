@@ -52,7 +52,7 @@ def test_the_alpha_remedy_is_checked_on_the_same_filter():
 
     ulm = UlmSetup(alpha=5.0, kind="paper", T=0.03, h=0.01, acceleration="estimated", alpha_gain_ratio=None)
     spec = DesignSpec(DesignModel(1500.0, 0.396, 0.3), Weights.from_config(WeightsConfig()), 0.05, (10.0, 200.0),
-                      (1.0, 40.0), ulm, 0.01)
+                      (1.0, 40.0), ulm, 0.01, gamma_backoff=1.02, grid_points=5)
     other = _with_alpha(spec, 20.0).ulm
     assert other.alpha == 20.0
     assert (other.kind, other.T, other.acceleration, other.tau, other.h) == ("paper", 0.03, "estimated", 0.1, 0.01)

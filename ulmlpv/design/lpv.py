@@ -24,6 +24,7 @@ from ulmlpv.design.grid_design import GridSettings, grid_synthesis, tensor_point
 from ulmlpv.design.scheduled import box_axes, table_block, table_weights
 from ulmlpv.errors import InfeasibleError, UlmlpvError, VerificationError
 from ulmlpv.io import load_npz, save_npz
+from ulmlpv.synthesis.core import SynthesisOptions
 from ulmlpv.synthesis.plant import ControllerMatrices
 from ulmlpv.synthesis.polytope import box_vertices, hinfsyn_polytopic
 from ulmlpv.synthesis.precheck import fixed_modes, open_loop_modes_outside, pbh_margin, region_placeable
@@ -58,7 +59,9 @@ class DesignSpec:
     r_max, alpha_min, zeta_min : float or None
         Closed-loop pole region; ``r_max=None`` means 0.5/h rad/s.
     gamma_backoff : float
+        The first back-off of the synthesis (``synthesis.gamma_backoff``: its default lives there).
     grid_points : int
+        Points per scheduling axis of the a-posteriori check (``synthesis.grid_points``).
     measure_accel : bool
         The 2-DOF baseline: the LPV-only structure measuring a_ref - a_m as well (``ulm`` None).
     grid : GridSettings or None
@@ -72,12 +75,12 @@ class DesignSpec:
     speed_range: tuple[float, float]
     ulm: UlmSetup | None
     h: float
+    gamma_backoff: float
+    grid_points: int
     alpha_range: tuple[float, float] | None = None
     r_max: float | None = None
     alpha_min: float | None = None
     zeta_min: float | None = None
-    gamma_backoff: float = 1.02
-    grid_points: int = 5
     measure_accel: bool = False
     grid: GridSettings | None = None
 
@@ -372,7 +375,9 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
 def _region_options(spec: DesignSpec) -> dict:
     """Pole region and back-off of a design, as synthesis options (both methods)."""
     return dict(r_max=spec.pole_bound, alpha_min=spec.alpha_min, zeta_min=spec.zeta_min,
-                gamma_backoff=spec.gamma_backoff, larger_backoff=max(1.05, spec.gamma_backoff))
+                gamma_backoff=spec.gamma_backoff,
+                # the synthesis's second back-off, never below the design's first
+                larger_backoff=max(SynthesisOptions.larger_backoff, spec.gamma_backoff))
 
 
 def _synthesise(spec: DesignSpec, name: str, plants, bounds, extra_options):
