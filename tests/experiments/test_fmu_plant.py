@@ -108,3 +108,22 @@ def test_fmu_problems_are_exit_2_naming_what_is_wrong(car, tmp_path, case, says)
     assert res.returncode == 2, (res.returncode, res.stderr[-1500:])
     assert says in res.stderr, res.stderr[-1500:]
     assert "Traceback" not in res.stderr and not (tmp_path / "res" / "runs").exists()
+
+
+def test_a_snapshot_start_speed_drives_up_once_and_restores_the_state(car, tmp_path):
+    """start_speed: snapshot for an FMU without a start-speed parameter (v0 left at 0)."""
+    from ulmlpv.config import load_scenario
+    from ulmlpv.vehicle.fmu import FmuPlant
+
+    scen = _scenario(car, plant=PLANT.replace("start_speed: v0", "start_speed: snapshot"))
+    plant = FmuPlant(load_scenario(scen).scenario.vehicle.plant)
+    first = plant.reset(12.0)
+    assert abs(first.v - 12.0) < 0.05 and abs(first.a) < 0.02  # steady at the asked speed
+    stepped = [plant.step(20.0, 1e-3).v for _ in range(500)]
+    again = plant.reset(12.0)  # the saved state again, not a second drive-up
+    assert (again.v, again.a) == (first.v, first.a) and len(plant._snapshots) == 1
+    assert stepped[-1] > first.v
+    res = run_cli("identify", scen, "--results-dir", tmp_path / "res", "--format", "json", timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    nominal = json.loads(Path(json.loads(res.stdout)["nominal_file"]).read_text())
+    assert abs(nominal["T"] - 0.1) <= 0.005

@@ -250,15 +250,19 @@ class FmuPlant:
         return self._measure()
 
     def _drive_up(self, v0: float) -> None:
-        """Drive to ``v0`` and hold it until the acceleration settles (a P law on the pedal)."""
+        """Drive to ``v0`` and hold it until speed and acceleration settle (a PI law on the pedal,
+        its integral held while the pedal saturates)."""
         dt = self.desc.step_size or 1e-3
-        steps = int(SNAPSHOT_MAX_S / dt)
-        settled = 0
-        for _ in range(steps):
+        settled, integral = 0, 0.0
+        for _ in range(int(SNAPSHOT_MAX_S / dt)):
             m = self._measure()
-            u = max(-100.0, min(100.0, 40.0 * (v0 - m.v) - 5.0 * m.a))
+            e = v0 - m.v
+            raw = 40.0 * e + 10.0 * integral - 5.0 * m.a
+            u = max(-100.0, min(100.0, raw))
+            if u == raw:
+                integral += e * dt
             self.step(u, dt)
-            settled = settled + 1 if abs(m.v - v0) < SNAPSHOT_TOLERANCE and abs(m.a) < 0.01 else 0
+            settled = settled + 1 if abs(e) < SNAPSHOT_TOLERANCE and abs(m.a) < 0.01 else 0
             if settled * dt >= 2.0:
                 return
         raise FmuError(f"{self.name}: start_speed: snapshot could not hold {v0:g} m/s within {SNAPSHOT_MAX_S:g} s")
