@@ -526,7 +526,8 @@ def identify(
 
 @app.command(help="Run the scenario's controllers on its reference profiles (or on --profile files), after the "
                   "syntheses they need. Writes runs.json, timeseries.parquet (every logged signal) and figures into "
-                  "results/cache/<key>/ (results/latest/simulate).",
+                  "results/cache/<key>/ (results/latest/simulate). Cold on scenarios/paper.yaml: about 40 s with "
+                  "-j 2 on 2 cores.",
              epilog="\b\nExample:\n  ulmlpv simulate scenarios/paper.yaml --profile ulmlpv/data/drive-cycles/udds.csv")
 def simulate(
     scenario: ScenarioArg,
@@ -584,7 +585,8 @@ def simulate(
 @app.command("tune-alpha", help="Tune alpha: paper Algorithm 1 (descent), a bounded minimiser, or a sweep that draws "
                                 "Fig. 2 (--grid; --filter-grid adds the ULM filter's T_i). One cached synthesis per "
                                 "alpha. Writes tune.json (a sweep also its J(alpha) figure) into results/cache/<key>/ "
-                                "(results/latest/tune-alpha).",
+                                "(results/latest/tune-alpha). Cold on scenarios/paper.yaml, --grid -j 2: about 55 s "
+                                "on 2 cores.",
              epilog="\b\nExample:\n  ulmlpv tune-alpha scenarios/paper.yaml --grid -j 2")
 def tune_alpha(
     scenario: ScenarioArg,
@@ -770,7 +772,8 @@ def _profile_labels(overrides: list[str], profile: list[Path] | None) -> dict[st
                                    "a pedal-activity cap, on the tuning profiles (tune_baseline section); every grid "
                                    "point a cached synthesis (8 on scenarios/paper.yaml). Writes tune_baseline.json "
                                    "and pareto.png (MAE against pedal activity) into results/cache/<key>/ "
-                                   "(results/latest/tune-baseline).",
+                                   "(results/latest/tune-baseline). Cold on scenarios/paper.yaml, -j 2: about 1 min "
+                                   "on 2 cores.",
              epilog="\b\nExample:\n  ulmlpv tune-baseline scenarios/paper.yaml -j 2")
 def tune_baseline(
     scenario: ScenarioArg,
