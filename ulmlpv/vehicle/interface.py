@@ -200,12 +200,12 @@ class _Watchdog:
     """One thread per process watching the plant calls in progress (armed only with a time limit)."""
 
     def __init__(self):
-        self.calls: dict[int, list] = {}  # thread id -> [deadline, message(), raised_at]
+        self.calls: dict[int, list] = {}  # thread id -> [deadline, guarded plant, call, raised_at]
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
 
-    def arm(self, timeout_s: float, message: Callable[[], str]) -> None:
-        self.calls[threading.get_ident()] = [time.monotonic() + timeout_s, message, None]
+    def arm(self, timeout_s: float, guard: GuardedPlant, call: str) -> None:
+        self.calls[threading.get_ident()] = [time.monotonic() + timeout_s, guard, call, None]
         if self._thread is None:
             with self._lock:
                 if self._thread is None:
@@ -220,14 +220,14 @@ class _Watchdog:
             time.sleep(0.05)
             now = time.monotonic()
             for tid, call in list(self.calls.items()):
-                deadline, message, raised_at = call
+                deadline, guard, what, raised_at = call
                 if now < deadline:
                     continue
                 if raised_at is None:
-                    call[2] = now
+                    call[3] = now
                     ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(tid), ctypes.py_object(_Hung))
                 elif now > raised_at + HANG_GRACE_S and self.calls.get(tid) is call:
-                    _hang_handler(message())
+                    _hang_handler(guard._fault(what, guard._late(), "").message)
 
 
 _WATCHDOG = _Watchdog()
@@ -278,7 +278,7 @@ class GuardedPlant:
 
     def _call(self, method: str, call: str, *args, optional: bool):
         if self._timeout is not None:
-            _WATCHDOG.arm(self._timeout, lambda: self._fault(call, self._late(), "").message)
+            _WATCHDOG.arm(self._timeout, self, call)  # the message is built only if the call overruns
         try:
             m = getattr(self._plant, method)(*args)
         except _Hung:
