@@ -16,6 +16,7 @@ variable present with the right causality, a mass, a start-speed mechanism. Each
 from __future__ import annotations
 
 import atexit
+import functools
 import shutil
 import sys
 import zipfile
@@ -59,6 +60,8 @@ class FmuDescription:
     types: dict[str, str]
     can_snapshot: bool
     step_size: float | None
+    #: ``canBeInstantiatedOnlyOncePerProcess``: each instance then gets its own copy of the binary
+    one_per_process: bool = False
 
 
 def _fmpy():
@@ -76,6 +79,22 @@ def _fmi_version(path: Path) -> str:
         for _, element in ElementTree.iterparse(f, events=("start",)):
             return str(element.get("fmiVersion"))
     return "?"
+
+
+@functools.lru_cache(maxsize=16)
+def _model_description(path: str, mtime_ns: int, size: int):
+    """The validated model description of an FMU file, read once per content stamp and process."""
+    _, model_description = _fmpy()
+    return model_description.read_model_description(path, validate=True)
+
+
+@functools.lru_cache(maxsize=16)
+def _extracted(path: str, mtime_ns: int, size: int) -> str:
+    """The FMU unzipped once per content stamp and process (removed at exit): its instances share it."""
+    fmpy, _ = _fmpy()
+    folder = fmpy.extract(path)
+    atexit.register(shutil.rmtree, folder, True)
+    return folder
 
 
 def check_fmu(cfg: FmuPlantConfig) -> FmuDescription:
@@ -101,12 +120,13 @@ def check_fmu(cfg: FmuPlantConfig) -> FmuDescription:
     where = f"vehicle.plant.fmu {path}"
     if not path.is_file():
         raise PlantError(f"{where}: no such file")
-    fmpy, model_description = _fmpy()
+    fmpy, _ = _fmpy()
+    stat = path.stat()
     try:
         version = _fmi_version(path)
         if version != "2.0":
             raise PlantError(f"{where}: FMI {version}; FMU plants are FMI 2.0 co-simulation")
-        md = model_description.read_model_description(str(path), validate=True)
+        md = _model_description(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
     except PlantError:
         raise
     except Exception as exc:  # a zip without modelDescription.xml, XML that fails the schema, ...
@@ -119,7 +139,7 @@ def check_fmu(cfg: FmuPlantConfig) -> FmuDescription:
         raise PlantError(f"{where}: no binary for {_platform()} (it has {', '.join(platforms) or 'none'})")
     variables = {v.name: v for v in md.modelVariables}
 
-    def need(role: str, name: str, causalities: tuple[str, ...]) -> None:
+    def need(role: str, name: str, causalities: tuple[str, ...], types: tuple[str, ...] = ("Real",)) -> None:
         v = variables.get(name)
         if v is None:
             raise PlantError(f"{where}: {role} = {name!r} is not a variable of the FMU",
@@ -127,15 +147,16 @@ def check_fmu(cfg: FmuPlantConfig) -> FmuDescription:
         if v.causality not in causalities:
             raise PlantError(f"{where}: {role} = {name!r} has causality {v.causality}, expected "
                              f"{' or '.join(causalities)}")
-        if v.type not in ("Real", "Integer", "Boolean"):
-            raise PlantError(f"{where}: {role} = {name!r} is a {v.type} variable, expected a number")
+        if v.type not in types:
+            raise PlantError(f"{where}: {role} = {name!r} is a {v.type} variable, expected {' or '.join(types)}")
 
     need("inputs.throttle", cfg.inputs.throttle, ("input",))
     need("inputs.brake", cfg.inputs.brake, ("input",))
     for role in ("speed", "acceleration", "gear", "engine_speed", "shift"):
         name = getattr(cfg.outputs, role)
         if name is not None:
-            need(f"outputs.{role}", name, ("output", "local"))
+            counted = ("Real", "Integer", "Boolean") if role in ("gear", "shift") else ("Real",)
+            need(f"outputs.{role}", name, ("output", "local"), counted)
     for name in cfg.parameters:
         need(f"parameters.{name}", name, ("parameter",))
     if isinstance(cfg.mass, str):
@@ -150,7 +171,8 @@ def check_fmu(cfg: FmuPlantConfig) -> FmuDescription:
     step = md.defaultExperiment.stepSize if md.defaultExperiment is not None else None
     return FmuDescription(path, md.guid, ident, {n: v.valueReference for n, v in variables.items()},
                           {n: v.type for n, v in variables.items()}, can_snapshot,
-                          float(step) if step else None)
+                          float(step) if step else None,
+                          bool(md.coSimulation.canBeInstantiatedOnlyOncePerProcess))
 
 
 class FmuError(RuntimeError):
@@ -179,8 +201,12 @@ class FmuPlant:
         fmpy, _ = _fmpy()
         from fmpy.fmi2 import FMU2Slave  # lazy: an optional extra
 
-        self._dir = fmpy.extract(str(self.desc.path))
-        atexit.register(shutil.rmtree, self._dir, True)
+        if self.desc.one_per_process:  # its binary keeps state in globals: a private copy per instance
+            self._dir = fmpy.extract(str(self.desc.path))
+            atexit.register(shutil.rmtree, self._dir, True)
+        else:
+            stat = self.desc.path.stat()
+            self._dir = _extracted(str(self.desc.path.resolve()), stat.st_mtime_ns, stat.st_size)
         self.name = self.desc.path.name
         self.v_max = float(cfg.v_max)
         self._fmu = FMU2Slave(guid=self.desc.guid, unzipDirectory=self._dir,
@@ -190,9 +216,15 @@ class FmuPlant:
         self._snapshots: dict[float, object] = {}
         ref = self.desc.references
         self._u = [ref[cfg.inputs.throttle], ref[cfg.inputs.brake]]
-        self._y = [ref[cfg.outputs.speed], ref[cfg.outputs.acceleration]]
-        self._extra = [(k, ref[n]) for k, n in (("gear", cfg.outputs.gear), ("engine_speed", cfg.outputs.engine_speed),
-                                                 ("shift", cfg.outputs.shift)) if n is not None]
+        # the measurements, read in one call per variable type at every step
+        named = {"v": cfg.outputs.speed, "a": cfg.outputs.acceleration, "gear": cfg.outputs.gear,
+                 "engine_speed": cfg.outputs.engine_speed, "shift": cfg.outputs.shift}
+        self._reads: dict[str, tuple[list[str], list[int]]] = {}
+        for field_, name in named.items():
+            if name is not None:
+                fields, refs = self._reads.setdefault(self.desc.types[name], ([], []))
+                fields.append(field_)
+                refs.append(ref[name])
         self.t = 0.0
         self._initialise(0.0)
         self.mass = float(cfg.mass) if not isinstance(cfg.mass, str) else self._real(ref[cfg.mass])
@@ -223,10 +255,12 @@ class FmuPlant:
         self.t = 0.0
 
     def _measure(self) -> FmuMeasurement:
-        v, a = self._call("fmi2GetReal", self._fmu.getReal, self._y)
-        extra = {k: self._real(vr) for k, vr in self._extra}
-        return FmuMeasurement(float(v), float(a), int(round(extra.get("gear", 1))),
-                              float(extra.get("engine_speed", 0.0)), int(round(extra.get("shift", 0))))
+        got: dict[str, float] = {"gear": 1, "engine_speed": 0.0, "shift": 0}
+        for kind, (fields, refs) in self._reads.items():
+            values = self._call(f"fmi2Get{kind}", getattr(self._fmu, f"get{kind}"), refs)
+            got.update(zip(fields, values))
+        return FmuMeasurement(float(got["v"]), float(got["a"]), int(round(got["gear"])), float(got["engine_speed"]),
+                              int(round(got["shift"])))
 
     # ------------------------------------------------------------------ the plant protocol
     def reset(self, v0: float = 0.0) -> FmuMeasurement:
