@@ -93,14 +93,19 @@ class LoadedScenario:
         dotted : str
             The key path, e.g. ``simulation.controller_dt``.
         """
-        key = tuple(dotted.split("."))
-        set_by = [k for k in self.override_labels if key[: len(k)] == k or k[: len(key)] == key]
-        if set_by:
-            return self.override_labels[max(set_by, key=len)]
-        for n in range(len(key), 0, -1):
-            if key[:n] in self.sources:
-                return str(self.sources[key[:n]])
-        return None
+        return _origin(tuple(dotted.split(".")), self.override_labels, self.sources)
+
+
+def _origin(key: tuple, overrides: dict[tuple, str], sources: dict[tuple, Source]) -> str | None:
+    """The override (its label) that set ``key``, a key inside it or a section around it; else the
+    file and line of the innermost section with a source; None for a built-in default."""
+    set_by = [k for k in overrides if key[: len(k)] == k or k[: len(key)] == key] if key else []
+    if set_by:
+        return overrides[max(set_by, key=len)]
+    for n in range(len(key), 0, -1):
+        if key[:n] in sources:
+            return str(sources[key[:n]])
+    return None
 
 
 # --------------------------------------------------------------------------- YAML
@@ -490,6 +495,7 @@ def _override_label(raw: str, labels: dict[str, str] | None) -> str:
 def _format_validation(exc, path: Path, sources: dict[tuple, Source], overrides: dict[tuple, str],
                        labels: dict[str, str] | None = None) -> str:
     rows = []
+    labelled = {k: _override_label(raw, labels) for k, raw in overrides.items()}
     for err in exc.errors():
         loc = tuple(err["loc"])
         if not loc:
@@ -504,17 +510,7 @@ def _format_validation(exc, path: Path, sources: dict[tuple, Source], overrides:
                 loc = named[-1]
         # pydantic adds the model name for validator errors at a model; drop non-key parts
         dotted = ".".join(str(p) for p in loc) or "(top level)"
-        src = None
-        # an override that set this key, a key inside it, or a section around it is to blame
-        blamed = [k for k in overrides if k[: len(loc)] == loc or loc[: len(k)] == k] if loc else []
-        if blamed:
-            src = _override_label(overrides[max(blamed, key=len)], labels)
-        for n in range(len(loc), 0, -1):
-            if src is not None:
-                break
-            if loc[:n] in sources:
-                src = str(sources[loc[:n]])
-        src = src or str(path)
+        src = _origin(loc, labelled, sources) or str(path)
         found = err.get("input")
         kind = err["type"]
         if kind == "extra_forbidden":
