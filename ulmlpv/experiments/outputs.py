@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ulmlpv.errors import ConfigError
+from ulmlpv.experiments.preflight import check_writable_folder
 from ulmlpv.experiments.runs import StageOutcome
 
 __all__ = ["REPORT_STAGES", "MAIN_FILES", "check_out_dir", "report_path", "link_latest", "copy_outputs"]
@@ -56,19 +57,10 @@ def check_out_dir(out: Path) -> Path:
 
     Raises
     ------
-    ConfigError
+    UsageError
         A file of that name, or a folder that cannot be created or written (exit 2).
     """
-    out = out.expanduser().resolve()
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: is a file, not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot create it ({exc.strerror or exc})") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise ConfigError(f"--out {out}: not writable")
-    return out
+    return check_writable_folder(out.expanduser().resolve(), "--out folder")
 
 
 def check_output_file(output: Path, inputs: dict[str, list[dict]], name: str = "nominal.json",

@@ -167,6 +167,35 @@ def check_profiles(sc: Scenario, command: str) -> None:
         make_profile(view, spec)
 
 
+def check_writable_folder(path: Path, what: str, hint: str | None = None) -> Path:
+    """``path`` is (or is made) a folder this process can write into; the errors name ``what`` and the path.
+
+    Parameters
+    ----------
+    path : Path
+        The folder.
+    what : str
+        What it is, first in the messages (``results folder``, ``--out``).
+    hint : str, optional
+        The hint of the error for a file where the folder should be.
+
+    Raises
+    ------
+    UsageError
+        (exit 2) a file of that name, a folder that cannot be created, or one that is not writable.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"{what} {p} exists and is not a folder", hint=hint)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"cannot create the {what} {p}: {exc.strerror or exc}") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise UsageError(f"{what} {p} is not writable (permission denied or a read-only file system)")
+    return p
+
+
 def check_results_dir(results_dir: Path) -> None:
     """The results folder is (or can be made) a writable folder; names the path and the cause.
 
@@ -175,15 +204,7 @@ def check_results_dir(results_dir: Path) -> None:
     results_dir : Path
         The results folder.
     """
-    p = Path(results_dir)
-    if p.exists() and not p.is_dir():
-        raise UsageError(f"results folder {p} exists and is not a folder", hint="give --results-dir a folder")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"cannot create the results folder {p}: {exc.strerror or exc}") from None
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise UsageError(f"results folder {p} is not writable (permission denied or a read-only file system)")
+    check_writable_folder(results_dir, "results folder", hint="give --results-dir a folder")
 
 
 def _located(exc: ConfigError, loaded: LoadedScenario) -> ConfigError:
