@@ -24,6 +24,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("ulmlpv.ulm",),
     ("ulmlpv.design",),
     ("ulmlpv.simulation",),
+    ("ulmlpv.export",),
     ("ulmlpv.report",),
     ("ulmlpv.experiments",),
     ("ulmlpv.api", "ulmlpv.cli", "ulmlpv.__main__"),

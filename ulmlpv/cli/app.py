@@ -473,6 +473,72 @@ def synth(
     _run_stage_command("synth", scenario, c, body)
 
 
+@app.command("export-fmu", help="Export a controller of the scenario as an FMI 2.0 co-simulation source FMU in C, "
+                               "with no Python at run time: the design, its run-time settings, the actuation layer and "
+                               "the nominal feedforward as static data, compiled for linux64 when a C compiler is "
+                               "present (sources always included), then checked bit for bit against the in-process "
+                               "controller on a recorded closed-loop run. Writes <controller>.fmu and export.json into "
+                               "results/cache/<key>/ (and --out DIR). Needs pip install 'ulmlpv[fmi]'; about 1 s "
+                               "after synth.",
+             epilog="\b\nExample:\n  ulmlpv export-fmu scenarios/paper.yaml --controller lpv_ulm --out fmus/")
+def export_fmu(
+    scenario: ScenarioArg,
+    controller: Annotated[str, typer.Option("--controller", "--design", metavar="NAME",
+                                            help="lpv_ulm, lpv_only, lpv_ff, lpv_2dof or ip")] = "lpv_ulm",
+    set_: SetOpt = None,
+    seed: SeedOpt = None,
+    jobs: JobsOpt = 1,
+    force: ForceOpt = False,
+    no_cache: NoCacheOpt = False,
+    results_dir: ResultsOpt = None,
+    out: OutOpt = None,
+    fmt: FormatOpt = Format.table,
+    quiet: QuietOpt = False,
+):
+    """``ulmlpv export-fmu``: the identify, synth and export-fmu stages of a scenario.
+
+    Parameters
+    ----------
+    scenario : Path
+        The scenario YAML file.
+    controller : str
+        ``--controller`` (``--design``): which controller.
+    set_ : list of str, optional
+        ``--set dotted.key=value`` overrides (values parsed as YAML).
+    seed : int, optional
+        ``--seed``: the root seed instead of the scenario's.
+    jobs : int
+        ``--jobs``: parallel workers (the syntheses).
+    force : bool
+        ``--force``: recompute, ignore cached artefacts.
+    no_cache : bool
+        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
+    results_dir : Path, optional
+        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    out : Path, optional
+        ``--out``: also copy the FMU and export.json into this folder.
+    fmt : Format
+        ``--format``: table, json or md on stdout.
+    quiet : bool
+        ``--quiet``: no progress on stderr.
+    """
+    from ulmlpv.experiments.export import check_exportable, export_stage
+    from ulmlpv.report.stages import export_markdown, export_text
+
+    try:
+        check_exportable(controller)
+    except UlmlpvError as exc:
+        _emit_error(fmt, exc.exit_code, exc.render())
+        raise typer.Exit(exc.exit_code) from None
+
+    def body(ctx, loaded):
+        o = export_stage(ctx, loaded, controller)
+        return _rendered(dict(o.summary), export_text(o.summary, o.path), export_markdown(o.summary, o.path))
+
+    c = _Common(set_, seed, jobs, force, no_cache, results_dir, fmt, quiet, out=out)
+    _run_stage_command("export-fmu", scenario, c, body)
+
+
 @app.command(help="Identify the nominal model on the scenario's plant: throttle and brake step tests, then the "
                   "settled force map on a chassis-dyno bench (cached; writes nominal.json into results/cache/<key>/, "
                   "and to -o FILE). About 10 s for the built-in vehicle.",

@@ -682,4 +682,5 @@ STAGE_SECTIONS: dict[str, tuple[str, ...]] = {
     "robustness": ("vehicle", "nominal", "ulm", "design.gain_schedule_tau_s", "simulation", "compare", "robustness",
                    "seed"),
     "tune-baseline": ("vehicle", "nominal", "ulm", "design", "synthesis", "simulation", "tune_baseline"),
+    "export-fmu": ("vehicle", "nominal", "ulm", "design.gain_schedule_tau_s", "simulation", "seed"),
 }

@@ -715,6 +715,11 @@ class KernelController:
     def nx(self) -> int:
         return int(self.params[H_NX])
 
+    @property
+    def uses_feedforward(self) -> bool:
+        """Whether the controller reads u_nomref, the nominal inverse of the reference (``meas[M_EXTRA]``)."""
+        return self._u_nomref is not None
+
     def initial_state(self, v0: float) -> np.ndarray:
         """The kernel state at the start of a run: LPV and filter states at rest, throttle side.
 

@@ -23,6 +23,7 @@ STAGE_FILES: dict[str, tuple[str, ...]] = {
     "tune-alpha": ("tune.json",),
     "tune-eval": (),
     "tune-baseline": ("tune_baseline.json", "pareto.png"),
+    "export-fmu": ("export.json",),
 }
 
 

@@ -33,6 +33,7 @@ REPORT_STAGES: dict[str, tuple[str, ...]] = {
     "tune-alpha": ("tune-alpha",),
     "tune-baseline": ("tune-baseline",),
     "identify": ("identify",),
+    "export-fmu": ("export-fmu",),
 }
 #: stage -> the file a user opens first (the report path), in order of preference.
 MAIN_FILES: dict[str, tuple[str, ...]] = {
@@ -42,6 +43,7 @@ MAIN_FILES: dict[str, tuple[str, ...]] = {
     "tune-alpha": ("tune.json",),
     "tune-baseline": ("pareto.png", "tune_baseline.json"),
     "identify": ("nominal.json",),
+    "export-fmu": tuple(f"{c}.fmu" for c in ("lpv_ulm", "lpv_only", "lpv_ff", "lpv_2dof", "ip")) + ("export.json",),
 }
 #: Files of an entry that are the cache's own, not outputs.
 _INTERNAL = {"meta.json"}

@@ -17,7 +17,8 @@ first problem as an exit-2 error; only then is anything written:
    :meth:`ulmlpv.config.schema.WeightsConfig.check_shapes`);
 5. the profiles the command will run: at least one, every CSV parsed (limits, BOM,
    plausibility, span) on the controller grid, the first random profile generated; with
-   ``compare --robustness`` the robustness cases (:func:`check_robustness`);
+   ``compare --robustness`` the robustness cases (:func:`check_robustness`); ``export-fmu``'s
+   tools (:func:`ulmlpv.export.fmu.check_export_tools`);
 6. every input file hashed (:mod:`ulmlpv.experiments.inputs`, for the keys and the record);
 7. the results folder: a folder (not a file) that can be created and written.
 """
@@ -32,6 +33,7 @@ from ulmlpv.config.schema import FmuPlantConfig, Scenario
 from ulmlpv.errors import ConfigError, UsageError
 from ulmlpv.experiments.inputs import collect
 from ulmlpv.experiments.profiles import make_profile, profile_specs, with_random_count
+from ulmlpv.export.fmu import check_export_tools
 from ulmlpv.vehicle import presets
 from ulmlpv.vehicle.fmu import probe_fmu
 from ulmlpv.vehicle.interface import probe_plant
@@ -46,6 +48,7 @@ RANDOM_COUNT = {
     "simulate": lambda sc: sc.simulation.random.count,
     "compare": lambda sc: sc.compare.runs,
     "tune-alpha": lambda sc: sc.tune_alpha.runs,
+    "export-fmu": lambda sc: sc.simulation.random.count,  # its verification run: the first profile
 }
 
 
@@ -158,7 +161,8 @@ def check_profiles(sc: Scenario, command: str) -> None:
     files = [] if command == "tune-alpha" else list(sc.simulation.files)
     n = count(sc)
     if n == 0 and not files:
-        where = {"simulate": "simulation.random.count", "compare": "compare.runs (--runs)",
+        where = {"simulate": "simulation.random.count", "export-fmu": "simulation.random.count",
+                 "compare": "compare.runs (--runs)",
                  "tune-alpha": "tune_alpha.runs"}[command]
         raise ConfigError(f"no profiles to run: {where} is 0 and simulation.files is empty",
                           hint="ask for random profiles or give --profile FILE")
@@ -247,6 +251,8 @@ def preflight(loaded: LoadedScenario, command: str, results_dir: Path | None = N
         check_timing(sc)
         check_weights(sc)
         check_profiles(sc, command)
+        if command == "export-fmu":
+            check_export_tools()
         if robustness:
             check_robustness(sc)
     except ConfigError as exc:

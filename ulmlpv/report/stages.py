@@ -158,3 +158,56 @@ def columns(header: list[str], rows: list[list]) -> str:
     numeric = [bool(rows) and all(isinstance(r[i], (int, float)) for r in rows) for i in range(len(header))]
     return "\n".join("  ".join(c.rjust(w) if num else c.ljust(w) for c, w, num in zip(r, widths, numeric)).rstrip()
                      for r in cells)
+
+
+def export_lines(s: dict, folder) -> list[str]:
+    """The exported controller FMU and its check, one fact per line.
+
+    Parameters
+    ----------
+    s : dict
+        The export-fmu stage's summary.
+    folder : path
+        Its cache folder.
+    """
+    lines = [f"{s['controller']}: {s['fmu']} (FMI 2.0 co-simulation, model identifier {s['model_identifier']}, "
+             f"one sample per {s['h']:g} s step, {s['n_parameters']} parameters)"]
+    if s["compiled"]:
+        lines.append(f"binary: linux64, {s['compiler']} {' '.join(s['compile_flags'])}")
+    else:
+        lines.append("binary: none (no C compiler found): sources only, compile them in the importing tool")
+    c = s.get("check")
+    if c is None:
+        lines.append("check: not run (no binary)")
+    else:
+        verdict = "bit-identical" if c["bit_identical"] else "DIFFERENT"
+        lines.append(f"check: {verdict} to the in-process controller over {c['samples']} samples of a recorded "
+                     f"closed-loop run ({c['profile']}), every output")
+    lines.append(f"folder: {folder}")
+    return lines
+
+
+def export_text(s: dict, folder) -> str:
+    """The exported FMU as text (:func:`export_lines`).
+
+    Parameters
+    ----------
+    s : dict
+        The export-fmu stage's summary.
+    folder : path
+        Its cache folder.
+    """
+    return "\n".join(export_lines(s, folder))
+
+
+def export_markdown(s: dict, folder) -> str:
+    """The exported FMU as a markdown code block (:func:`export_lines`).
+
+    Parameters
+    ----------
+    s : dict
+        The export-fmu stage's summary.
+    folder : path
+        Its cache folder.
+    """
+    return "\n".join(f"    {x}" for x in export_lines(s, folder))
