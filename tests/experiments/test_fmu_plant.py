@@ -127,3 +127,79 @@ def test_a_snapshot_start_speed_drives_up_once_and_restores_the_state(car, tmp_p
     assert res.returncode == 0, res.stderr[-2000:]
     nominal = json.loads(Path(json.loads(res.stdout)["nominal_file"]).read_text())
     assert abs(nominal["T"] - 0.1) <= 0.005
+
+
+def _closed_loop_through_fmpy(fmu_path: Path, scen: Path):
+    """The exported controller FMU and the FMU plant in one loop, each stepped through fmpy: the
+    controller first in every macro step (inputs set, outputs read, doStep), then the plant."""
+    import numpy as np
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from ulmlpv.config import load_scenario
+    from ulmlpv.experiments.build import build_vehicle
+    from ulmlpv.experiments.profiles import make_profile, profile_specs
+
+    sc = load_scenario(scen).scenario
+    spec = profile_specs(sc)[0]
+    prof = make_profile(sc, spec)
+    plant = build_vehicle(sc, seed=int(spec.noise_seed))  # the FMU plant with ulmlpv's sensor chain
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    h = float(md.defaultExperiment.stepSize)
+    ctrl = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)),
+                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="controller")
+    ctrl.instantiate()
+    ctrl.setupExperiment(startTime=0.0)
+    ctrl.enterInitializationMode()
+    ctrl.exitInitializationMode()
+    dt = sc.simulation.plant_dt
+    n_sub = round(h / dt)
+    m = plant.reset(float(prof.v[0]))
+    ins = [vr[k] for k in ("v_ref", "a_ref", "jerk_ref", "v_m", "a_m")]
+    pedal = []
+    for k in range(len(prof.t)):
+        ctrl.setReal(ins, [prof.v[k], prof.a[k], prof.jerk[k], float(m.v), float(m.a)])
+        ctrl.setInteger([vr["gear"]], [int(m.gear)])
+        ctrl.setBoolean([vr["shift_in_progress"]], [bool(getattr(m, "shift_in_progress", 0.0) > 0.5)])
+        (u,) = ctrl.getReal([vr["pedal"]])
+        ctrl.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+        for _ in range(n_sub):
+            m = plant.step(u, dt)
+        pedal.append(u)
+    ctrl.freeInstance()
+    return np.array(pedal)
+
+
+def test_the_exported_controller_drives_the_fmu_plant_as_ulmlpv_simulate_does(car, tmp_path):
+    """export-fmu on the FMU-plant scenario (its check passes), then a loop of the two FMUs through
+    fmpy gives the pedal of ``ulmlpv simulate`` on the same plant, profile and noise, bit for bit."""
+    from ulmlpv.experiments.stages import SERIES_FILE, read_series_table
+
+    results = car / "results"  # the designs of the compare test above, when it ran first
+    scen = _scenario(car)
+    out = tmp_path / "fmus"
+    res = run_cli("export-fmu", scen, "--controller", "lpv_ulm", "--out", out, "--results-dir", results,
+                  "-j", "2", "--format", "json", timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    doc = json.loads(res.stdout)
+    assert doc["compiled"] and doc["check"]["bit_identical"] and doc["check"]["replay_matches_run"]
+    assert doc["report"] == str(out / "lpv_ulm.fmu") and (out / "lpv_ulm.fmu").is_file()
+    again = run_cli("export-fmu", scen, "--results-dir", results, "--format", "json", timeout=300)
+    assert json.loads(again.stdout)["stages"][-1]["cache_hit"]
+    sim = run_cli("simulate", scen, "--set", "simulation.controllers=[lpv_ulm]", "--results-dir", results,
+                  "--format", "json", timeout=600)
+    assert sim.returncode == 0, sim.stderr[-2000:]
+    sim_doc = json.loads(sim.stdout)
+    folder = Path(next(s["path"] for s in sim_doc["stages"] if s["stage"] == "simulate"))
+    first = sim_doc["runs"][0]["profile"]
+    expected = read_series_table(folder / SERIES_FILE, "lpv_ulm", first)["u"]
+    got = _closed_loop_through_fmpy(out / "lpv_ulm.fmu", scen)
+    assert len(got) == len(expected) and (got == expected).all(), abs(got - expected).max()
+
+
+def test_export_fmu_refuses_an_unknown_controller_before_any_work(car, tmp_path):
+    res = run_cli("export-fmu", _scenario(car), "--controller", "lpv_fast", "--results-dir", tmp_path / "res",
+                  timeout=120)
+    assert res.returncode == 2 and "one of lpv_ulm, lpv_only, lpv_ff, lpv_2dof, ip" in res.stderr, res.stderr
+    assert not (tmp_path / "res").exists()

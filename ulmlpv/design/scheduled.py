@@ -733,10 +733,13 @@ class KernelController:
         s[nx + S_MODE] = 1.0  # start in throttle mode
         if int(self.params[H_ACC_MODE]) == ACC_MODES["estimated"]:
             # G_f's speed filter starts at rest at v0 (no fake acceleration at t = 0)
+            # (I - A_d) z = B_d v0 by Cramer's rule, as the exported C kernel solves it (ulmlpv.export)
             off = int(self.params[H_OFF + O_FILT])
             F = self.params[off:off + N_FILT]
-            z = np.linalg.lstsq(np.eye(2) - F[:4].reshape(2, 2), F[4:6] * v0, rcond=None)[0]
-            s[nx + S_ZA0], s[nx + S_ZA1], s[nx + S_SA_PREV] = z[0], z[1], v0
+            a, b, c, d = 1.0 - F[0], -F[1], -F[2], 1.0 - F[3]
+            r0, r1 = F[4] * v0, F[5] * v0
+            det = a * d - b * c
+            s[nx + S_ZA0], s[nx + S_ZA1], s[nx + S_SA_PREV] = (d * r0 - b * r1) / det, (a * r1 - c * r0) / det, v0
         return s
 
     def reference_extras(self, profile) -> np.ndarray:

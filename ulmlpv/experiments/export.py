@@ -5,8 +5,10 @@ settings and actuation layer, the identified nominal model for the feedforward).
 FMU is published it is checked (:func:`verify_export`): a closed-loop run of the in-process
 controller on the scenario's truth plant along its first profile is recorded, the recording is
 replayed through the in-process kernel (which must give the run's pedal exactly) and through
-the exported FMU in fmpy; the two must agree bit for bit. The entry holds ``<controller>.fmu``
-and ``export.json`` (what was exported and what the check found).
+the exported FMU in fmpy; the two must agree bit for bit (or within :data:`AGREEMENT`, where a
+nominal model with rolling resistance meets a C library whose ``tanh`` rounds otherwise than
+numpy's). The entry holds ``<controller>.fmu`` and ``export.json`` (what was exported and what
+the check found).
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ __all__ = ["EXPORTABLE", "ExportCheck", "export_stage", "verify_export"]
 EXPORTABLE = tuple(c for c in CONTROLLERS if c != "lpv_only_untuned")
 #: The verification run is at most this long, s (a drive cycle is cut).
 VERIFY_MAX_S = 300.0
+#: The largest |FMU - in-process| of any output accepted when they are not bit-identical (% or SI).
+AGREEMENT = 1e-9
 
 
 @dataclass(frozen=True)
@@ -162,7 +166,9 @@ def export_stage(ctx: Context, loaded: LoadedScenario, controller: str = "lpv_ul
         check = verify_export(exported.path, ctrl, ap, nm, sc) if exported.compiled else None
         if check is not None:
             worst = max(check.max_abs_difference.values(), default=0.0)
-            if not check.replay_matches_run or not check.bit_identical:
+            # bit for bit, or (a rolling-resistance feedforward: numpy's tanh and the C library's may
+            # round differently) within AGREEMENT of every output
+            if not check.replay_matches_run or not (check.bit_identical or worst <= AGREEMENT):
                 raise NumericalError(
                     f"export-fmu: the exported {controller} FMU does not reproduce the in-process controller "
                     f"(largest difference {worst:.3g} over {check.samples} samples of {check.profile}; the "

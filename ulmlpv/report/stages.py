@@ -180,7 +180,8 @@ def export_lines(s: dict, folder) -> list[str]:
     if c is None:
         lines.append("check: not run (no binary)")
     else:
-        verdict = "bit-identical" if c["bit_identical"] else "DIFFERENT"
+        worst = max(c["max_abs_difference"].values(), default=0.0)
+        verdict = "bit-identical" if c["bit_identical"] else f"within {worst:.2g} (not bit for bit)"
         lines.append(f"check: {verdict} to the in-process controller over {c['samples']} samples of a recorded "
                      f"closed-loop run ({c['profile']}), every output")
     lines.append(f"folder: {folder}")
