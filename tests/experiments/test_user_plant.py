@@ -42,3 +42,24 @@ def test_report_line_names_the_plant_used():
     assert "applied by ulmlpv" in line
     assert "preset" not in line
     assert "built-in vehicle preset `sedan`" in build.plant_description(Scenario())
+
+
+ZERO_SENSORS = {"speed_noise_std": 0.0, "accel_noise_std": 0.0, "speed_quantum": 0.0, "accel_quantum": 0.0,
+                "delay_s": 0.0}
+
+
+def test_a_plant_that_models_its_sensors_gets_none_from_ulmlpv():
+    own = {"plant": "plants.shiftcar:SensedShiftCar"}
+    sc = Scenario.model_validate({"vehicle": {**own, "sensors": ZERO_SENSORS}})
+    plant = build.build_vehicle(sc, seed=1)
+    assert not isinstance(plant, SensedPlant)
+    assert "its own sensors (models_sensors)" in build.plant_description(sc)
+    from ulmlpv.experiments.preflight import check_vehicle
+
+    check_vehicle(sc)
+    both = Scenario.model_validate({"vehicle": {**own, "sensors": {**ZERO_SENSORS, "delay_s": 0.02}}})
+    with pytest.raises(ConfigError, match=r"models its sensors \(models_sensors = True\), so vehicle.sensors must "
+                                          r"add none; set vehicle.sensors.delay_s to 0"):
+        check_vehicle(both)
+    with pytest.raises(ConfigError, match="models its sensors"):
+        build.build_vehicle(both)

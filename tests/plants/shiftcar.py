@@ -130,3 +130,9 @@ class ShiftCarNoMass(ShiftCar):
     """The same car without a declared mass (the identification must say what it lacks)."""
 
     mass = None
+
+
+class SensedShiftCar(ShiftCar):
+    """:class:`ShiftCar` whose measurements already carry its sensors (a plant with its own sensor models)."""
+
+    models_sensors = True

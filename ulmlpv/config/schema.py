@@ -90,6 +90,10 @@ class SensorConfig(_Strict):
     accel_quantum: float = Field(0.01, ge=0.0, le=1.0, description="m/s^2, 0 = none")
     delay_s: float = Field(0.01, ge=0.0, le=1.0, description="transport delay, s")
 
+    def live_keys(self) -> list[str]:
+        """The keys that add something to the plant's measurements (non-zero), in field order."""
+        return [k for k in type(self).model_fields if getattr(self, k) != 0.0]
+
 
 class RoadConfig(_Strict):
     grade_pct: float = Field(0.0, ge=-30.0, le=30.0, description="road grade, percent")
@@ -150,9 +154,7 @@ class VehicleConfig(_Strict):
     @model_validator(mode="after")
     def _sensors_once(self):
         if isinstance(self.plant, FmuPlantConfig) and self.plant.models_sensors:
-            s = self.sensors
-            live = [k for k in ("speed_noise_std", "accel_noise_std", "speed_quantum", "accel_quantum", "delay_s")
-                    if getattr(s, k) != 0.0]
+            live = self.sensors.live_keys()
             if live:
                 raise ValueError(f"vehicle.plant.models_sensors: the FMU models its sensors, so vehicle.sensors must "
                                  f"add none; set {', '.join('vehicle.sensors.' + k for k in live)} to 0")

@@ -36,7 +36,7 @@ from ulmlpv.experiments.profiles import make_profile, profile_specs, with_random
 from ulmlpv.export.fmu import check_export_tools
 from ulmlpv.vehicle import presets
 from ulmlpv.vehicle.fmu import probe_fmu
-from ulmlpv.vehicle.interface import probe_plant
+from ulmlpv.vehicle.interface import load_plant_class, models_own_sensors, probe_plant
 from ulmlpv.vehicle.nominal import NominalModel
 
 #: The controller sample times the closed-loop simulator accepts (s): 1 kHz .. 100 Hz
@@ -70,9 +70,40 @@ def check_vehicle(sc: Scenario) -> None:
         return
     if v.plant:
         probe_plant(v.plant, sc.simulation.plant_dt, timeout_s=v.plant_timeout_s)
+        check_sensors_once(sc, load_plant_class(v.plant))
         return
     if v.preset not in presets():
         raise ConfigError(f"vehicle.preset: unknown preset {v.preset!r}", hint=f"known: {', '.join(presets())}")
+
+
+def check_sensors_once(sc: Scenario, cls: type) -> bool:
+    """A user plant that models its sensors (``models_sensors = True``) gets none from ulmlpv.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The validated scenario.
+    cls : type
+        The plant class.
+
+    Returns
+    -------
+    bool
+        Whether the plant models its sensors (ulmlpv then adds no sensor chain).
+
+    Raises
+    ------
+    ConfigError
+        The plant models its sensors and ``vehicle.sensors`` adds some too.
+    """
+    if not models_own_sensors(cls):
+        return False
+    live = sc.vehicle.sensors.live_keys()
+    if live:
+        raise ConfigError(f"vehicle.plant: {sc.vehicle.plant} models its sensors (models_sensors = True), so "
+                          f"vehicle.sensors must add none; set {', '.join('vehicle.sensors.' + k for k in live)} "
+                          "to 0")
+    return True
 
 
 def check_nominal(sc: Scenario) -> None:

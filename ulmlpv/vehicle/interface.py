@@ -25,6 +25,10 @@ A plant **may** provide
     the nominal's aerodynamic drag; without them the drag is fitted to the coast-down row.
 ``v_max`` (m/s)
     the divergence limit is 1.5 v_max and the bench speeds stop at 0.8 v_max.
+``models_sensors = True`` (class attribute)
+    the plant's measurements already carry its sensors (delay, noise, quantisation): ulmlpv
+    then adds none, and a scenario whose ``vehicle.sensors`` adds some is refused
+    (:func:`models_own_sensors`).
 ``grade``, ``wind`` attributes
     set by the simulator per controller sample (rise/run, m/s); zeroed on the bench.
 constructor keywords ``payload_kg``, ``grade_pct``, ``wind_mps``, ``mu``
@@ -94,6 +98,26 @@ class TruthPlant(Protocol):
             Step, s.
         """
         ...
+
+
+def models_own_sensors(cls: type) -> bool:
+    """Whether a plant class declares that its measurements carry its own sensors (``models_sensors``).
+
+    Parameters
+    ----------
+    cls : type
+        The plant class.
+
+    Raises
+    ------
+    ConfigError
+        ``models_sensors`` set to something that is not a bool.
+    """
+    value = getattr(cls, "models_sensors", False)
+    if not isinstance(value, bool):
+        raise ConfigError(f"plant {cls.__module__}:{cls.__name__}: models_sensors must be True or False, "
+                          f"got {value!r}")
+    return value
 
 
 def load_plant_class(spec: str) -> type:
