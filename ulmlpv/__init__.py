@@ -27,8 +27,8 @@ blas_kernel.pin()
 __version__ = "0.1.0"
 
 #: The public API (:mod:`ulmlpv.api`), besides ``__version__``.
-__all__ = ["Comparison", "Design", "LoadedScenario", "Reduction", "Simulation", "__version__", "compare", "identify",
-           "load", "simulate", "synth"]
+__all__ = ["Comparison", "Design", "ExportedController", "LoadedScenario", "Reduction", "Simulation", "__version__",
+           "compare", "export_fmu", "identify", "load", "simulate", "synth"]
 
 
 def __getattr__(name: str):

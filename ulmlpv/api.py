@@ -37,6 +37,8 @@ from ulmlpv.config.loader import LoadedScenario, load_scenario
 from ulmlpv.design.lpv import DesignResult, controller_at, load_controller
 from ulmlpv.errors import UsageError
 from ulmlpv.experiments.compare import compare as compare_stage
+from ulmlpv.experiments.export import check_exportable, export_stage
+from ulmlpv.experiments.outputs import check_out_dir
 from ulmlpv.experiments.preflight import preflight
 from ulmlpv.experiments.runs import Context, default_results_dir
 from ulmlpv.experiments.stages import (
@@ -51,8 +53,8 @@ from ulmlpv.experiments.stages import identify as identify_stage
 from ulmlpv.report.fields import reduction_key
 from ulmlpv.vehicle.nominal import NominalModel
 
-__all__ = ["Comparison", "Design", "LoadedScenario", "Reduction", "Simulation", "compare", "identify", "load",
-           "simulate", "synth"]
+__all__ = ["Comparison", "Design", "ExportedController", "LoadedScenario", "Reduction", "Simulation", "compare",
+           "export_fmu", "identify", "load", "simulate", "synth"]
 
 #: Where the library's progress lines and warnings go.
 LOG = logging.getLogger("ulmlpv")
@@ -474,3 +476,96 @@ def compare(scenario: ScenarioLike, *, runs: int | None = None, overrides: Seque
     own = [o for o in ctx.outcomes if o.stage == "compare"]
     return Comparison(summary=r.summary, report=r.report, path=Path(r.artefacts),
                       cache_hit=bool(own and own[-1].cache_hit))
+
+
+# ----------------------------------------------------------------------------- export-fmu
+@dataclass(frozen=True)
+class ExportedController:
+    """A controller exported as an FMI 2.0 co-simulation source FMU (``ulmlpv export-fmu``).
+
+    Parameters
+    ----------
+    controller : str
+        ``lpv_ulm``, ``lpv_only``, ``lpv_ff``, ``lpv_2dof`` or ``ip``.
+    fmu : Path
+        The ``.fmu`` file (in the cache folder, or where ``out`` put it).
+    h : float
+        Its one communication step, the controller's sample time, s.
+    compiled : bool
+        It carries a linux64 binary (else sources only).
+    bit_identical : bool or None
+        Its outputs equal the in-process controller's on a recorded closed-loop run, bit for bit
+        (None: not checked, no binary).
+    summary : Mapping
+        ``export.json``: model identifier, GUID, compiler and flags, the check's figures.
+    path : Path
+        The export stage's cache folder.
+    cache_hit : bool
+        Whether it was served from the cache.
+    """
+
+    controller: str
+    fmu: Path
+    h: float
+    compiled: bool
+    bit_identical: bool | None
+    summary: Mapping[str, Any]
+    path: Path
+    cache_hit: bool
+
+
+def export_fmu(scenario: ScenarioLike, controller: str = "lpv_ulm", out: str | os.PathLike | None = None, *,
+               overrides: Sequence[str] = (), seed: int | None = None, results_dir: str | os.PathLike | None = None,
+               jobs: int = 1, force: bool = False) -> ExportedController:
+    """Export a controller of the scenario as an FMI 2.0 source FMU in C, checked bit for bit (cached).
+
+    Parameters
+    ----------
+    scenario : str, path or LoadedScenario
+        The scenario.
+    controller : str
+        ``lpv_ulm``, ``lpv_only``, ``lpv_ff``, ``lpv_2dof`` or ``ip``.
+    out : path, optional
+        A folder to copy the FMU into (created if missing); by default it stays in the cache.
+    overrides : sequence of str
+        ``dotted.key=value`` overrides.
+    seed : int, optional
+        The root seed instead of the scenario's.
+    results_dir : path, optional
+        The results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    jobs : int
+        Workers (the syntheses).
+    force : bool
+        Recompute, ignoring the cache.
+
+    Returns
+    -------
+    ExportedController
+
+    Raises
+    ------
+    ConfigError
+        An unknown controller, or fmpy missing (``pip install 'ulmlpv[fmi]'``), before any work.
+    NumericalError
+        The FMU does not reproduce the in-process controller (nothing is published).
+
+    Examples
+    --------
+    >>> e = ulmlpv.export_fmu("scenarios/paper.yaml", "lpv_ulm", out="fmus")   # doctest: +SKIP
+    >>> e.fmu.name, e.bit_identical                                          # doctest: +SKIP
+    ('lpv_ulm.fmu', True)
+    """
+    check_exportable(controller)
+    target = check_out_dir(Path(out)) if out is not None else None
+    loaded, ctx = _prepared(scenario, overrides, seed, "export-fmu", results_dir, jobs, force)
+    o = export_stage(ctx, loaded, controller)
+    s = dict(o.summary)
+    fmu = o.path / str(s["fmu"])
+    if target is not None:
+        part = target / f".{fmu.name}.part"
+        shutil.copyfile(fmu, part)
+        fmu = part.replace(target / fmu.name)
+    check = s.get("check") or {}
+    return ExportedController(controller=controller, fmu=Path(fmu), h=float(s["h"]), compiled=bool(s["compiled"]),
+                              bit_identical=check.get("bit_identical"), summary=s, path=o.path,
+                              cache_hit=o.cache_hit)

@@ -187,6 +187,11 @@ def test_the_exported_controller_drives_the_fmu_plant_as_ulmlpv_simulate_does(ca
     assert doc["report"] == str(out / "lpv_ulm.fmu") and (out / "lpv_ulm.fmu").is_file()
     again = run_cli("export-fmu", scen, "--results-dir", results, "--format", "json", timeout=300)
     assert json.loads(again.stdout)["stages"][-1]["cache_hit"]
+    import ulmlpv  # the library's export is the CLI's entry
+
+    lib = ulmlpv.export_fmu(scen, "lpv_ulm", out=tmp_path / "lib", results_dir=results)
+    assert lib.cache_hit and lib.bit_identical and lib.h == 0.01
+    assert lib.fmu.read_bytes() == (out / "lpv_ulm.fmu").read_bytes()
     sim = run_cli("simulate", scen, "--set", "simulation.controllers=[lpv_ulm]", "--results-dir", results,
                   "--format", "json", timeout=600)
     assert sim.returncode == 0, sim.stderr[-2000:]
