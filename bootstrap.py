@@ -117,9 +117,10 @@ def main(argv: list[str]) -> int:
     env.setdefault("MPLBACKEND", "Agg")
     _pin_blas_kernel(env)
     if argv[0] == "test":
-        # one pytest worker per core (pytest-xdist, in the test extra); "-n 0" on the command line runs serially
+        # one pytest worker per core (pytest-xdist, in the test extra); "-n 0" on the command line runs serially.
+        # loadgroup: the tests of an xdist_group run on one worker (they share a module's cached designs)
         workers = [] if any(a.startswith(("-n", "--numprocesses")) for a in argv[1:]) \
-            else ["-n", str(max(1, min(os.cpu_count() or 1, 4)))]
+            else ["-n", str(max(1, min(os.cpu_count() or 1, 4))), "--dist", "loadgroup"]
         return _run_stoppable([py, "-m", "pytest", *workers, *argv[1:]], cwd=ROOT, env=env)
     # the main job: the comparison stage runs synth and simulate as its upstream stages
     ulmlpv = [py, "-m", "ulmlpv"]

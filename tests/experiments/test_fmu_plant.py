@@ -17,7 +17,9 @@ pytest.importorskip("fmpy", reason="FMU plants need the fmi extra (pip install '
 sys.path.insert(0, str(ROOT / "tests" / "plants"))
 from fmu_car import build_car_fmu, compiler  # noqa: E402
 
-pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler to build the test FMU")
+#: one worker runs them all (bootstrap.py's --dist loadgroup): the later tests reuse the first one's designs
+pytestmark = [pytest.mark.skipif(compiler() is None, reason="no C compiler to build the test FMU"),
+              pytest.mark.xdist_group("fmu_plant")]
 
 PLANT = """\
   plant:
@@ -208,3 +210,45 @@ def test_export_fmu_refuses_an_unknown_controller_before_any_work(car, tmp_path)
                   timeout=120)
     assert res.returncode == 2 and "one of lpv_ulm, lpv_only, lpv_ff, lpv_2dof, ip" in res.stderr, res.stderr
     assert not (tmp_path / "res").exists()
+
+
+ROBUSTNESS = """\
+    robustness:
+      runs: 2
+      cases:
+        heavy: {fmu_parameters: {mass: 1800.0}}
+        noisy: {accel_noise_std: 0.2}
+    """
+
+
+def test_robustness_cases_change_the_fmu_plant_through_its_parameters(car, tmp_path):
+    results = car / "results"  # the comparison of the first test, when it ran first
+    res = run_cli("compare", _scenario(car, extra=ROBUSTNESS), "--robustness", "--results-dir", results, "-j", "2",
+                  "--format", "json", timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    folder = Path(next(s["path"] for s in json.loads(res.stdout)["stages"] if s["stage"] == "robustness"))
+    rob = json.loads((folder / "robustness.json").read_text())
+    assert rob["case_order"] == ["nominal", "heavy", "noisy"]
+    assert rob["cases"]["heavy"]["what"] == "FMU parameters mass = 1800"
+    mae = {c: rob["cases"][c]["metrics"]["lpv_ulm"]["mae"] for c in rob["case_order"]}
+    assert mae["heavy"] != mae["nominal"] and mae["noisy"] != mae["nominal"]  # the truth did change
+    for case, says in [("fade: {brake_fade: 0.7}", "robustness.cases.fade.brake_fade: not a change FMU plant "
+                                                     "car.fmu can take"),
+                       ("bad: {fmu_parameters: {massx: 1.0}}",
+                        "parameters.massx = 'massx' is not a variable of the FMU")]:
+        extra = "    robustness:\n      runs: 2\n      cases:\n        " + case + "\n"
+        bad = run_cli("compare", _scenario(car, extra=extra), "--robustness", "--results-dir", tmp_path / "res",
+                      timeout=120)
+        assert bad.returncode == 2 and says in bad.stderr and "robustness.cases." in bad.stderr, bad.stderr[-1500:]
+        assert not (tmp_path / "res" / "runs").exists()
+
+
+def test_tune_alpha_runs_on_the_fmu_plant(car):
+    """The grid point alpha = 5 is the comparison's own LPV+ULM design: served from the cache."""
+    results = car / "results"
+    res = run_cli("tune-alpha", _scenario(car, extra="tune_alpha:\n  grid: [5]\n  runs: 2\n"), "--grid",
+                  "--results-dir", results, "--format", "json", timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    doc = json.loads(res.stdout)
+    (ev,) = doc["evaluations"]
+    assert doc["chosen_alpha"] == 5.0 and not ev["diverged"] and ev["mae"] < 0.05, doc

@@ -63,3 +63,23 @@ def test_a_plant_that_models_its_sensors_gets_none_from_ulmlpv():
         check_vehicle(both)
     with pytest.raises(ConfigError, match="models its sensors"):
         build.build_vehicle(both)
+
+
+def _robust(plant: str, cases: dict, **vehicle) -> Scenario:
+    return Scenario.model_validate({"vehicle": {"plant": plant, **vehicle}, "robustness": {"cases": cases}})
+
+
+def test_robustness_cases_of_a_user_plant_are_what_the_class_can_take():
+    from ulmlpv.experiments.preflight import check_robustness
+
+    check_robustness(_robust("plants.shiftcar:ShiftCar", {"heavy": {"payload_kg": 300.0},
+                                                           "hill": {"grade_step": {"at_s": 30.0, "to_pct": 4.0}},
+                                                           "noisy": {"accel_noise_std": 0.2}}))
+    with pytest.raises(ConfigError, match=r"robustness.cases.fade.brake_fade: not a change user plant "
+                                          r"plants.shiftcar:ShiftCar can take"):
+        check_robustness(_robust("plants.shiftcar:ShiftCar", {"fade": {"brake_fade": 0.7}}))
+    with pytest.raises(ConfigError, match=r"robustness.cases.ice: .*does not accept mu"):
+        check_robustness(_robust("plants.shiftcar:ShiftCar", {"ice": {"mu": 0.4}}))
+    with pytest.raises(ConfigError, match=r"robustness.cases.noisy: accel_noise_std: the plant models its sensors"):
+        check_robustness(_robust("plants.shiftcar:SensedShiftCar", {"noisy": {"accel_noise_std": 0.2}},
+                                 sensors=ZERO_SENSORS))

@@ -610,6 +610,8 @@ class RobustnessCase(_Strict):
     brake_fade: float | None = Field(None, gt=0.0, le=1.0, description="brake torque scale (0.7 = 30 % fade)")
     accel_noise_std: float | None = Field(None, ge=0.0, le=50.0, description="m/s^2")
     accel_bias: float | None = Field(None, ge=-5.0, le=5.0, description="accelerometer offset, m/s^2")
+    fmu_parameters: dict[str, float] | None = Field(
+        None, max_length=100, description="an FMU plant's parameter start values for this case (e.g. {mass: 1800})")
 
 
 class RobustnessConfig(_Strict):

@@ -21,7 +21,6 @@ from ulmlpv.design.lpv import DesignSpec
 from ulmlpv.design.runtime import UlmRuntime, ip_design, runtime_controller
 from ulmlpv.design.scheduled import GainTables
 from ulmlpv.errors import ConfigError
-from ulmlpv.experiments.preflight import check_sensors_once
 from ulmlpv.synthesis.chain import STAGE_TOLERANCE_PRESETS
 from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter, lag_pole
@@ -29,7 +28,7 @@ from ulmlpv.ulm.pedal import identified_lags
 from ulmlpv.vehicle import Vehicle, presets
 from ulmlpv.vehicle.fmu import FmuPlant
 from ulmlpv.vehicle.identification import BENCH_DT, identify_nominal
-from ulmlpv.vehicle.interface import GuardedPlant, load_plant_class, models_own_sensors
+from ulmlpv.vehicle.interface import GuardedPlant, check_sensors_once, load_plant_class, models_own_sensors
 from ulmlpv.vehicle.nominal import NominalModel
 from ulmlpv.vehicle.sensed import SensedPlant
 
@@ -76,7 +75,7 @@ def build_vehicle(sc, seed: int = 0, sensed: bool = True, **preset_overrides):
             plant = GuardedPlant(cls(**kwargs), v.plant, v.plant_timeout_s)  # its faults are the user's (exit 3)
         except BaseException as exc:  # user code, sys.exit() included: report, do not crash
             raise ConfigError(f"vehicle.plant: {v.plant}() failed: {type(exc).__name__}: {exc}") from None
-        if not sensed or check_sensors_once(sc, cls):  # its own sensors: ulmlpv adds none
+        if not sensed or check_sensors_once(cls, v.plant, v.sensors):  # its own sensors: ulmlpv adds none
             return plant
         s = v.sensors
         return SensedPlant(plant, s.speed_noise_std, s.accel_noise_std, s.speed_quantum, s.accel_quantum,

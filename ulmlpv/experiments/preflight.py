@@ -31,12 +31,14 @@ from pathlib import Path
 from ulmlpv.config.loader import LoadedScenario
 from ulmlpv.config.schema import FmuPlantConfig, Scenario
 from ulmlpv.errors import ConfigError, UsageError
+from ulmlpv.experiments.build import build_vehicle
+from ulmlpv.experiments.cases import CASE_FIELDS, case_scenario, plant_kind
 from ulmlpv.experiments.inputs import collect
 from ulmlpv.experiments.profiles import make_profile, profile_specs, with_random_count
 from ulmlpv.export.fmu import check_export_tools
 from ulmlpv.vehicle import presets
 from ulmlpv.vehicle.fmu import probe_fmu
-from ulmlpv.vehicle.interface import load_plant_class, models_own_sensors, probe_plant
+from ulmlpv.vehicle.interface import check_sensors_once, load_plant_class, models_own_sensors, probe_plant
 from ulmlpv.vehicle.nominal import NominalModel
 
 #: The controller sample times the closed-loop simulator accepts (s): 1 kHz .. 100 Hz
@@ -70,40 +72,10 @@ def check_vehicle(sc: Scenario) -> None:
         return
     if v.plant:
         probe_plant(v.plant, sc.simulation.plant_dt, timeout_s=v.plant_timeout_s)
-        check_sensors_once(sc, load_plant_class(v.plant))
+        check_sensors_once(load_plant_class(v.plant), v.plant, v.sensors)
         return
     if v.preset not in presets():
         raise ConfigError(f"vehicle.preset: unknown preset {v.preset!r}", hint=f"known: {', '.join(presets())}")
-
-
-def check_sensors_once(sc: Scenario, cls: type) -> bool:
-    """A user plant that models its sensors (``models_sensors = True``) gets none from ulmlpv.
-
-    Parameters
-    ----------
-    sc : Scenario
-        The validated scenario.
-    cls : type
-        The plant class.
-
-    Returns
-    -------
-    bool
-        Whether the plant models its sensors (ulmlpv then adds no sensor chain).
-
-    Raises
-    ------
-    ConfigError
-        The plant models its sensors and ``vehicle.sensors`` adds some too.
-    """
-    if not models_own_sensors(cls):
-        return False
-    live = sc.vehicle.sensors.live_keys()
-    if live:
-        raise ConfigError(f"vehicle.plant: {sc.vehicle.plant} models its sensors (models_sensors = True), so "
-                          f"vehicle.sensors must add none; set {', '.join('vehicle.sensors.' + k for k in live)} "
-                          "to 0")
-    return True
 
 
 def check_nominal(sc: Scenario) -> None:
@@ -131,7 +103,9 @@ def check_nominal(sc: Scenario) -> None:
 
 
 def check_robustness(sc: Scenario) -> None:
-    """``compare --robustness``: cases to run, the built-in vehicle, and every case's preset known.
+    """``compare --robustness``: cases to run, each a change the scenario's plant can take, every
+    case's plant made (a preset known, a user plant built with the case's keywords, an FMU probed
+    with the case's parameters).
 
     Parameters
     ----------
@@ -142,12 +116,38 @@ def check_robustness(sc: Scenario) -> None:
     if not rb.cases:
         raise ConfigError("compare --robustness: the scenario has no robustness.cases",
                           hint="see scenarios/paper.yaml for an example section")
-    if sc.vehicle.plant:
-        raise ConfigError("compare --robustness needs the built-in vehicle (vehicle.preset), not a user plant")
+    kind = plant_kind(sc)
+    allowed = CASE_FIELDS[kind]
+    plant = {"builtin": "the built-in vehicle", "class": f"user plant {sc.vehicle.plant}",
+             "fmu": f"FMU plant {Path(getattr(sc.vehicle.plant, 'fmu', '')).name}"}[kind]
     for name, case in rb.cases.items():
+        used = [k for k in type(case).model_fields if getattr(case, k) is not None]
+        bad = [k for k in used if k not in allowed]
+        if bad:
+            raise ConfigError(f"robustness.cases.{name}.{bad[0]}: not a change {plant} can take",
+                              hint=f"its cases can set {', '.join(allowed)}")
         if case.preset is not None and case.preset not in presets():
             raise ConfigError(f"robustness.cases.{name}.preset: unknown preset {case.preset!r}",
                               hint=f"known: {', '.join(presets())}")
+        if kind == "builtin" or not used:
+            continue
+        csc = case_scenario(sc, case)
+        where = f"robustness.cases.{name}"
+        try:
+            if kind == "fmu":
+                if case.accel_noise_std is not None and sc.vehicle.plant.models_sensors:
+                    raise ConfigError("accel_noise_std: the FMU models its sensors (models_sensors), ulmlpv adds none")
+                if case.fmu_parameters:
+                    probe_fmu(csc.vehicle.plant, sc.simulation.plant_dt, timeout_s=sc.vehicle.plant_timeout_s)
+            else:
+                made = build_vehicle(csc, sensed=False)
+                if case.accel_noise_std is not None and models_own_sensors(load_plant_class(sc.vehicle.plant)):
+                    raise ConfigError("accel_noise_std: the plant models its sensors (models_sensors), ulmlpv adds "
+                                      "none")
+                if case.grade_step is not None and not hasattr(made, "grade"):
+                    raise ConfigError(f"grade_step: {sc.vehicle.plant} has no grade attribute to set")
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc.message}", hint=exc.hint) from None
 
 
 def check_timing(sc: Scenario) -> None:

@@ -16,7 +16,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ulmlpv.config.loader import LoadedScenario
-from ulmlpv.config.schema import RobustnessCase, Scenario
+from ulmlpv.config.schema import RobustnessCase
+from ulmlpv.experiments.cases import VEHICLE_KEYS, case_scenario
 from ulmlpv.experiments.parallel import run_tasks
 from ulmlpv.experiments.preflight import check_robustness
 from ulmlpv.experiments.profiles import profile_specs, with_random_count
@@ -27,33 +28,6 @@ from ulmlpv.experiments.tasks import simulate_task, tasks_for
 from ulmlpv.experiments.truth import truth_changes
 from ulmlpv.io import to_jsonable, write_json
 from ulmlpv.report.robustness import robustness_markdown
-
-#: The case fields that change the scenario's vehicle section, in the order a case is described.
-VEHICLE_KEYS = ("preset", "payload_kg", "grade_pct", "mu", "accel_noise_std")
-
-
-def case_scenario(sc: Scenario, case: RobustnessCase) -> Scenario:
-    """The scenario whose *vehicle* section is the case's truth plant (nothing else changes).
-
-    Parameters
-    ----------
-    sc : Scenario
-        The scenario of the comparison.
-    case : RobustnessCase
-        One robustness case.
-    """
-    v = sc.vehicle
-    upd = {}
-    if case.preset is not None:
-        upd["preset"] = case.preset
-    if case.payload_kg is not None:
-        upd["payload_kg"] = case.payload_kg
-    if case.grade_pct is not None or case.mu is not None:
-        upd["road"] = v.road.model_copy(update={k: getattr(case, k) for k in ("grade_pct", "mu")
-                                                if getattr(case, k) is not None})
-    if case.accel_noise_std is not None:
-        upd["sensors"] = v.sensors.model_copy(update={"accel_noise_std": case.accel_noise_std})
-    return sc.model_copy(update={"vehicle": v.model_copy(update=upd)})
 
 
 def describe(case: RobustnessCase) -> str:
@@ -71,6 +45,8 @@ def describe(case: RobustnessCase) -> str:
         parts.append(f"brake torque x{case.brake_fade}")
     if case.accel_bias is not None:
         parts.append(f"accelerometer offset {case.accel_bias:+g} m/s^2")
+    if case.fmu_parameters:
+        parts.append("FMU parameters " + ", ".join(f"{k} = {v:g}" for k, v in case.fmu_parameters.items()))
     return ", ".join(parts) or "unchanged"
 
 

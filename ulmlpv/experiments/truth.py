@@ -1,7 +1,7 @@
 """The changed truth plant of a robustness case: what the vehicle section of a scenario cannot say.
 
 A case changes the truth vehicle through the scenario's ``vehicle`` section (preset, payload,
-grade, friction, accelerometer noise: :func:`ulmlpv.experiments.robustness.case_scenario`)
+grade, friction, accelerometer noise: :func:`ulmlpv.experiments.cases.case_scenario`)
 and, for what that section cannot express, through *truth changes* applied to one run:
 
 ``grade_step``  the road grade jumps to ``to_pct`` % at ``at_s`` s

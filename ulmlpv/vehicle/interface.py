@@ -120,6 +120,38 @@ def models_own_sensors(cls: type) -> bool:
     return value
 
 
+def check_sensors_once(cls: type, spec: str, sensors) -> bool:
+    """A plant class that models its sensors (``models_sensors = True``) gets none from ulmlpv.
+
+    Parameters
+    ----------
+    cls : type
+        The plant class.
+    spec : str
+        How the scenario names it (``module:Class``), for the message.
+    sensors : SensorConfig
+        The scenario's ``vehicle.sensors``.
+
+    Returns
+    -------
+    bool
+        Whether the plant models its sensors (ulmlpv then adds no sensor chain).
+
+    Raises
+    ------
+    ConfigError
+        The plant models its sensors and ``vehicle.sensors`` adds some too.
+    """
+    if not models_own_sensors(cls):
+        return False
+    live = sensors.live_keys()
+    if live:
+        raise ConfigError(f"vehicle.plant: {spec} models its sensors (models_sensors = True), so "
+                          f"vehicle.sensors must add none; set {', '.join('vehicle.sensors.' + k for k in live)} "
+                          "to 0")
+    return True
+
+
 def load_plant_class(spec: str) -> type:
     """Import ``"module:Class"`` and return the class (not an instance).
 
