@@ -1,39 +1,42 @@
-"""numba's ``njit`` for the package, with a disk cache that any change to the package invalidates.
+"""numba's ``njit`` for the package, with a disk cache that any change to the code it runs invalidates.
 
 numba stamps a cached function with its own source file only, but a compiled function carries
 the code of the compiled functions it calls from other files: after an edit of the vehicle
 kernel or of the controller kernel, the closed loop's cached machine code would still be the
 old one, and a run would silently use it (seen once the loop was cached across processes: a
 changed parameter layout read through stale code made LPV-only oscillate on the WLTC). Every
-cached function of the package is therefore stamped with :func:`package_source_hash` (all of
-the package's ``.py`` files) instead: one edit anywhere recompiles them all, once.
+cached function of the package is therefore stamped with :func:`source_stamp` of its module:
+the hash of that module and of every package module it imports, directly or not
+(:func:`ulmlpv.codehash.code_hash`), which holds every function it can call. An edit of the
+kernels recompiles the loops; an edit of a report or of the command line recompiles nothing.
 
 Modules of the package take ``njit`` from here, never from numba (a test checks it).
 """
 
 from __future__ import annotations
 
-import hashlib
+import functools
 from pathlib import Path
 
 import numba.core.caching as _caching
 from numba import njit as _numba_njit
 
-#: The package's root folder: the functions whose cache gets the package stamp live under it.
-PACKAGE_ROOT = Path(__file__).resolve().parent
-_SOURCE_HASH: str | None = None
+from ulmlpv.codehash import PACKAGE_ROOT, code_hash, module_of_file
 
 
-def package_source_hash() -> str:
-    """sha256 over the package's .py files (relative path + content), computed once per process."""
-    global _SOURCE_HASH
-    if _SOURCE_HASH is None:
-        h = hashlib.sha256()
-        for f in sorted(PACKAGE_ROOT.rglob("*.py")):
-            h.update(str(f.relative_to(PACKAGE_ROOT)).encode())
-            h.update(f.read_bytes())
-        _SOURCE_HASH = h.hexdigest()
-    return _SOURCE_HASH
+@functools.cache
+def source_stamp(py_file: str) -> str:
+    """The stamp of the cached functions of a source file: :func:`ulmlpv.codehash.code_hash` of its module.
+
+    Parameters
+    ----------
+    py_file : str
+        A source file of the package.
+    """
+    module = module_of_file(py_file)
+    if module is None:
+        raise ValueError(f"{py_file} is not a source file of the package")
+    return code_hash([module])
 
 
 def _in_package(py_file: str) -> bool:
@@ -50,11 +53,13 @@ def _locator(name: str):
 
 
 class _PackageStamp:
-    """Locator mixin: the package's source hash as every cached function's source stamp."""
+    """Locator mixin: the hash of the code a cached function can run as its source stamp."""
+
+    _py_file: str  # set by numba's locators
 
     def get_source_stamp(self):
-        """The stamp numba compares with the one stored in a cache index (any change: recompile)."""
-        return package_source_hash()
+        """The stamp numba compares with the one stored in a cache index (a change: recompile)."""
+        return source_stamp(str(Path(self._py_file).resolve()))
 
     @classmethod
     def from_function(cls, py_func, py_file):

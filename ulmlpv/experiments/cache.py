@@ -11,7 +11,7 @@ Layout under the results folder::
 
 A key is the sha256 of the canonical JSON of (stage, schema version, the
 config values the stage reads, the sha256 of every input file it reads, upstream
-keys, package version, a hash of the package source). An entry is written to a
+keys, package version, the hash of the code that makes the stage's files: :data:`STAGE_CODE`). An entry is written to a
 temporary folder and published by one atomic ``rename``; ``--force`` publishes by an
 atomic exchange (``renameat2(RENAME_EXCHANGE)``), so the old entry stays in place until
 its replacement is complete. Readers re-hash every file against ``meta.json`` and
@@ -39,10 +39,10 @@ from pathlib import Path
 from typing import Any
 
 from ulmlpv import __version__
+from ulmlpv.codehash import code_hash
 from ulmlpv.config.schema import SCHEMA_VERSION
 from ulmlpv.errors import CacheError
 from ulmlpv.io import canonical_json, to_jsonable, write_json
-from ulmlpv.jit import package_source_hash
 
 META = "meta.json"
 #: The field of ``meta.json`` that holds the sha256 of the rest of it.
@@ -50,6 +50,41 @@ META_HASH = "meta_sha256"
 #: Open ``.use`` lock files of this process, by path: a shared lock stays held until exit.
 _IN_USE: dict[str, Any] = {}
 _RENAME_EXCHANGE = 2  # linux/fs.h
+
+
+#: The report layer: left out of the code of the stages whose entries hold numbers only.
+_REPORT = ("ulmlpv.report",)
+#: stage -> (root modules, subpackages left out, other files): the code whose hash is part of
+#: the stage's key (:func:`ulmlpv.codehash.code_hash`; the roots' import closure). The numbers of
+#: identify, the syntheses and the alpha evaluations do not depend on the report layer, so a
+#: change to a table or a figure re-renders the comparison from cached designs; a synthesis
+#: entry's plot is drawn by ``ulmlpv.report.design_plot``, which is therefore a root of its own.
+#: The FMU export builds from its C sources. A stage missing here is an error (KeyError).
+STAGE_CODE: dict[str, tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]] = {
+    "identify": (("ulmlpv.experiments.stages",), _REPORT, ()),
+    **{s: (("ulmlpv.experiments.stages", "ulmlpv.report.design_plot", "ulmlpv.report.mpl"), _REPORT, ())
+       for s in ("synth", "synth-lpv_only", "synth-lpv_2dof")},
+    "simulate": (("ulmlpv.experiments.stages",), (), ()),
+    "compare": (("ulmlpv.experiments.compare",), (), ()),
+    "robustness": (("ulmlpv.experiments.robustness",), (), ()),
+    "tune-eval": (("ulmlpv.experiments.tuning",), _REPORT, ()),
+    "tune-alpha": (("ulmlpv.experiments.tuning",), (), ()),
+    "tune-baseline": (("ulmlpv.experiments.baselines",), (), ()),
+    "export-fmu": (("ulmlpv.experiments.export",), _REPORT,
+                   ("export/c/ulmlpv_kernel.c", "export/c/ulmlpv_kernel.h", "export/c/ulmlpv_fmi2.c")),
+}
+
+
+def stage_code_hash(stage: str) -> str:
+    """The hash of the code that makes a stage's files (:data:`STAGE_CODE`).
+
+    Parameters
+    ----------
+    stage : str
+        A stage name.
+    """
+    roots, exclude, files = STAGE_CODE[stage]
+    return code_hash(roots, exclude, files)
 
 
 def cache_key(stage: str, config: Any, upstream: dict[str, str] | None = None) -> str:
@@ -70,7 +105,7 @@ def cache_key(stage: str, config: Any, upstream: dict[str, str] | None = None) -
         "config": config,
         "upstream": dict(sorted((upstream or {}).items())),
         "version": __version__,
-        "source": package_source_hash(),
+        "code": stage_code_hash(stage),
     }
     return hashlib.sha256(canonical_json(payload).encode()).hexdigest()
 
