@@ -36,7 +36,8 @@ from ulmlpv.experiments.tasks import tasks_for
 from ulmlpv.io import preload_pyarrow, write_json, write_rows
 from ulmlpv.report.compare import report_markdown
 from ulmlpv.report.fields import METRICS
-from ulmlpv.report.figures import event_figures, paper_figures, preload_matplotlib
+from ulmlpv.report.figures import event_figures, paper_figures
+from ulmlpv.report.mpl import preload_matplotlib
 
 #: The LPV baselines ``compare.tuned_baselines`` runs with the weights tune-baseline chose for them.
 TUNED = ("lpv_only", "lpv_ff", "lpv_2dof")

@@ -38,7 +38,8 @@ from ulmlpv.experiments.runs import Context, StageOutcome
 from ulmlpv.experiments.tasks import tasks_for
 from ulmlpv.io import preload_pyarrow, to_jsonable, write_json
 from ulmlpv.report.design_plot import design_plot
-from ulmlpv.report.figures import paper_figures, preload_matplotlib
+from ulmlpv.report.figures import paper_figures
+from ulmlpv.report.mpl import preload_matplotlib
 from ulmlpv.vehicle.nominal import NominalModel
 
 #: How often the identification bench reports its progress on stderr (s).
