@@ -117,6 +117,8 @@ def main(argv: list[str]) -> int:
     env.setdefault("MPLBACKEND", "Agg")
     _pin_blas_kernel(env)
     if argv[0] == "test":
+        # the pytest workers use the cores already: each command a test runs takes one worker unless told
+        env.setdefault("ULMLPV_JOBS", "1")
         # one pytest worker per core (pytest-xdist, in the test extra); "-n 0" on the command line runs serially.
         # loadgroup: the tests of an xdist_group run on one worker (they share a module's cached designs)
         workers = [] if any(a.startswith(("-n", "--numprocesses")) for a in argv[1:]) \

@@ -39,6 +39,7 @@ from ulmlpv.errors import UsageError
 from ulmlpv.experiments.compare import compare as compare_stage
 from ulmlpv.experiments.export import check_exportable, export_stage
 from ulmlpv.experiments.outputs import check_out_dir
+from ulmlpv.experiments.parallel import default_jobs
 from ulmlpv.experiments.preflight import preflight
 from ulmlpv.experiments.runs import Context, default_results_dir
 from ulmlpv.experiments.stages import (
@@ -100,13 +101,14 @@ def load(scenario: ScenarioLike, overrides: Sequence[str] = (), seed: int | None
     return load_scenario(Path(scenario), extra)
 
 
-def _context(results_dir: str | os.PathLike | None, jobs: int, force: bool) -> Context:
+def _context(results_dir: str | os.PathLike | None, jobs: int | None, force: bool) -> Context:
     root = Path(results_dir) if results_dir is not None else default_results_dir()
-    return Context(results_dir=root, jobs=max(1, int(jobs)), force=force, quiet=True, logger=LOG)
+    return Context(results_dir=root, jobs=default_jobs() if jobs is None else max(1, int(jobs)), force=force,
+                   quiet=True, logger=LOG)
 
 
 def _prepared(scenario: ScenarioLike, overrides: Sequence[str], seed: int | None, command: str,
-              results_dir, jobs: int, force: bool) -> tuple[LoadedScenario, Context]:
+              results_dir, jobs: int | None, force: bool) -> tuple[LoadedScenario, Context]:
     loaded = load(scenario, overrides, seed)
     ctx = _context(results_dir, jobs, force)
     preflight(loaded, command, ctx.results_dir)
@@ -229,7 +231,7 @@ class Design:
 
 
 def synth(scenario: ScenarioLike, name: str = "lpv_ulm", *, overrides: Sequence[str] = (),
-           seed: int | None = None, results_dir: str | os.PathLike | None = None, jobs: int = 1,
+           seed: int | None = None, results_dir: str | os.PathLike | None = None, jobs: int | None = None,
            force: bool = False) -> Design:
     """Synthesise and verify one controller of a scenario (``ulmlpv synth``; cached).
 
@@ -248,8 +250,8 @@ def synth(scenario: ScenarioLike, name: str = "lpv_ulm", *, overrides: Sequence[
         The root seed instead of the scenario's.
     results_dir : path, optional
         The results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    jobs : int
-        Workers.
+    jobs : int, optional
+        Workers (default :func:`~ulmlpv.experiments.parallel.default_jobs`: the usable cores, at most 4).
     force : bool
         Recompute, ignoring the cache.
 
@@ -318,7 +320,7 @@ class Simulation:
 
 def simulate(scenario: ScenarioLike, controller: str | Design = "lpv_ulm", profile: str | os.PathLike | None = None,
              *, overrides: Sequence[str] = (), seed: int | None = None,
-             results_dir: str | os.PathLike | None = None, jobs: int = 1, force: bool = False) -> Simulation:
+             results_dir: str | os.PathLike | None = None, jobs: int | None = None, force: bool = False) -> Simulation:
     """Run one controller on one reference profile (``ulmlpv simulate``; cached).
 
     Parameters
@@ -337,8 +339,8 @@ def simulate(scenario: ScenarioLike, controller: str | Design = "lpv_ulm", profi
         The root seed instead of the scenario's (the noise and the random profile).
     results_dir : path, optional
         The results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    jobs : int
-        Workers.
+    jobs : int, optional
+        Workers (default :func:`~ulmlpv.experiments.parallel.default_jobs`: the usable cores, at most 4).
     force : bool
         Recompute, ignoring the cache.
 
@@ -445,7 +447,7 @@ class Comparison:
 
 
 def compare(scenario: ScenarioLike, *, runs: int | None = None, overrides: Sequence[str] = (),
-            seed: int | None = None, results_dir: str | os.PathLike | None = None, jobs: int = 1,
+            seed: int | None = None, results_dir: str | os.PathLike | None = None, jobs: int | None = None,
             force: bool = False) -> Comparison:
     """Compare LPV+ULM with its baselines (``ulmlpv compare``; tuning, designs and runs cached).
 
@@ -461,8 +463,8 @@ def compare(scenario: ScenarioLike, *, runs: int | None = None, overrides: Seque
         The root seed instead of the scenario's.
     results_dir : path, optional
         The results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    jobs : int
-        Workers.
+    jobs : int, optional
+        Workers (default :func:`~ulmlpv.experiments.parallel.default_jobs`: the usable cores, at most 4).
     force : bool
         Recompute, ignoring the cache.
 
@@ -516,7 +518,7 @@ class ExportedController:
 
 def export_fmu(scenario: ScenarioLike, controller: str = "lpv_ulm", out: str | os.PathLike | None = None, *,
                overrides: Sequence[str] = (), seed: int | None = None, results_dir: str | os.PathLike | None = None,
-               jobs: int = 1, force: bool = False) -> ExportedController:
+               jobs: int | None = None, force: bool = False) -> ExportedController:
     """Export a controller of the scenario as an FMI 2.0 source FMU in C, checked bit for bit (cached).
 
     Parameters
@@ -533,8 +535,8 @@ def export_fmu(scenario: ScenarioLike, controller: str = "lpv_ulm", out: str | o
         The root seed instead of the scenario's.
     results_dir : path, optional
         The results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    jobs : int
-        Workers (the syntheses).
+    jobs : int, optional
+        Workers, the syntheses' (default :func:`~ulmlpv.experiments.parallel.default_jobs`).
     force : bool
         Recompute, ignoring the cache.
 

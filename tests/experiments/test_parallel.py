@@ -66,3 +66,20 @@ def test_unknown_backend():
 
     with pytest.raises(UsageError):
         run_tasks(FN, TASKS, backend="ray")
+
+
+def test_default_jobs_are_the_usable_cores_capped_or_the_environment(monkeypatch):
+    from ulmlpv.errors import UsageError
+    from ulmlpv.experiments import parallel
+
+    monkeypatch.delenv(parallel.JOBS_ENV, raising=False)
+    monkeypatch.setattr(parallel.os, "sched_getaffinity", lambda pid: {0, 1, 2})
+    assert parallel.default_jobs() == 3
+    monkeypatch.setattr(parallel.os, "sched_getaffinity", lambda pid: set(range(64)))
+    assert parallel.default_jobs() == parallel.JOBS_CAP
+    monkeypatch.setenv(parallel.JOBS_ENV, "7")
+    assert parallel.default_jobs() == 7
+    for bad in ("0", "two", "-1", "300"):
+        monkeypatch.setenv(parallel.JOBS_ENV, bad)
+        with pytest.raises(UsageError, match="ULMLPV_JOBS"):
+            parallel.default_jobs()

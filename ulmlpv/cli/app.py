@@ -76,7 +76,9 @@ SetOpt = Annotated[
                                                  "repeatable"),
 ]
 SeedOpt = Annotated[int | None, typer.Option("--seed", metavar="N", help="root seed (overrides the scenario's)")]
-JobsOpt = Annotated[int, typer.Option("--jobs", "-j", metavar="N", min=1, max=256, help="parallel workers")]
+JobsOpt = Annotated[int | None, typer.Option("--jobs", "-j", metavar="N", min=1, max=256,
+                                             help="parallel workers (default: $ULMLPV_JOBS, else the usable cores, "
+                                                  "at most 4)")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="recompute, ignore cached artefacts")]
 NoCacheOpt = Annotated[bool, typer.Option("--no-cache", help="neither read nor write the cache")]
 ResultsOpt = Annotated[
@@ -111,6 +113,7 @@ class _Common:
             self.overrides.append(f"seed={seed}")
             self.labels[f"seed={seed}"] = f"--seed {seed}"
         self.seed = seed
+        #: ``--jobs``; None: :func:`ulmlpv.experiments.parallel.default_jobs`, resolved with the pre-flight
         self.jobs = jobs
         self.force = force
         self.no_cache = no_cache
@@ -245,6 +248,10 @@ def _run_stage_command(command: str, scenario: Path, common: _Common, body: Call
 
     set_hang_handler(_hang_handler(state, common.fmt))
     try:
+        if common.jobs is None:
+            from ulmlpv.experiments.parallel import default_jobs
+
+            common.jobs = default_jobs()
         loaded = _load_checked(command, scenario, common, results_dir)
         if common.out is not None:
             from ulmlpv.experiments.outputs import check_out_dir
@@ -429,7 +436,7 @@ def synth(
     scenario: ScenarioArg,
     set_: SetOpt = None,
     seed: SeedOpt = None,
-    jobs: JobsOpt = 1,
+    jobs: JobsOpt = None,
     force: ForceOpt = False,
     no_cache: NoCacheOpt = False,
     results_dir: ResultsOpt = None,
@@ -487,7 +494,7 @@ def export_fmu(
                                             help="lpv_ulm, lpv_only, lpv_ff, lpv_2dof or ip")] = "lpv_ulm",
     set_: SetOpt = None,
     seed: SeedOpt = None,
-    jobs: JobsOpt = 1,
+    jobs: JobsOpt = None,
     force: ForceOpt = False,
     no_cache: NoCacheOpt = False,
     results_dir: ResultsOpt = None,
@@ -600,7 +607,7 @@ def simulate(
     profile: ProfileOpt = None,
     set_: SetOpt = None,
     seed: SeedOpt = None,
-    jobs: JobsOpt = 1,
+    jobs: JobsOpt = None,
     force: ForceOpt = False,
     no_cache: NoCacheOpt = False,
     results_dir: ResultsOpt = None,
@@ -667,7 +674,7 @@ def tune_alpha(
     ] = None,
     set_: SetOpt = None,
     seed: SeedOpt = None,
-    jobs: JobsOpt = 1,
+    jobs: JobsOpt = None,
     backend: BackendOpt = Backend.process,
     scheduler: SchedulerOpt = None,
     force: ForceOpt = False,
@@ -753,7 +760,7 @@ def compare(
     ] = False,
     set_: SetOpt = None,
     seed: SeedOpt = None,
-    jobs: JobsOpt = 1,
+    jobs: JobsOpt = None,
     backend: BackendOpt = Backend.process,
     scheduler: SchedulerOpt = None,
     force: ForceOpt = False,
@@ -845,7 +852,7 @@ def tune_baseline(
     scenario: ScenarioArg,
     set_: SetOpt = None,
     seed: SeedOpt = None,
-    jobs: JobsOpt = 1,
+    jobs: JobsOpt = None,
     backend: BackendOpt = Backend.process,
     scheduler: SchedulerOpt = None,
     force: ForceOpt = False,

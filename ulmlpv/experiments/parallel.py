@@ -45,6 +45,33 @@ from ulmlpv.errors import UsageError, WorkerLost
 from ulmlpv.experiments import live
 
 BACKENDS = ("process", "dask")
+#: The most workers a command starts by default (each synthesis worker holds about 0.4 GB).
+JOBS_CAP = 4
+#: The environment variable that sets the default number of workers instead.
+JOBS_ENV = "ULMLPV_JOBS"
+
+
+def default_jobs() -> int:
+    """The workers a command uses when ``--jobs`` (``jobs=``) is not given: ``$ULMLPV_JOBS``, else the
+    cores this process may run on (``os.sched_getaffinity``), at most :data:`JOBS_CAP`.
+
+    Results do not depend on it: runs are seeded by position and syntheses are deterministic.
+
+    Raises
+    ------
+    UsageError
+        ``$ULMLPV_JOBS`` that is not a whole number from 1 to 256.
+    """
+    env = os.environ.get(JOBS_ENV)
+    if env is not None:
+        if not env.strip().isdigit() or not 1 <= int(env) <= 256:
+            raise UsageError(f"${JOBS_ENV} = {env!r}: expected a whole number of workers from 1 to 256")
+        return int(env)
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, JOBS_CAP))
 #: How often a worker's watchdog checks that its parent is alive (s).
 WATCHDOG_PERIOD = 0.5
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
