@@ -117,7 +117,8 @@ def _prepared(scenario: ScenarioLike, overrides: Sequence[str], seed: int | None
 
 # ----------------------------------------------------------------------------- identify
 def identify(scenario: ScenarioLike, *, overrides: Sequence[str] = (), seed: int | None = None,
-             results_dir: str | os.PathLike | None = None, force: bool = False) -> NominalModel:
+             results_dir: str | os.PathLike | None = None, jobs: int | None = None,
+             force: bool = False) -> NominalModel:
     """The nominal model of the scenario's plant (``ulmlpv identify``; cached).
 
     Parameters
@@ -130,6 +131,8 @@ def identify(scenario: ScenarioLike, *, overrides: Sequence[str] = (), seed: int
         The root seed instead of the scenario's.
     results_dir : path, optional
         The results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
+    jobs : int, optional
+        The bench points on this many threads or worker processes (the same model on any number).
     force : bool
         Recompute, ignoring the cache.
 
@@ -138,7 +141,7 @@ def identify(scenario: ScenarioLike, *, overrides: Sequence[str] = (), seed: int
     NominalModel
         Mass (kg), actuator lags (s), the gain maps and how they were obtained (``.meta``).
     """
-    loaded, ctx = _prepared(scenario, overrides, seed, "identify", results_dir, 1, force)
+    loaded, ctx = _prepared(scenario, overrides, seed, "identify", results_dir, jobs, force)
     return load_nominal(identify_stage(ctx, loaded))
 
 

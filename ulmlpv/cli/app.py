@@ -555,6 +555,7 @@ def identify(
     output: Annotated[Path | None, typer.Option("--output", "-o", help="also write the nominal JSON here")] = None,
     set_: SetOpt = None,
     seed: SeedOpt = None,
+    jobs: JobsOpt = None,
     force: ForceOpt = False,
     no_cache: NoCacheOpt = False,
     results_dir: ResultsOpt = None,
@@ -573,6 +574,8 @@ def identify(
         ``--set dotted.key=value`` overrides (values parsed as YAML).
     seed : int, optional
         ``--seed``: the root seed instead of the scenario's.
+    jobs : int, optional
+        ``--jobs``: the bench points on this many threads (built-in vehicle) or worker processes.
     force : bool
         ``--force``: recompute, ignore cached artefacts.
     no_cache : bool
@@ -592,7 +595,7 @@ def identify(
         return _rendered(r.to_dict(), identify_text(r.summary, r.nominal_file),
                          identify_markdown(r.summary, r.nominal_file))
 
-    c = _Common(set_, seed, 1, force, no_cache, results_dir, fmt, quiet)
+    c = _Common(set_, seed, jobs, force, no_cache, results_dir, fmt, quiet)
     c.output = output
     _run_stage_command("identify", scenario, c, body)
 

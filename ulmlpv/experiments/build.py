@@ -9,12 +9,13 @@ range, ...) is a :class:`~ulmlpv.errors.ConfigError` naming the keys.
 from __future__ import annotations
 
 import inspect
+import json
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ulmlpv.config.schema import FmuPlantConfig, VehicleConfig
+from ulmlpv.config.schema import FmuPlantConfig, Scenario, VehicleConfig
 from ulmlpv.design.generalised import UlmSetup, Weights
 from ulmlpv.design.grid_design import GridSettings
 from ulmlpv.design.lpv import DesignSpec
@@ -26,6 +27,7 @@ from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter, lag_pole
 from ulmlpv.ulm.pedal import identified_lags
 from ulmlpv.vehicle import Vehicle, presets
+from ulmlpv.vehicle.bench import PlantBench
 from ulmlpv.vehicle.fmu import FmuPlant
 from ulmlpv.vehicle.identification import BENCH_DT, identify_nominal
 from ulmlpv.vehicle.interface import GuardedPlant, check_sensors_once, load_plant_class, models_own_sensors
@@ -174,7 +176,29 @@ def plant_description(sc) -> str:
             f"wind {v.road.wind_mps:g} m/s, mu {v.road.mu:g}; {sensors}")
 
 
-def nominal_model(sc, vehicle=None, progress=None):
+#: Bench points per task of a parallel identification (a few tasks per worker balance the load).
+BENCH_TASKS_PER_WORKER = 4
+_BENCH_PLANTS: dict[str, object] = {}
+
+
+def bench_points_task(task: tuple) -> list[tuple[float, float, int]]:
+    """Bench points on this process's own instance of the scenario's plant (a worker's share of
+    :func:`nominal_model`'s map); module-level so that it runs in a worker process.
+
+    Parameters
+    ----------
+    task : tuple
+        (scenario as JSON data, plant step s, mass kg, [(v0, u)], hold steps, averaged steps).
+    """
+    sc_json, dt, mass, points, n_steps, n_avg = task
+    key = json.dumps(sc_json, sort_keys=True)
+    if key not in _BENCH_PLANTS:
+        _BENCH_PLANTS.clear()  # one scenario at a time per worker
+        _BENCH_PLANTS[key] = build_vehicle(Scenario.model_validate(sc_json), sensed=False)
+    return PlantBench(_BENCH_PLANTS[key], mass, dt).points(points, n_steps, n_avg)
+
+
+def nominal_model(sc, vehicle=None, progress=None, threads: int = 1, map_points=None):
     """Identify the nominal model on the truth plant (any plant: the bench of
     :mod:`ulmlpv.vehicle.identification`), or read it from ``nominal.file``.
 
@@ -188,6 +212,11 @@ def nominal_model(sc, vehicle=None, progress=None):
         The plant to run the bench on (default: the scenario's, unsensed).
     progress : callable, optional
         ``progress(done, total)`` as the bench's test points complete.
+    threads : int
+        The built-in vehicle's bench points on this many threads (the same model on any number).
+    map_points : callable, optional
+        A user or FMU plant's bench points elsewhere (``identify_nominal``'s ``map_points``, e.g.
+        :func:`bench_points_task` over worker processes); None: one after another, here.
     """
     n = sc.nominal
     if n.source == "config":
@@ -200,7 +229,7 @@ def nominal_model(sc, vehicle=None, progress=None):
         # an FMU is stepped at the plant step it will run at (its communication step may be fixed)
         dt = sc.simulation.plant_dt if isinstance(sc.vehicle.plant, FmuPlantConfig) else BENCH_DT
         nm = identify_nominal(plant, include_rolling=n.include_rolling_resistance, mass=n.mass_kg,
-                              progress=progress, dt=dt)
+                              progress=progress, dt=dt, threads=threads, map_points=map_points)
     if n.actuator_T is not None:
         nm.T = float(n.actuator_T)
     if n.mass_kg is not None:

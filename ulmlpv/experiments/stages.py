@@ -26,7 +26,14 @@ from ulmlpv.design.lpv import DesignResult, DesignSpec, design, export_mat, prec
 from ulmlpv.design.runtime import INV_ALPHA
 from ulmlpv.errors import ConfigError, NumericalError
 from ulmlpv.experiments.batch import Stopwatch, run_simulations
-from ulmlpv.experiments.build import design_specs, gain_box, nominal_model, synthesis_options
+from ulmlpv.experiments.build import (
+    BENCH_TASKS_PER_WORKER,
+    bench_points_task,
+    design_specs,
+    gain_box,
+    nominal_model,
+    synthesis_options,
+)
 from ulmlpv.experiments.cache import cache_key
 from ulmlpv.experiments.failures import divergence_error, keep_failed_runs
 from ulmlpv.experiments.inputs import collect, keyed
@@ -76,12 +83,30 @@ def identify(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
     sc = loaded.scenario
 
     def write(folder: Path) -> dict:
-        nm = nominal_model(sc, progress=_bench_progress(ctx))
+        parallel = ctx.jobs > 1 and sc.vehicle.plant is not None and sc.nominal.source != "config"
+        nm = nominal_model(sc, progress=_bench_progress(ctx), threads=ctx.jobs,
+                           map_points=_bench_workers(ctx, sc) if parallel else None)
         nm.save(folder / "nominal.json")
         lo, hi = gain_box(sc, nm)
         return {"mass_kg": nm.mass, "T_s": nm.T, "b_range": [lo, hi], "meta": to_jsonable(nm.meta)}
 
     return ctx.run_stage("identify", stage_config(loaded, "identify"), write)
+
+
+def _bench_workers(ctx: Context, sc: Scenario):
+    """``map_points`` for a user or FMU plant's bench: the points in chunks over ``ctx.jobs`` worker
+    processes, each with its own instance of the plant (:func:`ulmlpv.experiments.build.bench_points_task`)."""
+    sc_json = sc.model_dump(mode="json")
+
+    def map_points(points, n_steps, n_avg, mass, dt):
+        n_tasks = min(len(points), ctx.jobs * BENCH_TASKS_PER_WORKER)
+        bounds = np.linspace(0, len(points), n_tasks + 1).round().astype(int)
+        tasks = [(sc_json, dt, mass, points[a:b], n_steps, n_avg) for a, b in zip(bounds[:-1], bounds[1:])]
+        chunks = run_tasks(bench_points_task, tasks, backend=ctx.backend, jobs=ctx.jobs, scheduler=ctx.scheduler,
+                           label="identify bench", quiet=ctx.quiet)
+        return [p for chunk in chunks for p in chunk]
+
+    return map_points
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ names what the plant lacks when a test is impossible.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -93,11 +94,21 @@ class PlantBench:
         Plant step, s.
     progress : callable(done, total) or None
         Called after every test point.
+    map_points : callable, optional
+        ``map_points(points, n_steps, n_avg, mass, dt) -> [(F_net, v_bar, plant steps)]`` for the
+        force map's points, (v0, u) each (:func:`ulmlpv.vehicle.identification.identify_nominal`); None: here,
+        one after another.
     """
 
-    def __init__(self, plant, mass: float, dt: float = 1e-3, progress=None):
+    #: ``map_points`` is used when the map would take longer than this here, s (estimated from the
+    #: plant's time per step in the step tests): starting workers costs a few seconds.
+    parallel_min_s = 20.0
+
+    def __init__(self, plant, mass: float, dt: float = 1e-3, progress=None, map_points=None):
         self.plant, self.mass, self.dt = plant, float(mass), float(dt)
         self.progress = progress
+        self.map_points = map_points
+        self.seconds = 0.0  # wall time spent stepping the plant here
         self.done, self.total = 0, 0
         self.steps = 0
 
@@ -121,6 +132,7 @@ class PlantBench:
         u_seq : ndarray
             Signed pedal (%) for each plant step of ``dt``.
         """
+        t0 = time.perf_counter()
         self._start(v0)
         n = len(u_seq)
         v = np.empty(n)
@@ -139,6 +151,7 @@ class PlantBench:
                 continue
             v[k], a[k] = m.v, m.a
         self.steps += n
+        self.seconds += time.perf_counter() - t0
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(a))):
             raise ConfigError(f"identification of plant {plant_name(self.plant)}: non-finite v or a on the bench "
                               f"from {v0:g} m/s")
@@ -164,6 +177,26 @@ class PlantBench:
             self.progress(self.done, self.total)
         return self.mass * float(np.mean(a[-n_avg:])), float(np.mean(v[-n_avg:]))
 
+    def points(self, points, n_steps: int, n_avg: int) -> list[tuple[float, float, int]]:
+        """(F_net, v_bar, plant steps) of each (v0, u) test point, one after another on this plant
+        (the work a ``map_points`` worker does on its own instance, :class:`PlantBench`).
+
+        Parameters
+        ----------
+        points : sequence of (float, float)
+            Start speed (m/s) and signed pedal (%) of each point.
+        n_steps : int
+            Plant steps each pedal is held.
+        n_avg : int
+            Last steps averaged.
+        """
+        out = []
+        with _Flat(self.plant):
+            for v0, u in points:
+                f, vb = self.point(v0, u, n_steps, n_avg)
+                out.append((f, vb, n_steps))
+        return out
+
     def force_map(self, v_grid, pedals, settle_s: float, average_s: float) -> np.ndarray:
         """F_net (N) on the grid, shape (len(pedals), len(v_grid)), each row re-gridded from v_bar.
 
@@ -184,13 +217,22 @@ class PlantBench:
             raise ConfigError("identification: average_s must be shorter than settle_s")
         v_grid = np.asarray(v_grid, float)
         out = np.zeros((len(pedals), len(v_grid)))
-        with _Flat(self.plant):
-            for i, u in enumerate(pedals):
-                pts = [self.point(v, u, n_steps, n_avg) for v in v_grid]
-                f = np.array([p[0] for p in pts])
-                vb = np.array([p[1] for p in pts])
-                order = np.argsort(vb, kind="stable")
-                out[i] = np.interp(v_grid, vb[order], f[order]) if len(v_grid) > 1 else f
+        points = len(pedals) * len(v_grid)
+        here_s = self.seconds / max(self.steps, 1) * n_steps * points
+        if self.map_points is not None and here_s > self.parallel_min_s:
+            done = self.map_points([(float(v), float(u)) for u in pedals for v in v_grid], n_steps, n_avg,
+                                   self.mass, self.dt)
+            self.steps += sum(int(d[2]) for d in done)
+            self.done += len(done)
+            rows = [done[i * len(v_grid):(i + 1) * len(v_grid)] for i in range(len(pedals))]
+        else:
+            with _Flat(self.plant):
+                rows = [[self.point(v, u, n_steps, n_avg) for v in v_grid] for u in pedals]
+        for i, pts in enumerate(rows):
+            f = np.array([p[0] for p in pts])
+            vb = np.array([p[1] for p in pts])
+            order = np.argsort(vb, kind="stable")
+            out[i] = np.interp(v_grid, vb[order], f[order]) if len(v_grid) > 1 else f
         return out
 
     def step_trace(self, v0: float, u_seq) -> np.ndarray:

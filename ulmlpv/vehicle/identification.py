@@ -39,7 +39,9 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
+from numba import prange
 
 from ulmlpv.errors import ConfigError
 from ulmlpv.jit import njit
@@ -75,18 +77,20 @@ def dyno_run(x, p, u, v_hold, dt, force):
         x[K.X_HELD] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _map(p, v_grid, pedals, n_steps, n_avg, dt, out):
-    """out[i, j] = settled F_net at pedal pedals[i], speed v_grid[j]."""
-    x = np.zeros(K.NX)
-    u = np.empty(n_steps)
-    f = np.empty(n_steps)
-    for j in range(len(v_grid)):
-        for i in range(len(pedals)):
-            K.plant_reset(x, p, v_grid[j], 0.0)
-            u[:] = pedals[i]
-            dyno_run(x, p, u, v_grid[j], dt, f)
-            out[i, j] = np.mean(f[n_steps - n_avg:])
+    """out[i, j] = settled F_net at pedal pedals[i], speed v_grid[j]: every point from its own reset,
+    with its own state and buffers, so the points run on numba's threads and give the same numbers
+    on any number of them."""
+    nv = len(v_grid)
+    for q in prange(nv * len(pedals)):
+        i, j = q // nv, q % nv
+        x = np.zeros(K.NX)
+        u = np.full(n_steps, pedals[i])
+        f = np.empty(n_steps)
+        K.plant_reset(x, p, v_grid[j], 0.0)
+        dyno_run(x, p, u, v_grid[j], dt, f)
+        out[i, j] = np.mean(f[n_steps - n_avg:])
 
 #: The bench's plant step (s) for a plant without a communication step of its own.
 BENCH_DT = 1e-3
@@ -111,7 +115,7 @@ def _time_constant(f, k_step, dt, settle_avg, what="pedal", min_change=1e-6):
     return float((hit[0] + 1) * dt) if len(hit) else float("nan")
 
 
-def steady_state_map(vehicle, v_grid, pedals, settle_s=4.0, average_s=1.0, dt=1e-3) -> np.ndarray:
+def steady_state_map(vehicle, v_grid, pedals, settle_s=4.0, average_s=1.0, dt=1e-3, threads: int = 1) -> np.ndarray:
     """Settled bench force F_net (N), shape (len(pedals), len(v_grid)); pedal signed (%).
 
     Parameters
@@ -128,6 +132,8 @@ def steady_state_map(vehicle, v_grid, pedals, settle_s=4.0, average_s=1.0, dt=1e
         Final part of it averaged, s.
     dt : float
         Plant step, s.
+    threads : int
+        numba threads the points run on (the numbers do not depend on it); restored afterwards.
     """
     n_steps = int(round(settle_s / dt))
     n_avg = max(1, int(round(average_s / dt)))
@@ -135,15 +141,20 @@ def steady_state_map(vehicle, v_grid, pedals, settle_s=4.0, average_s=1.0, dt=1e
         raise ConfigError("identification: average_s must be shorter than settle_s")
     out = np.zeros((len(pedals), len(v_grid)))
     _, p = vehicle.kernel_data()
-    _map(p, np.ascontiguousarray(v_grid, float), np.ascontiguousarray(pedals, float), n_steps, n_avg, dt, out)
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        _map(p, np.ascontiguousarray(v_grid, float), np.ascontiguousarray(pedals, float), n_steps, n_avg, dt, out)
+    finally:
+        numba.set_num_threads(before)
     return out
 
 
 class KernelBench:
     """The bench of the built-in :class:`~ulmlpv.vehicle.Vehicle`: a compiled roller that holds the speed."""
 
-    def __init__(self, vehicle, dt: float = 1e-3, progress=None):
-        self.vehicle, self.dt, self.progress = vehicle, float(dt), progress
+    def __init__(self, vehicle, dt: float = 1e-3, progress=None, threads: int = 1):
+        self.vehicle, self.dt, self.progress, self.threads = vehicle, float(dt), progress, int(threads)
         self.done, self.total = 0, 0
 
     def force_map(self, v_grid, pedals, settle_s: float, average_s: float) -> np.ndarray:
@@ -160,7 +171,7 @@ class KernelBench:
         average_s : float
             Final part of it averaged, s.
         """
-        out = steady_state_map(self.vehicle, v_grid, pedals, settle_s, average_s, self.dt)
+        out = steady_state_map(self.vehicle, v_grid, pedals, settle_s, average_s, self.dt, self.threads)
         self.done += len(v_grid) * len(pedals)
         if self.progress is not None:
             self.progress(self.done, self.total)
@@ -202,7 +213,7 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
                      settle_s: float | None = None, average_s: float | None = None, dt: float = BENCH_DT,
                      include_rolling: bool = False, step_speed: float = 15.0,
                      throttle_step=(15.0, 30.0), brake_step=(0.0, 30.0), mass: float | None = None,
-                     progress=None) -> NominalModel:
+                     progress=None, threads: int = 1, map_points=None) -> NominalModel:
     """Identify a :class:`NominalModel` on any plant by the one bench procedure (module docstring).
 
     The built-in :class:`~ulmlpv.vehicle.Vehicle` runs on its compiled speed-holding roller
@@ -235,6 +246,13 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
         Nominal mass, kg (default the vehicle's total mass, or a plant's ``mass``).
     progress : callable(done, total) or None
         Called as the map points complete.
+    threads : int
+        The built-in roller's map points on this many numba threads (same numbers on any).
+    map_points : callable, optional
+        A plant's map points elsewhere: ``map_points(points, n_steps, n_avg, mass, dt)`` with
+        ``points`` a list of (v0, u) returns their (F_net, v_bar, plant steps) in order, as
+        :meth:`~ulmlpv.vehicle.bench.PlantBench.point` would on this plant (each from its own
+        ``reset``: on other instances of it, in parallel). None: one after another, here.
 
     Raises
     ------
@@ -256,12 +274,12 @@ def identify_nominal(vehicle, v_grid=None, u_grid=None, u_b_grid=None, brake_spe
     steps = (step_speed, throttle_step, brake_step)
     min_change = 5e-3 * m * G_STD  # N: a step that moves the force less than 0.5 % of the weight did nothing
     if builtin:
-        bench = KernelBench(vehicle, dt, progress)
+        bench = KernelBench(vehicle, dt, progress, threads)
         settle_s = 4.0 if settle_s is None else float(settle_s)
         average_s = 1.0 if average_s is None else float(average_s)
         T_thr, T_brk = _step_tests(bench, *steps, settle_s, average_s, dt, min_change)
     else:
-        bench = PlantBench(vehicle, m, dt, progress)
+        bench = PlantBench(vehicle, m, dt, progress, map_points)
         T_thr, T_brk = _step_tests(bench, *steps, 1.0, 0.2, dt, min_change)
         if not (math.isfinite(T_thr) and math.isfinite(T_brk)):  # a slow actuator: the long window
             T_thr, T_brk = _step_tests(bench, *steps, 4.0, 1.0, dt, min_change)
