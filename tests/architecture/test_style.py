@@ -115,3 +115,15 @@ def test_the_docstring_check_sees_a_missing_parameter():
         "@property\ndef k(self):\n    pass\n"
     ).body
     assert [missing_parameters(fn) for fn in body] == [["b"], ["a"], [], None]
+
+
+def test_the_library_prints_nothing():
+    """Messages go through logging (the CLI puts the handler on): print() only in the CLI."""
+    offenders = []
+    for f in sorted((ROOT / "ulmlpv").rglob("*.py")):
+        if f.parent.name == "cli":
+            continue
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "print":
+                offenders.append(f"{f.relative_to(ROOT)}:{node.lineno}")
+    assert offenders == [], offenders

@@ -10,7 +10,9 @@ progress go to stderr.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import signal
 import sys
 import traceback
@@ -235,8 +237,40 @@ def _finish(record, status: str, reason: str, code: int) -> None:
         pass
 
 
+class _StderrLines(logging.Formatter):
+    """The stages' messages as the CLI prints them: a progress line as it is, a warning after ``warning:``."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        msg = record.getMessage()
+        return f"warning: {msg}" if record.levelno >= logging.WARNING else msg
+
+
+@contextlib.contextmanager
+def _stage_messages(quiet: bool):
+    """The stages' logger (``ulmlpv.experiments``) on stderr for one command: INFO, or WARNING when quiet."""
+    from ulmlpv.experiments.runs import LOGGER
+
+    log = logging.getLogger(LOGGER)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_StderrLines())
+    handler.setLevel(logging.WARNING if quiet else logging.INFO)
+    before = log.level
+    log.setLevel(logging.INFO)
+    log.addHandler(handler)
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(before)
+
+
 def _run_stage_command(command: str, scenario: Path, common: _Common, body: Callable) -> None:
     """Load the scenario, pre-flight it, run ``body(ctx, loaded) -> result dict``, print, record, exit."""
+    with _stage_messages(common.quiet):
+        _run_stage_command_logged(command, scenario, common, body)
+
+
+def _run_stage_command_logged(command: str, scenario: Path, common: _Common, body: Callable) -> None:
     from ulmlpv.experiments.runs import RunRecord, default_results_dir
 
     results_dir = common.results_dir or default_results_dir()

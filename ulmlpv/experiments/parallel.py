@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import importlib
+import logging
 import multiprocessing as mp
 import os
 import signal
@@ -43,6 +44,7 @@ from rich.text import Text
 
 from ulmlpv.errors import UsageError, WorkerLost
 from ulmlpv.experiments import live
+from ulmlpv.experiments.runs import LOGGER
 
 BACKENDS = ("process", "dask")
 #: The most workers a command starts by default (each synthesis worker holds about 0.4 GB).
@@ -187,7 +189,7 @@ class _Progress:
         now = time.perf_counter()
         if now - self._last > 5.0 or self.done == self.total:
             self._last = now
-            print(f"{self.label}: {self.done}/{self.total} ({now - self._t0:.1f} s)", file=sys.stderr, flush=True)
+            logging.getLogger(LOGGER).info(f"{self.label}: {self.done}/{self.total} ({now - self._t0:.1f} s)")
 
     def close(self) -> None:
         if self._rich is not None:

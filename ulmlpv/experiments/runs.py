@@ -14,7 +14,6 @@ import logging
 import os
 import platform
 import subprocess
-import sys
 import time
 import uuid
 from collections.abc import Callable
@@ -31,6 +30,9 @@ from ulmlpv.io import write_json
 from ulmlpv.synthesis.blas_threads import openblas_kernels
 
 RESULTS_ENV = "ULMLPV_RESULTS_DIR"
+
+#: The logger of the stages' progress lines and warnings (and of the runs' plain progress lines).
+LOGGER = "ulmlpv.experiments"
 
 
 def default_results_dir() -> Path:
@@ -400,38 +402,33 @@ class Context:
     record: RunRecord | None = None
     outcomes: list[StageOutcome] = field(default_factory=list)
     progress: Progress = field(default_factory=Progress)
-    #: Where progress lines and warnings go instead of stderr (the library's ``ulmlpv`` logger).
-    logger: logging.Logger | None = None
+    #: Where progress lines and warnings go (:data:`LOGGER`; the library passes ``ulmlpv``'s); the
+    #: CLI puts a handler on it that writes them to stderr (INFO, or WARNING with ``--quiet``).
+    logger: logging.Logger = field(default_factory=lambda: logging.getLogger(LOGGER))
 
     @property
     def cache(self) -> Cache:
         return Cache(self.results_dir / "cache", required=STAGE_FILES)
 
     def log(self, msg: str) -> None:
-        """A progress line on stderr (nothing when quiet).
+        """A progress line: ``logger.info``.
 
         Parameters
         ----------
         msg : str
             The line.
         """
-        if self.logger is not None:
-            self.logger.info(msg)
-        elif not self.quiet:
-            print(msg, file=sys.stderr, flush=True)
+        self.logger.info(msg)
 
     def warn(self, msg: str) -> None:
-        """A warning on stderr (also when quiet).
+        """A warning: ``logger.warning``.
 
         Parameters
         ----------
         msg : str
             The warning.
         """
-        if self.logger is not None:
-            self.logger.warning(msg)
-            return
-        print(f"warning: {msg}", file=sys.stderr, flush=True)
+        self.logger.warning(msg)
 
     def run_stage(
         self,

@@ -50,9 +50,9 @@ from __future__ import annotations
 
 import ctypes
 import importlib
+import logging
 import math
 import os
-import sys
 import threading
 import time
 import traceback
@@ -231,7 +231,7 @@ class _Hung(BaseException):
 
 
 def _default_hang(message: str) -> None:
-    print(f"error: {message}", file=sys.stderr, flush=True)
+    logging.getLogger("ulmlpv").critical(message)  # stderr through logging's last resort without a handler
     os._exit(EXIT_NUMERICAL)
 
 
