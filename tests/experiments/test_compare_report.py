@@ -21,10 +21,26 @@ def test_summary_reductions_and_tables():
     assert abs(res["reduction"]["mae"] - 90.0) < 1e-9 and abs(res["reduction_vs_feedforward"]["mae"] - 50.0) < 1e-9
     assert res["reduction"]["outside_band"] is None  # the baseline never left the band: no reduction
     assert res["reduction_vs_ip"]["note"] == "ip oscillated in 1 of 8 runs"
+    assert res["reduction_vs_ip"]["valid"] is False and res["reduction"]["valid"] is True
     assert res["metrics"]["ip"]["oscillating_runs"] == 1 and len(res["runs"]) == 32
     t = rich_table(res)
     assert t["columns"] == ["metric", "lpv_ulm", "lpv_only", "lpv_ff", "ip"] and len(t["rows"]) == 6
     assert "vs lpv_only  MAE +90.0 %" in table_text(res)
+    assert "not a result (ip oscillated in 1 of 8 runs)" in table_text(res)
+
+
+def test_an_oscillating_side_makes_a_reduction_invalid_and_the_gate_names_it():
+    from ulmlpv.experiments.summary import invalid_reductions
+
+    runs = _runs()
+    res = summarise(runs, ["lpv_ulm", "lpv_only", "lpv_ff", "ip"], 200, 0.95, seed=3)
+    assert invalid_reductions(res, ["lpv_ulm", "lpv_only", "lpv_ff", "ip"]) == {
+        "ip": "ip oscillated in 1 of 8 runs"}
+    for r in runs:  # LPV+ULM oscillating once invalidates every reduction
+        r["oscillating"] = r["controller"] == "lpv_ulm" and r["profile"] == "random-3"
+    res = summarise(runs, ["lpv_ulm", "lpv_only", "lpv_ff", "ip"], 200, 0.95, seed=3)
+    bad = invalid_reductions(res, ["lpv_ulm", "lpv_only", "lpv_ff", "ip"])
+    assert set(bad) == {"lpv_only", "lpv_ff", "ip"} and all("lpv_ulm oscillated in 1 of 8" in v for v in bad.values())
 
 
 def _with_cycles(n_rep):

@@ -31,7 +31,7 @@ from ulmlpv.experiments.profiles import compare_scenario, profile_specs
 from ulmlpv.experiments.robustness import robustness_stage
 from ulmlpv.experiments.runs import Context
 from ulmlpv.experiments.stages import stage_config, synth_stage
-from ulmlpv.experiments.summary import summarise
+from ulmlpv.experiments.summary import invalid_reductions, summarise
 from ulmlpv.experiments.tasks import tasks_for
 from ulmlpv.io import preload_pyarrow, write_json, write_rows
 from ulmlpv.report.compare import report_markdown
@@ -177,7 +177,8 @@ def compare(ctx: Context, loaded: LoadedScenario, fail_below: float | None = Non
         The scenario.
     fail_below : float, optional
         The gate: exit :data:`~ulmlpv.errors.EXIT_GATE` when the MAE reduction against
-        LPV-only (%) is below it or undefined.
+        LPV-only (%) is below it or undefined, or when any reduction is not a result (a side
+        diverged or oscillated in a run: :func:`~ulmlpv.experiments.summary.invalid_reductions`).
     robustness : bool
         Also run ``robustness.cases`` (truth plant changed, nominal model and designs fixed).
 
@@ -230,9 +231,13 @@ def compare(ctx: Context, loaded: LoadedScenario, fail_below: float | None = Non
         rob, rob_path = dict(rstage.summary), str(rstage.path)
     code = EXIT_OK
     red = summary.get("reduction", {}).get("mae")
+    invalid = invalid_reductions(summary, names)
     if fail_below is not None and (red is None or red < fail_below):
         shown = "n/a" if red is None else f"{red:.2f}"
         ctx.warn(f"gate: MAE reduction vs LPV-only {shown} % is below {fail_below:g} %")
+        code = EXIT_GATE
+    if fail_below is not None and invalid:
+        ctx.warn("gate: not a result: " + "; ".join(f"vs {b}: {why}" for b, why in invalid.items()))
         code = EXIT_GATE
     return CompareResult(summary, str(out.path), report, code, rob, rob_path)
 

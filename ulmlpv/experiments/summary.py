@@ -9,8 +9,10 @@ the same profiles with the same noise)::
     reduction_vs_b[m_ratio] = mean(m_lpv_ulm) / mean(m_b),  m an effort metric
 
 No reduction is computed when either side diverged in any run of the group (a note says
-so). Used by ``compare`` (the random profiles, and each drive cycle) and ``compare
---robustness`` (each case).
+so). A reduction is ``valid`` only when neither side oscillated in any run of the group either
+(:data:`~ulmlpv.experiments.tasks.OSCILLATION_SWITCH_RATE`): one against, or of, a limit cycle
+is kept for inspection, marked invalid with a note, and fails ``compare --fail-below``. Used by
+``compare`` (the random profiles, and each drive cycle) and ``compare --robustness`` (each case).
 """
 
 from __future__ import annotations
@@ -86,18 +88,41 @@ def group(runs: list[dict], names: list[str], resamples: int, confidence: float,
     for base in names[1:]:
         theirs = by[base]
         if ours_bad:
-            red = {"note": f"lpv_ulm diverged in {ours_bad} of {len(ours)} runs; no reduction computed"}
+            red = {"valid": False, "note": f"lpv_ulm diverged in {ours_bad} of {len(ours)} runs; no reduction computed"}
         elif any(r["diverged"] for r in theirs):
-            red = {"note": f"{base} diverged in {sum(r['diverged'] for r in theirs)} of {len(theirs)} runs; "
-                           "no reduction computed"}
+            red = {"valid": False, "note": f"{base} diverged in {sum(r['diverged'] for r in theirs)} of "
+                                           f"{len(theirs)} runs; no reduction computed"}
         else:
             red = reductions(ours, theirs, resamples, confidence, seed)
-            n_osc = sum(r["oscillating"] for r in theirs)
-            if n_osc:
-                red["note"] = f"{base} oscillated in {n_osc} of {len(theirs)} runs"
+            osc = [f"{n} oscillated in {k} of {len(rs)} runs" for n, rs in (("lpv_ulm", ours), (base, theirs))
+                   if (k := sum(bool(r["oscillating"]) for r in rs))]
+            red["valid"] = not osc
+            if osc:
+                red["note"] = "; ".join(osc)
         out[reduction_key(base)] = red
         if base in LEGACY_KEYS:
             out[LEGACY_KEYS[base]] = red
+    return out
+
+
+def invalid_reductions(summary: dict, names: list[str]) -> dict[str, str]:
+    """Baseline -> why its reduction is not a result (a diverged or oscillating run), over a summary's
+    groups: the random profiles and each drive cycle.
+
+    Parameters
+    ----------
+    summary : dict
+        :func:`summarise`'s output.
+    names : list of str
+        Controllers, LPV+ULM first.
+    """
+    out = {}
+    groups = [("", summary), *((f" on {p}", g) for p, g in (summary.get("cycles") or {}).items())]
+    for base in names[1:]:
+        for where, g in groups:
+            red = g.get(reduction_key(base)) or {}
+            if red.get("valid") is False:
+                out.setdefault(base, f"{red.get('note', 'not a result')}{where}")
     return out
 
 

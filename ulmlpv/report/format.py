@@ -30,7 +30,8 @@ def ci_text(lo, hi, n: int | None) -> str:
 
 
 def reduction_cell(red: dict | None, m: str) -> str:
-    """A reduction with its interval, e.g. "+38.0 % [+30.1, +44.2]"; the block's note for MAE, else "n/a".
+    """A reduction with its interval, e.g. "+38.0 % [+30.1, +44.2]"; the block's note for MAE, else "n/a";
+    ", not a result" after an invalid one (a side oscillated), with the note for MAE.
 
     Parameters
     ----------
@@ -42,6 +43,8 @@ def reduction_cell(red: dict | None, m: str) -> str:
     if not red or red.get(m) is None:
         return (red or {}).get("note", "n/a") if m == "mae" else "n/a"
     ci = ci_text(red.get(m + "_ci_low"), red.get(m + "_ci_high"), red.get(m + "_n", red.get("n_runs")))
+    if red.get("valid") is False:  # against (or of) a limit cycle: shown, but not a result
+        return f"{red[m]:+.1f} % {ci}, not a result" + (f" ({red['note']})" if m == "mae" and red.get("note") else "")
     return f"{red[m]:+.1f} % {ci}"
 
 
