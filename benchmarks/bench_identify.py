@@ -21,19 +21,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from plants.shiftcar import ShiftCar  # noqa: E402
+from plants.slowcar import SlowShiftCar  # noqa: E402
 
 from ulmlpv.vehicle import identify_nominal  # noqa: E402
 
 
 def slow_car(us: float):
-    class SlowShiftCar(ShiftCar):
-        def step(self, u, dt):
-            t_end = time.perf_counter() + us * 1e-6
-            while time.perf_counter() < t_end:
-                pass
-            return super().step(u, dt)
-
-    return SlowShiftCar()
+    return type("SlowShiftCar", (SlowShiftCar,), {"us": us})()
 
 
 def run(plant, **kw):

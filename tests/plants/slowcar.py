@@ -12,10 +12,12 @@ SLOW_US = float(os.environ.get("ULMLPV_SLOW_US", "145"))
 
 
 class SlowShiftCar(ShiftCar):
-    """:class:`ShiftCar` at ``SLOW_US`` microseconds a step."""
+    """:class:`ShiftCar` at ``us`` microseconds a step (``SLOW_US`` unless a subclass says otherwise)."""
+
+    us = SLOW_US
 
     def step(self, u, dt):
-        t_end = time.perf_counter() + SLOW_US * 1e-6
+        t_end = time.perf_counter() + self.us * 1e-6
         while time.perf_counter() < t_end:
             pass
         return super().step(u, dt)
