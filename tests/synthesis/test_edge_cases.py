@@ -177,3 +177,34 @@ def test_riccati_collected_after_its_timeout_reads_the_answer():
     out = ric.collect(job)
     assert out["lower_bound"] is not None or "timed out" in out.get("reason", "")
     assert ric.collect(job) is out  # cached: a second candidate reads the same result
+
+
+#: Mixed-sensitivity plants with an unstable G and a squared near-integrating W1 whose returned gamma
+#: stays far above SB10AD's optimum (the fallback's own Riccati bisection, and a larger back-off):
+#: (G gain, G lags T1 and T2 (squared), unstable pole, W1 crossover, W1 corner, W1 integrator
+#: factor, W3 gain).
+STOPPED_SHORT = [(2.4631, 1.682996, 0.010378, 1.521235, 1.5, 4.607869, 0.00025448, 0.214449),
+                 (10.265289, 1.187805, 0.0109466, 1.587752, 1.5, 7.577167, 0.00459766, 0.140845)]
+
+
+@pytest.mark.parametrize("case", STOPPED_SHORT)
+def test_a_returned_gamma_far_above_the_lower_bound_is_never_silent(case):
+    import control as ct
+
+    from ulmlpv.synthesis import GammaGapWarning
+
+    k, T1, T2, p, w0, a, e, w3 = case
+    s = ct.tf("s")
+    G = k / ((T1 * s + 1) * (T2 * s + 1) ** 2) * (s + 1) / (s - p)
+    W1 = (s / w0**0.5 + a) ** 2 / (s + a * e) ** 2
+    P = ct.augw(ct.ss(G), ct.ss(W1), ct.ss(ct.tf(w3, 1)))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        K, CL, g, info = hinfsyn(ct.ss(P.A, P.B, P.C, P.D), 1, 1)
+    lb = info.get("gamma_lower_bound")
+    if lb is None:
+        pytest.skip("no SB10AD lower bound (slycot not installed)")
+    if g > 1.005 * lb:  # stopped short: a gap warning with both numbers
+        gaps = [str(m.message) for m in caught if issubclass(m.category, GammaGapWarning)]
+        assert gaps and f"{g:.6g}" in gaps[-1] and f"{lb:.6g}" in gaps[-1], gaps
+        assert info["gamma_gap"] == gaps[-1]

@@ -105,6 +105,7 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     plant = partition(P, nmeas, ncon)
     res = _lmi_then_riccati(plant, opts, mode == "stalled") if mode and \
         not opts.region.active else synthesise([plant], opts)
+    _warn_returned_gap(res["info"], opts)
     K = res["controllers"][0]
     A, B, C, D = closed_loop_matrices(plant, K)
     import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
@@ -118,6 +119,40 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     keys = ("cond_M", "cond_M", "cond_X", "cond_Y" if "cond_Y" in c else "cond_X")
     info["rcond"] = np.array([1.0 / c.get(k, np.inf) for k in keys])
     return K.to_statespace(), CL, float(res["gamma"]), info
+
+
+#: The returned gamma may exceed the lower bound by this factor (or by the requested back-off,
+#: when that is larger) before :func:`_warn_returned_gap` says so.
+RETURNED_GAP_LIMIT = 1.005
+
+
+def _warn_returned_gap(info: dict[str, Any], opts: SynthesisOptions) -> None:
+    """A :class:`GammaGapWarning` when the *returned* gamma is more than :data:`RETURNED_GAP_LIMIT`
+    (or the requested back-off) above the lower bound, on any path (LMI, back-off steps, Riccati
+    fallback), unless a gap or excess warning already described this gamma; ``info["gamma_gap"]``
+    then holds the message.
+
+    Parameters
+    ----------
+    info : dict
+        The result's information (``gamma``, ``gamma_lower_bound`` when there is one).
+    opts : SynthesisOptions
+        The options (``gamma_backoff``, ``gap_rtol``).
+    """
+    lb = info.get("gamma_lower_bound")
+    gamma = info.get("gamma")
+    if not (isinstance(lb, float) and lb > 0 and isinstance(gamma, float)) or not info.get("verified"):
+        return
+    if (info.get("riccati") or {}).get("inconsistent") or gamma <= opts.gamma_atol:
+        return  # the bound is not the optimum of this plant, or the optimum is ~0
+    limit = max(RETURNED_GAP_LIMIT, opts.gamma_backoff * (1.0 + opts.gap_rtol))
+    if gamma <= limit * lb or "gamma_gap" in info or "gamma_excess" in info:
+        return
+    info["gamma_gap"] = (f"returned gamma {gamma:.6g} is {gamma / lb:.4g} x the lower bound {lb:.6g} (SB10AD's "
+                         f"Riccati optimum of the same problem), step {info.get('step')!r}: the synthesis stopped "
+                         f"short of the optimum on this realisation; the controller is verified at {gamma:.6g}, "
+                         f"but a better one exists")
+    warnings.warn(info["gamma_gap"], GammaGapWarning, stacklevel=3)
 
 
 def _fallback_mode(value: Any) -> str:
