@@ -30,7 +30,7 @@ def test_any_relevant_change_changes_key(change):
     assert change() != cache_key("synth", {"ulm": {"alpha": 5.0}}, {"identify": "k1"})
 
 
-def test_key_depends_on_package_version(monkeypatch):
+def test_key_depends_on_package_version_and_the_stage_code(monkeypatch):
     import ulmlpv.experiments.cache as c
 
     k1 = cache_key("synth", {"a": 1})
@@ -38,9 +38,7 @@ def test_key_depends_on_package_version(monkeypatch):
     assert cache_key("synth", {"a": 1}) != k1
     monkeypatch.undo()
     assert cache_key("synth", {"a": 1}) == k1
-    import ulmlpv.jit as jit
-
-    monkeypatch.setattr(jit, "_SOURCE_HASH", "0" * 64)  # the package source, hashed in ulmlpv/jit.py
+    monkeypatch.setattr(c, "stage_code_hash", lambda stage: "0" * 64)  # other code (test_code_hash.py)
     assert cache_key("synth", {"a": 1}) != k1
 
 

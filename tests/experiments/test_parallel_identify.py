@@ -2,6 +2,7 @@
 threads, a user plant's points on worker processes with an instance of the plant each."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -20,11 +21,9 @@ def test_the_built_in_roller_gives_the_same_map_on_any_number_of_threads():
 
 def test_a_user_plant_identified_on_worker_processes_is_the_serial_model(tmp_path, monkeypatch):
     """Forced onto the workers (threshold 0): the same nominal file, byte for byte."""
-    from conftest import ROOT
-
     import ulmlpv
 
-    scen = ROOT / "tests" / "data" / "shiftcar.yaml"
+    scen = Path(__file__).resolve().parents[1] / "data" / "shiftcar.yaml"
     serial = ulmlpv.identify(scen, jobs=1, results_dir=tmp_path / "one")
     monkeypatch.setattr(PlantBench, "parallel_min_s", 0.0)
     from ulmlpv.experiments import stages
