@@ -780,7 +780,7 @@ def tune_alpha(
                   "scenarios/paper.yaml), then runs them all; --runs N random profiles, and each drive cycle N times "
                   "over noise seeds. Writes report.md, compare.json, runs.csv/.parquet and figures into "
                   "results/cache/<key>/ (results/latest/compare); the report path is the last line on stdout. Cold "
-                  "on scenarios/paper.yaml: about 2.5 min on 2 cores, under a second from the cache.",
+                  "on scenarios/paper.yaml: about 1.5 min on 2 cores, about a second from the cache.",
              epilog="\b\nExamples:\n  ulmlpv compare scenarios/paper.yaml --out report/\n"
                     "  ulmlpv compare scenarios/paper.yaml --seed 1 --robustness -j 2")
 def compare(
