@@ -96,7 +96,7 @@ def plant_rows(folder: Path, steps: int) -> list[tuple[str, float]]:
 
 def controller_rows(folder: Path, repeat: int) -> tuple[list[tuple[str, float]], int, bool]:
     """(what, ns per sample), the samples, and whether all three gave the same outputs."""
-    from fmu_car import _fmi_headers, compiler
+    from fmu_car import compiler
 
     import ulmlpv
     from ulmlpv.boundary import M_EXTRA
@@ -105,6 +105,7 @@ def controller_rows(folder: Path, repeat: int) -> tuple[list[tuple[str, float]],
     from ulmlpv.experiments.build import build_vehicle, runtime_controllers
     from ulmlpv.experiments.profiles import make_profile, profile_specs
     from ulmlpv.export import Recording, export_fmu, replay, run_fmu
+    from ulmlpv.export.fmu import fmi_headers
     from ulmlpv.jit import njit
     from ulmlpv.simulation import simulate
 
@@ -142,7 +143,7 @@ def controller_rows(folder: Path, repeat: int) -> tuple[list[tuple[str, float]],
     via_fmpy = run_fmu(exported.path, rec)
     fmpy_s = (time.perf_counter() - t0) / n
     exe = folder / "host"
-    subprocess.run([compiler(), "-std=c99", "-O2", f"-I{_fmi_headers()}", str(ROOT / "tests/plants/fmu/host.c"),
+    subprocess.run([compiler(), "-std=c99", "-O2", f"-I{fmi_headers()}", str(ROOT / "tests/plants/fmu/host.c"),
                     "-o", str(exe), "-ldl"], check=True)
     with zipfile.ZipFile(exported.path) as z:
         z.extractall(folder / "x")

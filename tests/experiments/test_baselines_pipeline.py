@@ -66,6 +66,7 @@ def out(tmp_path_factory):
         again = Context(ctx.results_dir, quiet=True)
         compare(again, loaded, robustness=True)
         res["tune_text"] = tune_baseline_text(tune_baseline(Context(ctx.results_dir, quiet=True), loaded).summary)
+        res["results_dir"] = ctx.results_dir
         yield res, ctx, again
     finally:
         mp.undo()
@@ -85,6 +86,19 @@ def test_tuning_chooses_per_baseline_and_is_cached(out):
     art = Path(next(o.path for o in ctx.outcomes if o.stage == "tune-baseline"))
     assert (art / "pareto.png").stat().st_size > 0 and (art / "tune_baseline.json").is_file()
     assert "chosen for lpv_2dof: k = " in res["tune_text"] and "seed 424242" in res["tune_text"]
+
+
+def test_a_cap_no_point_meets_is_said_on_every_run(out, caplog, monkeypatch):
+    """The least active point is used then, and a warning names the cap and what was used (cached too)."""
+    monkeypatch.setattr(stages, "design_task", _fake_design)
+    monkeypatch.setattr(stages, "precheck", lambda spec, name: {"placement": "not checked (test double)"})
+    loaded = load_scenario(FAST, [*OVERRIDES, "tune_baseline.pedal_cap=1.0"])
+    for _ in range(2):  # computed, then from the cache
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="ulmlpv.experiments"):
+            tune_baseline(Context(out[0]["results_dir"], quiet=True), loaded)
+        said = [r.getMessage() for r in caplog.records if "meets the pedal cap 1.0 %/s" in r.getMessage()]
+        assert len(said) == 3 and all("the least active point is used" in m for m in said), said
 
 
 def test_compare_carries_every_baseline_and_effort(out):

@@ -21,11 +21,14 @@ from conftest import ROOT
 
 pytest.importorskip("fmpy", reason="the exporter needs the fmi extra (pip install 'ulmlpv[fmi]')")
 sys.path.insert(0, str(ROOT / "tests" / "plants"))
-from fmu_car import _fmi_headers, compiler  # noqa: E402
+from fmu_car import compiler  # noqa: E402
 
 from ulmlpv.design.scheduled import GainTables, KernelController, pack_params  # noqa: E402
 from ulmlpv.export import Recording, export_fmu, replay, run_fmu  # noqa: E402
-from ulmlpv.export.fmu import OUTPUTS  # noqa: E402
+from ulmlpv.export.fmu import (
+    OUTPUTS,  # noqa: E402
+    fmi_headers,  # noqa: E402
+)
 from ulmlpv.simulation.actuation import actuation_params  # noqa: E402
 from ulmlpv.vehicle.nominal import NominalModel  # noqa: E402
 
@@ -101,7 +104,7 @@ def _recording(n: int = 3000) -> Recording:
 def host(tmp_path_factory) -> Path:
     """The C host, built once."""
     exe = tmp_path_factory.mktemp("host") / "host"
-    subprocess.run([compiler(), "-std=c99", "-O2", f"-I{_fmi_headers()}", str(ROOT / "tests/plants/fmu/host.c"),
+    subprocess.run([compiler(), "-std=c99", "-O2", f"-I{fmi_headers()}", str(ROOT / "tests/plants/fmu/host.c"),
                     "-o", str(exe), "-ldl"], check=True, capture_output=True, text=True)
     return exe
 
@@ -177,7 +180,7 @@ def test_the_sources_alone_compile_in_an_importing_tool(tmp_path):
         z.extractall(tmp_path / "x")
     src = tmp_path / "x" / "sources"
     done = subprocess.run([compiler(), "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-c",
-                           f"-I{_fmi_headers()}", f"-I{src}", *map(str, sorted(src.glob("*.c")))],
+                           f"-I{fmi_headers()}", f"-I{src}", *map(str, sorted(src.glob("*.c")))],
                           capture_output=True, text=True, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
 

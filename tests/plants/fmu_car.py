@@ -13,6 +13,9 @@ import subprocess
 import zipfile
 from pathlib import Path
 
+from ulmlpv.export.fmu import compiler as export_compiler
+from ulmlpv.export.fmu import fmi_headers
+
 HERE = Path(__file__).resolve().parent / "fmu"
 #: (name, value reference, causality, variability, start)
 VARIABLES = [
@@ -26,14 +29,8 @@ VARIABLES = [
 
 
 def compiler() -> str | None:
-    """The C compiler the tests use, or None (they then skip, saying so)."""
-    return shutil.which("cc") or shutil.which("gcc")
-
-
-def _fmi_headers() -> Path:
-    import fmpy
-
-    return Path(fmpy.__file__).parent / "c-code"
+    """The C compiler the tests use, or None (they then skip, saying so): the exporter's."""
+    return export_compiler()
 
 
 def model_description(*, drop: str | None = None, model_exchange_only: bool = False, version: str = "2.0",
@@ -78,7 +75,7 @@ def build_car_fmu(folder: Path, name: str = "car.fmu", **kw) -> Path:
     (stage / "sources").mkdir(exist_ok=True)
     shutil.copy(HERE / "car.c", stage / "sources" / "car.c")
     (stage / "modelDescription.xml").write_text(model_description(**kw))
-    subprocess.run([compiler(), "-shared", "-fPIC", "-O2", "-ffp-contract=off", f"-I{_fmi_headers()}",
+    subprocess.run([compiler(), "-shared", "-fPIC", "-O2", "-ffp-contract=off", f"-I{fmi_headers()}",
                     str(HERE / "car.c"), "-o", str(stage / "binaries" / "linux64" / "car.so"), "-lm"],
                    check=True, capture_output=True, text=True)
     fmu = folder / name

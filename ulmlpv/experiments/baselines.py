@@ -304,7 +304,14 @@ def tune_baseline_stage(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
                       f"({t.runs} tuning runs, seed {t.seed})")
         return summary
 
-    return ctx.run_stage("tune-baseline", tuning_config(loaded), write, upstream=upstream)
+    out = ctx.run_stage("tune-baseline", tuning_config(loaded), write, upstream=upstream)
+    for c, v in (out.summary.get("chosen") or {}).items():  # said on every run, the cached ones too
+        if not v.get("cap_met", True):
+            ctx.warn(f"tune-baseline: no grid point of {c} meets the pedal cap {out.summary['pedal_cap']:.1f} %/s "
+                     f"({out.summary.get('pedal_cap_source')}); the least active point is used (k = "
+                     f"{v['z1_corner']:g}, W_z2 = {v['z2_level']:g}: pedal activity {v['pedal_activity']:.1f} %/s, "
+                     f"MAE {v['mae']:.4f} m/s)")
+    return out
 
 
 def _grid_designs(sctx: Context, loaded: LoadedScenario, structures, upstream: dict) -> list[dict]:

@@ -60,8 +60,8 @@ from ulmlpv.errors import ConfigError, NumericalError
 from ulmlpv.simulation import actuation
 from ulmlpv.vehicle.nominal import NominalModel
 
-__all__ = ["ExportedFmu", "Recording", "check_export_tools", "compile_flags", "compiler", "export_fmu", "nominal_block",
-           "replay", "run_fmu"]
+__all__ = ["ExportedFmu", "Recording", "check_export_tools", "compile_flags", "compiler", "export_fmu", "fmi_headers",
+           "nominal_block", "replay", "run_fmu"]
 
 #: The C sources shipped with the package (``ulmlpv/export/c``) that every FMU carries.
 KERNEL_SOURCES = ("ulmlpv_kernel.c", "ulmlpv_kernel.h", "ulmlpv_fmi2.c")
@@ -369,7 +369,7 @@ def model_description(model_id: str, guid: str, h: float, description: str, sour
 """
 
 
-def _fmi_headers() -> Path | None:
+def fmi_headers() -> Path | None:
     """The FMI 2.0 headers fmpy ships (``pip install 'ulmlpv[fmi]'``), or None."""
     try:
         import fmpy  # lazy: optional (tests/architecture/import_graph.py)
@@ -387,7 +387,7 @@ def check_export_tools() -> None:
     ConfigError
         fmpy missing (exit 2, naming the extra to install).
     """
-    if _fmi_headers() is None:
+    if fmi_headers() is None:
         raise ConfigError("export-fmu needs fmpy (the FMI headers and the verification run)",
                           hint="pip install 'ulmlpv[fmi]'")
 
@@ -488,7 +488,7 @@ def export_fmu(controller: KernelController, path: str | Path, *, actuation_para
 
 
 def _compile(stage: Path, model_id: str, c_files: list[str]) -> bool:
-    cc, headers = compiler(), _fmi_headers()
+    cc, headers = compiler(), fmi_headers()
     if cc is None or headers is None:
         return False
     out = stage / "binaries" / "linux64" / f"{model_id}.so"
