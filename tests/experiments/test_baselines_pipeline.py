@@ -121,3 +121,19 @@ def test_robustness_keeps_models_and_changes_the_truth(out):
         assert m["lpv_only"]["mae"] != nom["lpv_only"]["mae"]
     assert "grade step to 4.0 % at 10.0 s" in rob["cases"]["step"]["what"]
     assert "## Robustness" in out[0]["markdown"]
+
+
+def test_the_syntheses_go_to_the_dask_backend_when_it_is_chosen(tmp_path, monkeypatch):
+    """Several missing designs are one batch of run_tasks on the context's backend and scheduler."""
+    monkeypatch.setattr(stages, "design_task", _fake_design)
+    monkeypatch.setattr(stages, "precheck", lambda spec, name: {"placement": "not checked (test double)"})
+    seen = []
+
+    def spy(fn, tasks, **kw):
+        seen.append((kw["backend"], kw["scheduler"], len(tasks), kw["pool"]))
+        return [fn(t) for t in tasks]
+
+    monkeypatch.setattr(stages, "run_tasks", spy)
+    ctx = Context(tmp_path, quiet=True, backend="dask", scheduler="tcp://127.0.0.1:1", jobs=2)
+    syn = stages.synth_stage(ctx, load_scenario(FAST, OVERRIDES), names=("lpv_ulm", "lpv_only"))
+    assert seen == [("dask", "tcp://127.0.0.1:1", 2, None)] and set(syn.outcomes) == {"lpv_ulm", "lpv_only"}

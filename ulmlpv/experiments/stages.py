@@ -399,7 +399,9 @@ def synth_many(ctx: Context, loadeds: list[LoadedScenario], names=("lpv_ulm", "l
             computed[(i, n)] = r
             publish(i, n)
 
-    with process_pool(min(ctx.jobs, len(missing)), preload=(__name__,)) as pool:  # design_task lives here
+    # design_task lives here; with Dask the syntheses go to its workers instead of a pool of our own
+    workers = min(ctx.jobs, len(missing)) if ctx.backend == "process" else 1
+    with process_pool(workers, preload=(__name__,)) as pool:
         idents = [identify(ctx, ld) for ld in loadeds]
         assert [o.key for o in idents] == id_keys
         if missing:
@@ -430,8 +432,9 @@ def _solve_missing(ctx: Context, loadeds: list[LoadedScenario], missing: list[tu
     refused = {i for i, _ in computed}  # a scenario with a refused design stops before any solve
     todo = [m for m in missing if m[0] not in refused]
     tasks = [(n, spec_of(i, n), synthesis_options(loadeds[i].scenario), checks[(i, n)]) for i, n in todo]
-    results = run_tasks(design_task, tasks, jobs=max(1, min(ctx.jobs, len(tasks))), label="synth",
-                        quiet=ctx.quiet, pool=pool,
+    backend = ctx.backend if len(tasks) > 1 else "process"  # one design: here, not on a cluster
+    results = run_tasks(design_task, tasks, backend=backend, jobs=max(1, min(ctx.jobs, len(tasks))),
+                        scheduler=ctx.scheduler, label="synth", quiet=ctx.quiet, pool=pool,
                         on_result=None if arrived is None else lambda k, r: arrived(*todo[k], r))
     computed.update(zip(todo, results))
     return computed
