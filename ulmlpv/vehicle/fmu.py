@@ -219,22 +219,27 @@ class FmuPlant:
         # the measurements, read in one call per variable type at every step
         named = {"v": cfg.outputs.speed, "a": cfg.outputs.acceleration, "gear": cfg.outputs.gear,
                  "engine_speed": cfg.outputs.engine_speed, "shift": cfg.outputs.shift}
-        self._reads: dict[str, tuple[list[str], list[int]]] = {}
+        reads: dict[str, tuple[list[str], list[int]]] = {}
         for field_, name in named.items():
             if name is not None:
-                fields, refs = self._reads.setdefault(self.desc.types[name], ([], []))
+                fields, refs = reads.setdefault(self.desc.types[name], ([], []))
                 fields.append(field_)
                 refs.append(ref[name])
+        #: (call name, fmpy getter, measurement fields, value references), one per variable type
+        self._reads = [(f"fmi2Get{kind}", getattr(self._fmu, f"get{kind}"), fields, refs)
+                       for kind, (fields, refs) in reads.items()]
         self.t = 0.0
         self._initialise(0.0)
         self.mass = float(cfg.mass) if not isinstance(cfg.mass, str) else self._real(ref[cfg.mass])
 
     # ------------------------------------------------------------------ FMI calls
-    def _call(self, what: str, fn, *args):
+    def _call(self, what, fn, *args):
+        """``fn(*args)``, an FMI error raised as :class:`FmuError` naming ``what`` (a str, or a
+        function giving it: a per-step name is made only when the call fails)."""
         try:
             return fn(*args)
         except Exception as exc:  # fmpy raises on fmi2Error / fmi2Fatal
-            raise FmuError(f"{self.name}: {what} failed ({str(exc)[:200]})") from None
+            raise FmuError(f"{self.name}: {what() if callable(what) else what} failed ({str(exc)[:200]})") from None
 
     def _real(self, vr: int) -> float:
         return float(self._call("fmi2GetReal", self._fmu.getReal, [vr])[0])
@@ -256,9 +261,8 @@ class FmuPlant:
 
     def _measure(self) -> FmuMeasurement:
         got: dict[str, float] = {"gear": 1, "engine_speed": 0.0, "shift": 0}
-        for kind, (fields, refs) in self._reads.items():
-            values = self._call(f"fmi2Get{kind}", getattr(self._fmu, f"get{kind}"), refs)
-            got.update(zip(fields, values))
+        for what, get, fields, refs in self._reads:
+            got.update(zip(fields, self._call(what, get, refs)))
         return FmuMeasurement(float(got["v"]), float(got["a"]), int(round(got["gear"])), float(got["engine_speed"]),
                               int(round(got["shift"])))
 
@@ -314,7 +318,7 @@ class FmuPlant:
         thr = max(float(u), 0.0) / 100.0 * self.cfg.inputs.throttle_scale
         brk = max(-float(u), 0.0) / 100.0 * self.cfg.inputs.brake_scale
         self._call("fmi2SetReal", self._fmu.setReal, self._u, [thr, brk])
-        self._call(f"fmi2DoStep(t = {self.t:.6g} s, h = {dt:g} s)", self._fmu.doStep, self.t, dt)
+        self._call(lambda: f"fmi2DoStep(t = {self.t:.6g} s, h = {dt:g} s)", self._fmu.doStep, self.t, dt)
         self.t += dt
         return self._measure()
 

@@ -198,15 +198,14 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {str(exc)[:300]}{where}"
 
 
-def check_measurement(m, where: str) -> None:
-    """Raise ValueError unless ``m`` has the :data:`MEASUREMENT_FIELDS` as numbers (v, a finite).
+def check_measurement(m) -> None:
+    """Raise ValueError unless ``m`` has the :data:`MEASUREMENT_FIELDS` as numbers (v, a finite);
+    the caller's message names the call.
 
     Parameters
     ----------
     m : object
         What the plant's ``reset`` or ``step`` returned.
-    where : str
-        The call that returned it (for the caller's message).
     """
     if m is None:
         raise ValueError("returned None instead of a measurement")
@@ -256,11 +255,11 @@ class _Watchdog:
     """One thread per process watching the plant calls in progress (armed only with a time limit)."""
 
     def __init__(self):
-        self.calls: dict[int, list] = {}  # thread id -> [deadline, guarded plant, call, raised_at]
+        self.calls: dict[int, list] = {}  # thread id -> [deadline, guarded plant, (method, args), raised_at]
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
 
-    def arm(self, timeout_s: float, guard: GuardedPlant, call: str) -> None:
+    def arm(self, timeout_s: float, guard: GuardedPlant, call: tuple) -> None:
         self.calls[threading.get_ident()] = [time.monotonic() + timeout_s, guard, call, None]
         if self._thread is None:
             with self._lock:
@@ -283,10 +282,17 @@ class _Watchdog:
                     call[3] = now
                     ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(tid), ctypes.py_object(_Hung))
                 elif now > raised_at + HANG_GRACE_S and self.calls.get(tid) is call:
-                    _hang_handler(guard._fault(what, guard._late(), "").message)
+                    _hang_handler(guard._fault(_label(*what), guard._late(), "").message)
 
 
 _WATCHDOG = _Watchdog()
+
+
+def _label(method: str, args: tuple) -> str:
+    """A plant call as the messages name it, e.g. ``step(u=12.5, dt=0.001)`` (made only for a message)."""
+    if method == "reset":
+        return f"reset(v0={args[0]:g})"
+    return f"step(u={args[0]:g}, dt={args[1]:g})"
 
 
 class GuardedPlant:
@@ -332,24 +338,25 @@ class GuardedPlant:
     def _late(self) -> str:
         return f"did not return within vehicle.plant_timeout_s = {self._timeout:g} s"
 
-    def _call(self, method: str, call: str, *args, optional: bool):
+    def _call(self, method: str, args: tuple, optional: bool):
+        # the call's name (_label) is made only for a message, not at every step
         if self._timeout is not None:
-            _WATCHDOG.arm(self._timeout, self, call)  # the message is built only if the call overruns
+            _WATCHDOG.arm(self._timeout, self, (method, args))
         try:
             m = getattr(self._plant, method)(*args)
         except _Hung:
-            raise self._fault(call, self._late(), traceback.format_exc()) from None
+            raise self._fault(_label(method, args), self._late(), traceback.format_exc()) from None
         except BaseException as exc:  # sys.exit() or KeyboardInterrupt in user code is a fault, not an exit
-            raise self._fault(call, f"raised {_describe(exc)}", traceback.format_exc()) from None
+            raise self._fault(_label(method, args), f"raised {_describe(exc)}", traceback.format_exc()) from None
         finally:
             if self._timeout is not None:
                 _WATCHDOG.disarm()
         if m is None and optional:
             return m
         try:
-            check_measurement(m, call)
+            check_measurement(m)
         except ValueError as exc:
-            raise self._fault(call, str(exc), "") from None
+            raise self._fault(_label(method, args), str(exc), "") from None
         return m
 
     def reset(self, v0: float = 0.0):
@@ -361,7 +368,7 @@ class GuardedPlant:
             Start speed, m/s.
         """
         object.__setattr__(self, "_t", 0.0)
-        return self._call("reset", f"reset(v0={v0:g})", v0, optional=True)
+        return self._call("reset", (v0,), optional=True)
 
     def step(self, u: float, dt: float):
         """The wrapped plant's ``step(u, dt)``, its measurement checked and its faults named as the user's.
@@ -373,7 +380,7 @@ class GuardedPlant:
         dt : float
             Step, s.
         """
-        m = self._call("step", f"step(u={u:g}, dt={dt:g})", u, dt, optional=False)
+        m = self._call("step", (u, dt), optional=False)
         object.__setattr__(self, "_t", self._t + dt)
         return m
 
