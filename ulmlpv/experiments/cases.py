@@ -19,8 +19,7 @@ VEHICLE_KEYS = ("preset", "payload_kg", "grade_pct", "mu", "accel_noise_std")
 #: The case fields each kind of truth plant can take (the others change what only the built-in
 #: vehicle has: its presets, its brakes; an FMU's payload or grade is one of its parameters).
 CASE_FIELDS = {
-    "builtin": ("preset", "payload_kg", "grade_pct", "grade_step", "mu", "brake_fade", "accel_noise_std",
-                "accel_bias"),
+    "builtin": tuple(f for f in RobustnessCase.model_fields if f != "fmu_parameters"),
     "class": ("payload_kg", "grade_pct", "grade_step", "mu", "accel_noise_std", "accel_bias"),
     "fmu": ("fmu_parameters", "accel_noise_std", "accel_bias"),
 }

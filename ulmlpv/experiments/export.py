@@ -118,7 +118,7 @@ def verify_export(fmu: Path, ctrl, actuation_params, nominal: NominalModel, sc) 
     seed = int(spec.noise_seed)
     res = simulate(build_vehicle(sc, seed=seed), ctrl, prof, seed=seed, dt=sc.simulation.plant_dt,
                    actuation=actuation_params)
-    n = len(res.data["t"]) if not res.diverged else int(np.sum(np.isfinite(res.data["u"])))
+    n = int(np.isfinite(res.data["u"]).sum())  # the samples run (a diverged run stops early)
     rec = Recording.from_run(prof.resample(ctrl.h) if abs(prof.dt - ctrl.h) > 1e-12 else prof,
                              {k: np.asarray(v)[:n] for k, v in res.data.items()})
     ref = replay(ctrl, rec, actuation_params=actuation_params, nominal=nominal if ctrl.uses_feedforward else None)

@@ -139,6 +139,14 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
                        "GUID %s does not match this FMU's %s", guid ? guid : "(none)", ULMLPV_GUID);
         return NULL;
     }
+    /* the static sizes the exporter wrote must be the ones the kernel computes from the data */
+    if (ulmlpv_state_size(ULMLPV_CPARAMS) != ULMLPV_NCS || ulmlpv_work_size(ULMLPV_CPARAMS) > ULMLPV_NWORK
+        || (long)ULMLPV_CPARAMS[H_NP] > ULMLPV_MAX_PAR) {
+        if (cb && cb->logger)
+            cb->logger(cb->componentEnvironment, name ? name : "", fmi2Error, "logStatusError",
+                       "the FMU's data does not fit its buffers: export it again with this ulmlpv");
+        return NULL;
+    }
     c = (Instance *)calloc(1, sizeof(Instance));
     if (!c) return NULL;
     c->cb = cb;
