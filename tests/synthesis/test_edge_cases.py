@@ -74,43 +74,62 @@ def test_empty_performance_channels_are_refused():
         hinfsyn(control.ss(-1, [[1]], [[1], [1]], [[1], [0]]), 1, 1)
 
 
-def test_riccati_cross_check_agrees_on_a_benchmark():
-    pytest.importorskip("slycot")
+def test_certified_bound_agrees_with_sb10ad_on_a_benchmark():
     d = load("SP_Example2_11")
     K, CL, g, info = hinfsyn(to_ss(d), 1, 1)
     lb = info["gamma_lower_bound"]
-    assert lb == pytest.approx(d["gamma_recomputed"]["slycot_sb10ad"], rel=1e-5)
-    assert info["gamma_opt_vs_lower_bound"] == pytest.approx(1.0, abs=2e-3)
-    assert "gamma_gap" not in info
+    g_ric = d["gamma_recomputed"]["slycot_sb10ad"]
+    assert g_ric * (1 - 2e-4) <= lb <= g_ric * (1 + 1e-6)
+    assert info["gamma_bracket"]["certified_by"] == "riccati"
+    assert g == pytest.approx(1.003 * g_ric, rel=1e-4) and "gamma_gap" not in info
 
 
-def test_a_stalled_gamma_stage_is_flagged(monkeypatch):
-    """Pretend the LMI stage stalled 5 % high: the cross-check must say so, loudly."""
+def test_sb10ad_is_a_diagnosis_that_decides_nothing():
+    """With ``cross_check=True`` SB10AD's figure is reported; a wrong one changes nothing."""
     pytest.importorskip("slycot")
-    import ulmlpv.synthesis.riccati as ric
 
-    orig = ric.collect
+    d = load("SP_Example2_11")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        K, CL, g, info = hinfsyn(to_ss(d), 1, 1, method="lmi", cross_check=True)
+    assert info["riccati"]["lower_bound"] == pytest.approx(d["gamma_recomputed"]["slycot_sb10ad"], rel=1e-5)
+    assert info["gamma_lower_bound"] != info["riccati"]["lower_bound"]  # the certificate is ours
 
-    def low(job):
-        out = orig(job)
-        out["lower_bound"] = out["lower_bound"] / 1.05
+
+def test_a_stalled_result_is_flagged_against_the_certified_bound(monkeypatch):
+    """Pretend the LMI route stopped 5 % high: the certified bracket must say so, loudly."""
+    import ulmlpv.synthesis.hinf as hinf
+
+    orig = hinf.synthesise
+
+    def high(plants, opts):
+        out = orig(plants, opts)
+        out["gamma"] *= 1.05
+        out["info"]["gamma"] = out["gamma"]
         return out
 
-    monkeypatch.setattr(ric, "collect", low)
+    monkeypatch.setattr(hinf, "synthesise", high)
     from ulmlpv.synthesis import GammaGapWarning
 
-    with pytest.warns(GammaGapWarning, match="Riccati optimum"):
-        K, CL, g, info = hinfsyn(to_ss(load("SP_Example2_11")), 1, 1)
-    assert info["gamma_opt_vs_lower_bound"] == pytest.approx(1.05, rel=3e-3)
+    with pytest.warns(GammaGapWarning, match="certified lower bound"):
+        K, CL, g, info = hinfsyn(to_ss(load("SP_Example2_11")), 1, 1, method="lmi")
+    assert info["gamma_vs_lower_bound"] == pytest.approx(1.05 * 1.003, rel=3e-3)
     assert "gamma_gap" in info
 
 
-def test_cross_check_can_be_switched_off_and_reports_why_not():
+def test_no_sb10ad_subprocess_by_default(monkeypatch):
+    import ulmlpv.synthesis.riccati as ric
+
+    def refuse(*a, **k):
+        raise AssertionError("SB10AD started without cross_check=True")
+
+    monkeypatch.setattr(ric, "start", refuse)
     d = load("RCT_hinfopt_Problem2")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        K, CL, g, info = hinfsyn(to_ss(d), 1, 1, cross_check=False)
-    assert "riccati" not in info and "gamma_lower_bound" not in info
+        for method in ("auto", "lmi"):
+            K, CL, g, info = hinfsyn(to_ss(d), 1, 1, method=method)
+            assert "riccati" not in info and info["verified"]
 
 
 def test_failure_carries_the_riccati_optimum_and_leaves_no_subprocess(monkeypatch):
@@ -131,8 +150,8 @@ def test_failure_carries_the_riccati_optimum_and_leaves_no_subprocess(monkeypatc
     monkeypatch.setattr(chain, "timed_solve", lambda *a, **k: SolveResult(
         None, "NumericalError", 0, 0.0, 0.0, np.nan, "test"))
     d = load("SP_Example2_11")
-    with pytest.raises(InfeasibleError) as err:
-        hinfsyn(to_ss(d), 1, 1, riccati_fallback=False)  # the fallback would rescue it
+    with pytest.raises(InfeasibleError) as err:  # the fallback would rescue it
+        hinfsyn(to_ss(d), 1, 1, method="lmi", riccati_fallback=False, cross_check=True)
     assert err.value.details["riccati"]["lower_bound"] == pytest.approx(
         d["gamma_recomputed"]["slycot_sb10ad"], rel=1e-5)
     assert jobs and jobs[0].proc.poll() is not None

@@ -82,7 +82,7 @@ def test_lti_spinning_disk_vertex_takes_the_lower_of_both_time_units():
                    np.vstack([p["C1"], p["C2"]]),
                    np.block([[np.array(p["D11"]), np.array(p["D12"])],
                              [np.array(p["D21"]), np.array(p["D22"])]]))
-    K, CL, gamma, info = hinfsyn(P, d["nmeas"], d["ncon"])
+    K, CL, gamma, info = hinfsyn(P, d["nmeas"], d["ncon"], method="lmi")
     cands = info["frequency_scaling"]["candidates"]
     assert set(cands) == {"1", "256"}
     verified = [g for g in cands.values() if isinstance(g, float)]

@@ -68,7 +68,7 @@ def test_robust_siso_design_2_at_the_optimum():
     P, nmeas, ncon = _siso2()
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a GammaGapWarning would fail
-        K, CL, gamma, info = hinfsyn(P, nmeas, ncon)
+        K, CL, gamma, info = hinfsyn(P, nmeas, ncon, method="lmi")
     assert info["verified"] and info["full_information"]["used"]
     g_ric = RIC["robust_siso_2"]
     assert gamma <= 1.005 * g_ric
@@ -85,7 +85,7 @@ def test_general_route_still_runs_when_asked():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            K, CL, gamma, info = hinfsyn(P, nmeas, ncon, full_information=False)
+            K, CL, gamma, info = hinfsyn(P, nmeas, ncon, method="lmi", full_information=False)
         except Exception as exc:  # noqa: BLE001 - the general route may fail here
             info = exc.details["info"]
     assert "full_information" not in info
@@ -136,7 +136,7 @@ def test_random_mixed_sensitivity_is_realisation_independent(seed):
     g_ric = slycot_gamma(P0, 1, 1)
     assert g_ric is not None
     for t in range(3):
-        K, CL, gamma, info = hinfsyn(transform(P0, 1, 1, t), 1, 1)
+        K, CL, gamma, info = hinfsyn(transform(P0, 1, 1, t), 1, 1, method="lmi")
         assert info["verified"] and info["full_information"]["used"]
         assert gamma <= 1.005 * g_ric, (t, gamma, g_ric)
         assert info["closed_loop_norm"] >= g_ric * (1 - 1e-6)

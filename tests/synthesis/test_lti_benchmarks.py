@@ -69,7 +69,7 @@ def test_controller_is_well_conditioned_near_the_optimum(name, backoff, full_inf
     P = to_ss(d)
     nmeas, ncon = np.shape(d["C2"])[0], np.shape(d["B2"])[1]
     kw = {} if backoff is None else {"gamma_backoff": backoff}
-    K, CL, gamma, info = hinfsyn(P, nmeas, ncon, full_information=full_information, **kw)
+    K, CL, gamma, info = hinfsyn(P, nmeas, ncon, method="lmi", full_information=full_information, **kw)
     assert info["verified"] and info["step"] == "backoff"
     fi_used = info.get("full_information", {}).get("used", False)
     assert fi_used == (full_information and name == "SP_Example2_11")

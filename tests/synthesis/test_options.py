@@ -26,7 +26,7 @@ def test_pole_region_is_respected():
 
 def test_info_reports_the_chain_and_margins():
     P = to_ss(load("RCT_hinfopt_Problem2"))
-    K, CL, g, info = hinfsyn(P, 1, 1)
+    K, CL, g, info = hinfsyn(P, 1, 1, method="lmi")
     assert info["step"] == "backoff" and info["verified"]
     assert g == pytest.approx(info["gamma_opt"] * 1.003, rel=1e-12)
     v = info["verification"]
@@ -46,8 +46,8 @@ def test_unknown_option_and_bad_partition():
 
 def test_cvxpy_backend_gives_the_same_gamma():
     P = to_ss(load("BenMX07_Ex6_3"))
-    g1 = hinfsyn(P, 1, 1)[3]["gamma_opt"]
-    g2 = hinfsyn(P, 1, 1, backend="cvxpy")[3]["gamma_opt"]
+    g1 = hinfsyn(P, 1, 1, method="lmi")[3]["gamma_opt"]
+    g2 = hinfsyn(P, 1, 1, method="lmi", backend="cvxpy")[3]["gamma_opt"]
     assert g1 == pytest.approx(g2, rel=1e-5)
 
 
@@ -82,16 +82,16 @@ def test_a_fallback_far_above_the_optimum_is_not_silent(monkeypatch):
     # the Riccati fallback (which runs on a gamma excess and would replace the result)
     # measured: the bounded Lyapunov step certifies 1.20 x gamma_opt on this plant
     with pytest.warns(GammaExcessWarning, match="bounded_lyapunov"):
-        K, CL, g, info = hinfsyn(P, 1, 1, full_information=False, riccati_fallback=False)
+        K, CL, g, info = hinfsyn(P, 1, 1, method="lmi", full_information=False, riccati_fallback=False)
     assert info["step"] == "bounded_lyapunov" and info["verified"]
     assert info["gamma_ratio"] == pytest.approx(g / info["gamma_opt"])
     assert info["gamma_ratio"] > 1.1 and "gamma_excess" in info
     # with the Riccati fallback (the default) the central controller replaces that excess
-    K, CL, g_fb, info = hinfsyn(P, 1, 1, full_information=False)
+    K, CL, g_fb, info = hinfsyn(P, 1, 1, method="lmi", full_information=False)
     assert info["step"] == "riccati_central" and info["verified"] and g_fb < g
     assert "gamma_excess" in info["riccati_fallback"]["reason"]
     # beyond max_gamma_ratio the step is refused, and the refusal says why
-    K, CL, g, info = hinfsyn(P, 1, 1, max_gamma_ratio=1.1, raise_on_failure=False,
+    K, CL, g, info = hinfsyn(P, 1, 1, method="lmi", max_gamma_ratio=1.1, raise_on_failure=False,
                              full_information=False, riccati_fallback=False)
     bounded = next(a for a in info["attempts"] if a["step"] == "bounded_lyapunov")
     assert "max_gamma_ratio" in bounded["failed"]

@@ -9,7 +9,7 @@ from conftest import bench_dir, bench_random_plant, slycot_gamma
 from test_random_plants import random_plant
 
 from ulmlpv.errors import InfeasibleError, VerificationError
-from ulmlpv.synthesis import hinfsyn
+from ulmlpv.synthesis import GammaGapWarning, hinfsyn
 from ulmlpv.synthesis.central import controller_at, normalise, riccati_optimum
 from ulmlpv.synthesis.chain import without_d22
 from ulmlpv.synthesis.plant import partition
@@ -85,10 +85,15 @@ def test_bench_plants_the_lmi_chain_cannot_solve(seed):
     at 1.003 x the Riccati optimum verifies."""
     P = _bench_plant(seed)
     g_ric = SB10AD_BENCH[seed]
+    from ulmlpv.synthesis import GammaExcessWarning
+
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # no gap/excess warning about a replaced result
-        K, CL, gamma, info = hinfsyn(P, 1, 1, riccati_fallback="failure")
+        warnings.simplefilter("error", GammaExcessWarning)  # none about a replaced result
+        warnings.simplefilter("ignore", GammaGapWarning)  # a wide certificate may be stated (31: 0.65 %)
+        K, CL, gamma, info = hinfsyn(P, 1, 1, method="lmi", riccati_fallback="failure")
     assert info["verified"] and info["step"] == "riccati_central"
+    assert info["gamma_lower_bound"] <= g_ric * (1 + 1e-6)  # the certificate never claims too much
+    assert ("gamma_gap" in info) == (gamma > 1.005 * info["gamma_lower_bound"])  # at the default back-off
     assert np.max(np.linalg.eigvals(CL.A).real) < 0
     assert info["closed_loop_norm"] <= gamma * (1 + 1e-3)
     assert info["closed_loop_norm"] >= g_ric * (1 - 1e-6)
@@ -98,7 +103,7 @@ def test_bench_plants_the_lmi_chain_cannot_solve(seed):
 
 def test_without_the_fallback_the_lmi_error_stands():
     with pytest.raises(VerificationError):
-        hinfsyn(_bench_plant(31), 1, 1, riccati_fallback=False)
+        hinfsyn(_bench_plant(31), 1, 1, method="lmi", riccati_fallback=False)
 
 
 def test_the_default_falls_back_to_riccati():
@@ -146,7 +151,7 @@ def test_order16_plant_certified_beyond_larger_backoff_with_a_warning():
     from ulmlpv.synthesis.core import SynthesisOptions
 
     with pytest.warns(GammaExcessWarning, match="riccati_central"):
-        K, CL, gamma, info = hinfsyn(_order16(0), 1, 1, riccati_fallback="failure")
+        K, CL, gamma, info = hinfsyn(_order16(0), 1, 1, method="lmi", riccati_fallback="failure")
     assert info["verified"] and info["step"] == "riccati_central"
     excess = [b for name, b in backoff_ladder(SynthesisOptions()) if name == "excess_backoff"]
     b = info["verification"]["backoff"]
@@ -170,7 +175,7 @@ def test_stalled_mode_replaces_a_verified_lmi_controller_only_by_a_lower_gamma()
                    np.vstack([p["C1"], p["C2"]]),
                    np.block([[np.array(p["D11"]), np.array(p["D12"])],
                              [np.array(p["D21"]), np.array(p["D22"])]]))
-    K, CL, gamma, info = hinfsyn(P, d["nmeas"], d["ncon"], riccati_fallback="stalled")
+    K, CL, gamma, info = hinfsyn(P, d["nmeas"], d["ncon"], method="lmi", riccati_fallback="stalled")
     assert info["verified"] and info["step"] == "riccati_central"
     assert gamma < info["lmi"]["gamma"] and info["lmi"]["verified"]
     assert gamma == pytest.approx(1.003 * info["gamma_opt"])

@@ -33,6 +33,7 @@ trusted: the caller verifies the closed loop.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,20 +45,41 @@ from ulmlpv.errors import NumericalError
 from ulmlpv.synthesis.plant import ControllerMatrices, Plant
 
 __all__ = ["Normalisation", "normalise", "parrott_bound", "riccati_pair", "central_controller",
-           "unit_level", "existence", "controller_at", "riccati_optimum", "RANK_RTOL", "PSD_RTOL", "EXPAND",
-           "GAMMA_MAX"]
+           "unit_level", "existence", "controller_at", "controller_candidates", "riccati_optimum", "regular",
+           "RANK_RTOL", "PSD_RTOL", "ERROR_FACTOR", "MAX_ERROR", "CERTIFY_FACTOR", "RHO_ATOL", "AXIS_RTOL",
+           "AXIS_SEPARATION", "REGULAR_RTOL", "CERTIFY_STEPS", "EXPAND", "GAMMA_MAX"]
 
 FloatArray = NDArray[np.float64]
 
 #: D12 / D21 whose smallest singular value is below this fraction of the largest (or
 #: zero) are refused (the normalisation would divide by it: the problem is singular).
 RANK_RTOL = 1e-10
+#: Relative steps below the bisection's lower end at which :func:`riccati_optimum` looks for a
+#: certified failure when the bisection's own failures near the optimum were "unknown".
+CERTIFY_STEPS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
 #: Factor by which :func:`riccati_optimum` raises a failing upper end.
 EXPAND = 4.0
 #: Largest level :func:`riccati_optimum` tries.
 GAMMA_MAX = 1e12
-#: ``X >= 0`` passes when ``min eig(X) >= -PSD_RTOL * max(1, ||X||)`` (same for Y).
+#: ``X >= 0`` passes when ``min eig(X) >= -max(PSD_RTOL * max(1, ||X||), ERROR_FACTOR * err)``,
+#: ``err`` the error estimate of X (same for Y; :func:`riccati_pair`).
 PSD_RTOL = 1e-9
+#: Error estimates a condition may miss its threshold by and still pass.
+ERROR_FACTOR = 10.0
+#: A Riccati solution whose error estimate exceeds this fraction of its norm decides nothing.
+MAX_ERROR = 1e-3
+#: A condition missed by more than this many times the passing tolerance is a certified failure.
+CERTIFY_FACTOR = 100.0
+#: ``rho(X Y) / gamma^2`` must exceed 1 by at least this (beyond the error) to certify a failure.
+RHO_ATOL = 1e-9
+#: A Hamiltonian eigenvalue within this fraction of ``||H||`` of the imaginary axis certifies
+#: that no stabilising Riccati solution exists at that level.
+AXIS_RTOL = 1e-8
+#: ... when it is also this many times closer to the axis than every eigenvalue of the
+#: equation's H2 Hamiltonian (a structural slow mode is not a crossing).
+AXIS_SEPARATION = 1e-3
+#: ... and, of the H2 Hamiltonians (gamma = infinity), that the plant is not regular.
+REGULAR_RTOL = 1e-10
 
 
 @dataclass(frozen=True)
@@ -151,16 +173,130 @@ def parrott_bound(Pn: Plant) -> float:
                      np.linalg.norm(left, 2) if left.size else 0.0))
 
 
-def _psd(M: FloatArray) -> tuple[bool, float]:
-    """Whether the symmetric ``M`` is positive semidefinite within :data:`PSD_RTOL`, and
-    its smallest eigenvalue."""
+def _psd(M: FloatArray, err: float) -> tuple[str, float, float]:
+    """The verdict on ``M >= 0`` for a symmetric ``M`` known to within ``err`` (2-norm):
+    ``"pass"`` (smallest eigenvalue ``>= -tol``), ``"fail"`` (below ``-CERTIFY_FACTOR * tol``:
+    the exact matrix is indefinite) or ``"unknown"``; with the smallest eigenvalue and ``tol``,
+    ``tol = max(PSD_RTOL * max(1, ||M||), ERROR_FACTOR * err)``. A matrix known only to more
+    than :data:`MAX_ERROR` of ``max(1, ||M||)`` passes nothing (``"unknown"`` unless it fails)."""
     ev = np.linalg.eigvalsh(0.5 * (M + M.T))
-    lo = float(ev[0]) if ev.size else 0.0
-    return lo >= -PSD_RTOL * max(1.0, float(np.max(np.abs(ev))) if ev.size else 1.0), lo
+    if not ev.size:
+        return "pass", 0.0, 0.0
+    lo, size = float(ev[0]), float(np.max(np.abs(ev)))
+    tol = max(PSD_RTOL * max(1.0, size), ERROR_FACTOR * err)
+    if lo < -CERTIFY_FACTOR * tol:
+        return "fail", lo, tol
+    return ("pass" if lo >= -tol and err <= MAX_ERROR * max(1.0, size) else "unknown"), lo, tol
+
+
+def _hamiltonian(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, S: FloatArray
+                 ) -> FloatArray:
+    """The Hamiltonian matrix of ``A^T X + X A + Q - (X B + S) R^-1 (B^T X + S^T) = 0``."""
+    Ri_St = np.linalg.solve(R, S.T)
+    Ar = A - B @ Ri_St
+    return np.block([[Ar, -B @ np.linalg.solve(R, B.T)], [-(Q - S @ Ri_St), -Ar.T]])
+
+
+def _axis_distance(H: FloatArray) -> float:
+    """The smallest ``|Re|`` of the Hamiltonian's eigenvalues (rad/s; inf when empty)."""
+    if not H.size:
+        return float("inf")
+    return float(np.min(np.abs(np.linalg.eigvals(H).real)))
+
+
+def _on_axis(H: FloatArray, H2: FloatArray) -> bool:
+    """Whether the Hamiltonian ``H`` of a level has an eigenvalue on the imaginary axis: within
+    :data:`AXIS_RTOL` of ``||H||`` and :data:`AXIS_SEPARATION` times closer to the axis than any
+    eigenvalue of the same equation's H2 Hamiltonian ``H2`` (gamma = infinity; a slow mode of
+    the plant stays near the axis at every level, a crossing does not)."""
+    d = _axis_distance(H)
+    return bool(d <= AXIS_RTOL * max(float(np.linalg.norm(H, 1)), 1e-300) and d <= AXIS_SEPARATION * _axis_distance(H2))
+
+
+def _schur_care(H: FloatArray, n: int) -> FloatArray | None:
+    """``X2 X1^-1`` from the ordered real Schur form of the Hamiltonian ``H`` (its stable
+    invariant subspace ``[X1; X2]``), symmetrised; None when that subspace is not n-dimensional
+    or X1 is singular."""
+    try:
+        _, Z, sdim = sla.schur(H, sort="lhp")
+    except (np.linalg.LinAlgError, ValueError):  # "leading eigenvalues do not satisfy sort condition"
+        return None
+    if sdim != n:
+        return None
+    with np.errstate(all="ignore"):
+        try:
+            X = np.linalg.solve(Z[:n, :n].T, Z[n:, :n].T).T
+        except np.linalg.LinAlgError:
+            return None
+    return 0.5 * (X + X.T) if np.all(np.isfinite(X)) else None
+
+
+def _care(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, S: FloatArray
+          ) -> tuple[FloatArray, float, FloatArray | None]:
+    """The stabilising solution of :func:`_hamiltonian`'s equation, an estimate of its error and
+    an independently computed solution.
+
+    Two backward-stable methods: scipy's (balanced generalised Schur), and ``X2 X1^-1`` from
+    the ordered real Schur form of the unbalanced Hamiltonian (:func:`_schur_care`). The first
+    that exists is refined by one Newton step; the error estimate is the larger of that step
+    and the distance between the two. On ill-conditioned equations the two disagree by what
+    the data cannot determine (a singular Y of a plant whose weight states are measured
+    exactly: 1e-6 on a norm of 0.27, at random levels), while the Newton step can be orders
+    of magnitude smaller; and scipy refuses Hamiltonians with eigenvalues near the axis
+    (near-integrating weights, poles at 2.5e-5 rad/s) that the Schur method solves.
+
+    Returns
+    -------
+    (X, err, X_alt)
+        X refined; the error estimate (2-norm); the other method's solution (None when it
+        failed), from which callers estimate the error of quantities derived from X.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError, ValueError
+        Neither method found a stabilising solution (scipy's message).
+    """
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros((0, 0)), 0.0, np.zeros((0, 0))
+    try:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):  # checked below, and against
+            warnings.simplefilter("ignore", RuntimeWarning)           # the other method
+            Xs: FloatArray | None = sla.solve_continuous_are(A, B, Q, R, s=S)
+        scipy_error = ""
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        Xs, scipy_error = None, str(exc)
+    if Xs is not None and not np.all(np.isfinite(Xs)):
+        Xs, scipy_error = None, "non-finite solution"
+    Xh = _schur_care(_hamiltonian(A, B, Q, R, S), n)
+    candidates = [M for M in (Xs, Xh) if M is not None]
+    for k, X in enumerate(candidates):
+        X = 0.5 * (X + X.T)
+        K = np.linalg.solve(R, B.T @ X + S.T)
+        Acl = A - B @ K
+        if not np.max(np.linalg.eigvals(Acl).real) < 0:
+            continue
+        res = A.T @ X + X @ A + Q - (X @ B + S) @ K
+        with warnings.catch_warnings():  # "eigenvalue pair whose sum is close to zero": a large
+            warnings.simplefilter("ignore", RuntimeWarning)  # step, which is then the error estimate
+            dX = sla.solve_continuous_lyapunov(Acl.T, -0.5 * (res + res.T))
+        X = X + 0.5 * (dX + dX.T)
+        err = float(np.linalg.norm(dX, 2))
+        alt = candidates[1 - k] if len(candidates) == 2 else None
+        if alt is not None:
+            alt = 0.5 * (alt + alt.T)
+            err = max(err, float(np.linalg.norm(alt - X, 2)))
+        return X, err, alt
+    raise np.linalg.LinAlgError(scipy_error or "no stabilising solution")
 
 
 def riccati_pair(Pn: Plant, gamma: float) -> tuple[dict[str, FloatArray] | None, dict[str, Any]]:
     """The existence test of the module docstring at ``gamma``, and X, Y, F, L when it passes.
+
+    Each Riccati solution is refined by a Newton step whose size is its error estimate; a
+    condition within :data:`ERROR_FACTOR` error estimates of its threshold passes, one failed by
+    more than :data:`CERTIFY_FACTOR` times that is a *certified* failure (the exact solution fails
+    it too), anything between is ``"unknown"``.
 
     Parameters
     ----------
@@ -172,16 +308,19 @@ def riccati_pair(Pn: Plant, gamma: float) -> tuple[dict[str, FloatArray] | None,
     Returns
     -------
     pair : dict or None
-        ``X``, ``Y`` (n, n), ``F`` (nw + nu, n), ``L`` (n, nz + ny); None when the test
-        fails.
+        ``X``, ``Y`` (n, n), ``F`` (nw + nu, n), ``L`` (n, nz + ny), and ``X_alt``, ``Y_alt``
+        (the other method's solutions, when it found one); None when the test does not pass.
     report : dict
-        ``ok``, and ``failed`` (which condition) or ``rho`` (``rho(X Y) / gamma^2``),
-        ``x_min_eig``, ``y_min_eig``, ``x_norm``, ``y_norm``.
+        ``ok``, ``verdict`` (``"feasible"``; ``"infeasible"``: a certified failure, no
+        controller reaches ``gamma``; ``"unknown"``), and ``failed`` (which condition) or
+        ``rho`` (``rho(X Y) / gamma^2``), ``x_min_eig``, ``y_min_eig``, ``x_norm``, ``y_norm``,
+        ``x_error``, ``y_error`` (the error estimates).
     """
     n, nw, nu, nz, ny = Pn.dims
-    rep: dict[str, Any] = {"ok": False, "gamma": float(gamma)}
-    if not gamma > parrott_bound(Pn):
-        rep["failed"] = f"gamma {gamma:.6g} <= Parrott bound {parrott_bound(Pn):.6g}"
+    rep: dict[str, Any] = {"ok": False, "gamma": float(gamma), "verdict": "unknown"}
+    pb = parrott_bound(Pn)
+    if not gamma > pb:
+        rep.update(verdict="infeasible", failed=f"gamma {gamma:.6g} <= Parrott bound {pb:.6g}")
         return None, rep
     B = np.hstack([Pn.B1, Pn.B2])
     C = np.vstack([Pn.C1, Pn.C2])
@@ -189,39 +328,128 @@ def riccati_pair(Pn: Plant, gamma: float) -> tuple[dict[str, FloatArray] | None,
     Dc = np.vstack([Pn.D11, Pn.D21])
     R = D1.T @ D1 - np.diag(np.r_[np.full(nw, gamma ** 2), np.zeros(nu)])
     Rt = Dc @ Dc.T - np.diag(np.r_[np.full(nz, gamma ** 2), np.zeros(ny)])
-    try:
-        X = sla.solve_continuous_are(Pn.A, B, Pn.C1.T @ Pn.C1, R, s=Pn.C1.T @ D1)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        rep["failed"] = f"X Riccati: {exc}"
-        return None, rep
-    try:
-        Y = sla.solve_continuous_are(Pn.A.T, C.T, Pn.B1 @ Pn.B1.T, Rt, s=Pn.B1 @ Dc.T)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        rep["failed"] = f"Y Riccati: {exc}"
-        return None, rep
-    X, Y = 0.5 * (X + X.T), 0.5 * (Y + Y.T)
-    okx, xmin = _psd(X)
-    oky, ymin = _psd(Y)
-    rho = float(np.max(np.abs(np.linalg.eigvals(X @ Y)))) / gamma ** 2 if n else 0.0
-    rep.update(x_min_eig=xmin, y_min_eig=ymin, rho=rho,
-               x_norm=float(np.linalg.norm(X, 2)) if n else 0.0,
-               y_norm=float(np.linalg.norm(Y, 2)) if n else 0.0)
+    equations = {"X": (Pn.A, B, Pn.C1.T @ Pn.C1, R, Pn.C1.T @ D1),
+                 "Y": (Pn.A.T, C.T, Pn.B1 @ Pn.B1.T, Rt, Pn.B1 @ Dc.T)}
+    sol: dict[str, tuple[FloatArray, float, FloatArray | None]] = {}
+    for name, W in (("R", R), ("Rt", Rt)) if n else ():
+        if np.linalg.cond(W) > 1.0 / np.finfo(float).eps:  # a level on the Parrott bound
+            rep["failed"] = f"{name} is singular to working precision"
+            return None, rep
+    h2 = _h2_hamiltonians(Pn)
+    for name, eq in equations.items():
+        # eigenvalues on the axis: no stabilising solution, whatever a solver returns (both
+        # methods return "solutions" that pass a stabilising check there)
+        if _on_axis(_hamiltonian(*eq), h2[name]):
+            rep.update(verdict="infeasible",
+                       failed=f"{name} Riccati: its Hamiltonian has eigenvalues on the imaginary axis")
+            return None, rep
+        try:
+            sol[name] = _care(*eq)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            rep["failed"] = f"{name} Riccati: {exc}"
+            return None, rep
+    (X, ex, Xb), (Y, ey, Yb) = sol["X"], sol["Y"]
     if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
         rep["failed"] = "non-finite Riccati solution"
         return None, rep
-    if not okx:
-        rep["failed"] = f"X not >= 0 (min eig {xmin:.3g})"
-        return None, rep
-    if not oky:
-        rep["failed"] = f"Y not >= 0 (min eig {ymin:.3g})"
-        return None, rep
+    vx, xmin, _ = _psd(X, ex)
+    vy, ymin, _ = _psd(Y, ey)
+    xn = float(np.linalg.norm(X, 2)) if n else 0.0
+    yn = float(np.linalg.norm(Y, 2)) if n else 0.0
+    rho = float(np.max(np.abs(np.linalg.eigvals(X @ Y)))) / gamma ** 2 if n else 0.0
+    rep.update(x_min_eig=xmin, y_min_eig=ymin, rho=rho, x_norm=xn, y_norm=yn, x_error=ex, y_error=ey)
+    for name, v, lo in (("X", vx, xmin), ("Y", vy, ymin)):
+        if v != "pass":
+            rep.update(verdict="infeasible" if v == "fail" else "unknown",
+                       failed=f"{name} not >= 0 (min eig {lo:.3g})")
+            return None, rep
     if not rho < 1.0:
-        rep["failed"] = f"rho(X Y) = {rho:.6g} gamma^2 >= gamma^2"
+        # two estimates of its error, each sometimes far too coarse: the first-order bound from
+        # the error estimates of X and Y (coarse when an inaccurate second method inflated them),
+        # and how far the other method's solutions move it (coarse when that method is the
+        # inaccurate one); a failure beyond the smaller is certified
+        err = min(_rho_error(X, Y, ex, ey), _rho_spread(X, Y, Xb, Yb)) / gamma ** 2
+        certain = rho - 1.0 > CERTIFY_FACTOR * err + RHO_ATOL
+        rep.update(verdict="infeasible" if certain else "unknown",
+                   failed=f"rho(X Y) = {rho:.6g} gamma^2 >= gamma^2")
         return None, rep
-    F = -np.linalg.solve(R, D1.T @ Pn.C1 + B.T @ X)
-    L = -np.linalg.solve(Rt, (Pn.B1 @ Dc.T + Y @ C.T).T).T
-    rep["ok"] = True
-    return {"X": X, "Y": Y, "F": F, "L": L}, rep
+    rep.update(ok=True, verdict="feasible")
+    pair = {"X": X, "Y": Y, **_gains(Pn, X, Y, R, Rt)}
+    if Xb is not None:
+        pair["X_alt"] = Xb
+    if Yb is not None:
+        pair["Y_alt"] = Yb
+    return pair, rep
+
+
+def _gains(Pn: Plant, X: FloatArray, Y: FloatArray, R: FloatArray, Rt: FloatArray) -> dict[str, FloatArray]:
+    """``F`` and ``L`` of the module docstring from X and Y."""
+    B = np.hstack([Pn.B1, Pn.B2])
+    C = np.vstack([Pn.C1, Pn.C2])
+    D1 = np.hstack([Pn.D11, Pn.D12])
+    Dc = np.vstack([Pn.D11, Pn.D21])
+    return {"F": -np.linalg.solve(R, D1.T @ Pn.C1 + B.T @ X),
+            "L": -np.linalg.solve(Rt, (Pn.B1 @ Dc.T + Y @ C.T).T).T}
+
+
+def _rho_error(X: FloatArray, Y: FloatArray, ex: float, ey: float) -> float:
+    """First-order bound on how far ``rho(X Y)`` moves when X, Y move by at most ``ex``, ``ey``
+    (2-norm): with u, v the left and right eigenvectors of the largest eigenvalue,
+    ``(ex ||Y v|| ||u|| + ey ||X^T u|| ||v||) / |u^H v|`` (directional: the coarse bound
+    ``ex ||Y|| + ||X|| ey`` is useless when Y's error lies where X is small)."""
+    M = X @ Y
+    w, vl, vr = sla.eig(M, left=True, right=True)
+    k = int(np.argmax(np.abs(w)))
+    u, v = vl[:, k], vr[:, k]
+    den = abs(np.vdot(u, v))
+    if not den > 0:
+        return float("inf")
+    return float((ex * np.linalg.norm(Y @ v) * np.linalg.norm(u) + ey * np.linalg.norm(X.T @ u) * np.linalg.norm(v)
+                  + ex * ey * np.linalg.norm(u) * np.linalg.norm(v)) / den)
+
+
+def _rho_spread(X: FloatArray, Y: FloatArray, Xb: FloatArray | None, Yb: FloatArray | None) -> float:
+    """How far ``rho(X Y)`` moves when X and/or Y are replaced by the other method's solutions
+    (infinite when there is none)."""
+    alts = [(A, B) for A, B in ((Xb, Y), (X, Yb), (Xb, Yb)) if A is not None and B is not None]
+    if not alts:
+        return float("inf")
+    rho = float(np.max(np.abs(np.linalg.eigvals(X @ Y))))
+    return max(abs(float(np.max(np.abs(np.linalg.eigvals(A @ B)))) - rho) for A, B in alts)
+
+
+def _h2_hamiltonians(Pn: Plant) -> dict[str, FloatArray]:
+    """The Hamiltonians of the two H2 Riccati equations (gamma = infinity) of the normalised plant,
+    under the names of their H-infinity counterparts (``"X"``, ``"Y"``)."""
+    _, nw, nu, nz, ny = Pn.dims
+    return {"X": _hamiltonian(Pn.A, Pn.B2, Pn.C1.T @ Pn.C1, np.eye(nu), Pn.C1.T @ Pn.D12),
+            "Y": _hamiltonian(Pn.A.T, Pn.C2.T, Pn.B1 @ Pn.B1.T, np.eye(ny), Pn.B1 @ Pn.D21.T)}
+
+
+def regular(Pn: Plant) -> tuple[bool, str]:
+    """Whether the Riccati route applies to the normalised plant: no zero of
+    ``(A, B2, C1, D12)`` or ``(A, B1, C2, D21)`` on the imaginary axis, tested on the
+    Hamiltonians of the two H2 Riccati equations (gamma = infinity), which have eigenvalues
+    within :data:`REGULAR_RTOL` of the axis exactly then (or when a mode on the axis is
+    uncontrollable or unobservable).
+
+    Parameters
+    ----------
+    Pn : Plant
+        Normalised plant (:func:`normalise`).
+
+    Returns
+    -------
+    (bool, str)
+        And, when not, which pair has the zero.
+    """
+    if Pn.dims[0] == 0:
+        return True, ""
+    names = {"X": "(A, B2, C1, D12)", "Y": "(A, B1, C2, D21)"}
+    for key, H in _h2_hamiltonians(Pn).items():
+        if _axis_distance(H) <= REGULAR_RTOL * max(float(np.linalg.norm(H, 1)), 1e-300):
+            return False, f"{names[key]} has a zero on the imaginary axis (or an uncontrollable mode there)"
+    return True, ""
 
 
 def central_controller(Pn: Plant, gamma: float, pair: dict[str, FloatArray]
@@ -317,30 +545,65 @@ def controller_at(P0: Plant, gamma: float) -> tuple[ControllerMatrices | None, d
         ``Y`` of the original) with ``conditioning``: ``cond_M`` (of
         ``I - gamma^-2 Y X``, the inverse of Z), ``cond_X``, ``cond_Y``.
     """
+    Ks, rep = controller_candidates(P0, gamma)
+    return (Ks[0] if Ks else None), rep
+
+
+def controller_candidates(P0: Plant, gamma: float) -> tuple[list[ControllerMatrices], dict[str, Any]]:
+    """:func:`controller_at`'s controller first, then those built from the other Riccati
+    method's X and/or Y (:func:`_care`): on an ill-conditioned plant (cond X ~1e12, squared
+    near-integrating weights) the closed loop of one can miss the level by 2 % where another's
+    meets it; the caller's gate decides.
+
+    Returns
+    -------
+    (list of ControllerMatrices, report)
+        Empty when the existence test fails; the report as :func:`controller_at`'s.
+    """
     Pn, nm, pair, rep = existence(P0, gamma)
     if pair is None or Pn is None or nm is None:
-        return None, rep
-    n = Pn.dims[0]
+        return [], rep
+    n, nw, nu, nz, ny = Pn.dims
     rep["conditioning"] = {
         "cond_M": float(np.linalg.cond(np.eye(n) - pair["Y"] @ pair["X"])) if n else 1.0,
         "cond_X": float(np.linalg.cond(pair["X"])) if n else 1.0,
         "cond_Y": float(np.linalg.cond(pair["Y"])) if n else 1.0}
-    try:
-        K = nm.controller(central_controller(Pn, 1.0, pair))
-    except np.linalg.LinAlgError as exc:
-        rep.update(ok=False, failed=f"central controller: {exc}")
-        return None, rep
-    if not all(np.all(np.isfinite(M)) for M in (K.A, K.B, K.C, K.D)):
-        rep.update(ok=False, failed="central controller: non-finite entries")
-        return None, rep
-    return K, rep
+    D1 = np.hstack([Pn.D11, Pn.D12])
+    Dc = np.vstack([Pn.D11, Pn.D21])
+    R = D1.T @ D1 - np.diag(np.r_[np.ones(nw), np.zeros(nu)])
+    Rt = Dc @ Dc.T - np.diag(np.r_[np.ones(nz), np.zeros(ny)])
+    pairs = [pair]
+    for X, Y in ((pair.get("X_alt"), pair["Y"]), (pair["X"], pair.get("Y_alt")),
+                 (pair.get("X_alt"), pair.get("Y_alt"))):
+        if X is not None and Y is not None:
+            pairs.append({"X": X, "Y": Y, **_gains(Pn, X, Y, R, Rt)})
+    out: list[ControllerMatrices] = []
+    for k, pr in enumerate(pairs):
+        try:
+            K = nm.controller(central_controller(Pn, 1.0, pr))
+        except np.linalg.LinAlgError as exc:
+            if k == 0:
+                rep.update(ok=False, failed=f"central controller: {exc}")
+            continue
+        if all(np.all(np.isfinite(M)) for M in (K.A, K.B, K.C, K.D)):
+            out.append(K)
+        elif k == 0:
+            rep.update(ok=False, failed="central controller: non-finite entries")
+    if out and not rep.get("ok"):
+        rep.update(ok=True, failed=None)
+    return out, rep
 
 
-def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int = 80
-                    ) -> tuple[float | None, dict[str, Any]]:
-    """The smallest gamma at which :func:`existence` passes, to ``rtol``: an upper end
-    found from ``guess`` by factors of :data:`EXPAND` (up to :data:`GAMMA_MAX`), then a
-    geometric bisection down to the Parrott bound (or ``guess * 1e-12``).
+def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int = 80,
+                    atol: float = 0.0) -> tuple[float | None, dict[str, Any]]:
+    """The smallest gamma at which :func:`existence` passes, to ``rtol``, with a certified
+    lower bound: an upper end found from ``guess`` by factors of :data:`EXPAND` (up to
+    :data:`GAMMA_MAX`), then a geometric bisection down to the floor ``max(Parrott bound,
+    atol)`` (or ``guess * 1e-12``).
+
+    A level that does not pass moves the bisection's lower end; only a *certified* failure
+    (:func:`riccati_pair`'s ``"infeasible"``) moves the certified lower bound, so an
+    ``"unknown"`` verdict can widen the bracket but never makes it claim too much.
 
     Parameters
     ----------
@@ -352,34 +615,64 @@ def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int =
         Relative width at which the bisection stops.
     max_iter : int
         Cap on the existence tests.
+    atol : float
+        Absolute floor: when the test passes there the floor is returned (an optimum of ~0).
 
     Returns
     -------
     (gamma_hi or None, report)
         The upper end of the final bracket (a level that passed), None when no level up
         to :data:`GAMMA_MAX` passes; the report has ``lower`` (the highest level that
-        failed, or the floor), ``tests`` and, on failure, ``failed``.
+        did not pass, or the floor), ``certified_lower`` (the highest level at which no
+        controller exists, proved by a certified failure; the Parrott bound, or 0, when
+        none was), ``unknown`` (tests without a verdict), ``tests`` and, on failure,
+        ``failed``.
     """
     try:
-        floor = max(parrott_bound(normalise(P0)[0]), guess * 1e-12)
+        Pn = normalise(P0)[0]
     except NumericalError as exc:
         return None, {"failed": str(exc), "tests": 0}
-    hi, tests, lo = max(guess, floor * (1.0 + rtol)), 0, floor
-    while True:
-        tests += 1
-        pair, rep = existence(P0, hi)[2:]
-        if pair is not None:
-            break
+    ok, why = regular(Pn)
+    if not ok:
+        return None, {"failed": f"not a regular problem: {why}", "tests": 0}
+    pb = parrott_bound(Pn)
+    floor = max(pb, atol) if atol > 0 else max(pb, guess * 1e-12)
+    rep: dict[str, Any] = {"tests": 0, "unknown": 0, "certified_lower": pb}
+
+    def test(g: float) -> bool:
+        rep["tests"] += 1
+        r = existence(P0, g)[3]
+        if r.get("verdict") == "infeasible":
+            rep["certified_lower"] = max(rep["certified_lower"], g)
+        elif not r.get("ok"):
+            rep["unknown"] += 1
+        rep["last_failed"] = r.get("failed")
+        return bool(r.get("ok"))
+
+    if atol > 0 and floor > pb and test(floor):
+        return float(floor), {**rep, "lower": float(pb)}
+    hi, lo = max(guess, floor * (1.0 + rtol)), floor
+    while not test(hi):
         lo = hi
-        if hi >= GAMMA_MAX or tests >= max_iter:
-            return None, {"failed": f"the existence test fails up to {hi:.6g} "
-                          f"({rep.get('failed')})", "tests": tests}
+        if hi >= GAMMA_MAX or rep["tests"] >= max_iter:
+            return None, {**rep, "failed": f"the existence test fails up to {hi:.6g} "
+                          f"({rep.get('last_failed')})"}
         hi = min(hi * EXPAND, GAMMA_MAX)
-    while hi > lo * (1.0 + rtol) and tests < max_iter:
+    while hi > lo * (1.0 + rtol) and rep["tests"] < max_iter:
         mid = float(np.sqrt(lo * hi))
-        tests += 1
-        if existence(P0, mid)[2] is None:
-            lo = mid
-        else:
+        if test(mid):
             hi = mid
-    return float(hi), {"lower": float(lo), "tests": tests}
+        else:
+            lo = mid
+    # "unknown" verdicts near the optimum leave the certificate behind: look for a certified
+    # failure just below the bracket
+    for d in CERTIFY_STEPS:
+        g = lo * (1.0 - d)
+        if rep["certified_lower"] >= g * (1.0 - rtol) or rep["tests"] >= max_iter:
+            break
+        if test(g):  # an earlier "unknown" hid a passing level
+            hi = lo = g
+        elif rep["certified_lower"] >= g:
+            break
+    rep.pop("last_failed", None)
+    return float(hi), {**rep, "lower": float(lo)}

@@ -35,12 +35,10 @@ is in :mod:`ulmlpv.synthesis.chain`, each stage below is one function of this mo
    ``"optimal"``: minimise gamma on the full LMIs, no bounds; accepted only if it verifies.
 5. **verify** (:mod:`ulmlpv.synthesis.verify`): LMI eigenvalues at the point, closed-loop stability and
    H-inf norm at every vertex (and on the grid, for a polytope), pole region.
-6. **cross-check** (:mod:`ulmlpv.synthesis.riccati`): SB10AD's Riccati optimum of every vertex, started in
-   a subprocess before stage 2 and collected here, gives an independent lower bound
-   (``info["gamma_lower_bound"]``). For one plant without a pole region the LMI optimum
-   must equal it: a gap above ``gap_rtol`` raises a :class:`GammaGapWarning` and sets
-   ``info["gamma_gap"]``; for a polytope or a region the ratio is reported only (the
-   quadratic Lyapunov function and the region make the LMI optimum legitimately higher).
+6. **cross-check** (:mod:`ulmlpv.synthesis.riccati`, only with ``cross_check=True``, for
+   diagnosis): SB10AD's Riccati optimum of every vertex, started in a subprocess before
+   stage 2 and collected here, reported in ``info["riccati"]``. Nothing is decided on it;
+   the LTI entry point certifies its own lower bound (:mod:`ulmlpv.synthesis.dgkf`).
 
 Input is checked before any solve: NaN/Inf anywhere, no disturbance (nw = 0) or no
 performance output (nz = 0) are a :class:`~ulmlpv.errors.UsageError`. An optimum of 0
@@ -110,7 +108,8 @@ COMMON_RTOL = 1e-10
 
 
 class GammaGapWarning(UserWarning):
-    """The LMI optimum is above an independent (Riccati) optimum of the same problem."""
+    """The returned gamma is further above the certified lower bound on the optimum than the
+    requested back-off explains (:func:`ulmlpv.synthesis.hinfsyn`)."""
 
 
 @dataclass
@@ -185,16 +184,19 @@ class SynthesisOptions:
         gamma is below ``max(max_gamma_ratio * gamma_opt, larger_backoff * gamma_atol)``.
         Without it an optimum of 0 (found as ~1e-8 by the solver) made every relative
         rule refuse a verified controller.
-    cross_check : bool or None
-        Compute SB10AD's Riccati optimum of each vertex (slycot, in a subprocess) as an
-        independent lower bound on gamma; skipped when slycot is not installed
-        (``info["riccati"]["reason"]``). None (default): for one plant only; SB10AD hung
-        until its timeout on the vehicle vertex plants, holding a core the LMI solves
-        needed, and for a polytope the bound is only reported.
+    cross_check : bool
+        Diagnosis: compute SLICOT SB10AD's Riccati optimum of each vertex (slycot, in a
+        subprocess with a timeout) and report it in ``info["riccati"]``; skipped when slycot
+        is not installed (``info["riccati"]["reason"]``). Off by default: SB10AD hangs on
+        singular plants (every call then waited for the timeout) and its figure is not always
+        the optimum, so nothing depends on it; :func:`ulmlpv.synthesis.hinfsyn` certifies its
+        own lower bound.
     cross_check_timeout : float
         Seconds after which the SB10AD subprocess is abandoned.
     gap_rtol : float
-        One plant, no pole region: warn when ``gamma_opt > (1 + gap_rtol) * gamma_riccati``.
+        :func:`ulmlpv.synthesis.hinfsyn` warns when the returned gamma exceeds the certified
+        lower bound by more than ``max(1.005, gamma_backoff * (1 + gap_rtol))`` (1.005 at the
+        default back-off).
     full_information : bool
         One plant without a pole region whose measurement recovers the disturbance
         (``D21`` invertible, ``A - B1 D21^-1 C2`` Hurwitz, e.g. mixed sensitivity with a
@@ -233,9 +235,9 @@ class SynthesisOptions:
     raise_on_failure: bool = True
     max_gamma_ratio: float = 2.0
     gamma_atol: float = 1e-4
-    cross_check: bool | None = None
+    cross_check: bool = False
     cross_check_timeout: float = riccati.DEFAULT_TIMEOUT
-    gap_rtol: float = 0.01
+    gap_rtol: float = 0.002
     full_information: bool = False
     frequency_scaling: str | float | None = None
 
@@ -383,8 +385,7 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | No
     """
     check_finite(plants)
     check_common(plants)
-    on = opts.cross_check if opts.cross_check is not None else len(plants) == 1
-    job = riccati.start(plants, timeout=opts.cross_check_timeout) if on else None
+    job = riccati.start(plants, timeout=opts.cross_check_timeout) if opts.cross_check else None
     w0 = _frequency(plants, opts)
     try:
         if w0 == 1.0:
@@ -715,29 +716,20 @@ def _evaluate_step(run: _Run, Ps: list[Plant], sc: Scaling, D22: FloatArray,
 
 def _cross_check(ric: dict[str, Any], info: dict[str, Any], opts: SynthesisOptions,
                  region: PoleRegion) -> None:
-    """Put the Riccati lower bound beside the LMI figures; warn on a gap that must not be."""
+    """Put SB10AD's Riccati optimum (asked for with ``cross_check=True``) beside the LMI figures,
+    for diagnosis only: ``info["riccati"]``, with ``vs_gamma_opt`` (the LMI optimum over it) and
+    ``inconsistent`` when a verified closed loop lies below it (then it is not the optimum:
+    SB10AD reports 134 on every spinning-disk vertex, controllers verify at 0.74-0.83).
+    Nothing is decided on it: the certified bound of :func:`ulmlpv.synthesis.hinfsyn` comes from
+    its own gamma iteration."""
     info["riccati"] = ric
     lb = ric.get("lower_bound")
     if lb is None or not lb > 0:
         return
-    info["gamma_lower_bound"] = lb
-    info["gamma_opt_vs_lower_bound"] = info["gamma_opt"] / lb
-    info["gamma_vs_lower_bound"] = info["gamma"] / lb
+    ric["vs_gamma_opt"] = info["gamma_opt"] / lb
     if info.get("verified") and info["gamma"] < lb:
-        # a verified closed loop below SB10AD's figure: that figure is not the optimum
-        # (SB10AD reports 134 on every spinning-disk vertex, controllers verify at 0.74-0.83)
         ric["inconsistent"] = (f"SB10AD's {lb:.6g} is above the verified closed-loop level "
                                f"{info['gamma']:.6g}: it is not the optimum of this plant")
-        return
-    exact = info["n_vertices"] == 1 and not region.active
-    if exact and info["gamma_opt"] > (1.0 + opts.gap_rtol) * lb and \
-            info["gamma_opt"] > opts.gamma_atol:
-        info["gamma_gap"] = (f"the LMI optimum {info['gamma_opt']:.6g} is "
-                             f"{info['gamma_opt'] / lb:.4g} x the Riccati optimum {lb:.6g} "
-                             f"(SB10AD) of the same problem: the LMI stage stalled on this "
-                             f"realisation; the controller is verified at {info['gamma']:.6g}, "
-                             f"but a better one exists")
-        warnings.warn(info["gamma_gap"], GammaGapWarning, stacklevel=3)
 
 
 def _diagnose(att: dict[str, Any]) -> str:

@@ -1,11 +1,15 @@
-"""The LTI fallback: the central Riccati controller, backed off from the Riccati optimum.
+"""Glover-Doyle (DGKF) gamma iteration: the central Riccati controller, backed off from the
+Riccati optimum, with a certified bracket on the optimum.
 
-:func:`ulmlpv.synthesis.hinfsyn` tries it when the LMI pipeline raised, returned an
-unverified controller, or stalled (:func:`stalled`). The level is found by a geometric
-bisection on the Riccati existence test (:func:`ulmlpv.synthesis.central.riccati_optimum`,
-started at the LMI's figure: it is an upper end when the LMI stalled and a lower one when
-the LMI optimum was below the true one), then the central controller
-(:func:`ulmlpv.synthesis.central.controller_at`) is built at::
+:func:`ulmlpv.synthesis.hinfsyn` takes this route first for a regular LTI problem without a
+pole region (D12 full column rank, D21 full row rank, no zero on the imaginary axis: the
+conditions of :func:`ulmlpv.synthesis.central.normalise` and
+:func:`ulmlpv.synthesis.central.regular`), and as the LMI pipeline's fallback when that
+raised, returned an unverified controller, or stalled (:func:`stalled`). The level is found
+by a geometric bisection on the Riccati existence test
+(:func:`ulmlpv.synthesis.central.riccati_optimum`), which also returns a *certified* lower
+bound: the highest level at which the test failed by more than its error estimate. Then the
+central controller (:func:`ulmlpv.synthesis.central.controller_at`) is built at::
 
     gamma = b * gamma_riccati,   b in (gamma_backoff, widened_backoff, larger_backoff)
 
@@ -20,13 +24,13 @@ import time
 from typing import Any
 
 from ulmlpv.errors import NumericalError
-from ulmlpv.synthesis.central import controller_at, existence, riccati_optimum
+from ulmlpv.synthesis.central import controller_candidates, existence, riccati_optimum
 from ulmlpv.synthesis.chain import without_d22
 from ulmlpv.synthesis.plant import Plant
 from ulmlpv.synthesis.reconstruct import d22_transform
 from ulmlpv.synthesis.verify import check_closed_loop
 
-__all__ = ["stalled", "riccati_fallback", "REPLACE_GAIN", "BISECTION_RTOL", "STEP"]
+__all__ = ["stalled", "central_synthesis", "REPLACE_GAIN", "BISECTION_RTOL", "STEP"]
 
 #: The LMI result counts as stalled when the Riccati test passes at a level this fraction
 #: below ``gamma / gamma_backoff`` (0.5 %: a result that far above the optimum is worth replacing).
@@ -58,8 +62,8 @@ def stalled(plant: Plant, gamma: float, backoff: float) -> bool:
     return existence(without_d22(plant), gamma / (backoff * (1.0 + REPLACE_GAIN)))[2] is not None
 
 
-def riccati_fallback(plant: Plant, backoffs: tuple[float, ...], guess: float,
-                     verify_rtol: float) -> dict[str, Any]:
+def central_synthesis(plant: Plant, backoffs: tuple[float, ...], guess: float,
+                      verify_rtol: float, atol: float = 0.0) -> dict[str, Any]:
     """Bisection, central controller at each back-off in turn, the gate; the first that passes.
 
     Parameters
@@ -73,49 +77,57 @@ def riccati_fallback(plant: Plant, backoffs: tuple[float, ...], guess: float,
         Start of the bisection (the LMI's gamma when there is one), > 0.
     verify_rtol : float
         Slack of the norm check (the options' ``verify_rtol``).
+    atol : float
+        Absolute floor of the bisection (the options' ``gamma_atol``): an optimum below it is
+        reported as ``atol`` and every back-off targets at least ``atol``.
 
     Returns
     -------
     dict
         ``verified`` (bool), ``gamma_riccati`` (upper end of the final bracket, or None),
-        ``bracket`` (the bisection's report), ``attempts`` (per back-off: ``backoff``,
+        ``bracket`` (the bisection's report; ``certified_lower`` is a proved lower bound on
+        the optimum), ``attempts`` (per back-off: ``backoff``,
         ``gamma``, ``existence`` report, ``vertices`` (the gate's figures) or ``failed``),
         ``seconds``; when verified also ``gamma``, ``controller``
         (:class:`ControllerMatrices`, D22 restored), ``controller0`` (before that),
-        ``attempt`` (the winning one).
+        ``attempt`` (the winning one; ``candidate`` says which of
+        :func:`~ulmlpv.synthesis.central.controller_candidates` passed).
     """
     t0 = time.perf_counter()
     P0 = without_d22(plant)
     out: dict[str, Any] = {"verified": False, "attempts": []}
-    g_ric, bracket = riccati_optimum(P0, guess, rtol=BISECTION_RTOL)
+    g_ric, bracket = riccati_optimum(P0, guess, rtol=BISECTION_RTOL, atol=atol)
     out.update(gamma_riccati=g_ric, bracket=bracket)
     for b in backoffs:
         if g_ric is None:  # no level up to the bisection's ceiling
             break
-        gamma = b * g_ric
+        gamma = max(b * g_ric, atol)
         att: dict[str, Any] = {"step": STEP, "backoff": b, "gamma": gamma}
         out["attempts"].append(att)
-        K0, rep = controller_at(P0, gamma)
+        candidates, rep = controller_candidates(P0, gamma)
         att["existence"] = rep
-        if K0 is None:
-            att["failed"] = rep.get("failed", "existence test failed")
-            continue
-        try:
-            K = d22_transform(K0, plant.D22)
-        except NumericalError as exc:
-            att["failed"] = f"D22 transformation: {exc}"
-            continue
-        chk = check_closed_loop(plant, K, gamma, rtol=verify_rtol)
-        att["vertices"] = [chk]
         att["conditioning"] = rep.get("conditioning", {})
-        att["controller_poles_max_modulus"] = K.max_pole_modulus()
-        att["verified"] = bool(chk["ok"])
-        if chk["ok"]:
-            out.update(verified=True, gamma=gamma, controller=K, controller0=K0, attempt=att)
+        if not candidates:
+            att["failed"] = rep.get("failed") or "existence test failed"
+            continue
+        failures = []
+        for k, K0 in enumerate(candidates):
+            try:
+                K = d22_transform(K0, plant.D22)
+            except NumericalError as exc:
+                failures.append(f"D22 transformation: {exc}")
+                continue
+            chk = check_closed_loop(plant, K, gamma, rtol=verify_rtol)
+            att.update(vertices=[chk], candidate=k, controller_poles_max_modulus=K.max_pole_modulus(),
+                       verified=bool(chk["ok"]))
+            if chk["ok"]:
+                out.update(verified=True, gamma=gamma, controller=K, controller0=K0, attempt=att)
+                break
+            failures.append(f"closed loop unstable (max Re pole {chk['max_real_pole']:.3g})"
+                            if not chk["stable"] else f"closed-loop norm {chk['norm']:.6g} > gamma {gamma:.6g}")
+        if out["verified"]:
             break
-        att["failed"] = (f"closed loop unstable (max Re pole {chk['max_real_pole']:.3g})"
-                         if not chk["stable"] else
-                         f"closed-loop norm {chk['norm']:.6g} > gamma {gamma:.6g}")
+        att["failed"] = failures[0] if len(set(failures)) == 1 else "; ".join(failures)
     out["seconds"] = time.perf_counter() - t0
     return out
 
