@@ -18,11 +18,19 @@ def _mixed_sensitivity():
 
 def test_a_synthesis_logs_its_solves_and_its_verified_step(caplog):
     with caplog.at_level(logging.INFO, logger=live.SYNTHESIS_LOGGER):
-        hinfsyn(_mixed_sensitivity(), 1, 1)
+        hinfsyn(_mixed_sensitivity(), 1, 1, method="lmi")
     messages = [r.getMessage() for r in caplog.records if r.name == live.SYNTHESIS_LOGGER]
     assert any(m.split(" solve ")[0].endswith("gamma") and " solve 1: " in m for m in messages), messages
     assert any(m.startswith("optimum gamma 1.36") for m in messages), messages
     assert any(m.startswith("step ") and m.endswith(" verified") for m in messages), messages
+
+
+def test_the_gamma_iteration_logs_its_bisection_and_its_verified_step(caplog):
+    with caplog.at_level(logging.INFO, logger=live.SYNTHESIS_LOGGER):
+        hinfsyn(_mixed_sensitivity(), 1, 1)
+    messages = [r.getMessage() for r in caplog.records if r.name == live.SYNTHESIS_LOGGER]
+    assert any(m.startswith("riccati bisection: ") and "optimum gamma 1.36" in m for m in messages), messages
+    assert any(m.startswith("step riccati_central: ") and m.endswith(" verified") for m in messages), messages
 
 
 def test_posts_show_the_newest_message_and_go_with_their_design():

@@ -72,7 +72,7 @@ MAX_ERROR = 1e-3
 CERTIFY_FACTOR = 100.0
 #: ``rho(X Y) / gamma^2`` must exceed 1 by at least this (beyond the error) to certify a failure.
 RHO_ATOL = 1e-9
-#: A Hamiltonian eigenvalue within this fraction of ``||H||`` of the imaginary axis certifies
+#: A Hamiltonian eigenvalue within this fraction of its spectral radius of the imaginary axis certifies
 #: that no stabilising Riccati solution exists at that level.
 AXIS_RTOL = 1e-8
 #: ... when it is also this many times closer to the axis than every eigenvalue of the
@@ -197,20 +197,40 @@ def _hamiltonian(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, S: 
     return np.block([[Ar, -B @ np.linalg.solve(R, B.T)], [-(Q - S @ Ri_St), -Ar.T]])
 
 
-def _axis_distance(H: FloatArray) -> float:
-    """The smallest ``|Re|`` of the Hamiltonian's eigenvalues (rad/s; inf when empty)."""
+def _axis_distance(H: FloatArray) -> tuple[float, float]:
+    """The smallest ``|Re|`` of the Hamiltonian's eigenvalues and their largest modulus (rad/s;
+    both similarity-invariant; inf and 0 when empty)."""
     if not H.size:
-        return float("inf")
-    return float(np.min(np.abs(np.linalg.eigvals(H).real)))
+        return float("inf"), 0.0
+    ev = np.linalg.eigvals(H)
+    return float(np.min(np.abs(ev.real))), float(np.max(np.abs(ev)))
 
 
 def _on_axis(H: FloatArray, H2: FloatArray) -> bool:
     """Whether the Hamiltonian ``H`` of a level has an eigenvalue on the imaginary axis: within
-    :data:`AXIS_RTOL` of ``||H||`` and :data:`AXIS_SEPARATION` times closer to the axis than any
-    eigenvalue of the same equation's H2 Hamiltonian ``H2`` (gamma = infinity; a slow mode of
-    the plant stays near the axis at every level, a crossing does not)."""
-    d = _axis_distance(H)
-    return bool(d <= AXIS_RTOL * max(float(np.linalg.norm(H, 1)), 1e-300) and d <= AXIS_SEPARATION * _axis_distance(H2))
+    :data:`AXIS_RTOL` of its spectral radius and :data:`AXIS_SEPARATION` times closer to the axis
+    than any eigenvalue of the same equation's H2 Hamiltonian ``H2`` (gamma = infinity; a slow
+    mode of the plant stays near the axis at every level, a crossing does not). Both tests are
+    on eigenvalues only, so a similarity transform of the plant does not change them."""
+    d, rho = _axis_distance(H)
+    return bool(d <= AXIS_RTOL * rho and d <= AXIS_SEPARATION * _axis_distance(H2)[0])
+
+
+def _conditioning_floor(H: FloatArray, X: FloatArray) -> float:
+    """What a backward-stable method cannot resolve in the solution X of the Hamiltonian ``H``:
+    about ``eps ||Hb|| / sep * max(1, ||Xb||)`` in the coordinates in which H is balanced
+    (``Hb = D^-1 H D``, D diagonal; sep the gap between its stable and unstable eigenvalues),
+    mapped back to X. In the raw coordinates ``||H||`` says nothing: at a level of 4.7e7 the
+    normalised plant's B2 is ~gamma and its C1 ~1/gamma, ``||H|| ~ 1e16`` with X ~ 1e-8."""
+    n = X.shape[0]
+    sep = 2.0 * _axis_distance(H)[0]
+    if not n or not sep > 0:
+        return float("inf") if n else 0.0
+    Hb, (sc, _) = sla.matrix_balance(H, permute=False, separate=True)
+    d1, d2 = sc[:n], sc[n:]
+    Xb = X * d1[None, :] / d2[:, None]  # X = D2 Xb D1^-1
+    err_b = np.finfo(float).eps * float(np.linalg.norm(Hb, 1)) / sep * max(1.0, float(np.linalg.norm(Xb, 2)))
+    return err_b * float(np.max(d2)) / float(np.min(d1))
 
 
 def _schur_care(H: FloatArray, n: int) -> FloatArray | None:
@@ -339,15 +359,17 @@ def riccati_pair(Pn: Plant, gamma: float) -> tuple[dict[str, FloatArray] | None,
     for name, eq in equations.items():
         # eigenvalues on the axis: no stabilising solution, whatever a solver returns (both
         # methods return "solutions" that pass a stabilising check there)
-        if _on_axis(_hamiltonian(*eq), h2[name]):
+        H = _hamiltonian(*eq)
+        if _on_axis(H, h2[name]):
             rep.update(verdict="infeasible",
                        failed=f"{name} Riccati: its Hamiltonian has eigenvalues on the imaginary axis")
             return None, rep
         try:
-            sol[name] = _care(*eq)
+            M, err, alt = _care(*eq)
         except (np.linalg.LinAlgError, ValueError) as exc:
             rep["failed"] = f"{name} Riccati: {exc}"
             return None, rep
+        sol[name] = (M, max(err, _conditioning_floor(H, M)), alt)
     (X, ex, Xb), (Y, ey, Yb) = sol["X"], sol["Y"]
     if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
         rep["failed"] = "non-finite Riccati solution"
@@ -430,8 +452,8 @@ def regular(Pn: Plant) -> tuple[bool, str]:
     """Whether the Riccati route applies to the normalised plant: no zero of
     ``(A, B2, C1, D12)`` or ``(A, B1, C2, D21)`` on the imaginary axis, tested on the
     Hamiltonians of the two H2 Riccati equations (gamma = infinity), which have eigenvalues
-    within :data:`REGULAR_RTOL` of the axis exactly then (or when a mode on the axis is
-    uncontrollable or unobservable).
+    within :data:`REGULAR_RTOL` of their spectral radius from the axis exactly then (or when a
+    mode on the axis is uncontrollable or unobservable).
 
     Parameters
     ----------
@@ -447,7 +469,8 @@ def regular(Pn: Plant) -> tuple[bool, str]:
         return True, ""
     names = {"X": "(A, B2, C1, D12)", "Y": "(A, B1, C2, D21)"}
     for key, H in _h2_hamiltonians(Pn).items():
-        if _axis_distance(H) <= REGULAR_RTOL * max(float(np.linalg.norm(H, 1)), 1e-300):
+        d, rho = _axis_distance(H)
+        if d <= REGULAR_RTOL * rho:
             return False, f"{names[key]} has a zero on the imaginary axis (or an uncontrollable mode there)"
     return True, ""
 
@@ -554,6 +577,13 @@ def controller_candidates(P0: Plant, gamma: float) -> tuple[list[ControllerMatri
     method's X and/or Y (:func:`_care`): on an ill-conditioned plant (cond X ~1e12, squared
     near-integrating weights) the closed loop of one can miss the level by 2 % where another's
     meets it; the caller's gate decides.
+
+    Parameters
+    ----------
+    P0 : Plant
+        Plant with D22 = 0.
+    gamma : float
+        The level.
 
     Returns
     -------

@@ -20,6 +20,7 @@ verify_rtol)``) is returned. Nothing of the Riccati computation is trusted beyon
 
 from __future__ import annotations
 
+import logging
 import time
 from typing import Any
 
@@ -39,6 +40,8 @@ REPLACE_GAIN = 0.005
 BISECTION_RTOL = 1e-6
 #: ``info["step"]`` of a controller from this route.
 STEP = "riccati_central"
+#: The synthesis' progress logger (the LMI chain's, :data:`ulmlpv.synthesis.chain.LOG`).
+LOG = logging.getLogger("ulmlpv.synthesis")
 
 
 def stalled(plant: Plant, gamma: float, backoff: float) -> bool:
@@ -98,6 +101,9 @@ def central_synthesis(plant: Plant, backoffs: tuple[float, ...], guess: float,
     out: dict[str, Any] = {"verified": False, "attempts": []}
     g_ric, bracket = riccati_optimum(P0, guess, rtol=BISECTION_RTOL, atol=atol)
     out.update(gamma_riccati=g_ric, bracket=bracket)
+    LOG.info("riccati bisection: %d tests, optimum gamma %.5g, certified lower bound %.5g",
+             bracket.get("tests", 0), g_ric if g_ric is not None else float("nan"),
+             bracket.get("certified_lower") or 0.0)
     for b in backoffs:
         if g_ric is None:  # no level up to the bisection's ceiling
             break
@@ -120,6 +126,7 @@ def central_synthesis(plant: Plant, backoffs: tuple[float, ...], guess: float,
             chk = check_closed_loop(plant, K, gamma, rtol=verify_rtol)
             att.update(vertices=[chk], candidate=k, controller_poles_max_modulus=K.max_pole_modulus(),
                        verified=bool(chk["ok"]))
+            LOG.info("step %s: gamma %.5g %s", STEP, gamma, "verified" if chk["ok"] else "rejected")
             if chk["ok"]:
                 out.update(verified=True, gamma=gamma, controller=K, controller0=K0, attempt=att)
                 break

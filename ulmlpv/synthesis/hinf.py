@@ -84,7 +84,15 @@ class HinfInfo:
                 f"gamma={self._d.get('gamma')!r}, gamma_lower_bound={self._d.get('gamma_lower_bound')!r})")
 
     def get(self, key: str, default: Any = None) -> Any:
-        """A figure by name, or ``default``."""
+        """A figure by name, or ``default``.
+
+        Parameters
+        ----------
+        key : str
+            The figure's name.
+        default : object
+            Returned when there is no such figure.
+        """
         return self._d.get(key, default)
 
     def keys(self) -> Any:

@@ -1,0 +1,134 @@
+"""The certified bracket of :func:`ulmlpv.synthesis.hinfsyn`: every returned gamma comes with a
+lower bound the synthesis proves itself, and a gap between them is never silent.
+
+The plants are the ones on which a bracket borrowed from SB10AD, or none, hid a gap: mixed
+sensitivity with an unstable G and a squared near-integrating W_S (the LMI chain fails on them,
+a naive Riccati bisection stops 28x high), strongly scaled realisations of the shared benchmarks
+(cond(T) up to 1e5), and every route (gamma iteration, LMI, LMI forced by ``method``).
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+from conftest import load, lti_names, to_ss
+
+from ulmlpv.synthesis import GammaGapWarning, hinfsyn
+from ulmlpv.synthesis.central import existence
+from ulmlpv.synthesis.chain import without_d22
+from ulmlpv.synthesis.plant import partition
+
+
+def unstable_mixsens(k, p, tau1, tau2, wb, eps, w2):
+    """``augw(G, W_S, W_KS)``: ``G = k (s + 1) / ((tau1 s + 1) (tau2 s + 1)^2 (s - p))``,
+    ``W_S = (s / sqrt(1.5) + wb)^2 / (s + wb eps)^2``, ``W_KS = w2``."""
+    import control as ct
+
+    s = ct.tf("s")
+    G = k / ((tau1 * s + 1) * (tau2 * s + 1) ** 2) * (s + 1) / (s - p)
+    W1 = (s / 1.5 ** 0.5 + wb) ** 2 / (s + wb * eps) ** 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # augw's connect()
+        P = ct.augw(ct.ss(G), ct.ss(W1), ct.ss(ct.tf(w2, 1)))
+    return ct.ss(P.A, P.B, P.C, P.D)
+
+
+#: Two plants of the family on which a naive Riccati bisection stopped 28x high and the LMI
+#: chain 5 % high, and the optima SB10AD's central controller verifies at (1.002 x 1.7297, 0.9433).
+ONE_LINERS = [((2.4631, 1.521235, 1.682996, 0.010378, 4.607869, 0.00025448, 0.214449), 1.7297),
+              ((10.265289, 1.587752, 1.187805, 0.0109466, 7.577167, 0.00459766, 0.140845), 0.9433)]
+
+
+def _random_mixsens(seed):
+    """Seeded draws of :func:`unstable_mixsens`'s family (the one-liners' ranges)."""
+    rng = np.random.default_rng(seed)
+    return (float(10 ** rng.uniform(0, 1.2)), float(rng.uniform(0.2, 2.0)), float(rng.uniform(0.5, 2.0)),
+            float(rng.uniform(0.005, 0.02)), float(rng.uniform(2.0, 10.0)), float(10 ** rng.uniform(-4, -2)),
+            float(10 ** rng.uniform(-1, -0.5)))
+
+
+def _check(P, nmeas=1, ncon=1, **kw):
+    """hinfsyn with its warnings recorded; asserts the bracket's invariants, returns (gamma, info, gap warned)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        K, CL, gamma, info = hinfsyn(P, nmeas, ncon, **kw)
+    warned = any(issubclass(w.category, GammaGapWarning) for w in caught)
+    assert info["verified"] and info["closed_loop_norm"] <= gamma * (1 + 1e-3)
+    lb = info.get("gamma_lower_bound")
+    if lb is not None:
+        # the bound is a proof: nothing verifies below it, and a wide bracket is said
+        assert info["closed_loop_norm"] >= lb * (1 - 1e-6)
+        assert warned == (gamma > 1.005 * lb), (gamma, lb, warned)
+        # and it is a failure of the existence test just below it
+        p = without_d22(partition(P, nmeas, ncon))
+        assert existence(p, lb * (1 - 1e-9))[3]["verdict"] != "feasible"
+    return gamma, info, warned
+
+
+@pytest.mark.parametrize("case", range(len(ONE_LINERS)))
+def test_two_hard_mixed_sensitivity_plants_come_within_half_a_percent(case):
+    params, opt = ONE_LINERS[case]
+    gamma, info, warned = _check(unstable_mixsens(*params))
+    assert not warned and info["step"] == "riccati_central"
+    assert opt * (1 - 5e-4) <= info["gamma_lower_bound"] <= gamma <= 1.005 * opt
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_unstable_mixed_sensitivity_is_bracketed(seed):
+    """Seeds 0-11 (nobody tuned to them): measured 1.0030-1.0031 x the certified bound on all 12."""
+    gamma, info, warned = _check(unstable_mixsens(*_random_mixsens(20261225 + seed)))
+    assert not warned and gamma <= 1.005 * info["gamma_lower_bound"]
+
+
+def _transform(P, nmeas, ncon, seed, spread):
+    """``x = T x'`` with T = Q diag(10**U(-spread, spread)) (Q orthogonal on even seeds, I on odd
+    ones: a pure diagonal scaling), ``u = Su u'``, ``y' = y / Sy``; returns (plant, cond(T))."""
+    import control
+
+    rng = np.random.default_rng(seed)
+    n = P.nstates
+    Q = np.linalg.qr(rng.standard_normal((n, n)))[0] if seed % 2 == 0 else np.eye(n)
+    T = Q @ np.diag(10.0 ** rng.uniform(-spread, spread, n))
+    Ti = np.linalg.inv(T)
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (P.A, P.B, P.C, P.D))
+    Bi = np.diag(np.concatenate([np.ones(B.shape[1] - ncon), 10.0 ** rng.uniform(-1, 1, ncon)]))
+    Co = np.diag(np.concatenate([np.ones(C.shape[0] - nmeas), 10.0 ** -rng.uniform(-1, 1, nmeas)]))
+    return control.ss(Ti @ A @ T, Ti @ B @ Bi, Co @ C @ T, Co @ D @ Bi), float(np.linalg.cond(T))
+
+
+@pytest.mark.parametrize("name", lti_names())
+def test_strongly_scaled_benchmarks_keep_their_gamma(name):
+    """Every shared LTI benchmark under 4 transforms with cond(T) from 4 to 4e5 (spread 10**+-3):
+    the returned gamma within 0.5 % of SB10AD's optimum, never below it, and bracketed."""
+    d = load(name)
+    P0, nmeas, ncon = to_ss(d), np.shape(d["C2"])[0], np.shape(d["B2"])[1]
+    g_ric = d["gamma_recomputed"]["slycot_sb10ad"]
+    for seed in range(4):
+        P, cond = _transform(P0, nmeas, ncon, seed, 3.0)
+        gamma, info, warned = _check(P, nmeas, ncon)
+        assert g_ric * (1 - 1e-6) <= info["closed_loop_norm"] and gamma <= 1.005 * g_ric, (seed, cond, gamma)
+
+
+def test_every_route_carries_the_certified_bound():
+    """The LMI route (asked for, or a pole region) is bracketed by the same certificate; with a
+    region the bound is only reported (the region raises the optimum legitimately)."""
+    d = load("SGC97_Example7_Hinf")
+    P = to_ss(d)
+    g_auto, info_auto, _ = _check(P)
+    g_lmi, info_lmi, _ = _check(P, method="lmi")
+    assert info_lmi["step"] != "riccati_central"
+    assert info_lmi["gamma_lower_bound"] == pytest.approx(info_auto["gamma_lower_bound"], rel=1e-6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GammaGapWarning)
+        K, CL, g_reg, info = hinfsyn(P, 1, 1, alpha_min=0.5, r_max=20.0)
+    assert info["gamma_lower_bound"] <= g_reg and "gamma_gap" not in info
+
+
+def test_method_riccati_refuses_what_it_cannot_do():
+    from ulmlpv.errors import UsageError
+
+    P = to_ss(load("SGC97_Example7_Hinf"))
+    with pytest.raises(UsageError, match="pole region"):
+        hinfsyn(P, 1, 1, method="riccati", alpha_min=0.5)
+    with pytest.raises(UsageError, match="method must be"):
+        hinfsyn(P, 1, 1, method="slicot")
