@@ -4,7 +4,7 @@
 
 For each order, ``--count`` seeded random regular plants (two disturbances, two performance
 outputs, one control input, one measurement, D12 = [0; 1], D21 = [0, 1], A with its
-eigenvalues spread around a random shift, so that the optimum is finite) are solved by
+eigenvalues within about 1 of a random shift in [-1.5, 0]: a few unstable modes, finite optima) are solved by
 
 * ``SB10AD``: ``slycot.sb10ad(job=1)`` (its gamma bisection, ``gtol=1e-9``) and then its
   central controller at 1.003 times that gamma (``job=4``), the same deliverable as
@@ -39,7 +39,7 @@ def plant(n: int, k: int) -> control.StateSpace:
     """The ``k``-th random regular plant of order ``n`` (seeded by both)."""
     rng = np.random.default_rng(20261225 + 100 * n + k)
     A = rng.standard_normal((n, n))
-    A = (A - np.trace(A) / n * np.eye(n)) / np.sqrt(n) + rng.uniform(-1.0, 0.5) * np.eye(n)
+    A = (A - np.trace(A) / n * np.eye(n)) / np.sqrt(n) + rng.uniform(-1.5, 0.0) * np.eye(n)
     B = rng.standard_normal((n, 3))
     C = rng.standard_normal((3, n))
     D = np.block([[0.1 * rng.standard_normal((2, 2)), np.array([[0.0], [1.0]])],
@@ -65,9 +65,12 @@ def sb10ad(P: control.StateSpace) -> tuple[float | None, float]:
 def ours(P: control.StateSpace) -> tuple[float, float, str]:
     """hinfsyn at defaults: (gamma, seconds, step)."""
     t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        _, _, g, info = hinfsyn(P, 1, 1)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _, _, g, info = hinfsyn(P, 1, 1)
+    except Exception as exc:  # noqa: BLE001 - a failure is a row of the table
+        return float("nan"), time.perf_counter() - t0, f"FAIL {type(exc).__name__}"
     return float(g), time.perf_counter() - t0, str(info["step"])
 
 

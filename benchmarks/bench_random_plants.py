@@ -1,15 +1,16 @@
 """ulmlpv.synthesis.hinfsyn at default options against SLICOT SB10AD on seeded random plants.
 
-    python benchmarks/bench_random_plants.py [--count 36] [--timeout 30]
+    python benchmarks/bench_random_plants.py [--count 36] [--first 0] [--timeout 30]
         [--riccati-fallback {off,failure,stalled}] [--order16 N]
 
 ``--order16 N`` adds a second table of N order-16 plants (:func:`order16`). The column
 ``SB K/g`` is the closed-loop norm of SB10AD's own central controller at 1.003 x its
 optimum (``job=4``) over that level: above 1 (inf: unstable) SB10AD's figure is not reached
 by a controller it returns; nan: SB10AD refused that level. ``--riccati-fallback``
-(default ``failure``) is passed to ``hinfsyn`` as ``riccati_fallback``
-(:mod:`ulmlpv.synthesis.riccati_fallback`: the central Riccati controller when the LMI
-chain raises or does not verify); ``off`` is the LMI pipeline alone, hinfsyn's default.
+(default ``failure``) is passed to ``hinfsyn`` as ``riccati_fallback`` (the LMI route's
+fallback to the central Riccati controller, :mod:`ulmlpv.synthesis.dgkf`, for the problems
+the gamma iteration does not take first). ``--first`` is the first seed (the table's seeds
+are ``first .. first + count - 1``).
 
 Four families, in turn (seed k -> family k % 4), orders 2-10:
 
@@ -26,8 +27,9 @@ Four families, in turn (seed k -> family k % 4), orders 2-10:
 
 For each plant: SB10AD (``job=1``, in a subprocess with a timeout; its own call timed in
 the subprocess) is the reference gamma; ulmlpv returns its certified gamma (verified
-independently inside). The table prints both, the ratio, the step of the chain, whether
-the cross-check flagged a gap, and both times; the summary gives the fraction within
+independently inside). The table prints both, the ratio, the step, whether a
+``GammaGapWarning`` stated the certified bracket, the bracket's width (gamma over the
+certified lower bound) and both times; the summary gives the fraction within
 0.5 %, the worst ratio, the failures and the median times. Machine load changes the
 seconds, not the ratios.
 """
@@ -182,7 +184,7 @@ def order16(k):
 def table(cases, args, fallback):
     """Run and print one table (rows of ``(seed, (family, plant))``) and its summary."""
     print(f"{'seed':>4s} {'family':9s} {'n':>3s} {'SB10AD':>11s} {'SB K/g':>8s} {'ulmlpv':>11s} "
-          f"{'ratio':>8s} {'step':16s} {'gap flag':8s} {'t SB10AD':>8s} {'t ulmlpv':>8s}")
+          f"{'ratio':>8s} {'step':16s} {'gap flag':8s} {'bracket':>8s} {'t SB10AD':>8s} {'t ulmlpv':>8s}")
     rows = []
     for seed, (fam, P) in cases:
         g_ric, t_ric = sb10ad(P, 1, 1, args.timeout)
@@ -193,8 +195,10 @@ def table(cases, args, fallback):
                 warnings.simplefilter("always")
                 K, CL, g, info = hinfsyn(P, 1, 1, riccati_fallback=fallback)
             step, flag = info["step"], any("GammaGap" in type(x.message).__name__ for x in w)
+            lb = info.get("gamma_lower_bound")
+            width = g / lb if lb else np.nan
         except Exception as exc:  # noqa: BLE001 - a failure is a row of the table
-            g, step, flag = np.nan, f"FAIL {type(exc).__name__}", False
+            g, step, flag, width = np.nan, f"FAIL {type(exc).__name__}", False, np.nan
         t_us = time.perf_counter() - t0
         # optimum 0: compare in absolute terms (both below 1e-3 counts as agreement)
         if g_ric is not None and g_ric < 1e-3 and np.isfinite(g) and g < 1e-3:
@@ -205,7 +209,7 @@ def table(cases, args, fallback):
                          step=step, flag=flag, t_ric=t_ric, t_us=t_us, own=own))
         gr = f"{g_ric:11.5g}" if g_ric is not None else f"{'none':>11s}"
         print(f"{seed:4d} {fam:9s} {P.nstates:3d} {gr} {own:8.4g} {g:11.5g} {ratio:8.4f} "
-              f"{step[:16]:16s} {'yes' if flag else '':8s} {t_ric:8.3f} {t_us:8.2f}", flush=True)
+              f"{step[:16]:16s} {'yes' if flag else '':8s} {width:8.4f} {t_ric:8.3f} {t_us:8.2f}", flush=True)
     ok = [r for r in rows if r["g_ric"] is not None]
     within = [r for r in ok if np.isfinite(r["ratio"]) and r["ratio"] <= 1.005]
     fails = [r for r in rows if not np.isfinite(r["g"])]
@@ -226,6 +230,7 @@ def table(cases, args, fallback):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--count", type=int, default=36)
+    ap.add_argument("--first", type=int, default=0)
     ap.add_argument("--timeout", type=float, default=30.0)
     ap.add_argument("--riccati-fallback", choices=("off", "failure", "stalled"),
                     default="failure")
@@ -234,7 +239,7 @@ def main():
     args = ap.parse_args()
     fallback = False if args.riccati_fallback == "off" else args.riccati_fallback
     hinfsyn(regular(np.random.default_rng(0), 2, 0.0), 1, 1)  # warm-up (imports, threads)
-    table([(seed, plant(seed)) for seed in range(args.count)], args, fallback)
+    table([(seed, plant(seed)) for seed in range(args.first, args.first + args.count)], args, fallback)
     if args.order16 > 0:
         print()
         table([(k, order16(k)) for k in range(args.order16)], args, fallback)

@@ -65,7 +65,14 @@ class NumericalError(UlmlpvError, RuntimeError):
 
 
 class InfeasibleError(NumericalError):
-    """The LMI problem has no solution (or the solver could not find one)."""
+    """No controller exists, with a certificate checked independently of the solver (a mode no
+    controller can move: uncontrollable or unobservable, outside the region; ``details``
+    names it)."""
+
+
+class UndecidedError(NumericalError):
+    """The solver stopped without a solution and nothing proves there is none: whether a
+    controller exists is unknown (``details["status"]`` is the solver's status)."""
 
 
 class VerificationError(NumericalError):

@@ -132,3 +132,19 @@ def test_method_riccati_refuses_what_it_cannot_do():
         hinfsyn(P, 1, 1, method="riccati", alpha_min=0.5)
     with pytest.raises(UsageError, match="method must be"):
         hinfsyn(P, 1, 1, method="slicot")
+
+
+def test_infeasible_only_with_a_certificate():
+    """An unstable mode the control input cannot reach: no controller exists, and the error
+    names the mode (a PBH test, not the solver's status)."""
+    import control
+
+    from ulmlpv.errors import InfeasibleError
+
+    A = np.diag([1.0, -1.0])
+    B = np.array([[1.0, 0.0], [1.0, 1.0]])            # [B1, B2]: u does not reach x1
+    C = np.array([[1.0, 1.0], [0.0, 0.0], [1.0, 1.0]])  # [C1; C2]
+    D = np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    with pytest.raises(InfeasibleError) as exc:
+        hinfsyn(control.ss(A, B, C, D), 1, 1)
+    assert exc.value.details["certificate"] and "uncontrollable" in str(exc.value)

@@ -15,17 +15,17 @@ def test_fallback_steps_order_widened_step_and_floor():
     steps = chain.fallback_steps(1.0, SynthesisOptions(), 0.0)
     names = [n for n, _ in steps]
     excess = [b for b in chain.EXCESS_BACKOFFS if 1.05 < b < 2.0] + [2.0]
-    assert names == ["backoff", "widened_backoff", "larger_backoff"] + ["excess_backoff"] * len(excess) \
-        + ["bounded_lyapunov", "optimal"]
-    assert [kw["gamma_fixed"] for _, kw in steps[:-2]] == [1.003, 1.01, 1.05] + excess
+    assert names == ["backoff", "widened_backoff", "intermediate_backoff", "larger_backoff"] \
+        + ["excess_backoff"] * len(excess) + ["bounded_lyapunov", "optimal"]
+    assert [kw["gamma_fixed"] for _, kw in steps[:-2]] == [1.003, 1.01, 1.02, 1.05] + excess
     # the excess back-offs stop at max_gamma_ratio, which is one of them
     names = [n for n, _ in chain.fallback_steps(1.0, SynthesisOptions(max_gamma_ratio=1.05), 0.0)]
     assert "excess_backoff" not in names
     ladder = chain.backoff_ladder(SynthesisOptions(max_gamma_ratio=1.25))
-    assert [b for _, b in ladder] == [1.003, 1.01, 1.05] + [b for b in chain.EXCESS_BACKOFFS if b < 1.25] + [1.25]
-    # the widened step only lies strictly between the two back-offs
+    assert [b for _, b in ladder] == [1.003, 1.01, 1.02, 1.05] + [b for b in chain.EXCESS_BACKOFFS if b < 1.25] + [1.25]
+    # the widened and intermediate steps only lie strictly between the back-off and the larger one
     names = [n for n, _ in chain.fallback_steps(1.0, SynthesisOptions(gamma_backoff=1.02), 0.0)]
-    assert "widened_backoff" not in names
+    assert "widened_backoff" not in names and "intermediate_backoff" not in names
     steps = dict(chain.fallback_steps(0.0, SynthesisOptions(), 1e-4))
     assert steps["backoff"]["gamma_fixed"] == 1e-4 and steps["larger_backoff"]["gamma_fixed"] == 1e-4
     assert steps["bounded_lyapunov"]["ctrl_bound"] == SynthesisOptions().lyap_bound ** 1.5

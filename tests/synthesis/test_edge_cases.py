@@ -136,7 +136,7 @@ def test_failure_carries_the_riccati_optimum_and_leaves_no_subprocess(monkeypatc
     pytest.importorskip("slycot")
     import ulmlpv.synthesis.chain as chain
     import ulmlpv.synthesis.riccati as ric
-    from ulmlpv.errors import InfeasibleError
+    from ulmlpv.errors import UndecidedError
     from ulmlpv.synthesis.solve import SolveResult
 
     jobs = []
@@ -150,7 +150,7 @@ def test_failure_carries_the_riccati_optimum_and_leaves_no_subprocess(monkeypatc
     monkeypatch.setattr(chain, "timed_solve", lambda *a, **k: SolveResult(
         None, "NumericalError", 0, 0.0, 0.0, np.nan, "test"))
     d = load("SP_Example2_11")
-    with pytest.raises(InfeasibleError) as err:  # the fallback would rescue it
+    with pytest.raises(UndecidedError) as err:  # the fallback would rescue it
         hinfsyn(to_ss(d), 1, 1, method="lmi", riccati_fallback=False, cross_check=True)
     assert err.value.details["riccati"]["lower_bound"] == pytest.approx(
         d["gamma_recomputed"]["slycot_sb10ad"], rel=1e-5)

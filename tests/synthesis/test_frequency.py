@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import bench_dir, load, lti_names
 
-from ulmlpv.synthesis import hinfsyn, hinfsyn_polytopic
+from ulmlpv.synthesis import GammaExcessWarning, hinfsyn, hinfsyn_polytopic
 from ulmlpv.synthesis.frequency import auto_frequency, time_scale, unscale_controller
 from ulmlpv.synthesis.plant import ControllerMatrices, from_matrices
 from ulmlpv.synthesis.verify import closed_loop_matrices
@@ -82,7 +82,9 @@ def test_lti_spinning_disk_vertex_takes_the_lower_of_both_time_units():
                    np.vstack([p["C1"], p["C2"]]),
                    np.block([[np.array(p["D11"]), np.array(p["D12"])],
                              [np.array(p["D21"]), np.array(p["D22"])]]))
-    K, CL, gamma, info = hinfsyn(P, d["nmeas"], d["ncon"], method="lmi")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GammaExcessWarning)  # the given unit wins at 1.01 x its optimum
+        K, CL, gamma, info = hinfsyn(P, d["nmeas"], d["ncon"], method="lmi", riccati_fallback=False)
     cands = info["frequency_scaling"]["candidates"]
     assert set(cands) == {"1", "256"}
     verified = [g for g in cands.values() if isinstance(g, float)]

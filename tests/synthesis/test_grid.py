@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import load, to_ss
 
-from ulmlpv.errors import InfeasibleError, UsageError
+from ulmlpv.errors import InfeasibleError, UndecidedError, UsageError
 from ulmlpv.synthesis import hinfsyn_grid
 from ulmlpv.synthesis.grid import tensor_axes
 from ulmlpv.synthesis.grid_lmi import rate_vertices
@@ -101,7 +101,7 @@ def test_wu96_bracketing_frozen_below_rate_bounded_below_fast_rates(wu96_result)
     try:
         gq = hinfsyn_grid(plant_at, grid, TRIG, DTRIG, [(-5.0, 5.0)], 2, 2, constant="XY",
                           **kw).gamma
-    except InfeasibleError:
+    except (InfeasibleError, UndecidedError):
         gq = np.inf
     assert gq >= g50 * (1 - 1e-3)
 

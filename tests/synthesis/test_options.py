@@ -126,3 +126,26 @@ def test_a_pole_region_costs_one_full_gamma_solve():
     g_direct = prob.values(r.x)["g"]
     assert info["gamma_opt"] == pytest.approx(g_direct, rel=2e-3)
     assert info["verified"] and info["verification"]["vertices"][0]["region"]["ok"]
+
+
+def test_a_result_at_the_larger_backoff_is_not_silent(monkeypatch):
+    """The first two back-offs rejected (their vertex loops made to fail the gate): the chain
+    returns 1.05 x its own optimum, which is more than 0.5 % and says so, on the polytopic
+    entry point too (the grid chain ends in the same function)."""
+    import ulmlpv.synthesis.core as core
+    from ulmlpv.synthesis import GammaExcessWarning, hinfsyn_polytopic
+
+    orig, calls = core.check_closed_loop, []
+
+    def gate(P, K, gamma, **kw):
+        out = orig(P, K, gamma, **kw)
+        calls.append(gamma)
+        return {**out, "ok": False, "stable": False, "max_real_pole": 1.0} if len(calls) <= 6 else out
+
+    monkeypatch.setattr(core, "check_closed_loop", gate)
+    P = to_ss(load("SGC97_Example7_Hinf"))
+    with pytest.warns(GammaExcessWarning, match="larger_backoff"):
+        res = hinfsyn_polytopic([P, P], 1, 1, bounds=[(0.0, 1.0)], plant_at=lambda rho: P)
+    assert res.info["step"] == "larger_backoff" and res.info["gamma_ratio"] == pytest.approx(1.05)
+    assert "gamma_excess" in res.info and "the optimum lies in [" in res.info["gamma_excess"]
+    assert res.info["gamma_lower_bound"] <= res.info["gamma_opt"] * (1 + 1e-6)

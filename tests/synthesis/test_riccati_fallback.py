@@ -8,7 +8,7 @@ import pytest
 from conftest import bench_dir, bench_random_plant, slycot_gamma
 from test_random_plants import random_plant
 
-from ulmlpv.errors import InfeasibleError, VerificationError
+from ulmlpv.errors import InfeasibleError, UndecidedError, VerificationError
 from ulmlpv.synthesis import GammaGapWarning, hinfsyn
 from ulmlpv.synthesis.central import controller_at, normalise, riccati_optimum
 from ulmlpv.synthesis.chain import without_d22
@@ -116,7 +116,7 @@ def test_strongly_unstable_plant_still_raises():
     passes the existence test (rho(X Y) = 16.6 gamma^2 at 1e12), SB10AD fails too: an
     error, never a certificate."""
     P = _bench_plant(3)
-    with pytest.raises((InfeasibleError, VerificationError)) as exc:
+    with pytest.raises((InfeasibleError, UndecidedError, VerificationError)) as exc:
         hinfsyn(P, 1, 1, riccati_fallback=True)
     fb = exc.value.details["riccati_fallback"]
     assert not fb["verified"] and fb["gamma_riccati"] is None

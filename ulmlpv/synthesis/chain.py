@@ -34,9 +34,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ulmlpv.errors import VerificationError
+from ulmlpv.errors import InfeasibleError, NumericalError, UndecidedError, VerificationError
 from ulmlpv.synthesis.lmi import LMIProblem
 from ulmlpv.synthesis.plant import Plant
+from ulmlpv.synthesis.precheck import fixed_modes
 from ulmlpv.synthesis.scaling import Scaling, compute_scaling, identity_scaling
 from ulmlpv.synthesis.solve import SolveResult, solve
 
@@ -45,7 +46,8 @@ __all__ = ["GAMMA_LYAP_BOUNDS", "Retries", "STATIC_REGULARISATION", "REGULARISAT
            "STAGE_KEYS", "EARLY_STOP_GAP", "EARLY_STOP_TOLERANCES", "NO_REFINEMENT_TOLERANCES",
            "STAGE_TOLERANCE_PRESETS",
            "solver_settings",
-           "REFINE_MIN_DECREASE", "GAMMA_EXCESS_TOLERANCE", "BALANCE_MAX_COND", "Step",
+           "REFINE_MIN_DECREASE", "INTERMEDIATE_BACKOFFS", "RETURNED_GAP_LIMIT", "excess_limit", "no_solution",
+           "BALANCE_MAX_COND", "Step",
            "timed_solve", "solve_recorded", "add_time", "scale_plants", "scale_z",
            "solve_gamma", "is_certificate", "certificate_ok", "lyapunov_balance",
            "similarity", "coupling_target", "backoff_ladder", "fallback_steps", "solve_step",
@@ -109,10 +111,64 @@ CTRL_BOUND_EXPONENT = 1.5
 #: OpenBLAS's Haswell kernels: every full-LMI solve at 1.003, 1.01 and 1.05 x gamma_opt
 #: stopped with NumericalError, 1.12 x verified, the bounded-Lyapunov step certified 17 x.
 EXCESS_BACKOFFS = (1.1, 1.15, 1.2, 1.3, 1.5, 1.75, 2.0)
+#: Back-offs tried between ``widened_backoff`` and ``larger_backoff`` (step
+#: ``"intermediate_backoff"``). On the LPVTools Wu96 grid design at the defaults the controllers
+#: at 1.003 and 1.01 x gamma_opt had frozen poles at 1e5 rad/s (unstable), 1.02 x verifies
+#: (0.924) where the ladder otherwise jumped to 1.05 x (0.951).
+INTERMEDIATE_BACKOFFS = (1.02,)
 #: A refinement pass counts only if it lowers gamma by this fraction (solver noise below).
 REFINE_MIN_DECREASE = 1e-6
-#: A winning gamma more than this factor above ``larger_backoff * gamma_opt`` warns.
-GAMMA_EXCESS_TOLERANCE = 1.01
+#: A returned gamma more than this factor above the optimum (or the certified lower bound)
+#: warns, unless the requested back-off is larger (:func:`excess_limit`).
+RETURNED_GAP_LIMIT = 1.005
+
+
+def no_solution(plants: list[Plant], region: Any, status: str, what: str, hint: str,
+                details: dict[str, Any]) -> NumericalError:
+    """The error for a gamma solve that found no point: :class:`~ulmlpv.errors.InfeasibleError`
+    only with a certificate checked here, independently of the solver (a mode of a vertex
+    plant that is unstable or outside the pole region and uncontrollable from B2 or
+    unobservable from C2: no controller can move it); otherwise
+    :class:`~ulmlpv.errors.UndecidedError` (the solver's status proves nothing).
+
+    Parameters
+    ----------
+    plants : list of Plant
+        The vertex (or grid) plants, original coordinates.
+    region : PoleRegion
+        The pole region of the synthesis (inactive: stability only).
+    status : str
+        The solver's status.
+    what : str
+        The LMIs' name in the message.
+    hint : str
+        What to check when it is undecided.
+    details : dict
+        Goes into the error's details, with ``status`` and ``certificate``.
+    """
+    kw = {"max_modulus": region.r_max, "min_decay": region.alpha_min, "min_damping": region.zeta_min}
+    for i, P in enumerate(plants):
+        fixed = fixed_modes(P.A, P.B2, P.C2, **kw)
+        if fixed:
+            cert = f"vertex {i}: {fixed[0].describe()}"
+            return InfeasibleError(f"{what} have no solution: {cert}; no controller can move it",
+                                   details={**details, "status": status, "certificate": cert})
+    return UndecidedError(f"{what}: the solver stopped without a solution (status {status}), and no mode is "
+                          f"fixed (every unstable mode, and every mode outside the pole region, is controllable "
+                          f"and observable): whether a controller exists is unknown",
+                          hint=hint, details={**details, "status": status, "certificate": None})
+
+
+def excess_limit(opts: Any) -> float:
+    """The largest returned gamma / optimum that passes without a warning:
+    ``max(RETURNED_GAP_LIMIT, gamma_backoff * (1 + gap_rtol))`` (1.005 at the defaults).
+
+    Parameters
+    ----------
+    opts : SynthesisOptions
+        ``gamma_backoff``, ``gap_rtol``.
+    """
+    return max(RETURNED_GAP_LIMIT, opts.gamma_backoff * (1.0 + opts.gap_rtol))
 #: Balanced coordinates whose transformation is worse conditioned than this are refused.
 BALANCE_MAX_COND = 1e12
 
@@ -522,13 +578,16 @@ def backoff_ladder(opts: Any) -> list[tuple[str, float]]:
     -------
     list of (step name, factor)
         ``"backoff"``, ``"widened_backoff"`` (only when it lies strictly between the two
-        back-offs), ``"larger_backoff"``, then one ``"excess_backoff"`` per factor of
+        back-offs), ``"intermediate_backoff"`` (each of :data:`INTERMEDIATE_BACKOFFS` strictly
+        between those and ``larger_backoff``), ``"larger_backoff"``, then one ``"excess_backoff"`` per factor of
         :data:`EXCESS_BACKOFFS` in ``(larger_backoff, max_gamma_ratio)`` and one at
         ``max_gamma_ratio`` (when above ``larger_backoff``).
     """
     ladder = [("backoff", opts.gamma_backoff)]
     if opts.gamma_backoff < opts.widened_backoff < opts.larger_backoff:
         ladder.append(("widened_backoff", opts.widened_backoff))
+    below = max(opts.gamma_backoff, opts.widened_backoff)
+    ladder += [("intermediate_backoff", b) for b in INTERMEDIATE_BACKOFFS if below < b < opts.larger_backoff]
     ladder.append(("larger_backoff", opts.larger_backoff))
     top = opts.max_gamma_ratio
     excess = [b for b in EXCESS_BACKOFFS if opts.larger_backoff < b < top]
@@ -692,7 +751,8 @@ def run_chain(steps: list[Step], solve_one: Callable[[str, dict[str, Any], dict[
 
 def conclude_chain(result: dict[str, Any] | None, attempts: list[dict[str, Any]],
                    info: dict[str, Any], timings: dict[str, float], t_start: float, opts: Any,
-                   what: str, stacklevel: int) -> dict[str, Any]:
+                   what: str, stacklevel: int, lower_bound: Callable[[], float | None] | None = None
+                   ) -> dict[str, Any]:
     """Close the timings, raise when no step verified, warn on a gamma well above the optimum.
 
     Parameters
@@ -703,7 +763,8 @@ def conclude_chain(result: dict[str, Any] | None, attempts: list[dict[str, Any]]
         From :func:`run_chain`.
     info : dict
         Gets ``timings``, ``attempts``, ``gamma_ratio``, ``step``, ``verified``,
-        ``gamma``, ``verification`` and, when it warns, ``gamma_excess``.
+        ``gamma``, ``verification`` and, when it warns (a winning step more than
+        :func:`excess_limit` above the optimum), ``gamma_excess``.
     timings : dict
         Gets ``total``, ``solver_total`` and ``overhead_ratio``.
     t_start : float
@@ -714,6 +775,9 @@ def conclude_chain(result: dict[str, Any] | None, attempts: list[dict[str, Any]]
         The chain's name in the error message.
     stacklevel : int
         Of the :class:`GammaExcessWarning`, counted from the caller of this function.
+    lower_bound : callable, optional
+        Called only when it warns: a certified lower bound on the optimum (or None), which the
+        warning states with the returned gamma (``info["gamma_lower_bound"]``).
 
     Returns
     -------
@@ -737,12 +801,17 @@ def conclude_chain(result: dict[str, Any] | None, attempts: list[dict[str, Any]]
                                     details={"info": info})
     ratio = result["attempt"].get("gamma_ratio", np.nan)
     info["gamma_ratio"] = ratio
-    if result["verified"] and ratio > opts.larger_backoff * GAMMA_EXCESS_TOLERANCE and \
+    if result["verified"] and ratio > excess_limit(opts) and \
             result["gamma"] > opts.larger_backoff * opts.gamma_atol:
         info["gamma_excess"] = (f"step {result['step']!r} certifies gamma "
                                 f"{result['gamma']:.6g} = {ratio:.3g} x gamma_opt "
                                 f"{info['gamma_opt']:.6g}; the back-off steps failed "
                                 f"({'; '.join(a.get('failed', '') for a in attempts[:-1])})")
+        lb = lower_bound() if lower_bound is not None else None
+        if lb:
+            info["gamma_lower_bound"] = lb
+            info["gamma_excess"] += (f"; certified lower bound {lb:.6g} (the largest optimum of the frozen "
+                                     f"plants): the optimum lies in [{lb:.6g}, {result['gamma']:.6g}]")
         warnings.warn(info["gamma_excess"], GammaExcessWarning, stacklevel=stacklevel + 1)
     info.update(step=result["step"], verified=result["verified"], gamma=result["gamma"],
                 verification=result["attempt"])

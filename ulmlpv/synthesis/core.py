@@ -29,6 +29,7 @@ is in :mod:`ulmlpv.synthesis.chain`, each stage below is one function of this mo
    0.3 % back-off and the controller poles reached 1e7-1e10 rad/s;
    ``"widened_backoff"``: the same at ``widened_backoff * gamma_opt`` (only when that
    lies between the two back-offs: the default starts at 0.3 % and widens on failure);
+   ``"intermediate_backoff"``: the same at 2 % (:data:`ulmlpv.synthesis.chain.INTERMEDIATE_BACKOFFS`);
    ``"larger_backoff"``: the same at ``larger_backoff * gamma_opt``;
    ``"bounded_lyapunov"``: minimise gamma with ``X, Y <= lyap_bound I`` and bounded
    controller variables;
@@ -58,7 +59,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ulmlpv.errors import InfeasibleError, NumericalError, UsageError, VerificationError
+from ulmlpv.errors import InfeasibleError, NumericalError, UndecidedError, UsageError, VerificationError
 from ulmlpv.synthesis import riccati
 from ulmlpv.synthesis.chain import (
     REFINE_MIN_DECREASE,
@@ -69,6 +70,7 @@ from ulmlpv.synthesis.chain import (
     coupling_target,
     fallback_steps,
     lyapunov_balance,
+    no_solution,
     run_chain,
     scale_plants,
     scale_z,
@@ -77,6 +79,7 @@ from ulmlpv.synthesis.chain import (
     solve_recorded,
     solve_step,
 )
+from ulmlpv.synthesis.dgkf import frozen_lower_bound
 from ulmlpv.synthesis.formulation import DEFAULT_CTRL_WEIGHT, DEFAULT_EPS, PoleRegion, full_problem, projected_problem
 from ulmlpv.synthesis.frequency import auto_frequency, time_scale
 from ulmlpv.synthesis.frequency import unscale_controller as unscale_frequency
@@ -393,7 +396,7 @@ def synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | No
         if opts.frequency_scaling != "auto":
             return _synthesise_time_scaled(plants, w0, opts, grid, job)
         return _lower_of(plants, w0, opts, grid, job)
-    except (InfeasibleError, VerificationError) as exc:
+    except (InfeasibleError, UndecidedError, VerificationError) as exc:
         if job is not None:  # the independent optimum belongs beside the failure
             exc.details["riccati"] = riccati.collect(job)
         raise
@@ -426,7 +429,7 @@ def _lower_of(plants: list[Plant], w0: float, opts: SynthesisOptions, grid: Grid
             try:
                 res = _synthesise(plants, opts, grid, ric_job) if w == 1.0 else \
                     _synthesise_time_scaled(plants, w, opts, grid, ric_job)
-            except (InfeasibleError, VerificationError) as exc:
+            except (InfeasibleError, UndecidedError, VerificationError) as exc:
                 cands[f"{w:g}"] = f"{type(exc).__name__}: {exc}"[:300]
                 errors.append(exc)
                 continue
@@ -515,7 +518,8 @@ def _synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | N
     result, attempts = _controller_stage(run, Ps, sc, D22, g_opt, g_proj, grid)
     run.info["coordinates_cond"] = float(np.linalg.cond(Tcoord)) if Tcoord.size else 1.0
     result = conclude_chain(result, attempts, run.info, run.timings, t_start, opts,
-                            "controller chain", stacklevel=3)
+                            "controller chain", stacklevel=3,
+                            lower_bound=lambda: frozen_lower_bound(run.plants, opts.gamma_atol))
     return _with_cross_check(result, run, ric_job)
 
 
@@ -569,11 +573,9 @@ def _gamma_stage(run: _Run, P0: list[Plant], sc: Scaling, Ps: list[Plant]
     prob1, r1 = solve_gamma(lambda bound: projected_problem(Ps, eps=opts.eps, lyap_bound=bound),
                             opts, run.timings, run.info, "gamma", "projected")
     if r1.x is None:
-        raise InfeasibleError(f"the H-infinity LMIs have no solution (solver status "
-                              f"{r1.status})", hint="check stabilisability/detectability of "
-                              "the plant and, for a polytope, that one quadratic Lyapunov "
-                              "function can exist",
-                              details={"status": r1.status, "info": run.info})
+        raise no_solution(P0, run.region, r1.status, "the H-infinity LMIs",
+                          "for a polytope, check that one quadratic Lyapunov function can exist",
+                          {"info": run.info})
     return scale_z(sc, P0, Ps, float(prob1.values(r1.x)["g"]), opts, run.info)
 
 
@@ -632,11 +634,10 @@ def _gamma_region_stage(run: _Run, Ps: list[Plant], g_proj: float) -> float:
                                                     lyap_bound=bound),
                          opts, run.timings, info, "gamma_region", "full")
     if rf.x is None:
-        raise InfeasibleError(
-            f"the H-infinity LMIs have a solution (gamma {info['gamma_projected']:.6g}) but "
-            f"not with the pole region {region} (solver status {rf.status})",
-            hint="relax the pole region (max_modulus, min_decay, min_damping)",
-            details={"status": rf.status, "info": info})
+        raise no_solution(run.plants, region, rf.status,
+                          f"the H-infinity LMIs (with a solution at gamma {info['gamma_projected']:.6g} "
+                          f"without the region) with the pole region {region}",
+                          "relax the pole region (max_modulus, min_decay, min_damping)", {"info": info})
     return max(float(pf.values(rf.x)["g"]), g_proj)
 
 

@@ -31,7 +31,7 @@ from ulmlpv.synthesis.plant import Plant
 from ulmlpv.synthesis.reconstruct import d22_transform
 from ulmlpv.synthesis.verify import check_closed_loop
 
-__all__ = ["stalled", "central_synthesis", "REPLACE_GAIN", "BISECTION_RTOL", "STEP"]
+__all__ = ["stalled", "central_synthesis", "frozen_lower_bound", "REPLACE_GAIN", "BISECTION_RTOL", "STEP"]
 
 #: The LMI result counts as stalled when the Riccati test passes at a level this fraction
 #: below ``gamma / gamma_backoff`` (0.5 %: a result that far above the optimum is worth replacing).
@@ -138,3 +138,28 @@ def central_synthesis(plant: Plant, backoffs: tuple[float, ...], guess: float,
     out["seconds"] = time.perf_counter() - t0
     return out
 
+
+def frozen_lower_bound(plants: list[Plant], atol: float = 0.0) -> float | None:
+    """The largest certified lower bound of the plants' LTI optima (:func:`riccati_optimum`):
+    a lower bound on any gamma a polytopic or gridded design certifies, since its closed loop
+    frozen at each vertex or grid point has a norm at most that gamma.
+
+    Parameters
+    ----------
+    plants : list of Plant
+        The vertex or grid plants (D22 as given).
+    atol : float
+        The bisection's absolute floor (the options' ``gamma_atol``).
+
+    Returns
+    -------
+    float or None
+        None when no plant is regular (no certificate).
+    """
+    best: float | None = None
+    for P in plants:
+        _, br = riccati_optimum(without_d22(P), 1.0, rtol=BISECTION_RTOL, atol=atol)
+        lb = br.get("certified_lower")
+        if lb:
+            best = max(best or 0.0, float(lb))
+    return best

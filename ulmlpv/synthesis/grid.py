@@ -56,7 +56,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ulmlpv.errors import InfeasibleError, NumericalError, UsageError
+from ulmlpv.errors import NumericalError, UsageError
 from ulmlpv.synthesis.chain import (
     REFINE_MIN_DECREASE,
     STATIC_REGULARISATION,
@@ -67,6 +67,7 @@ from ulmlpv.synthesis.chain import (
     coupling_target,
     fallback_steps,
     lyapunov_balance,
+    no_solution,
     run_chain,
     scale_plants,
     scale_z,
@@ -77,6 +78,7 @@ from ulmlpv.synthesis.chain import (
     without_d22,
 )
 from ulmlpv.synthesis.core import SynthesisOptions
+from ulmlpv.synthesis.dgkf import frozen_lower_bound
 from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.grid_lmi import (
     GridLyapunov,
@@ -462,7 +464,9 @@ def hinfsyn_grid(plant_at: Callable[[Any], Any], grid: Any, basis: list[Callable
     UsageError
         Bad grid, basis, rate bounds or options.
     InfeasibleError
-        The LMIs have no solution.
+        No controller exists (a mode no controller can move, checked independently).
+    UndecidedError
+        The solver found no solution, and nothing proves there is none.
     VerificationError
         No step of the controller chain passed the a-posteriori checks.
     """
@@ -498,7 +502,8 @@ def hinfsyn_grid(plant_at: Callable[[Any], Any], grid: Any, basis: list[Callable
 
     result, attempts = _controller_stage(run, Ps, sc, Tcoord, g_opt)
     result = conclude_chain(result, attempts, info, timings, t_start, opts,
-                            "grid controller chain", stacklevel=2)
+                            "grid controller chain", stacklevel=2,
+                            lower_bound=lambda: frozen_lower_bound(gp.plants, opts.gamma_atol))
     att = result["attempt"]
     info.update(grid=att.get("grid"), dense_lmi=att.get("dense_lmi"),
                 controller_needs_rate=bool(run.n_theta > 1 or gopts.constant is None))
@@ -632,10 +637,8 @@ def _gamma_stage(run: _GridRun, Ps: list[Plant]) -> tuple[LMIProblem, FloatArray
     prob1, r1 = solve_gamma(lambda bound: run.problem(Ps, lyap_bound=bound), run.opts,
                             run.timings, run.info, "gamma", run.form, GRID_RETRIES)
     if r1.x is None:
-        raise InfeasibleError(f"the grid H-infinity LMIs have no solution (solver status "
-                              f"{r1.status})", hint="check stabilisability/detectability at "
-                              "every grid point; widen the basis or narrow the rate bounds",
-                              details={"status": r1.status, "info": run.info})
+        raise no_solution(Ps, run.region, r1.status, "the grid H-infinity LMIs",
+                          "widen the basis or narrow the rate bounds", {"info": run.info})
     return prob1, r1.x
 
 

@@ -8,10 +8,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ulmlpv.errors import InfeasibleError, UsageError, VerificationError
+from ulmlpv.errors import InfeasibleError, UndecidedError, UsageError, VerificationError
 from ulmlpv.synthesis.blas_threads import limited_blas_threads
 from ulmlpv.synthesis.central import riccati_optimum
-from ulmlpv.synthesis.chain import GAMMA_EXCESS_TOLERANCE, GammaExcessWarning, backoff_ladder, without_d22
+from ulmlpv.synthesis.chain import GammaExcessWarning, backoff_ladder, excess_limit, without_d22
 from ulmlpv.synthesis.core import GammaGapWarning, SynthesisOptions, check_finite, synthesise
 from ulmlpv.synthesis.dgkf import BISECTION_RTOL, STEP, central_synthesis, stalled
 from ulmlpv.synthesis.plant import Plant, partition
@@ -174,7 +174,10 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     Raises
     ------
     InfeasibleError
-        The LMIs have no solution.
+        No controller exists: a mode no controller can move (unstable or outside the pole
+        region, and uncontrollable or unobservable), checked independently of any solver.
+    UndecidedError
+        The LMI solver found no solution and nothing proves there is none.
     VerificationError
         No controller passed the a-posteriori checks.
     UsageError
@@ -256,7 +259,7 @@ def _lower_with_lmi(plant: Plant, opts: SynthesisOptions, res: dict[str, Any], d
         warnings.simplefilter("always")
         try:
             lmi = synthesise([plant], opts)
-        except (InfeasibleError, VerificationError) as exc:
+        except (InfeasibleError, UndecidedError, VerificationError) as exc:
             res["info"]["lmi"] = {"failed": f"{type(exc).__name__}: {str(exc)[:300]}"}
             return res
     if not (lmi["info"].get("verified") and lmi["gamma"] < res["gamma"]):
@@ -311,13 +314,8 @@ def _certify(info: dict[str, Any], plant: Plant, opts: SynthesisOptions, dg: dic
                 f"a controller verified at {gamma:.6g}, below the certified lower bound {lb:.6g}")
 
 
-#: The returned gamma may exceed the lower bound by this factor (or by the requested back-off,
-#: when that is larger) before :func:`_warn_returned_gap` says so.
-RETURNED_GAP_LIMIT = 1.005
-
-
 def _warn_returned_gap(info: dict[str, Any], opts: SynthesisOptions) -> None:
-    """A :class:`GammaGapWarning` when the *returned* gamma is more than :data:`RETURNED_GAP_LIMIT`
+    """A :class:`GammaGapWarning` when the *returned* gamma is more than :func:`~ulmlpv.synthesis.chain.excess_limit`
     (or the requested back-off) above the lower bound, on any path (LMI, back-off steps, Riccati
     fallback), unless a gap or excess warning already described this gamma; ``info["gamma_gap"]``
     then holds the message.
@@ -335,7 +333,7 @@ def _warn_returned_gap(info: dict[str, Any], opts: SynthesisOptions) -> None:
         return
     if opts.region.active or gamma <= opts.gamma_atol:
         return  # a pole region raises the optimum legitimately; an optimum of ~0
-    limit = max(RETURNED_GAP_LIMIT, opts.gamma_backoff * (1.0 + opts.gap_rtol))
+    limit = excess_limit(opts)
     if gamma <= limit * lb or "gamma_gap" in info or "gamma_excess" in info:
         return
     info["gamma_gap"] = (f"returned gamma {gamma:.6g} is {gamma / lb:.4g} x the certified lower bound {lb:.6g} "
@@ -368,13 +366,13 @@ def _lmi_then_riccati(plant: Plant, opts: SynthesisOptions, on_stall: bool, trie
     fallback does not verify either; its warnings are shown unless the fallback replaced
     its result (then a gap or excess warning no longer describes what is returned).
     """
-    failure: InfeasibleError | VerificationError | None = None
+    failure: InfeasibleError | UndecidedError | VerificationError | None = None
     res: dict[str, Any] | None = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             res = synthesise([plant], opts)
-        except (InfeasibleError, VerificationError) as exc:
+        except (InfeasibleError, UndecidedError, VerificationError) as exc:
             failure = exc
     lmi_ok = res is not None and bool(res["info"].get("verified"))
     reason = ("LMI " + type(failure).__name__ + ": " + str(failure)[:300]) if failure else \
@@ -442,7 +440,7 @@ def _fallback_result(fb: dict[str, Any], lmi_info: dict[str, Any],
     if ric is not None:
         info["riccati"] = ric  # SB10AD's figure, when the cross-check was asked for
     b = att["backoff"]
-    if b > opts.larger_backoff * GAMMA_EXCESS_TOLERANCE:
+    if b > excess_limit(opts):
         info["gamma_excess"] = (
             f"step {STEP!r} certifies gamma {fb['gamma']:.6g} = {b:.3g} x the Riccati "
             f"optimum {fb['gamma_riccati']:.6g}; the smaller back-offs failed ("
