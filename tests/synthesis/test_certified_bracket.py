@@ -59,9 +59,9 @@ def _check(P, nmeas=1, ncon=1, **kw):
         # the bound is a proof: nothing verifies below it, and a wide bracket is said
         assert info["closed_loop_norm"] >= lb * (1 - 1e-6)
         assert warned == (gamma > 1.005 * lb), (gamma, lb, warned)
-        # and it is a failure of the existence test just below it
-        p = without_d22(partition(P, nmeas, ncon))
-        assert existence(p, lb * (1 - 1e-9))[3]["verdict"] != "feasible"
+        if info["gamma_bracket"]["certified_by"] == "riccati":  # a failure of the existence test below it
+            p = without_d22(partition(P, nmeas, ncon))
+            assert existence(p, lb * (1 - 1e-9))[3]["verdict"] != "feasible"
     return gamma, info, warned
 
 
@@ -148,3 +148,32 @@ def test_infeasible_only_with_a_certificate():
     with pytest.raises(InfeasibleError) as exc:
         hinfsyn(control.ss(A, B, C, D), 1, 1)
     assert exc.value.details["certificate"] and "uncontrollable" in str(exc.value)
+
+
+@pytest.mark.parametrize("name", lti_names())
+def test_the_frequency_wise_parrott_bound_is_below_every_optimum(name):
+    """The solver-free bound of singular problems, checked where the optimum is known."""
+    from ulmlpv.synthesis.lower_bound import frequency_parrott_bound
+
+    d = load(name)
+    p = partition(to_ss(d), np.shape(d["C2"])[0], np.shape(d["B2"])[1])
+    lb, _ = frequency_parrott_bound(p)
+    assert 0.0 <= lb <= d["gamma_recomputed"]["slycot_sb10ad"] * (1 + 1e-9)
+
+
+def test_a_singular_problem_states_its_weaker_certificate():
+    """Mixed sensitivity on S and T without a weight on the control (D12 = 0): no Riccati
+    certificate; the frequency-wise bound is stated, and a gap to it warns, saying why it is
+    weaker."""
+    import control as ct
+
+    s = ct.tf("s")
+    G = ct.ss(200 / ((10 * s + 1) * (0.05 * s + 1) ** 2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        P = ct.ss(ct.augw(G, ct.ss((s / 1.5 + 10) / (s + 1e-3)), None, ct.ss(ct.tf(0.5, 1))))
+    gamma, info, warned = _check(P)
+    br = info["gamma_bracket"]
+    assert br["certified_by"] == "frequency-wise Parrott bound" and "singular" in br["why_not_riccati"]
+    assert 0 < br["lower"] <= gamma
+    assert warned == (gamma > 1.005 * br["lower"]) and ("singular problem" in info["gamma_gap"] if warned else True)

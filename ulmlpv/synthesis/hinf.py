@@ -14,6 +14,7 @@ from ulmlpv.synthesis.central import riccati_optimum
 from ulmlpv.synthesis.chain import GammaExcessWarning, backoff_ladder, excess_limit, without_d22
 from ulmlpv.synthesis.core import GammaGapWarning, SynthesisOptions, check_finite, synthesise
 from ulmlpv.synthesis.dgkf import BISECTION_RTOL, STEP, central_synthesis, stalled
+from ulmlpv.synthesis.lower_bound import frequency_parrott_bound
 from ulmlpv.synthesis.plant import Plant, partition
 from ulmlpv.synthesis.verify import closed_loop_matrices
 
@@ -289,9 +290,10 @@ def _riccati_failure(dg: dict[str, Any] | None) -> InfeasibleError | Verificatio
 
 def _certify(info: dict[str, Any], plant: Plant, opts: SynthesisOptions, dg: dict[str, Any] | None) -> None:
     """Put the certified lower bound on the optimum beside the returned gamma: from the gamma
-    iteration's bracket (run here when the LMI route was asked for), ``info["gamma_lower_bound"]``
-    and ``info["gamma_bracket"]`` (``lower``, ``upper``, ``certified_by``); for a singular problem
-    ``gamma_bracket`` says why there is no certificate."""
+    iteration's bracket (run here when the LMI route was asked for), or, where that has no
+    certificate (a singular problem), the frequency-wise Parrott bound
+    (:mod:`ulmlpv.synthesis.lower_bound`, weaker); ``info["gamma_lower_bound"]`` and
+    ``info["gamma_bracket"]`` (``lower``, ``upper``, ``certified_by``)."""
     if dg is None:
         with limited_blas_threads(opts.blas_threads):
             g, br = riccati_optimum(without_d22(plant), float(info.get("gamma") or 1.0), rtol=BISECTION_RTOL,
@@ -300,12 +302,15 @@ def _certify(info: dict[str, Any], plant: Plant, opts: SynthesisOptions, dg: dic
         g, br = dg.get("gamma_riccati"), dg.get("bracket", {})
     gamma = float(info["gamma"])
     if g is None and not br.get("certified_lower"):
-        info["gamma_bracket"] = {"lower": None, "upper": gamma, "certified_by": None,
-                                 "why_not": br.get("failed", "no certificate")}
-        return
-    lb = float(br.get("certified_lower") or 0.0)
-    info["gamma_bracket"] = {"lower": lb, "upper": gamma, "certified_by": "riccati", "tests": br.get("tests"),
-                             "unknown": br.get("unknown"), "riccati_optimum": g}
+        # no Riccati certificate (a singular problem, or no level passed): the frequency-wise
+        # Parrott bound still proves something on every plant
+        lb, w = frequency_parrott_bound(plant)
+        info["gamma_bracket"] = {"lower": lb, "upper": gamma, "certified_by": "frequency-wise Parrott bound",
+                                 "at_frequency": w, "why_not_riccati": br.get("failed", "no certificate")}
+    else:
+        lb = float(br.get("certified_lower") or 0.0)
+        info["gamma_bracket"] = {"lower": lb, "upper": gamma, "certified_by": "riccati", "tests": br.get("tests"),
+                                 "unknown": br.get("unknown"), "riccati_optimum": g}
     if lb > 0:
         info["gamma_lower_bound"] = lb
         info["gamma_vs_lower_bound"] = gamma / lb
@@ -336,9 +341,12 @@ def _warn_returned_gap(info: dict[str, Any], opts: SynthesisOptions) -> None:
     limit = excess_limit(opts)
     if gamma <= limit * lb or "gamma_gap" in info or "gamma_excess" in info:
         return
+    by = (info.get("gamma_bracket") or {}).get("certified_by", "riccati")
+    why = "" if by == "riccati" else " (a singular problem: the Riccati certificate does not apply, " \
+        "and the frequency-wise Parrott bound is all that is proved)"
     info["gamma_gap"] = (f"returned gamma {gamma:.6g} is {gamma / lb:.4g} x the certified lower bound {lb:.6g} "
-                         f"(step {info.get('step')!r}): the optimum lies in [{lb:.6g}, {gamma:.6g}]; the controller is "
-                         f"verified at {gamma:.6g}, a better one may exist")
+                         f"(step {info.get('step')!r}, bound: {by}{why}): the optimum lies in [{lb:.6g}, {gamma:.6g}]; "
+                         f"the controller is verified at {gamma:.6g}, a better one may exist")
     warnings.warn(info["gamma_gap"], GammaGapWarning, stacklevel=3)
 
 
