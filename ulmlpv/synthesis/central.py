@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from ulmlpv.errors import NumericalError
 from ulmlpv.synthesis.plant import ControllerMatrices, Plant
+from ulmlpv.synthesis.verify import check_closed_loop
 
 __all__ = ["Normalisation", "normalise", "parrott_bound", "riccati_pair", "central_controller",
            "unit_level", "existence", "controller_at", "controller_candidates", "riccati_optimum", "regular",
@@ -310,7 +311,8 @@ def _care(A: FloatArray, B: FloatArray, Q: FloatArray, R: FloatArray, S: FloatAr
     raise np.linalg.LinAlgError(scipy_error or "no stabilising solution")
 
 
-def riccati_pair(Pn: Plant, gamma: float) -> tuple[dict[str, FloatArray] | None, dict[str, Any]]:
+def riccati_pair(Pn: Plant, gamma: float, keep_unknown: bool = False
+                 ) -> tuple[dict[str, FloatArray] | None, dict[str, Any]]:
     """The existence test of the module docstring at ``gamma``, and X, Y, F, L when it passes.
 
     Each Riccati solution is refined by a Newton step whose size is its error estimate; a
@@ -324,12 +326,16 @@ def riccati_pair(Pn: Plant, gamma: float) -> tuple[dict[str, FloatArray] | None,
         Normalised plant (:func:`normalise`).
     gamma : float
         The level (> 0).
+    keep_unknown : bool
+        Return the pair also when the verdict is ``"unknown"`` with both solutions computed
+        (for a caller that settles it by verifying the central controller).
 
     Returns
     -------
     pair : dict or None
         ``X``, ``Y`` (n, n), ``F`` (nw + nu, n), ``L`` (n, nz + ny), and ``X_alt``, ``Y_alt``
-        (the other method's solutions, when it found one); None when the test does not pass.
+        (the other method's solutions, when it found one); None when the test does not pass
+        (unless ``keep_unknown``).
     report : dict
         ``ok``, ``verdict`` (``"feasible"``; ``"infeasible"``: a certified failure, no
         controller reaches ``gamma``; ``"unknown"``), and ``failed`` (which condition) or
@@ -380,11 +386,12 @@ def riccati_pair(Pn: Plant, gamma: float) -> tuple[dict[str, FloatArray] | None,
     yn = float(np.linalg.norm(Y, 2)) if n else 0.0
     rho = float(np.max(np.abs(np.linalg.eigvals(X @ Y)))) / gamma ** 2 if n else 0.0
     rep.update(x_min_eig=xmin, y_min_eig=ymin, rho=rho, x_norm=xn, y_norm=yn, x_error=ex, y_error=ey)
+    undecided = None if not keep_unknown else {"X": X, "Y": Y, **_gains(Pn, X, Y, R, Rt)}
     for name, v, lo in (("X", vx, xmin), ("Y", vy, ymin)):
         if v != "pass":
             rep.update(verdict="infeasible" if v == "fail" else "unknown",
                        failed=f"{name} not >= 0 (min eig {lo:.3g})")
-            return None, rep
+            return (undecided if v == "unknown" else None), rep
     if not rho < 1.0:
         # two estimates of its error, each sometimes far too coarse: the first-order bound from
         # the error estimates of X and Y (coarse when an inaccurate second method inflated them),
@@ -394,7 +401,7 @@ def riccati_pair(Pn: Plant, gamma: float) -> tuple[dict[str, FloatArray] | None,
         certain = rho - 1.0 > CERTIFY_FACTOR * err + RHO_ATOL
         rep.update(verdict="infeasible" if certain else "unknown",
                    failed=f"rho(X Y) = {rho:.6g} gamma^2 >= gamma^2")
-        return None, rep
+        return (None if certain else undecided), rep
     rep.update(ok=True, verdict="feasible")
     pair = {"X": X, "Y": Y, **_gains(Pn, X, Y, R, Rt)}
     if Xb is not None:
@@ -528,11 +535,11 @@ def unit_level(P0: Plant, gamma: float) -> Plant:
     return P0.replace(C1=P0.C1 / gamma, D11=P0.D11 / gamma, D12=P0.D12 / gamma)
 
 
-def existence(P0: Plant, gamma: float
+def existence(P0: Plant, gamma: float, keep_unknown: bool = False
               ) -> tuple[Plant | None, Normalisation | None, dict[str, FloatArray] | None,
                          dict[str, Any]]:
     """The existence test at ``gamma``: :func:`riccati_pair` at level 1 of
-    :func:`unit_level` ``(P0, gamma)``, normalised.
+    :func:`unit_level` ``(P0, gamma)``, normalised (``keep_unknown`` as there).
 
     Returns
     -------
@@ -544,7 +551,7 @@ def existence(P0: Plant, gamma: float
         Pn, nm = normalise(unit_level(P0, gamma))
     except NumericalError as exc:
         return None, None, None, {"ok": False, "failed": str(exc)}
-    pair, rep = riccati_pair(Pn, 1.0)
+    pair, rep = riccati_pair(Pn, 1.0, keep_unknown)
     rep["gamma"] = float(gamma)
     return Pn, nm, pair, rep
 
@@ -624,6 +631,19 @@ def controller_candidates(P0: Plant, gamma: float) -> tuple[list[ControllerMatri
     return out, rep
 
 
+def _settles(P0: Plant, Pn: Plant, nm: Normalisation, pair: dict[str, FloatArray], gamma: float) -> bool:
+    """Whether the central controller built from an undecided pair at ``gamma`` gives a stable
+    closed loop of norm at most ``gamma`` on ``P0`` (then a controller exists there, whatever the
+    test said)."""
+    try:
+        K = nm.controller(central_controller(Pn, 1.0, pair))
+    except np.linalg.LinAlgError:
+        return False
+    if not all(np.all(np.isfinite(M)) for M in (K.A, K.B, K.C, K.D)):
+        return False
+    return bool(check_closed_loop(P0, K, gamma, rtol=0.0)["ok"])
+
+
 def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int = 80,
                     atol: float = 0.0) -> tuple[float | None, dict[str, Any]]:
     """The smallest gamma at which :func:`existence` passes, to ``rtol``, with a certified
@@ -655,8 +675,9 @@ def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int =
         to :data:`GAMMA_MAX` passes; the report has ``lower`` (the highest level that
         did not pass, or the floor), ``certified_lower`` (the highest level at which no
         controller exists, proved by a certified failure; the Parrott bound, or 0, when
-        none was), ``unknown`` (tests without a verdict), ``tests`` and, on failure,
-        ``failed``.
+        none was), ``unknown`` (tests without a verdict), ``settled`` (tests without a verdict
+        whose central controller verified at that level, counted as passing), ``tests`` and,
+        on failure, ``failed``.
     """
     try:
         Pn = normalise(P0)[0]
@@ -667,14 +688,17 @@ def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int =
         return None, {"failed": f"not a regular problem: {why}", "tests": 0}
     pb = parrott_bound(Pn)
     floor = max(pb, atol) if atol > 0 else max(pb, guess * 1e-12)
-    rep: dict[str, Any] = {"tests": 0, "unknown": 0, "certified_lower": pb}
+    rep: dict[str, Any] = {"tests": 0, "unknown": 0, "settled": 0, "certified_lower": pb}
 
     def test(g: float) -> bool:
         rep["tests"] += 1
-        r = existence(P0, g)[3]
+        Pl, nm, pair, r = existence(P0, g, keep_unknown=True)
         if r.get("verdict") == "infeasible":
             rep["certified_lower"] = max(rep["certified_lower"], g)
         elif not r.get("ok"):
+            if pair is not None and Pl is not None and nm is not None and _settles(P0, Pl, nm, pair, g):
+                rep["settled"] += 1  # "unknown", but its central controller verifies at g: a proof
+                return True
             rep["unknown"] += 1
         rep["last_failed"] = r.get("failed")
         return bool(r.get("ok"))

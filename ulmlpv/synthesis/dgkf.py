@@ -27,6 +27,7 @@ from typing import Any
 from ulmlpv.errors import NumericalError
 from ulmlpv.synthesis.central import controller_candidates, existence, riccati_optimum
 from ulmlpv.synthesis.chain import without_d22
+from ulmlpv.synthesis.lower_bound import frequency_parrott_bound
 from ulmlpv.synthesis.plant import Plant
 from ulmlpv.synthesis.reconstruct import d22_transform
 from ulmlpv.synthesis.verify import check_closed_loop
@@ -140,9 +141,10 @@ def central_synthesis(plant: Plant, backoffs: tuple[float, ...], guess: float,
 
 
 def frozen_lower_bound(plants: list[Plant], atol: float = 0.0) -> float | None:
-    """The largest certified lower bound of the plants' LTI optima (:func:`riccati_optimum`):
-    a lower bound on any gamma a polytopic or gridded design certifies, since its closed loop
-    frozen at each vertex or grid point has a norm at most that gamma.
+    """The largest certified lower bound of the plants' LTI optima (:func:`riccati_optimum`, or
+    for a singular plant :func:`~ulmlpv.synthesis.lower_bound.frequency_parrott_bound`): a lower
+    bound on any gamma a polytopic or gridded design certifies, since its closed loop frozen at
+    each vertex or grid point has a norm at most that gamma.
 
     Parameters
     ----------
@@ -154,12 +156,12 @@ def frozen_lower_bound(plants: list[Plant], atol: float = 0.0) -> float | None:
     Returns
     -------
     float or None
-        None when no plant is regular (no certificate).
+        None when nothing is proved above 0.
     """
     best: float | None = None
     for P in plants:
         _, br = riccati_optimum(without_d22(P), 1.0, rtol=BISECTION_RTOL, atol=atol)
-        lb = br.get("certified_lower")
+        lb = br.get("certified_lower") or frequency_parrott_bound(P)[0]  # singular: the weaker proof
         if lb:
             best = max(best or 0.0, float(lb))
     return best

@@ -218,9 +218,13 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     else:
         res = _lmi_then_riccati(plant, opts, mode == "stalled", dg) if mode and \
             not opts.region.active else synthesise([plant], opts)
-    if res["info"].get("step") == STEP and "gamma_excess" in res["info"]:
-        warnings.warn(res["info"]["gamma_excess"], GammaExcessWarning, stacklevel=2)
     _certify(res["info"], plant, opts, dg)
+    if res["info"].get("step") == STEP and "gamma_excess" in res["info"]:
+        lb = res["info"].get("gamma_lower_bound")
+        if lb:
+            res["info"]["gamma_excess"] += (f"; certified lower bound {lb:.6g}: the optimum lies in "
+                                            f"[{lb:.6g}, {res['gamma']:.6g}]")
+        warnings.warn(res["info"]["gamma_excess"], GammaExcessWarning, stacklevel=2)
     _warn_returned_gap(res["info"], opts)
     K = res["controllers"][0]
     A, B, C, D = closed_loop_matrices(plant, K)
