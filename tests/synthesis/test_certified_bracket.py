@@ -4,19 +4,25 @@ lower bound the synthesis proves itself, and a gap between them is never silent.
 The plants are the ones on which a bracket borrowed from SB10AD, or none, hid a gap: mixed
 sensitivity with an unstable G and a squared near-integrating W_S (the LMI chain fails on them,
 a naive Riccati bisection stops 28x high), strongly scaled realisations of the shared benchmarks
-(cond(T) up to 1e5), and every route (gamma iteration, LMI, LMI forced by ``method``).
+(cond(T) up to 1e5; python-control's robust_siso design 2 up to 8e4), and every route (gamma
+iteration, LMI, LMI forced by ``method``).
 """
 
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import load, lti_names, to_ss
 
 from ulmlpv.synthesis import GammaGapWarning, hinfsyn
-from ulmlpv.synthesis.central import existence
+from ulmlpv.synthesis.central import existence, schur_balanced
 from ulmlpv.synthesis.chain import without_d22
 from ulmlpv.synthesis.plant import partition
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_realisation import RIC, robust_examples  # noqa: E402
 
 
 def unstable_mixsens(k, p, tau1, tau2, wb, eps, w2):
@@ -80,7 +86,7 @@ def test_random_unstable_mixed_sensitivity_is_bracketed(seed):
     assert not warned and gamma <= 1.005 * info["gamma_lower_bound"]
 
 
-def _transform(P, nmeas, ncon, seed, spread):
+def scaled_transform(P, nmeas, ncon, seed, spread):
     """``x = T x'`` with T = Q diag(10**U(-spread, spread)) (Q orthogonal on even seeds, I on odd
     ones: a pure diagonal scaling), ``u = Su u'``, ``y' = y / Sy``; returns (plant, cond(T))."""
     import control
@@ -104,7 +110,7 @@ def test_strongly_scaled_benchmarks_keep_their_gamma(name):
     P0, nmeas, ncon = to_ss(d), np.shape(d["C2"])[0], np.shape(d["B2"])[1]
     g_ric = d["gamma_recomputed"]["slycot_sb10ad"]
     for seed in range(4):
-        P, cond = _transform(P0, nmeas, ncon, seed, 3.0)
+        P, cond = scaled_transform(P0, nmeas, ncon, seed, 3.0)
         gamma, info, warned = _check(P, nmeas, ncon)
         assert g_ric * (1 - 1e-6) <= info["closed_loop_norm"] and gamma <= 1.005 * g_ric, (seed, cond, gamma)
 
@@ -177,3 +183,45 @@ def test_a_singular_problem_states_its_weaker_certificate():
     assert br["certified_by"] == "frequency-wise Parrott bound" and "singular" in br["why_not_riccati"]
     assert 0 < br["lower"] <= gamma
     assert warned == (gamma > 1.005 * br["lower"]) and ("singular problem" in info["gamma_gap"] if warned else True)
+
+
+def test_the_schur_balanced_realisation_is_the_same_system():
+    """Same frequency response to rounding, A quasi-triangular up to the power-of-two scaling."""
+    rng = np.random.default_rng(5)
+    n = 6
+    T = np.linalg.qr(rng.standard_normal((n, n)))[0] @ np.diag(10.0 ** rng.uniform(-3, 3, n))
+    A0 = np.diag(-np.logspace(-3, 1, n)) + np.triu(rng.standard_normal((n, n)), 1)
+    A = np.linalg.solve(T, A0 @ T)
+    p = partition(_ss(A, np.linalg.solve(T, rng.standard_normal((n, 3))), rng.standard_normal((3, n)) @ T), 1, 1)
+    b = schur_balanced(p)
+    assert np.allclose(np.tril(b.A, -2), 0.0)
+    for w in (1e-3, 0.1, 10.0):
+        Gp = _freq(p, w)
+        assert np.allclose(_freq(b, w), Gp, rtol=1e-7, atol=1e-9 * np.abs(Gp).max())
+
+
+def _ss(A, B, C):
+    import control
+
+    return control.ss(A, B, C, np.zeros((C.shape[0], B.shape[1])) + np.eye(C.shape[0], B.shape[1]))
+
+
+def _freq(p, w):
+    n = p.A.shape[0]
+    B, C = np.hstack([p.B1, p.B2]), np.vstack([p.C1, p.C2])
+    return C @ np.linalg.solve(1j * w * np.eye(n) - p.A, B)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_robust_siso_design_2_in_strongly_scaled_realisations(seed):
+    """python-control's robust_siso design 2 (squared near-integrating weight, DC gain 1e8) under
+    cond(T) 2e2-8e4: within 0.5 % of SB10AD's optimum, and a certified bound never above it (the
+    given coordinates leave most levels undecided there; the Schur-balanced ones decide them)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        P0, nmeas, ncon = robust_examples()["robust_siso_2"]
+    P, cond = scaled_transform(P0, nmeas, ncon, seed, 3.0)
+    gamma, info, warned = _check(P, nmeas, ncon)
+    opt = RIC["robust_siso_2"]
+    assert gamma <= 1.005 * opt, (cond, gamma)
+    assert info["gamma_lower_bound"] <= opt * (1 + 1e-6), (cond, info["gamma_lower_bound"])

@@ -47,6 +47,7 @@ from ulmlpv.synthesis.verify import check_closed_loop
 
 __all__ = ["Normalisation", "normalise", "parrott_bound", "riccati_pair", "central_controller",
            "unit_level", "existence", "controller_at", "controller_candidates", "riccati_optimum", "regular",
+           "schur_balanced",
            "RANK_RTOL", "PSD_RTOL", "ERROR_FACTOR", "MAX_ERROR", "CERTIFY_FACTOR", "RHO_ATOL", "AXIS_RTOL",
            "AXIS_SEPARATION", "REGULAR_RTOL", "CERTIFY_STEPS", "EXPAND", "GAMMA_MAX"]
 
@@ -58,6 +59,9 @@ RANK_RTOL = 1e-10
 #: Relative steps below the bisection's lower end at which :func:`riccati_optimum` looks for a
 #: certified failure when the bisection's own failures near the optimum were "unknown".
 CERTIFY_STEPS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
+#: Where the bisection splits its bracket (fractions of its logarithmic width), in turn while
+#: the level is undecided.
+SPLITS = (0.5, 0.3, 0.7, 0.15, 0.85)
 #: Factor by which :func:`riccati_optimum` raises a failing upper end.
 EXPAND = 4.0
 #: Largest level :func:`riccati_optimum` tries.
@@ -367,7 +371,7 @@ def riccati_pair(Pn: Plant, gamma: float, keep_unknown: bool = False
         # methods return "solutions" that pass a stabilising check there)
         H = _hamiltonian(*eq)
         if _on_axis(H, h2[name]):
-            rep.update(verdict="infeasible",
+            rep.update(verdict="infeasible", axis=True,
                        failed=f"{name} Riccati: its Hamiltonian has eigenvalues on the imaginary axis")
             return None, rep
         try:
@@ -535,6 +539,39 @@ def unit_level(P0: Plant, gamma: float) -> Plant:
     return P0.replace(C1=P0.C1 / gamma, D11=P0.D11 / gamma, D12=P0.D12 / gamma)
 
 
+def schur_balanced(P: Plant) -> Plant:
+    """``P`` in the real Schur basis of A, scaled by the powers of two that balance the
+    triangular A (:func:`scipy.linalg.matrix_balance`): the same system in coordinates that
+    undo an ill-conditioned realisation.
+
+    A similarity ``x = T x'`` with a large cond(T) mixes states of very different scales, and
+    the Riccati solutions' error estimates then grow with it (measured: 1e7-1e12 on
+    python-control's robust_siso design 2 under cond(T) = 4.8e3, every existence test
+    undecided). The Schur basis is orthogonal (rounding of the order of the original's) and
+    the scaling by powers of two is exact, so nothing is lost; the existence test and the
+    central controller are tried in these coordinates when the given ones leave the verdict
+    undecided. A controller is the same for both, since only the plant's state basis changes.
+
+    Parameters
+    ----------
+    P : Plant
+        Any coordinates.
+
+    Returns
+    -------
+    Plant
+        ``(D^-1 U' A U D, D^-1 U' B, C U D, D)`` blocks, U orthogonal, D diagonal.
+    """
+    n = P.A.shape[0]
+    if n == 0:
+        return P
+    As, U = sla.schur(P.A, output="real")
+    _, (s, _) = sla.matrix_balance(As, permute=False, separate=True)
+    inv = 1.0 / s
+    return P.replace(A=(As * s[None, :]) * inv[:, None], B1=inv[:, None] * (U.T @ P.B1),
+                     B2=inv[:, None] * (U.T @ P.B2), C1=(P.C1 @ U) * s[None, :], C2=(P.C2 @ U) * s[None, :])
+
+
 def existence(P0: Plant, gamma: float, keep_unknown: bool = False
               ) -> tuple[Plant | None, Normalisation | None, dict[str, FloatArray] | None,
                          dict[str, Any]]:
@@ -579,7 +616,8 @@ def controller_at(P0: Plant, gamma: float) -> tuple[ControllerMatrices | None, d
     return (Ks[0] if Ks else None), rep
 
 
-def controller_candidates(P0: Plant, gamma: float) -> tuple[list[ControllerMatrices], dict[str, Any]]:
+def controller_candidates(P0: Plant, gamma: float, balanced: bool = False
+                          ) -> tuple[list[ControllerMatrices], dict[str, Any]]:
     """:func:`controller_at`'s controller first, then those built from the other Riccati
     method's X and/or Y (:func:`_care`): on an ill-conditioned plant (cond X ~1e12, squared
     near-integrating weights) the closed loop of one can miss the level by 2 % where another's
@@ -591,13 +629,16 @@ def controller_candidates(P0: Plant, gamma: float) -> tuple[list[ControllerMatri
         Plant with D22 = 0.
     gamma : float
         The level.
+    balanced : bool
+        Build them in :func:`schur_balanced` coordinates (the controllers are for ``P0`` all
+        the same).
 
     Returns
     -------
     (list of ControllerMatrices, report)
         Empty when the existence test fails; the report as :func:`controller_at`'s.
     """
-    Pn, nm, pair, rep = existence(P0, gamma)
+    Pn, nm, pair, rep = existence(schur_balanced(P0) if balanced else P0, gamma)
     if pair is None or Pn is None or nm is None:
         return [], rep
     n, nw, nu, nz, ny = Pn.dims
@@ -675,9 +716,11 @@ def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int =
         to :data:`GAMMA_MAX` passes; the report has ``lower`` (the highest level that
         did not pass, or the floor), ``certified_lower`` (the highest level at which no
         controller exists, proved by a certified failure; the Parrott bound, or 0, when
-        none was), ``unknown`` (tests without a verdict), ``settled`` (tests without a verdict
-        whose central controller verified at that level, counted as passing), ``tests`` and,
-        on failure, ``failed``.
+        none was), ``unknown`` (tests without a verdict in either realisation), ``settled``
+        (tests without a verdict whose central controller verified at that level, counted as
+        passing), ``balanced`` (passes decided in :func:`schur_balanced` coordinates, tried when
+        the given ones leave a test undecided), ``uncertified`` (failures found only there:
+        they steer the bisection, they certify nothing), ``tests`` and, on failure, ``failed``.
     """
     try:
         Pn = normalise(P0)[0]
@@ -688,36 +731,69 @@ def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int =
         return None, {"failed": f"not a regular problem: {why}", "tests": 0}
     pb = parrott_bound(Pn)
     floor = max(pb, atol) if atol > 0 else max(pb, guess * 1e-12)
-    rep: dict[str, Any] = {"tests": 0, "unknown": 0, "settled": 0, "certified_lower": pb}
+    rep: dict[str, Any] = {"tests": 0, "unknown": 0, "settled": 0, "balanced": 0, "uncertified": 0,
+                           "certified_lower": pb}
 
-    def test(g: float) -> bool:
+    realisations = [P0]
+
+    def test(g: float) -> bool | None:
+        """True: a controller exists at g; False: none does (certified when the given coordinates
+        say so); None: undecided."""
         rep["tests"] += 1
-        Pl, nm, pair, r = existence(P0, g, keep_unknown=True)
-        if r.get("verdict") == "infeasible":
-            rep["certified_lower"] = max(rep["certified_lower"], g)
-        elif not r.get("ok"):
+        axis = False
+        for k in range(2):  # the given coordinates, then (when undecided) the Schur-balanced ones
+            if k == len(realisations):
+                realisations.append(schur_balanced(P0))
+            Pl, nm, pair, r = existence(realisations[k], g, keep_unknown=True)
+            rep["last_failed"] = r.get("failed")
+            if r.get("ok"):
+                rep["balanced"] += k
+                return True
+            if r.get("verdict") == "infeasible":
+                # a certificate from the given coordinates; the axis test (computed eigenvalues:
+                # realisation-dependent near the axis) only when both realisations agree; the
+                # balanced coordinates alone steer the search and prove nothing (their scaling
+                # by 1e-8 .. 1e11 can make an error estimate optimistic)
+                if (k == 0 and not r.get("axis")) or (k == 1 and axis):
+                    rep["certified_lower"] = max(rep["certified_lower"], g)
+                    return False
+                axis = bool(r.get("axis"))
+                if k == 1:
+                    rep["uncertified"] += 1
+                    return False
+                continue
             if pair is not None and Pl is not None and nm is not None and _settles(P0, Pl, nm, pair, g):
                 rep["settled"] += 1  # "unknown", but its central controller verifies at g: a proof
                 return True
-            rep["unknown"] += 1
-        rep["last_failed"] = r.get("failed")
-        return bool(r.get("ok"))
+        rep["unknown"] += 1
+        return None
 
     if atol > 0 and floor > pb and test(floor):
         return float(floor), {**rep, "lower": float(pb)}
     hi, lo = max(guess, floor * (1.0 + rtol)), floor
-    while not test(hi):
-        lo = hi
+    while not test(hi):  # an undecided level is passed over like a failure, without raising lo
+        if rep["certified_lower"] >= hi:
+            lo = hi
         if hi >= GAMMA_MAX or rep["tests"] >= max_iter:
             return None, {**rep, "failed": f"the existence test fails up to {hi:.6g} "
                           f"({rep.get('last_failed')})"}
         hi = min(hi * EXPAND, GAMMA_MAX)
+    lo = max(lo, min(rep["certified_lower"], hi))
     while hi > lo * (1.0 + rtol) and rep["tests"] < max_iter:
-        mid = float(np.sqrt(lo * hi))
-        if test(mid):
+        # split at the middle; when that level is undecided, at other points of the bracket,
+        # and only when none decides is the bracket cut at the undecided level (not a proof:
+        # the certified bound stays where it was)
+        for frac in SPLITS:
+            mid = float(lo * (hi / lo) ** frac)
+            verdict = test(mid)
+            if verdict is not None or rep["tests"] >= max_iter:
+                break
+        if verdict:
             hi = mid
-        else:
+        elif verdict is False:
             lo = mid
+        else:
+            lo = float(lo * (hi / lo) ** SPLITS[0])
     # "unknown" verdicts near the optimum leave the certificate behind: look for a certified
     # failure just below the bracket
     for d in CERTIFY_STEPS:

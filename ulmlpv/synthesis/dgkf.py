@@ -95,7 +95,9 @@ def central_synthesis(plant: Plant, backoffs: tuple[float, ...], guess: float,
         ``seconds``; when verified also ``gamma``, ``controller``
         (:class:`ControllerMatrices`, D22 restored), ``controller0`` (before that),
         ``attempt`` (the winning one; ``candidate`` says which of
-        :func:`~ulmlpv.synthesis.central.controller_candidates` passed).
+        :func:`~ulmlpv.synthesis.central.controller_candidates` passed, ``balanced`` whether
+        in :func:`~ulmlpv.synthesis.central.schur_balanced` coordinates, tried when the given
+        ones give no controller that passes).
     """
     t0 = time.perf_counter()
     P0 = without_d22(plant)
@@ -111,31 +113,35 @@ def central_synthesis(plant: Plant, backoffs: tuple[float, ...], guess: float,
         gamma = max(b * g_ric, atol)
         att: dict[str, Any] = {"step": STEP, "backoff": b, "gamma": gamma}
         out["attempts"].append(att)
-        candidates, rep = controller_candidates(P0, gamma)
-        att["existence"] = rep
-        att["conditioning"] = rep.get("conditioning", {})
-        if not candidates:
-            att["failed"] = rep.get("failed") or "existence test failed"
-            continue
-        failures = []
-        for k, K0 in enumerate(candidates):
-            try:
-                K = d22_transform(K0, plant.D22)
-            except NumericalError as exc:
-                failures.append(f"D22 transformation: {exc}")
+        failures: list[str] = []
+        for balanced in (False, True):  # the given coordinates, then the Schur-balanced ones
+            candidates, rep = controller_candidates(P0, gamma, balanced=balanced)
+            if not balanced:
+                att["existence"] = rep
+                att["conditioning"] = rep.get("conditioning", {})
+            if not candidates:
+                failures.append(rep.get("failed") or "existence test failed")
                 continue
-            chk = check_closed_loop(plant, K, gamma, rtol=verify_rtol)
-            att.update(vertices=[chk], candidate=k, controller_poles_max_modulus=K.max_pole_modulus(),
-                       verified=bool(chk["ok"]))
-            LOG.info("step %s: gamma %.5g %s", STEP, gamma, "verified" if chk["ok"] else "rejected")
-            if chk["ok"]:
-                out.update(verified=True, gamma=gamma, controller=K, controller0=K0, attempt=att)
+            for k, K0 in enumerate(candidates):
+                try:
+                    K = d22_transform(K0, plant.D22)
+                except NumericalError as exc:
+                    failures.append(f"D22 transformation: {exc}")
+                    continue
+                chk = check_closed_loop(plant, K, gamma, rtol=verify_rtol)
+                att.update(vertices=[chk], candidate=k, balanced=balanced,
+                           controller_poles_max_modulus=K.max_pole_modulus(), verified=bool(chk["ok"]))
+                LOG.info("step %s: gamma %.5g %s", STEP, gamma, "verified" if chk["ok"] else "rejected")
+                if chk["ok"]:
+                    out.update(verified=True, gamma=gamma, controller=K, controller0=K0, attempt=att)
+                    break
+                failures.append(f"closed loop unstable (max Re pole {chk['max_real_pole']:.3g})"
+                                if not chk["stable"] else f"closed-loop norm {chk['norm']:.6g} > gamma {gamma:.6g}")
+            if out["verified"]:
                 break
-            failures.append(f"closed loop unstable (max Re pole {chk['max_real_pole']:.3g})"
-                            if not chk["stable"] else f"closed-loop norm {chk['norm']:.6g} > gamma {gamma:.6g}")
         if out["verified"]:
             break
-        att["failed"] = failures[0] if len(set(failures)) == 1 else "; ".join(failures)
+        att["failed"] = failures[0] if len(set(failures)) == 1 else "; ".join(dict.fromkeys(failures))
     out["seconds"] = time.perf_counter() - t0
     return out
 

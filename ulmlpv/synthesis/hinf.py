@@ -211,7 +211,9 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
             dg = central_synthesis(plant, _backoffs(opts), 1.0, opts.verify_rtol, opts.gamma_atol)
     if dg is not None and dg["verified"]:
         res = _fallback_result(dg, {}, None, opts)
-        if method == "auto" and dg["attempt"]["backoff"] > opts.gamma_backoff:
+        lb = dg["bracket"].get("certified_lower") or 0.0
+        if method == "auto" and (dg["attempt"]["backoff"] > opts.gamma_backoff
+                                 or dg["gamma"] > excess_limit(opts) * lb):
             res = _lower_with_lmi(plant, opts, res, dg)
     elif method == "riccati":
         raise _riccati_failure(dg)
@@ -258,7 +260,9 @@ def _backoffs(opts: SynthesisOptions) -> tuple[float, ...]:
 def _lower_with_lmi(plant: Plant, opts: SynthesisOptions, res: dict[str, Any], dg: dict[str, Any]
                     ) -> dict[str, Any]:
     """The gamma iteration verified only beyond the first back-off (on ill-conditioned plants its
-    central controller can miss the level by a few per cent): the LMI pipeline is tried too and
+    central controller can miss the level by a few per cent), or its bracket is wider than
+    :func:`~ulmlpv.synthesis.chain.excess_limit` (undecided tests pushed its optimum up): the
+    LMI pipeline is tried too and
     the lower verified gamma is returned; the LMI's warnings are shown only when it wins."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
