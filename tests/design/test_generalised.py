@@ -6,7 +6,7 @@ from ulmlpv.design.generalised import UlmSetup, Weights, generalised_plant
 from ulmlpv.design.scheduled import vertex_weights
 from ulmlpv.synthesis import box_vertices
 from ulmlpv.synthesis import multilinear_weights as reference_weights
-from ulmlpv.ulm.extended import DesignModel, extended_continuous
+from ulmlpv.ulm.extended import DesignModel, extended_model
 
 MODEL = DesignModel(1500.0, 0.396, 0.3)
 W = Weights.from_config(WeightsConfig())
@@ -82,9 +82,9 @@ def test_ulm_plant_matches_extended_model_at_frozen_parameters(kind, T, accelera
     b, P_d, alpha = 30.0, 12.0, 5.0
     P = generalised_plant(MODEL, W, 0.05, b, P_d, UlmSetup(alpha=alpha, h=0.01, tau=0.1, kind=kind, T=T,
                                                           acceleration=acceleration, pedal_tau=pedal_tau))
-    ext = extended_continuous(MODEL, b, P_d, alpha, "feedforward", 0.01, kind, 0.1, T=T,
-                              acceleration="estimated" if acceleration == "estimated" else "measured",
-                              filter_acceleration=acceleration == "filtered", pedal_tau=pedal_tau)
+    ext = extended_model(MODEL, b, P_d, alpha, "feedforward", 0.01, kind, 0.1, T=T, discrete=False,
+                         acceleration="estimated" if acceleration == "estimated" else "measured",
+                         filter_acceleration=acceleration == "filtered", pedal_tau=pedal_tau)
     names = P.state_names
     idx = [names.index(n) for n in ("v", "F")] + [i for i, n in enumerate(names)
                                                   if n.rstrip("0123456789") in ("gamma", "psi", "chi", "xi")]

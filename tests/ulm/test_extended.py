@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ulmlpv.design.scheduled import GainTables, KernelController, pack_params
-from ulmlpv.ulm.extended import DesignModel, extended_continuous, extended_discrete, zoh
+from ulmlpv.ulm.extended import DesignModel, extended_model, zoh
 from ulmlpv.ulm.filters import UlmFilter, lag_pole
 
 MODEL = DesignModel(mass=1500.0, k_drag=0.396, T=0.3)
@@ -72,9 +72,9 @@ def test_runtime_code_equals_discrete_extended_model(form, kind, tau, T, acceler
         x = Ad @ x + Bud_d[:, 0] * u + Bud_d[:, 1] * d[k]
         u_prev = u
     assert np.max(np.abs(U)) < 100  # no saturation in this check
-    ext = extended_discrete(MODEL, b, P_d, alpha, form, H, kind, tau, T=T,
-                            acceleration="estimated" if acceleration == "estimated" else "measured",
-                            filter_acceleration=acceleration == "filtered")
+    ext = extended_model(MODEL, b, P_d, alpha, form, H, kind, tau, T=T,
+                         acceleration="estimated" if acceleration == "estimated" else "measured",
+                         filter_acceleration=acceleration == "filtered", discrete=True)
     w = np.column_stack([a_ref, u_nom, d])
     # kernel state before step 0: every filter at rest at zero input, except G_f's speed filter,
     # which starts at rest at v0 = 10 m/s (so its derivative estimate starts at 0)
@@ -93,12 +93,12 @@ def test_runtime_code_equals_discrete_extended_model(form, kind, tau, T, acceler
 
 def test_nominal_feedforward_does_not_cancel():
     """Feeding u_nomref changes u in the feedforward form: the law is not the plain iP law."""
-    ext = extended_discrete(MODEL, 30.0, 12.0, 5.0, "feedforward", H, "lag", 0.1)
+    ext = extended_model(MODEL, 30.0, 12.0, 5.0, "feedforward", H, "lag", 0.1, discrete=True)
     # u's direct feedthrough from u_nomref is 1 (the feedforward) and the g_nom filter is driven by it
     assert ext.D[1, 1] == 1.0 and ext.B[3, 1] > 0
     # at steady state (constant u_nomref, no error), g_nom = u_nomref so u_nomref - G[u_nomref] -> 0:
     # the feedforward acts through its high-pass part, and the loop integrates only the mismatch.
-    dist = extended_discrete(MODEL, 30.0, 12.0, 5.0, "disturbance", H, "lag", 0.1)
+    dist = extended_model(MODEL, 30.0, 12.0, 5.0, "disturbance", H, "lag", 0.1, discrete=True)
     assert dist.D[1, 1] == 0.0
 
 
@@ -115,8 +115,8 @@ def _continuous_vs_discrete(alpha, kind, tau, **kw):
     from ulmlpv.ulm.extended import LinearModel
 
     b, P_d, N = 30.0, 12.0, 800
-    cont = extended_continuous(MODEL, b, P_d, alpha, "feedforward", H, kind, tau, **kw)
-    disc = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, kind, tau, **kw)
+    cont = extended_model(MODEL, b, P_d, alpha, "feedforward", H, kind, tau, **kw, discrete=False)
+    disc = extended_model(MODEL, b, P_d, alpha, "feedforward", H, kind, tau, **kw, discrete=True)
     Ad, Bd = zoh(cont.A, np.hstack([cont.B, cont.Bu]), H)
     cz = LinearModel(Ad, Bd[:, :3], Bd[:, 3:], cont.C, cont.D, cont.Du, H)
     n = cont.A.shape[0]
@@ -200,8 +200,8 @@ def test_pedal_model_runtime_code_equals_discrete_extended_model(side, accelerat
     V, U, ULPV = _run_kernel(ctrl, b, P_d, t, v_ref, a_ref, u_nom, d, x0)
     assert np.all(side * U[1:] > 0) and np.max(np.abs(U)) < 100  # one side, no saturation
     own, wrong = (taus[0], taus[1]) if side > 0 else (taus[1], taus[0])
-    ext = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1,
-                            filter_acceleration=acceleration == "filtered", pedal_tau=own)
+    ext = extended_model(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1,
+                         filter_acceleration=acceleration == "filtered", pedal_tau=own, discrete=True)
     from ulmlpv.ulm.extended import simulate_linear
 
     xe = np.zeros(ext.A.shape[0])
@@ -210,8 +210,8 @@ def test_pedal_model_runtime_code_equals_discrete_extended_model(side, accelerat
     np.testing.assert_allclose(sim["y"][:, 0], V, rtol=0, atol=1e-9)
     np.testing.assert_allclose(sim["y"][:, 1], U, rtol=0, atol=1e-8)
     # and the pedal model matters: the wrong side's lag is not the kernel
-    other = extended_discrete(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1,
-                              filter_acceleration=acceleration == "filtered", pedal_tau=wrong)
+    other = extended_model(MODEL, b, P_d, alpha, "feedforward", H, "lag", 0.1,
+                           filter_acceleration=acceleration == "filtered", pedal_tau=wrong, discrete=True)
     xo = np.zeros(other.A.shape[0])
     xo[:2] = x0
     assert np.max(np.abs(simulate_linear(other, np.column_stack([a_ref, u_nom, d]), ULPV, x0=xo)["y"][:, 1] - U)) > 1e-3
@@ -229,6 +229,6 @@ def test_pedal_model_continuous_synthesis_model_matches_runtime_within_tolerance
 def test_pedal_model_slows_the_ulm_integrator():
     """The ULM loop u = G[P[u]] + ... keeps its pole at s = 0 (P has unit DC gain) and its integral
     gain is 1 / (mean delay of G and P together): the pedal model adds its lag to the loop."""
-    ext = extended_continuous(MODEL, 30.0, 12.0, 5.0, "feedforward", H, "lag", 0.1, pedal_tau=0.21)
+    ext = extended_model(MODEL, 30.0, 12.0, 5.0, "feedforward", H, "lag", 0.1, pedal_tau=0.21, discrete=False)
     assert np.min(np.abs(np.linalg.eigvals(ext.A))) < 1e-9
     assert ext.state_names[-2:] == ("p_u", "p_n")

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ulmlpv.ulm.extended import DesignModel, extended_continuous
+from ulmlpv.ulm.extended import DesignModel, extended_model
 from ulmlpv.ulm.filters import UlmFilter
 
 MODEL = DesignModel(mass=1500.0, k_drag=0.396, T=0.3)
@@ -18,7 +18,7 @@ def test_lpv_increment_to_error_is_the_ultra_local_integrator(kind, kw):
     s H(s) -> -alpha_pct P0 / (alpha_pct D + P0) with P0 = b / (k_d P_d) (m/s per %) the plant's DC gain
     and D = 2 T_eq or tau_eq the filter's mean delay (s). This mode is what the synthesis must move."""
     b, P_d, alpha = 30.0, 12.0, 5.0
-    ext = extended_continuous(MODEL, b, P_d, alpha, "feedforward", H, kind, 0.1, T=0.05, **kw)
+    ext = extended_model(MODEL, b, P_d, alpha, "feedforward", H, kind, 0.1, T=0.05, **kw, discrete=False)
     n = ext.A.shape[0]
 
     def e_of_ulpv(s):

@@ -15,10 +15,10 @@ Instead the ULM law is written once as ``u = G_x X + G_w w + u_LPV``
 
 Two realisations share that one substitution:
 
-:func:`extended_discrete`   what the run-time code does at sample time h: the
-                            design model discretised by ZOH, G_u exact;
-:func:`extended_continuous` the synthesis model: G in continuous form with the discrete
-                            filter's mean delay (for the lag: :func:`ulmlpv.ulm.filters.equivalent_tau`).
+:func:`extended_model` with ``discrete=True``: what the run-time code does at sample time h,
+the design model discretised by ZOH, G_u exact; with ``discrete=False``: the synthesis model, G
+in continuous form with the discrete filter's mean delay (for the lag:
+:func:`ulmlpv.ulm.filters.equivalent_tau`).
 
 State X = [v, F, g_u, g_nom (, z_a, z_r) (, p_u, p_n)]; exogenous inputs w = [a_ref, u_nomref, d];
 control input u_LPV (% pedal); outputs [v, u, a_m]. With a pedal model (``pedal_tau``,
@@ -190,57 +190,18 @@ def _mode(acceleration: str, filter_acceleration: bool) -> str:
     return "filtered" if filter_acceleration else "raw"
 
 
-def extended_continuous(
+def extended_model(
     model: DesignModel, b: float, P_d: float, alpha: float, form: str, h: float, kind: str, tau: float,
-    *, T: float = 0.05, acceleration: str = "measured", filter_acceleration: bool = False,
+    *, discrete: bool, T: float = 0.05, acceleration: str = "measured", filter_acceleration: bool = False,
     pedal_tau: float | None = None,
 ) -> LinearModel:
-    """The continuous extended model used for synthesis (original coordinates).
+    """The extended model at a frozen (b, P_d), discrete or continuous.
 
-    The filter G is in its continuous form with the discrete filter's mean delay
-    (:meth:`ulmlpv.ulm.filters.UlmFilter.continuous`).
-
-    Parameters
-    ----------
-    model : DesignModel
-        Nominal mass, drag and actuator time constant.
-    b : float
-        Frozen pedal-to-force gain, N per % pedal.
-    P_d : float
-        Frozen speed at which the drag is linearised, m/s.
-    alpha : float
-        ULM gain in the paper's units, m/s^2 per full pedal.
-    form : {"feedforward", "disturbance"}
-        Placement of u_nomref in the law (:data:`ulmlpv.ulm.law.FORMS`).
-    h : float
-        Controller sample time, s.
-    kind : {"delay", "lag", "paper"}
-        The filter G (:class:`ulmlpv.ulm.filters.UlmFilter`).
-    tau : float
-        Time constant of the lag, s.
-    T : float
-        Time constant of the paper's filter (eqs. 18-19), s.
-    acceleration : {"measured", "estimated"}
-        a_m measured, or estimated by G_f on the speed (needs ``kind="paper"``).
-    filter_acceleration : bool
-        Pass the measured a_m (and a_ref) through G as well.
-    pedal_tau : float or None
-        The ULM's pedal model: the lag (s) of the pedal side in use in front of G's pedal inputs
-        (:mod:`ulmlpv.ulm.pedal`); None: none.
-    """
-    return _extended(model, b, P_d, alpha, form, h, _setup(kind, tau, T, h, acceleration),
-                     _mode(acceleration, filter_acceleration), discrete=False, pedal_tau=pedal_tau)
-
-
-def extended_discrete(
-    model: DesignModel, b: float, P_d: float, alpha: float, form: str, h: float, kind: str, tau: float,
-    *, T: float = 0.05, acceleration: str = "measured", filter_acceleration: bool = False,
-    pedal_tau: float | None = None,
-) -> LinearModel:
-    """The discrete extended model: exactly what the run-time code computes at sample time h.
-
+    ``discrete=True``: exactly what the run-time code computes at sample time h,
     X[k] = [v[k], F[k], z_u[k], z_n[k] (, z_a[k], z_r[k])], each filter state already containing
     its input of sample k-1; w[k] = [a_ref[k], u_nomref[k], d[k]], d held over the sample (ZOH).
+    ``discrete=False``: the synthesis model, original coordinates, the filter G in its continuous
+    form with the discrete filter's mean delay (:meth:`ulmlpv.ulm.filters.UlmFilter.continuous`).
 
     Parameters
     ----------
@@ -260,6 +221,8 @@ def extended_discrete(
         The filter G (:class:`ulmlpv.ulm.filters.UlmFilter`).
     tau : float
         Time constant of the lag, s.
+    discrete : bool
+        The run-time model at sample time ``h`` (True) or the continuous synthesis model.
     T : float
         Time constant of the paper's filter (eqs. 18-19), s.
     acceleration : {"measured", "estimated"}
@@ -269,9 +232,14 @@ def extended_discrete(
     pedal_tau : float or None
         The ULM's pedal model: the lag (s) of the pedal side in use in front of G's pedal inputs
         (:mod:`ulmlpv.ulm.pedal`); None: none.
+
+    Returns
+    -------
+    LinearModel
+        ``dt = h`` when discrete, else None.
     """
     return _extended(model, b, P_d, alpha, form, h, _setup(kind, tau, T, h, acceleration),
-                     _mode(acceleration, filter_acceleration), discrete=True, pedal_tau=pedal_tau)
+                     _mode(acceleration, filter_acceleration), discrete=discrete, pedal_tau=pedal_tau)
 
 
 def _pedal_rows(h: float, pedal_tau: float | None, discrete: bool):
@@ -312,7 +280,7 @@ def simulate_linear(sys: LinearModel, w: np.ndarray, u_lpv: np.ndarray,
     Parameters
     ----------
     sys : LinearModel
-        A discrete model (``dt`` set, e.g. :func:`extended_discrete`).
+        A discrete model (``dt`` set, e.g. :func:`extended_model` with ``discrete=True``).
     w : ndarray, shape (N, 3)
         Exogenous inputs ``[a_ref, u_nomref, d]`` per sample (m/s^2, %, m/s^2).
     u_lpv : ndarray, shape (N,)
