@@ -11,11 +11,14 @@ progress go to stderr.
 from __future__ import annotations
 
 import contextlib
+import functools
+import inspect
 import json
 import logging
 import signal
 import sys
 import traceback
+import typing
 from collections.abc import Callable
 from enum import StrEnum
 from pathlib import Path
@@ -105,15 +108,36 @@ OutOpt = Annotated[
 ]
 
 
+#: The options every stage command takes, declared once: (parameter, annotation, default). The
+#: commands' own options come first in ``--help``; these follow. Documented in :class:`_Common`.
+_STAGE_OPTIONS: tuple[tuple[str, object, object], ...] = (
+    ("set_", SetOpt, None), ("seed", SeedOpt, None), ("jobs", JobsOpt, None), ("force", ForceOpt, False),
+    ("no_cache", NoCacheOpt, False), ("results_dir", ResultsOpt, None), ("out", OutOpt, None),
+    ("fmt", FormatOpt, Format.table), ("quiet", QuietOpt, False))
+#: The parallel engine's options, for the commands that fan out over many syntheses and runs.
+_PARALLEL_OPTIONS: tuple[tuple[str, object, object], ...] = (
+    ("backend", BackendOpt, Backend.process), ("scheduler", SchedulerOpt, None))
+
+
 class _Common:
-    def __init__(self, set_, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend="process", scheduler=None,
-                 labels=None, out=None):
-        self.overrides = list(set_ or [])
+    """The shared options of a stage command, as :func:`_stage_command` collects them.
+
+    ``set_``: ``--set dotted.key=value`` overrides (values parsed as YAML); ``seed``: ``--seed``,
+    the root seed instead of the scenario's (applied after every other override); ``jobs``:
+    ``--jobs``, parallel workers; ``force``: ``--force``, recompute, ignore cached artefacts;
+    ``no_cache``: ``--no-cache``, neither read nor write the cache (artefacts go to the run
+    folder); ``results_dir``: ``--results-dir`` (default ``results/`` or
+    ``$ULMLPV_RESULTS_DIR``); ``out``: ``--out``, also copy the report, figures and tables into
+    this folder; ``fmt``: ``--format``, table, json or md on stdout; ``quiet``: ``--quiet``, no
+    progress on stderr; ``backend``, ``scheduler``: ``--backend`` (process pool or Dask) and a
+    Dask scheduler address (default: a local cluster).
+    """
+
+    def __init__(self, set_=None, seed=None, jobs=None, force=False, no_cache=False, results_dir=None, out=None,
+                 fmt=Format.table, quiet=False, backend="process", scheduler=None):
+        self._overrides = list(set_ or [])
         #: how the options that become overrides were typed (error messages name them so)
-        self.labels = dict(labels or {})
-        if seed is not None:
-            self.overrides.append(f"seed={seed}")
-            self.labels[f"seed={seed}"] = f"--seed {seed}"
+        self.labels: dict[str, str] = {}
         self.seed = seed
         #: ``--jobs``; None: :func:`ulmlpv.experiments.parallel.default_jobs`, resolved with the pre-flight
         self.jobs = jobs
@@ -129,6 +153,46 @@ class _Common:
         self.output: Path | None = None
         #: ``compare --robustness``: its cases are checked with the pre-flight
         self.robustness = False
+
+    def add(self, override: str, label: str | None = None) -> None:
+        """A scenario override made from a command's own option (``label``: how it was typed)."""
+        self._overrides.append(override)
+        if label:
+            self.labels[override] = label
+
+    @property
+    def overrides(self) -> list[str]:
+        """Every override, ``--seed`` last."""
+        return self._overrides + ([f"seed={self.seed}"] if self.seed is not None else [])
+
+    def labelled(self) -> dict[str, str]:
+        """The labels of :meth:`add`, and ``--seed``'s."""
+        return {**self.labels, **({f"seed={self.seed}": f"--seed {self.seed}"} if self.seed is not None else {})}
+
+
+def _stage_command(parallel: bool = False, out: bool = True) -> Callable[[Callable], Callable]:
+    """Give a stage command the shared options (:data:`_STAGE_OPTIONS`, and with ``parallel``
+    :data:`_PARALLEL_OPTIONS`; ``out=False`` leaves ``--out`` out): they are added to its
+    signature for typer, and it receives them as one ``common`` (:class:`_Common`)."""
+    shared = [o for o in _STAGE_OPTIONS if out or o[0] != "out"] + (list(_PARALLEL_OPTIONS) if parallel else [])
+
+    def decorate(fn: Callable) -> Callable:
+        sig = inspect.signature(fn)
+        own = [q for q in sig.parameters.values() if q.name != "common"]
+        extra = [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=ann)
+                 for name, ann, default in shared]
+
+        @functools.wraps(fn)
+        def command(**kwargs):
+            return fn(common=_Common(**{name: kwargs.pop(name) for name, _, _ in shared}), **kwargs)
+
+        hints = typing.get_type_hints(fn, include_extras=True)
+        command.__signature__ = sig.replace(parameters=own + extra)  # type: ignore[attr-defined]
+        command.__annotations__ = {**{q.name: hints[q.name] for q in own}, **{n: a for n, a, _ in shared}}
+        del command.__wrapped__  # typer reads the signature above, not the function's own
+        return command
+
+    return decorate
 
 
 # ----------------------------------------------------------------------------- runner
@@ -364,7 +428,7 @@ def _load_checked(command: str, scenario: Path, common: _Common, results_dir: Pa
     from ulmlpv.config.loader import load_scenario
     from ulmlpv.experiments.preflight import preflight
 
-    loaded = load_scenario(scenario, common.overrides, labels=common.labels)
+    loaded = load_scenario(scenario, common.overrides, labels=common.labelled())
     preflight(loaded, command, results_dir, robustness=common.robustness)
     return loaded
 
@@ -466,17 +530,11 @@ def _print_result(command: str, fmt: Format, ctx, record, result: dict, report: 
                   "results/cache/<key>/ (results/latest/synth links the LPV+ULM one). Cold on scenarios/paper.yaml: "
                   "about 30 s on 2 cores.",
              epilog="\b\nExample:\n  ulmlpv synth scenarios/paper.yaml -j 2 --out designs/")
+@_stage_command()
 def synth(
     scenario: ScenarioArg,
-    set_: SetOpt = None,
-    seed: SeedOpt = None,
-    jobs: JobsOpt = None,
-    force: ForceOpt = False,
-    no_cache: NoCacheOpt = False,
-    results_dir: ResultsOpt = None,
-    out: OutOpt = None,
-    fmt: FormatOpt = Format.table,
-    quiet: QuietOpt = False,
+    *,
+    common: _Common,
 ):
     """``ulmlpv synth``: the identify and synth stages of a scenario.
 
@@ -484,24 +542,8 @@ def synth(
     ----------
     scenario : Path
         The scenario YAML file.
-    jobs : int
-        ``--jobs``: parallel workers.
-    set_ : list of str, optional
-        ``--set dotted.key=value`` overrides (values parsed as YAML).
-    seed : int, optional
-        ``--seed``: the root seed instead of the scenario's.
-    force : bool
-        ``--force``: recompute, ignore cached artefacts.
-    no_cache : bool
-        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
-    results_dir : Path, optional
-        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    out : Path, optional
-        ``--out``: also copy the report, figures and tables into this folder.
-    fmt : Format
-        ``--format``: table, json or md on stdout.
-    quiet : bool
-        ``--quiet``: no progress on stderr.
+    common : _Common
+        The options every stage command shares (:class:`_Common`).
     """
     from ulmlpv.experiments.stages import synth_stage
     from ulmlpv.report.stages import synth_markdown, synth_text
@@ -510,8 +552,7 @@ def synth(
         syn = synth_stage(ctx, loaded)
         return _rendered(syn.to_dict(), synth_text(syn.summary, syn.paths), synth_markdown(syn.summary))
 
-    c = _Common(set_, seed, jobs, force, no_cache, results_dir, fmt, quiet, out=out)
-    _run_stage_command("synth", scenario, c, body)
+    _run_stage_command("synth", scenario, common, body)
 
 
 @app.command("export-fmu", help="Export a controller of the scenario as an FMI 2.0 co-simulation source FMU in C, "
@@ -522,19 +563,13 @@ def synth(
                                "results/cache/<key>/ (and --out DIR). Needs pip install 'ulmlpv[fmi]'; about 1 s "
                                "after synth.",
              epilog="\b\nExample:\n  ulmlpv export-fmu scenarios/paper.yaml --controller lpv_ulm --out fmus/")
+@_stage_command()
 def export_fmu(
     scenario: ScenarioArg,
     controller: Annotated[str, typer.Option("--controller", "--design", metavar="NAME",
                                             help="lpv_ulm, lpv_only, lpv_ff, lpv_2dof or ip")] = "lpv_ulm",
-    set_: SetOpt = None,
-    seed: SeedOpt = None,
-    jobs: JobsOpt = None,
-    force: ForceOpt = False,
-    no_cache: NoCacheOpt = False,
-    results_dir: ResultsOpt = None,
-    out: OutOpt = None,
-    fmt: FormatOpt = Format.table,
-    quiet: QuietOpt = False,
+    *,
+    common: _Common,
 ):
     """``ulmlpv export-fmu``: the identify, synth and export-fmu stages of a scenario.
 
@@ -544,24 +579,8 @@ def export_fmu(
         The scenario YAML file.
     controller : str
         ``--controller`` (``--design``): which controller.
-    set_ : list of str, optional
-        ``--set dotted.key=value`` overrides (values parsed as YAML).
-    seed : int, optional
-        ``--seed``: the root seed instead of the scenario's.
-    jobs : int
-        ``--jobs``: parallel workers (the syntheses).
-    force : bool
-        ``--force``: recompute, ignore cached artefacts.
-    no_cache : bool
-        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
-    results_dir : Path, optional
-        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    out : Path, optional
-        ``--out``: also copy the FMU and export.json into this folder.
-    fmt : Format
-        ``--format``: table, json or md on stdout.
-    quiet : bool
-        ``--quiet``: no progress on stderr.
+    common : _Common
+        The options every stage command shares (:class:`_Common`).
     """
     from ulmlpv.experiments.export import check_exportable, export_stage
     from ulmlpv.report.stages import export_markdown, export_text
@@ -569,32 +588,26 @@ def export_fmu(
     try:
         check_exportable(controller)
     except UlmlpvError as exc:
-        _emit_error(fmt, exc.exit_code, exc.render())
+        _emit_error(common.fmt, exc.exit_code, exc.render())
         raise typer.Exit(exc.exit_code) from None
 
     def body(ctx, loaded):
         o = export_stage(ctx, loaded, controller)
         return _rendered(dict(o.summary), export_text(o.summary, o.path), export_markdown(o.summary, o.path))
 
-    c = _Common(set_, seed, jobs, force, no_cache, results_dir, fmt, quiet, out=out)
-    _run_stage_command("export-fmu", scenario, c, body)
+    _run_stage_command("export-fmu", scenario, common, body)
 
 
 @app.command(help="Identify the nominal model on the scenario's plant: throttle and brake step tests, then the "
                   "settled force map on a chassis-dyno bench (cached; writes nominal.json into results/cache/<key>/, "
                   "and to -o FILE). About 10 s for the built-in vehicle.",
              epilog="\b\nExample:\n  ulmlpv identify scenarios/paper.yaml -o nominal.json")
+@_stage_command(out=False)
 def identify(
     scenario: ScenarioArg,
     output: Annotated[Path | None, typer.Option("--output", "-o", help="also write the nominal JSON here")] = None,
-    set_: SetOpt = None,
-    seed: SeedOpt = None,
-    jobs: JobsOpt = None,
-    force: ForceOpt = False,
-    no_cache: NoCacheOpt = False,
-    results_dir: ResultsOpt = None,
-    fmt: FormatOpt = Format.table,
-    quiet: QuietOpt = False,
+    *,
+    common: _Common,
 ):
     """``ulmlpv identify``: the identify stage, its nominal file copied to ``--output``.
 
@@ -604,34 +617,19 @@ def identify(
         The scenario YAML file.
     output : Path, optional
         ``--output``: a file or folder to copy ``nominal.json`` to.
-    set_ : list of str, optional
-        ``--set dotted.key=value`` overrides (values parsed as YAML).
-    seed : int, optional
-        ``--seed``: the root seed instead of the scenario's.
-    jobs : int, optional
-        ``--jobs``: the bench points on this many threads (built-in vehicle) or worker processes.
-    force : bool
-        ``--force``: recompute, ignore cached artefacts.
-    no_cache : bool
-        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
-    results_dir : Path, optional
-        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    fmt : Format
-        ``--format``: table, json or md on stdout.
-    quiet : bool
-        ``--quiet``: no progress on stderr.
+    common : _Common
+        The options every stage command shares (:class:`_Common`).
     """
     from ulmlpv.experiments.stages import identify_command
     from ulmlpv.report.stages import identify_markdown, identify_text
 
     def body(ctx, loaded):
-        r = identify_command(ctx, loaded, c.output)
+        r = identify_command(ctx, loaded, common.output)
         return _rendered(r.to_dict(), identify_text(r.summary, r.nominal_file),
                          identify_markdown(r.summary, r.nominal_file))
 
-    c = _Common(set_, seed, jobs, force, no_cache, results_dir, fmt, quiet)
-    c.output = output
-    _run_stage_command("identify", scenario, c, body)
+    common.output = output
+    _run_stage_command("identify", scenario, common, body)
 
 
 @app.command(help="Run the scenario's controllers on its reference profiles (or on --profile files), after the "
@@ -639,18 +637,12 @@ def identify(
                   "results/cache/<key>/ (results/latest/simulate). Cold on scenarios/paper.yaml: about 40 s with "
                   "-j 2 on 2 cores.",
              epilog="\b\nExample:\n  ulmlpv simulate scenarios/paper.yaml --profile ulmlpv/data/drive-cycles/udds.csv")
+@_stage_command()
 def simulate(
     scenario: ScenarioArg,
     profile: ProfileOpt = None,
-    set_: SetOpt = None,
-    seed: SeedOpt = None,
-    jobs: JobsOpt = None,
-    force: ForceOpt = False,
-    no_cache: NoCacheOpt = False,
-    results_dir: ResultsOpt = None,
-    out: OutOpt = None,
-    fmt: FormatOpt = Format.table,
-    quiet: QuietOpt = False,
+    *,
+    common: _Common,
 ):
     """``ulmlpv simulate``: the simulate stage (and the stages it builds on).
 
@@ -660,24 +652,8 @@ def simulate(
         The scenario YAML file.
     profile : list of Path, optional
         ``--profile``: ``t_s,v_kmh`` CSV files to run on instead of the scenario's profiles.
-    jobs : int
-        ``--jobs``: parallel workers.
-    set_ : list of str, optional
-        ``--set dotted.key=value`` overrides (values parsed as YAML).
-    seed : int, optional
-        ``--seed``: the root seed instead of the scenario's.
-    force : bool
-        ``--force``: recompute, ignore cached artefacts.
-    no_cache : bool
-        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
-    results_dir : Path, optional
-        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    out : Path, optional
-        ``--out``: also copy the report, figures and tables into this folder.
-    fmt : Format
-        ``--format``: table, json or md on stdout.
-    quiet : bool
-        ``--quiet``: no progress on stderr.
+    common : _Common
+        The options every stage command shares (:class:`_Common`).
     """
     from ulmlpv.experiments.stages import simulate_stage
     from ulmlpv.report.stages import simulate_markdown, simulate_text
@@ -686,10 +662,8 @@ def simulate(
         sim = simulate_stage(ctx, loaded)
         return _rendered(sim.to_dict(), simulate_text(sim.runs, str(sim.simulate.path)), simulate_markdown(sim.runs))
 
-    overrides = _with_profiles(set_, profile)
-    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet,
-                labels=_profile_labels(overrides, profile), out=out)
-    _run_stage_command("simulate", scenario, c, body)
+    _add_profiles(common, profile)
+    _run_stage_command("simulate", scenario, common, body)
 
 
 @app.command("tune-alpha", help="Tune alpha: paper Algorithm 1 (descent), a bounded minimiser, or a sweep that draws "
@@ -698,6 +672,7 @@ def simulate(
                                 "(results/latest/tune-alpha). Cold on scenarios/paper.yaml, --grid -j 2: about 55 s "
                                 "on 2 cores.",
              epilog="\b\nExample:\n  ulmlpv tune-alpha scenarios/paper.yaml --grid -j 2")
+@_stage_command(parallel=True)
 def tune_alpha(
     scenario: ScenarioArg,
     method: Annotated[
@@ -709,17 +684,8 @@ def tune_alpha(
                                  help="comma-separated T_i values (s) of the ULM filter: the sweep over alpha x T_i "
                                       "(implies --grid)")
     ] = None,
-    set_: SetOpt = None,
-    seed: SeedOpt = None,
-    jobs: JobsOpt = None,
-    backend: BackendOpt = Backend.process,
-    scheduler: SchedulerOpt = None,
-    force: ForceOpt = False,
-    no_cache: NoCacheOpt = False,
-    results_dir: ResultsOpt = None,
-    out: OutOpt = None,
-    fmt: FormatOpt = Format.table,
-    quiet: QuietOpt = False,
+    *,
+    common: _Common,
 ):
     """``ulmlpv tune-alpha``: :func:`ulmlpv.experiments.tuning.tune_alpha`.
 
@@ -734,28 +700,8 @@ def tune_alpha(
     filter_grid : str, optional
         ``--filter-grid``: T_i values (s) of the ULM filter, comma-separated; sets
         ``tune_alpha.filter_grid`` and the grid method.
-    jobs : int
-        ``--jobs``: parallel workers.
-    backend : Backend
-        ``--backend``: the parallel engine (process pool or Dask).
-    scheduler : str, optional
-        ``--scheduler``: a Dask scheduler address (default: a local cluster).
-    set_ : list of str, optional
-        ``--set dotted.key=value`` overrides (values parsed as YAML).
-    seed : int, optional
-        ``--seed``: the root seed instead of the scenario's.
-    force : bool
-        ``--force``: recompute, ignore cached artefacts.
-    no_cache : bool
-        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
-    results_dir : Path, optional
-        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    out : Path, optional
-        ``--out``: also copy the report, figures and tables into this folder.
-    fmt : Format
-        ``--format``: table, json or md on stdout.
-    quiet : bool
-        ``--quiet``: no progress on stderr.
+    common : _Common
+        The options every stage command shares (:class:`_Common`).
     """
     from ulmlpv.experiments.tuning import tune_alpha as run_tune_alpha
     from ulmlpv.report.tuning import tune_alpha_markdown, tune_alpha_text
@@ -764,15 +710,13 @@ def tune_alpha(
         r = run_tune_alpha(ctx, loaded)
         return _rendered(r.to_dict(), tune_alpha_text(r.summary), tune_alpha_markdown(r.summary))
 
-    overrides = list(set_ or [])
     if filter_grid:
-        overrides.append(f"tune_alpha.filter_grid=[{filter_grid}]")
+        common.add(f"tune_alpha.filter_grid=[{filter_grid}]")
     if grid or filter_grid:
-        overrides.append("tune_alpha.method=grid")
+        common.add("tune_alpha.method=grid")
     elif method:
-        overrides.append(f"tune_alpha.method={getattr(method, 'value', method)}")
-    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler, out=out)
-    _run_stage_command("tune-alpha", scenario, c, body)
+        common.add(f"tune_alpha.method={getattr(method, 'value', method)}")
+    _run_stage_command("tune-alpha", scenario, common, body)
 
 
 @app.command(help="Compare LPV+ULM with its baselines on the same profiles and noise: first tunes each LPV "
@@ -783,6 +727,7 @@ def tune_alpha(
                   "on scenarios/paper.yaml: about 1.5 min on 2 cores, about a second from the cache.",
              epilog="\b\nExamples:\n  ulmlpv compare scenarios/paper.yaml --out report/\n"
                     "  ulmlpv compare scenarios/paper.yaml --seed 1 --robustness -j 2")
+@_stage_command(parallel=True)
 def compare(
     scenario: ScenarioArg,
     runs: Annotated[int | None, typer.Option("--runs", metavar="N", min=1,
@@ -795,17 +740,8 @@ def compare(
     robustness: Annotated[
         bool, typer.Option("--robustness", help="also run the robustness cases (truth plant changed, models fixed)")
     ] = False,
-    set_: SetOpt = None,
-    seed: SeedOpt = None,
-    jobs: JobsOpt = None,
-    backend: BackendOpt = Backend.process,
-    scheduler: SchedulerOpt = None,
-    force: ForceOpt = False,
-    no_cache: NoCacheOpt = False,
-    results_dir: ResultsOpt = None,
-    out: OutOpt = None,
-    fmt: FormatOpt = Format.table,
-    quiet: QuietOpt = False,
+    *,
+    common: _Common,
 ):
     """``ulmlpv compare``: :func:`ulmlpv.experiments.compare.compare`.
 
@@ -821,28 +757,8 @@ def compare(
         ``--fail-below``: exit 1 when the MAE reduction against LPV-only (%) is below it.
     robustness : bool
         ``--robustness``: also run the robustness cases.
-    jobs : int
-        ``--jobs``: parallel workers.
-    backend : Backend
-        ``--backend``: the parallel engine (process pool or Dask).
-    scheduler : str, optional
-        ``--scheduler``: a Dask scheduler address (default: a local cluster).
-    set_ : list of str, optional
-        ``--set dotted.key=value`` overrides (values parsed as YAML).
-    seed : int, optional
-        ``--seed``: the root seed instead of the scenario's.
-    force : bool
-        ``--force``: recompute, ignore cached artefacts.
-    no_cache : bool
-        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
-    results_dir : Path, optional
-        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    out : Path, optional
-        ``--out``: also copy the report, figures and tables into this folder.
-    fmt : Format
-        ``--format``: table, json or md on stdout.
-    quiet : bool
-        ``--quiet``: no progress on stderr.
+    common : _Common
+        The options every stage command shares (:class:`_Common`).
     """
     from ulmlpv.experiments.compare import compare as run_compare
     from ulmlpv.report.compare import rich_table, table_text
@@ -857,25 +773,25 @@ def compare(
             markdown += "\n\n" + robustness_markdown(r.robustness)
         return _rendered(data, text, markdown, rich_table(data))
 
-    overrides = _with_profiles(set_, profile)
+    _add_profiles(common, profile)
     if profile and runs is None:
-        overrides.append("compare.runs=0")  # --profile alone: only the given files
-    labels = _profile_labels(overrides, profile)
+        common.add("compare.runs=0", _profile_label(profile))  # --profile alone: only the given files
     if runs is not None:
-        overrides.append(f"compare.runs={runs}")
-        labels[f"compare.runs={runs}"] = f"--runs {runs}"
-    c = _Common(overrides, seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler, labels, out=out)
-    c.robustness = robustness
-    _run_stage_command("compare", scenario, c, body)
+        common.add(f"compare.runs={runs}", f"--runs {runs}")
+    common.robustness = robustness
+    _run_stage_command("compare", scenario, common, body)
 
 
-def _profile_labels(overrides: list[str], profile: list[Path] | None) -> dict[str, str]:
-    """The overrides ``--profile`` produced, labelled as the option."""
-    if not profile:
-        return {}
-    label = " ".join(f"--profile {p}" for p in profile)
-    made = ("simulation.files=", "simulation.random.count=", "compare.runs=0")
-    return {o: label for o in overrides if o.startswith(made)}
+def _profile_label(profile: list[Path]) -> str:
+    """How ``--profile`` was typed (error messages about its overrides name it)."""
+    return " ".join(f"--profile {p}" for p in profile)
+
+
+def _add_profiles(common: _Common, profile: list[Path] | None) -> None:
+    """The overrides of ``--profile``: the files as ``simulation.files``, no random profiles."""
+    if profile:
+        common.add("simulation.files=" + json.dumps([str(p) for p in profile]), _profile_label(profile))
+        common.add("simulation.random.count=0", _profile_label(profile))
 
 
 @app.command("tune-baseline", help="Tune each LPV baseline's weights (W_z1 corner, W_z2 level) for its own MAE under "
@@ -885,19 +801,11 @@ def _profile_labels(overrides: list[str], profile: list[Path] | None) -> dict[st
                                    "(results/latest/tune-baseline). Cold on scenarios/paper.yaml, -j 2: about 1 min "
                                    "on 2 cores.",
              epilog="\b\nExample:\n  ulmlpv tune-baseline scenarios/paper.yaml -j 2")
+@_stage_command(parallel=True)
 def tune_baseline(
     scenario: ScenarioArg,
-    set_: SetOpt = None,
-    seed: SeedOpt = None,
-    jobs: JobsOpt = None,
-    backend: BackendOpt = Backend.process,
-    scheduler: SchedulerOpt = None,
-    force: ForceOpt = False,
-    no_cache: NoCacheOpt = False,
-    results_dir: ResultsOpt = None,
-    out: OutOpt = None,
-    fmt: FormatOpt = Format.table,
-    quiet: QuietOpt = False,
+    *,
+    common: _Common,
 ):
     """``ulmlpv tune-baseline``: :func:`ulmlpv.experiments.baselines.tune_baseline`.
 
@@ -905,28 +813,8 @@ def tune_baseline(
     ----------
     scenario : Path
         The scenario YAML file.
-    jobs : int
-        ``--jobs``: parallel workers.
-    backend : Backend
-        ``--backend``: the parallel engine (process pool or Dask).
-    scheduler : str, optional
-        ``--scheduler``: a Dask scheduler address (default: a local cluster).
-    set_ : list of str, optional
-        ``--set dotted.key=value`` overrides (values parsed as YAML).
-    seed : int, optional
-        ``--seed``: the root seed instead of the scenario's.
-    force : bool
-        ``--force``: recompute, ignore cached artefacts.
-    no_cache : bool
-        ``--no-cache``: neither read nor write the cache (artefacts go to the run folder).
-    results_dir : Path, optional
-        ``--results-dir``: the results folder (default ``results/`` or ``$ULMLPV_RESULTS_DIR``).
-    out : Path, optional
-        ``--out``: also copy the report, figures and tables into this folder.
-    fmt : Format
-        ``--format``: table, json or md on stdout.
-    quiet : bool
-        ``--quiet``: no progress on stderr.
+    common : _Common
+        The options every stage command shares (:class:`_Common`).
     """
     from ulmlpv.experiments.baselines import tune_baseline as run_tune_baseline
     from ulmlpv.report.tuning import tune_baseline_markdown, tune_baseline_text
@@ -935,17 +823,7 @@ def tune_baseline(
         r = run_tune_baseline(ctx, loaded)
         return _rendered(r.to_dict(), tune_baseline_text(r.summary), tune_baseline_markdown(r.summary))
 
-    c = _Common(list(set_ or []), seed, jobs, force, no_cache, results_dir, fmt, quiet, backend, scheduler, out=out)
-    _run_stage_command("tune-baseline", scenario, c, body)
-
-
-def _with_profiles(set_: list[str] | None, profile: list[Path] | None) -> list[str]:
-    """The overrides of ``--profile``: the files as ``simulation.files``, no random profiles."""
-    out = list(set_ or [])
-    if profile:
-        out.append("simulation.files=" + json.dumps([str(p) for p in profile]))
-        out.append("simulation.random.count=0")
-    return out
+    _run_stage_command("tune-baseline", scenario, common, body)
 
 
 # ----------------------------------------------------------------------------- config
