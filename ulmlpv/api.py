@@ -14,10 +14,13 @@ A scenario is given as a path to its YAML file (or a :class:`LoadedScenario` fro
 Examples
 --------
 >>> import ulmlpv
->>> d = ulmlpv.synth("scenarios/paper.yaml")                          # doctest: +SKIP
->>> run = ulmlpv.simulate("scenarios/paper.yaml", d, profile="udds")  # doctest: +SKIP
->>> print(f"gamma {d.gamma:.4f}, MAE {run.mae:.4f} m/s")              # doctest: +SKIP
-gamma 0.4568, MAE 0.0421 m/s
+>>> d = ulmlpv.synth("scenarios/paper.yaml")
+>>> run = ulmlpv.simulate("scenarios/paper.yaml", d, profile="udds")
+>>> print(f"gamma {d.gamma:.4f}, MAE {run.mae:.4f} m/s")
+gamma 0.4568, MAE 0.0100 m/s
+
+These examples run in the test command (``tests/docs/test_readme.py``, after the README's
+headline, whose comparison leaves every design and run they need in the cache).
 """
 
 from __future__ import annotations
@@ -140,6 +143,13 @@ def identify(scenario: ScenarioLike, *, overrides: Sequence[str] = (), seed: int
     -------
     NominalModel
         Mass (kg), actuator lags (s), the gain maps and how they were obtained (``.meta``).
+
+    Examples
+    --------
+    >>> import ulmlpv
+    >>> nm = ulmlpv.identify("scenarios/paper.yaml")
+    >>> round(nm.mass), round(nm.T, 3)          # kg, s
+    (1545, 0.126)
     """
     loaded, ctx = _prepared(scenario, overrides, seed, "identify", results_dir, jobs, force)
     return load_nominal(identify_stage(ctx, loaded))
@@ -169,6 +179,13 @@ class Design:
         Its cache key.
     cache_hit : bool
         Whether it was served from the cache.
+
+    Examples
+    --------
+    >>> import ulmlpv
+    >>> d = ulmlpv.synth("scenarios/paper.yaml")
+    >>> d.name, round(d.gamma, 4), d.verified, d.rho_names, d.bounds.shape
+    ('lpv_ulm', 0.4568, True, ['b', 'P_d'], (2, 2))
     """
 
     name: str
@@ -208,7 +225,11 @@ class Design:
 
         Examples
         --------
-        >>> K = d.to_control(d.bounds.mean(axis=1))   # doctest: +SKIP
+        >>> import ulmlpv
+        >>> d = ulmlpv.synth("scenarios/paper.yaml")
+        >>> K = d.to_control(d.bounds.mean(axis=1))    # at the box's centre
+        >>> K.ninputs, K.noutputs, K.nstates
+        (1, 1, 11)
         """
         return controller_at(self.controller, np.asarray(rho, float), discrete=discrete)
 
@@ -268,6 +289,13 @@ def synth(scenario: ScenarioLike, name: str = "lpv_ulm", *, overrides: Sequence[
         A bad scenario (before any work).
     NumericalError
         An infeasible synthesis or a failed verification, naming the design.
+
+    Examples
+    --------
+    >>> import ulmlpv
+    >>> d = ulmlpv.synth("scenarios/paper.yaml", "lpv_only")
+    >>> round(d.gamma, 4), d.verified
+    (0.9516, True)
     """
     if name not in DESIGNS:
         raise UsageError(f"synth: unknown design {name!r}; one of {', '.join(DESIGNS)}")
@@ -300,6 +328,14 @@ class Simulation:
         The simulate stage's cache folder (``runs.json``, ``timeseries.parquet``, figures).
     cache_hit : bool
         Whether it was served from the cache.
+
+    Examples
+    --------
+    >>> import ulmlpv
+    >>> run = ulmlpv.simulate("scenarios/paper.yaml", "lpv_ulm", profile="udds")
+    >>> f = run.to_frame()
+    >>> list(f.columns[:4]), len(f)                 # one row per 10 ms sample
+    (['t', 'v_ref', 'v', 'v_m'], 136901)
     """
 
     controller: str
@@ -355,6 +391,13 @@ def simulate(scenario: ScenarioLike, controller: str | Design = "lpv_ulm", profi
     ------
     DivergenceError
         The closed loop diverged or oscillated (its evidence kept in the results folder).
+
+    Examples
+    --------
+    >>> import ulmlpv
+    >>> run = ulmlpv.simulate("scenarios/paper.yaml", "lpv_ulm", profile="udds")
+    >>> run.controller, run.profile, f"{run.mae:.4f}", run.cache_hit
+    ('lpv_ulm', 'udds', '0.0100', True)
     """
     name = controller.name if isinstance(controller, Design) else str(controller)
     chosen = [f"simulation.controllers=[{name}]"]
@@ -391,6 +434,13 @@ class Reduction:
         The paired-bootstrap 95 % interval, % (None below 5 runs).
     n : int
         Runs.
+
+    Examples
+    --------
+    >>> import ulmlpv
+    >>> r = ulmlpv.compare("scenarios/paper.yaml").reduction("lpv_only")
+    >>> print(f"{r.percent:.1f} % [{r.ci_low:.1f}, {r.ci_high:.1f}] over {r.n} runs")
+    60.6 % [58.1, 63.1] over 20 runs
     """
 
     percent: float | None
@@ -414,6 +464,15 @@ class Comparison:
         The compare stage's cache folder (report, tables, figures).
     cache_hit : bool
         Whether it was served from the cache.
+
+    Examples
+    --------
+    >>> import ulmlpv
+    >>> c = ulmlpv.compare("scenarios/paper.yaml")
+    >>> c.controllers
+    ['lpv_ulm', 'lpv_only', 'lpv_ff', 'lpv_2dof', 'ip', 'lpv_only_untuned']
+    >>> round(c.metrics["lpv_ulm"]["mae"], 4), round(c.metrics["lpv_only"]["mae"], 4)   # m/s
+    (0.0309, 0.0785)
     """
 
     summary: Mapping[str, Any]
@@ -474,6 +533,13 @@ def compare(scenario: ScenarioLike, *, runs: int | None = None, overrides: Seque
     Returns
     -------
     Comparison
+
+    Examples
+    --------
+    >>> import ulmlpv
+    >>> c = ulmlpv.compare("scenarios/paper.yaml")     # the README's headline
+    >>> c.cache_hit, round(c.reduction("lpv_ff").percent, 1)
+    (True, 10.1)
     """
     extra = [*overrides, *([f"compare.runs={int(runs)}"] if runs is not None else [])]
     loaded, ctx = _prepared(scenario, extra, seed, "compare", results_dir, jobs, force)
@@ -507,6 +573,14 @@ class ExportedController:
         The export stage's cache folder.
     cache_hit : bool
         Whether it was served from the cache.
+
+    Examples
+    --------
+    See :func:`export_fmu`.
+
+    >>> from ulmlpv import ExportedController
+    >>> [f for f in ("fmu", "h", "compiled", "bit_identical") if f in ExportedController.__dataclass_fields__]
+    ['fmu', 'h', 'compiled', 'bit_identical']
     """
 
     controller: str
@@ -556,9 +630,11 @@ def export_fmu(scenario: ScenarioLike, controller: str = "lpv_ulm", out: str | o
 
     Examples
     --------
-    >>> e = ulmlpv.export_fmu("scenarios/paper.yaml", "lpv_ulm", out="fmus")   # doctest: +SKIP
-    >>> e.fmu.name, e.bit_identical                                          # doctest: +SKIP
-    ('lpv_ulm.fmu', True)
+    >>> import tempfile
+    >>> import ulmlpv
+    >>> e = ulmlpv.export_fmu("scenarios/paper.yaml", "lpv_ulm", out=tempfile.mkdtemp())
+    >>> e.fmu.name, e.h, e.bit_identical
+    ('lpv_ulm.fmu', 0.01, True)
     """
     check_exportable(controller)
     target = check_out_dir(Path(out)) if out is not None else None

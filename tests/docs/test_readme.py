@@ -59,6 +59,14 @@ def test_readme_headline_is_what_the_demo_computes(tmp_path):
         assert out.stdout == quick["out"], (out.stdout, quick["out"])
         entries.append(sorted(p.name for p in (tmp_path / "cache").iterdir()))
     assert entries[0] == entries[1]
+    # the API's docstring examples (tests/docs/test_docstrings.py runs every other module's), on
+    # the same warm results folder
+    code = ("import doctest, sys, ulmlpv.api as m; "
+            "r = doctest.testmod(m, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE); "
+            "sys.exit(1 if r.failed or not r.attempted else 0)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=900,
+                         env={**os.environ, "ULMLPV_RESULTS_DIR": str(tmp_path)})
+    assert out.returncode == 0, out.stdout[-5000:] + out.stderr[-3000:]
 
 
 def _examples(path: Path):

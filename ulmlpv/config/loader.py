@@ -70,7 +70,15 @@ class Source:
 
 @dataclass
 class LoadedScenario:
-    """A validated scenario plus what is needed to explain and reproduce it."""
+    """A validated scenario plus what is needed to explain and reproduce it.
+
+    Examples
+    --------
+    >>> import ulmlpv
+    >>> sc = ulmlpv.load("scenarios/paper.yaml", ["ulm.alpha=8"])
+    >>> sc.path.name, sc.overrides, sc.scenario.ulm.alpha
+    ('paper.yaml', ['ulm.alpha=8'], 8.0)
+    """
 
     scenario: Any  # ulmlpv.config.schema.Scenario
     path: Path

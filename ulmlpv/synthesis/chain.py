@@ -178,7 +178,17 @@ LOG = logging.getLogger("ulmlpv.synthesis")
 
 
 class GammaExcessWarning(UserWarning):
-    """The controller that verified certifies a gamma well above the LMI optimum."""
+    """The controller that verified certifies a gamma well above the LMI optimum.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from ulmlpv.synthesis import GammaExcessWarning
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore", GammaExcessWarning)   # accept a level beyond larger_backoff silently
+    ...     issubclass(GammaExcessWarning, UserWarning)
+    True
+    """
 
 
 def add_time(timings: dict[str, float], key: str, t0: float) -> None:

@@ -112,7 +112,17 @@ COMMON_RTOL = 1e-10
 
 class GammaGapWarning(UserWarning):
     """The returned gamma is further above the certified lower bound on the optimum than the
-    requested back-off explains (:func:`ulmlpv.synthesis.hinfsyn`)."""
+    requested back-off explains (:func:`ulmlpv.synthesis.hinfsyn`).
+
+    Examples
+    --------
+    >>> import warnings
+    >>> from ulmlpv.synthesis import GammaGapWarning
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("error", GammaGapWarning)   # a gap above the certified bound: an error
+    ...     issubclass(GammaGapWarning, UserWarning)
+    True
+    """
 
 
 @dataclass
@@ -213,6 +223,13 @@ class SynthesisOptions:
         picks it from the fastest pole (1, i.e. nothing, unless that is beyond ~8e3
         rad/s). Not with a pole region. None (off) here, so the polytopic entry point is
         unchanged unless asked; ``hinfsyn`` uses ``"auto"``.
+
+    Examples
+    --------
+    >>> from ulmlpv.synthesis import SynthesisOptions
+    >>> o = SynthesisOptions.from_kwargs({"gamma_backoff": 1.02})
+    >>> o.gamma_backoff, o.max_gamma_ratio, SynthesisOptions().gamma_backoff
+    (1.02, 2.0, 1.003)
     """
 
     gamma_backoff: float = 1.003

@@ -72,6 +72,12 @@ class PoleRegion:
         discretisation (Tustin or zero-order hold) stays accurate.
     zeta_min : float, optional
         Minimum damping ratio (conic sector with apex at 0, half-angle ``arccos zeta_min``).
+
+    Examples
+    --------
+    >>> from ulmlpv.synthesis import PoleRegion
+    >>> PoleRegion(alpha_min=0.5, r_max=50.0)      # Re s < -0.5 and |s| < 50 rad/s
+    PoleRegion(alpha_min=0.5, r_max=50.0, zeta_min=None)
     """
 
     alpha_min: float | None = None

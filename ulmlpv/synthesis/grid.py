@@ -277,6 +277,15 @@ class GridResult:
         The design points, one row each.
     rate_bounds : ndarray, shape (p, 2)
         ``(lo, hi)`` of each parameter rate, 1/s in the parameter's units.
+
+    Examples
+    --------
+    See :func:`hinfsyn_grid`; ``res.controller_at(rho, rho_dot)`` is the controller at a point
+    (and rate) of the box:
+
+    >>> from ulmlpv.synthesis import GridResult
+    >>> [f for f in ("gamma", "info", "grid", "rate_bounds") if f in GridResult.__dataclass_fields__]
+    ['gamma', 'info', 'grid', 'rate_bounds']
     """
 
     gamma: float
@@ -469,6 +478,23 @@ def hinfsyn_grid(plant_at: Callable[[Any], Any], grid: Any, basis: list[Callable
         The solver found no solution, and nothing proves there is none.
     VerificationError
         No step of the controller chain passed the a-posteriori checks.
+
+    Examples
+    --------
+    The plant of :func:`~ulmlpv.synthesis.hinfsyn_polytopic`'s example on a grid of five points,
+    ``X(rho) = X0 + rho X1`` and ``|rho_dot| <= 0.5``:
+
+    >>> import numpy as np
+    >>> import control as ct
+    >>> from ulmlpv.synthesis import hinfsyn_grid
+    >>> def plant_at(rho):
+    ...     return ct.ss([[float(rho)]], [[1.0, 1.0]], [[1.0], [0.0], [1.0]], [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    >>> res = hinfsyn_grid(plant_at, np.linspace(-1.0, 1.0, 5), [lambda r: 1.0, lambda r: float(r)],
+    ...                    [lambda r: 0.0, lambda r: 1.0], [(-0.5, 0.5)], nmeas=1, ncon=1)
+    >>> round(res.gamma, 4), res.info["verified"], res.grid.shape
+    (1.003, True, (5, 1))
+    >>> res.controller_at(0.3).nstates          # control.StateSpace at rho = 0.3, frozen rate
+    1
     """
     t_start = time.perf_counter()
     gopts, rest = GridOptions.split(dict(options))

@@ -101,6 +101,13 @@ def hinfnorm(A: Any, B: Any, C: Any, D: Any, tol: float = 1e-7, max_iter: int = 
     info : dict
         ``lower``, ``upper``, ``peak_frequency`` (rad/s; ``inf`` when the peak is at
         infinite frequency, i.e. set by ``D``), ``iterations``.
+
+    Examples
+    --------
+    >>> from ulmlpv.synthesis import hinfnorm
+    >>> norm, info = hinfnorm([[-0.2, 1.0], [-1.0, -0.2]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]])
+    >>> round(norm, 4), round(info["peak_frequency"], 3)      # a resonance near 1 rad/s
+    (2.5, 0.98)
     """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)

@@ -67,6 +67,15 @@ def box_vertices(bounds: Any) -> FloatArray:
     Returns
     -------
     ndarray, shape (2**p, p)
+
+    Examples
+    --------
+    >>> from ulmlpv.synthesis import box_vertices
+    >>> box_vertices([(0.0, 1.0), (10.0, 20.0)])
+    array([[ 0., 10.],
+           [ 0., 20.],
+           [ 1., 10.],
+           [ 1., 20.]])
     """
     b = _check_bounds(bounds)
     return np.array(list(itertools.product(*[(lo, hi) for lo, hi in b])))
@@ -86,6 +95,12 @@ def multilinear_weights(rho: Any, bounds: Any) -> FloatArray:
     -------
     ndarray, shape (2**p,)
         Non-negative weights summing to 1.
+
+    Examples
+    --------
+    >>> from ulmlpv.synthesis import multilinear_weights
+    >>> multilinear_weights([0.25, 15.0], [(0.0, 1.0), (10.0, 20.0)])
+    array([0.375, 0.375, 0.125, 0.125])
     """
     b = _check_bounds(bounds)
     rho = np.atleast_1d(np.asarray(rho, dtype=float))
@@ -107,6 +122,16 @@ def interpolate_plants(plants: list[Plant], weights: Any) -> Plant:
         Vertex plants (same dimensions).
     weights : array_like, shape (len(plants),)
         Convex weights (e.g. :func:`multilinear_weights`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from ulmlpv.synthesis import interpolate_plants, multilinear_weights
+    >>> from ulmlpv.synthesis.plant import partition
+    >>> import control as ct
+    >>> P = [partition(ct.ss([[a]], [[1.0, 1.0]], [[1.0], [1.0]], [[0.0, 1.0], [1.0, 0.0]]), 1, 1) for a in (-2.0, 2.0)]
+    >>> interpolate_plants(P, multilinear_weights(0.5, [(-1.0, 1.0)])).A   # a at rho = 0.5
+    array([[1.]])
     """
     w = np.asarray(weights, dtype=float)
     return Plant(*(weighted_sum(zip(w, (getattr(p, f) for p in plants))) for f in BLOCKS))
@@ -140,6 +165,16 @@ def add_input_filter(vertices: list[control.StateSpace], tau: float, ncon: int, 
     list of control.StateSpace
         Augmented vertex plants; ``ncon`` and ``nmeas`` unchanged, ``nz`` grows by the
         rows of ``u_weight``.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> from ulmlpv.synthesis import add_input_filter
+    >>> def vertex(a):   # x' = a x + w + u, z = [x; u], y = x + w
+    ...     return ct.ss([[a]], [[1.0, 1.0]], [[1.0], [0.0], [1.0]], [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    >>> aug = add_input_filter([vertex(-1.0), vertex(1.0)], 0.05, ncon=1, nmeas=1, u_weight=[[0.1]])
+    >>> aug[0].nstates, aug[0].ninputs, aug[0].noutputs     # u_f appended; z gains 0.1 u
+    (2, 2, 4)
     """
     import control  # heavy (1.1 s: matplotlib, scipy.signal), needed only here
 
@@ -184,6 +219,15 @@ class PolytopicResult:
         As for :func:`ulmlpv.synthesis.hinfsyn`, plus ``grid`` (interior check).
     bounds : ndarray or None
         The box, if given.
+
+    Examples
+    --------
+    See :func:`hinfsyn_polytopic`; ``res.controller_at_rho(rho)`` is the controller at a point of
+    the box, ``res.controller_at(weights)`` at convex vertex weights:
+
+    >>> from ulmlpv.synthesis import PolytopicResult
+    >>> [f for f in ("controllers", "gamma", "info", "bounds") if f in PolytopicResult.__dataclass_fields__]
+    ['controllers', 'gamma', 'info', 'bounds']
     """
 
     controllers: list
@@ -280,6 +324,23 @@ def hinfsyn_polytopic(vertices: list[control.StateSpace], nmeas: int, ncon: int,
     Returns
     -------
     PolytopicResult
+
+    Examples
+    --------
+    A first-order plant whose pole moves across the axis, ``x' = a x + w + u`` for
+    ``a in [-1, 1]``, ``z = [x; u]``, ``y = x + w``:
+
+    >>> import control as ct
+    >>> from ulmlpv.synthesis import hinfsyn_polytopic
+    >>> def vertex(a):
+    ...     return ct.ss([[a]], [[1.0, 1.0]], [[1.0], [0.0], [1.0]], [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    >>> res = hinfsyn_polytopic([vertex(-1.0), vertex(1.0)], 1, 1, bounds=[(-1.0, 1.0)],
+    ...                         plant_at=lambda rho: vertex(float(rho[0])))
+    >>> round(res.gamma, 4), res.info["verified"], len(res.controllers)
+    (1.003, True, 2)
+    >>> K = res.controller_at_rho([0.5])        # control.StateSpace, u = K y, at a = 0.5
+    >>> K.nstates
+    1
     """
     if len(vertices) == 0:
         raise UsageError("no vertices given")

@@ -3,7 +3,8 @@
 >>> veh = Vehicle.from_preset("sedan", payload_kg=200)
 >>> m = veh.reset(v0=20.0)
 >>> m = veh.step(15.0, 1e-3)       # 15 % throttle for 1 ms
->>> m.v, m.a, m.gear, m.engine_speed
+>>> round(m.v, 2), m.gear, round(m.engine_speed, 1)      # m/s (measured), gear, rad/s
+(20.01, 6, 177.3)
 
 Measured signals (see :mod:`ulmlpv.vehicle.sensors`): ``v`` is wheel-speed based, ``a``
 is the accelerometer's specific force a_x + g sin(grade); both are delayed by the sensor
