@@ -102,12 +102,13 @@ def controller_rows(folder: Path, repeat: int) -> tuple[list[tuple[str, float]],
     from ulmlpv.boundary import M_EXTRA
     from ulmlpv.config import load_scenario
     from ulmlpv.design.scheduled import controller_kernel
-    from ulmlpv.experiments.build import build_vehicle, runtime_controllers
+    from ulmlpv.design.vehicle import runtime_controllers
     from ulmlpv.experiments.profiles import make_profile, profile_specs
     from ulmlpv.export import Recording, export_fmu, replay, run_fmu
     from ulmlpv.export.fmu import fmi_headers
     from ulmlpv.jit import njit
     from ulmlpv.simulation import simulate
+    from ulmlpv.vehicle.scenario import build_vehicle
 
     scen = ROOT / "scenarios" / "paper.yaml"
     sc = load_scenario(scen).scenario

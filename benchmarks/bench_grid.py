@@ -118,7 +118,8 @@ def vehicle(scenario: str, name: str) -> None:
     """The scenario's design through the grid method and the polytopic method, same run."""
     from ulmlpv.config import load_scenario
     from ulmlpv.design.lpv import design
-    from ulmlpv.experiments.build import design_specs, nominal_model, synthesis_options
+    from ulmlpv.design.vehicle import design_specs, synthesis_options
+    from ulmlpv.vehicle.scenario import nominal_model
 
     sc = load_scenario(scenario, ["synthesis.method=grid"]).scenario
     nm = nominal_model(sc)

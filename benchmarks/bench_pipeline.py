@@ -62,9 +62,10 @@ def kernel_reference(scenario: str, sets: list[str], results: str, controllers: 
                      jobs: int) -> float:
     """Seconds of the compiled closed loop alone on the same driving (designs from the cache)."""
     from ulmlpv.config.loader import load_scenario
+    from ulmlpv.design import vehicle as vehicle_design
     from ulmlpv.design.lpv import load_controller
-    from ulmlpv.experiments import build
     from ulmlpv.experiments.batch import batch_runs
+    from ulmlpv.vehicle import scenario as vehicle_scenario
     from ulmlpv.vehicle.nominal import NominalModel
 
     sc = load_scenario(scenario, sets).scenario
@@ -74,8 +75,8 @@ def kernel_reference(scenario: str, sets: list[str], results: str, controllers: 
     nm = NominalModel.load(by_stage["identify"] / "nominal.json")
     designs = {"lpv_ulm": load_controller(by_stage["synth"] / "controller.npz"),
                "lpv_only": load_controller(by_stage["synth-lpv_only"] / "controller.npz")}
-    ctrls = build.runtime_controllers(sc, designs, nm, controllers)
-    veh = build.build_vehicle(sc)
+    ctrls = vehicle_design.runtime_controllers(sc, designs, nm, controllers)
+    veh = vehicle_scenario.build_vehicle(sc)
     seeds = list(range(len(profiles)))
     batch_runs(veh, ctrls[controllers[0]], profiles[:1], seeds[:1], sc.simulation.plant_dt, jobs)  # warm
     t0 = time.perf_counter()

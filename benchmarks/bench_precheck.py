@@ -20,14 +20,14 @@ from plants.shiftcar import ShiftCar  # noqa: E402
 
 from ulmlpv.config.schema import Scenario  # noqa: E402
 from ulmlpv.design import lpv  # noqa: E402
+from ulmlpv.design import vehicle as vehicle_design  # noqa: E402
 from ulmlpv.errors import InfeasibleError  # noqa: E402
-from ulmlpv.experiments import build  # noqa: E402
 from ulmlpv.vehicle import identify_nominal  # noqa: E402
 
 
 def main() -> None:
     sc = Scenario.model_validate({"vehicle": {"plant": "plants.shiftcar:ShiftCar"}})
-    spec = build.design_specs(sc, identify_nominal(ShiftCar()))["lpv_ulm"]
+    spec = vehicle_design.design_specs(sc, identify_nominal(ShiftCar()))["lpv_ulm"]
     t0 = time.perf_counter()
     try:
         lpv.precheck(spec, "lpv_ulm")
@@ -37,7 +37,7 @@ def main() -> None:
     t_pre = time.perf_counter() - t0
     t0 = time.perf_counter()
     try:
-        lpv.design(spec, "lpv_ulm", checks={"skipped": True}, extra_options=build.synthesis_options(sc))
+        lpv.design(spec, "lpv_ulm", checks={"skipped": True}, extra_options=vehicle_design.synthesis_options(sc))
         ref = "solved"
     except InfeasibleError as exc:
         ref = "infeasible: " + exc.message[:60]

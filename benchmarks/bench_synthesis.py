@@ -52,10 +52,11 @@ import cvxpy as cp
 import numpy as np
 
 from ulmlpv.config.loader import load_scenario
+from ulmlpv.design import vehicle as vehicle_design
 from ulmlpv.design.lpv import design
-from ulmlpv.experiments import build
 from ulmlpv.synthesis import box_vertices, hinfsyn_polytopic
 from ulmlpv.synthesis.chain import EARLY_STOP_TOLERANCES, NO_REFINEMENT_TOLERANCES
+from ulmlpv.vehicle import scenario as vehicle_scenario
 
 #: The option sets of ``--options``: the first is the reference of the others.
 VARIANTS = {
@@ -172,11 +173,11 @@ def vehicle_designs():
     root = Path(__file__).resolve().parents[1]
     sc = load_scenario(root / "scenarios" / "paper.yaml").scenario
     t0 = time.perf_counter()
-    nm = build.nominal_model(sc)
+    nm = vehicle_scenario.nominal_model(sc)
     print(f"== vehicle designs of scenarios/paper.yaml (identification {time.perf_counter() - t0:.1f} s; "
           "times in s)")
-    specs = build.design_specs(sc, nm)
-    opts = build.synthesis_options(sc)
+    specs = vehicle_design.design_specs(sc, nm)
+    opts = vehicle_design.synthesis_options(sc)
     print(f"{'design':9s} {'n':>3s} {'gamma_opt':>10s} {'gamma':>9s} {'solves':>6s} "
           f"{'1st gamma':>9s} {'total':>7s} {'total/1st':>9s} {'naive':>7s} {'naive gamma':>11s} "
           f"{'total/naive':>11s}")
@@ -229,9 +230,9 @@ def vehicle_options(parallel: bool, repeat: int, names: list[str]):
     """The option variants ``names`` (the reference first) on both vehicle designs, same run."""
     root = Path(__file__).resolve().parents[1]
     sc = load_scenario(root / "scenarios" / "paper.yaml").scenario
-    nm = build.nominal_model(sc)
-    specs = build.design_specs(sc, nm)
-    base = build.synthesis_options(sc)
+    nm = vehicle_scenario.nominal_model(sc)
+    specs = vehicle_design.design_specs(sc, nm)
+    base = vehicle_design.synthesis_options(sc)
     pool = (ProcessPoolExecutor(max_workers=len(VEHICLE_DESIGNS), mp_context=mp.get_context("spawn"))
             if parallel else None)
     runs: dict = {v: [] for v in dict.fromkeys([next(iter(VARIANTS)), *names])}

@@ -23,10 +23,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import car_targets as ct  # noqa: E402  (the sibling benchmark: same profiles, runs and design cache)
 
 from ulmlpv.config.loader import load_scenario  # noqa: E402
-from ulmlpv.experiments import build  # noqa: E402
+from ulmlpv.design import vehicle as vehicle_design  # noqa: E402
 from ulmlpv.experiments.parallel import run_seeds  # noqa: E402
 from ulmlpv.simulation.events import downshift_times, upshift_times  # noqa: E402
 from ulmlpv.simulation.profiles import random_profile  # noqa: E402
+from ulmlpv.vehicle import scenario as vehicle_scenario  # noqa: E402
 
 
 def brake_applications(t, brake, throttle, gear, short_s: float = 1.0) -> list[dict]:
@@ -61,9 +62,10 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     loaded = load_scenario(a.scenario, a.overrides)
     sc = loaded.scenario
-    nm = build.nominal_model(sc)
+    nm = vehicle_scenario.nominal_model(sc)
     names = ("lpv_ulm", "lpv_ff")
-    ctrls = build.runtime_controllers(sc, ct._designs(loaded, nm, lambda s: print(s, file=sys.stderr)), nm, names)
+    designs = ct._designs(loaded, nm, lambda s: print(s, file=sys.stderr))
+    ctrls = vehicle_design.runtime_controllers(sc, designs, nm, names)
     rsc = sc.simulation.random
     apps: dict[str, list] = {n: [] for n in names}
     gears = {n: np.zeros(3, int) for n in names}

@@ -35,8 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from ulmlpv.config.loader import load_scenario
+from ulmlpv.design import vehicle as vehicle_design
 from ulmlpv.design.lpv import design, load_controller, save_controller
-from ulmlpv.experiments import build
 from ulmlpv.experiments.parallel import run_seeds
 from ulmlpv.experiments.statistics import reduction
 from ulmlpv.experiments.tasks import summarise_run
@@ -45,6 +45,7 @@ from ulmlpv.simulation.actuation import from_config
 from ulmlpv.simulation.closed_loop import simulate
 from ulmlpv.simulation.events import brake_near_upshifts, fastest_reversal_hz, gear_changes_per_minute
 from ulmlpv.simulation.profiles import constant_profile, step_profile
+from ulmlpv.vehicle import scenario as vehicle_scenario
 
 NAMES = ("lpv_ulm", "lpv_only", "lpv_ff", "ip")
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,7 +65,7 @@ def _designs(loaded, nm, log) -> dict:
     sc = loaded.scenario
     folder = Path(tempfile.gettempdir()) / "ulmlpv-car-designs"
     folder.mkdir(exist_ok=True)
-    specs = build.design_specs(sc, nm)
+    specs = vehicle_design.design_specs(sc, nm)
     out = {}
     for name in ("lpv_ulm", "lpv_only"):
         # the LPV-only design reads no ULM code: its key leaves the ULM sources out
@@ -75,7 +76,7 @@ def _designs(loaded, nm, log) -> dict:
             out[name] = load_controller(path)
             continue
         t0 = time.perf_counter()
-        r = design(specs[name], name, extra_options=build.synthesis_options(sc))
+        r = design(specs[name], name, extra_options=vehicle_design.synthesis_options(sc))
         save_controller(path, r)
         log(f"synth {name}: gamma {r.gamma:.4g} in {time.perf_counter() - t0:.0f} s")
         out[name] = r
@@ -86,7 +87,7 @@ def _run(sc, ctrls, nm, prof, seed, grade=None):
     act = from_config(sc.simulation.actuation)
     res = {}
     for n, c in ctrls.items():
-        veh = build.build_vehicle(sc, seed=seed)
+        veh = vehicle_scenario.build_vehicle(sc, seed=seed)
         r = simulate(veh, c, prof, seed=seed, dt=sc.simulation.plant_dt, grade=grade, actuation=act)
         res[n] = (r, summarise_run(r, prof, n, False))
     return res
@@ -96,9 +97,9 @@ def measure(loaded, seed: int, runs: int, log=print, figures: Path | None = None
     """All figures for one scenario; ``design_loaded`` (default ``loaded``) is the scenario the
     designs are synthesised for (an ablation runs run-time options on another scenario's design)."""
     sc = loaded.scenario
-    nm = build.nominal_model(sc)
+    nm = vehicle_scenario.nominal_model(sc)
     designs = _designs(design_loaded or loaded, nm, log)
-    ctrls = build.runtime_controllers(sc, designs, nm, NAMES)
+    ctrls = vehicle_design.runtime_controllers(sc, designs, nm, NAMES)
     seeds = run_seeds(seed, runs)
     rsc = sc.simulation.random
     per = {n: {"mae": [], "pedal_activity": [], "switches_per_min": [], "shift_events": 0, "upshifts": 0,

@@ -41,7 +41,7 @@ def test_every_stage_has_its_code():
     synth = codehash.closure(*cache.STAGE_CODE["synth"][:2])
     assert [m for m in synth if m.startswith("ulmlpv.report")] == ["ulmlpv.report.design_plot", "ulmlpv.report.mpl"]
     assert {"ulmlpv.synthesis.lmi", "ulmlpv.synthesis.verify", "ulmlpv.design.lpv", "ulmlpv.vehicle.identification",
-            "ulmlpv.experiments.build", "ulmlpv.config.schema"} <= set(synth)
+            "ulmlpv.design.vehicle", "ulmlpv.vehicle.scenario", "ulmlpv.config.schema"} <= set(synth)
     assert "ulmlpv.report.compare" in codehash.closure(*cache.STAGE_CODE["compare"][:2])
 
 

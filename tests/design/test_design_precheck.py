@@ -6,9 +6,9 @@ import pytest
 from plants.shiftcar import ShiftCar
 
 from ulmlpv.config.schema import Scenario
+from ulmlpv.design import vehicle as vehicle_design
 from ulmlpv.design.lpv import design, precheck
 from ulmlpv.errors import InfeasibleError
-from ulmlpv.experiments import build
 from ulmlpv.vehicle import identify_nominal
 
 
@@ -18,7 +18,7 @@ def shiftcar_specs():
 
     def specs(alpha):
         sc = Scenario.model_validate({"vehicle": {"plant": "plants.shiftcar:ShiftCar"}, "ulm": {"alpha": alpha}})
-        return build.design_specs(sc, nom)
+        return vehicle_design.design_specs(sc, nom)
 
     return specs
 

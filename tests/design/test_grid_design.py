@@ -29,10 +29,11 @@ from ulmlpv.design.scheduled import (
     table_weights,
     vertex_weights,
 )
+from ulmlpv.design.vehicle import design_specs, synthesis_options
 from ulmlpv.errors import ConfigError
-from ulmlpv.experiments.build import design_specs, nominal_model, synthesis_options
 from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.plant import ControllerMatrices, partition
+from ulmlpv.vehicle.scenario import nominal_model
 
 ROOT = Path(__file__).resolve().parents[2]
 TABLES = GainTables(np.array([0.0, 100.0]), np.array([0.0, 50.0]), np.ones((2, 2)), np.array([0.0, 100.0]),

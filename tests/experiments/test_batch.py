@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from ulmlpv.config.loader import load_scenario
-from ulmlpv.experiments import build
 from ulmlpv.experiments.batch import run_simulations
 from ulmlpv.experiments.profiles import profile_specs
 from ulmlpv.experiments.tasks import simulate_task, tasks_for
+from ulmlpv.vehicle import scenario as vehicle_scenario
 
 SCENARIO = "tests/data/ip_only.yaml"
 
@@ -17,7 +17,7 @@ SCENARIO = "tests/data/ip_only.yaml"
 def tasks(tmp_path_factory):
     sc = load_scenario(SCENARIO, ["simulation.random.count=5", "simulation.random.duration_s=30"]).scenario
     nominal = tmp_path_factory.mktemp("nominal") / "nominal.json"
-    build.nominal_model(sc).save(nominal)
+    vehicle_scenario.nominal_model(sc).save(nominal)
     return tasks_for(sc, nominal, {}, ["ip"], profile_specs(sc), keep=lambda k: k == 0)
 
 

@@ -4,7 +4,7 @@ import pytest
 from pydantic import ValidationError
 
 from ulmlpv.config.schema import Scenario
-from ulmlpv.experiments.build import synthesis_options
+from ulmlpv.design.vehicle import synthesis_options
 from ulmlpv.synthesis.chain import NO_REFINEMENT_TOLERANCES, STAGE_KEYS, STAGE_TOLERANCE_PRESETS
 
 

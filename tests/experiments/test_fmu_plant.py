@@ -139,8 +139,8 @@ def _closed_loop_through_fmpy(fmu_path: Path, scen: Path):
     from fmpy.fmi2 import FMU2Slave
 
     from ulmlpv.config import load_scenario
-    from ulmlpv.experiments.build import build_vehicle
     from ulmlpv.experiments.profiles import make_profile, profile_specs
+    from ulmlpv.vehicle.scenario import build_vehicle
 
     sc = load_scenario(scen).scenario
     spec = profile_specs(sc)[0]

@@ -4,7 +4,7 @@ import pytest
 
 from ulmlpv.config.schema import Scenario
 from ulmlpv.errors import ConfigError
-from ulmlpv.experiments import build
+from ulmlpv.vehicle import scenario as vehicle_scenario
 from ulmlpv.vehicle.sensed import SensedPlant
 
 
@@ -14,34 +14,34 @@ def _sc(**vehicle):
 
 def test_declared_keywords_are_passed_and_others_refused():
     sc = _sc(payload_kg=200.0, road={"grade_pct": 3.0})
-    plant = build.build_vehicle(sc, seed=1)
+    plant = vehicle_scenario.build_vehicle(sc, seed=1)
     assert isinstance(plant, SensedPlant) and plant.mass == pytest.approx(1550.0) and plant.grade == pytest.approx(0.03)
-    raw = build.build_vehicle(sc, sensed=False)
+    raw = vehicle_scenario.build_vehicle(sc, sensed=False)
     assert not isinstance(raw, SensedPlant)
     with pytest.raises(ConfigError, match=r"vehicle.road.wind_mps = 5: plant plants.shiftcar:ShiftCar does not accept"):
-        build.build_vehicle(_sc(road={"wind_mps": 5.0}))
+        vehicle_scenario.build_vehicle(_sc(road={"wind_mps": 5.0}))
     with pytest.raises(ConfigError, match="mu"):
-        build.build_vehicle(_sc(road={"mu": 0.5}))
+        vehicle_scenario.build_vehicle(_sc(road={"mu": 0.5}))
     # defaults that the class does not declare are no loss: accepted silently
     from ulmlpv.vehicle.interface import load_plant_class
 
-    assert build.user_plant_kwargs(_sc(), load_plant_class("plants.shiftcar:ShiftCar")) == {
+    assert vehicle_scenario.user_plant_kwargs(_sc(), load_plant_class("plants.shiftcar:ShiftCar")) == {
         "payload_kg": 0.0, "grade_pct": 0.0}
 
 
 def test_sensors_of_the_scenario_wrap_the_plant():
     sc = _sc(sensors={"speed_noise_std": 0.1, "accel_noise_std": 0.0, "speed_quantum": 0.0, "accel_quantum": 0.0,
                       "delay_s": 0.02})
-    p = build.build_vehicle(sc, seed=3)
+    p = vehicle_scenario.build_vehicle(sc, seed=3)
     assert p.std == (0.1, 0.0) and p.delay_s == 0.02 and p.seed == 3
 
 
 def test_report_line_names_the_plant_used():
-    line = build.plant_description(_sc(payload_kg=100.0))
+    line = vehicle_scenario.plant_description(_sc(payload_kg=100.0))
     assert "user plant `plants.shiftcar:ShiftCar`" in line and "payload_kg = 100" in line
     assert "applied by ulmlpv" in line
     assert "preset" not in line
-    assert "built-in vehicle preset `sedan`" in build.plant_description(Scenario())
+    assert "built-in vehicle preset `sedan`" in vehicle_scenario.plant_description(Scenario())
 
 
 ZERO_SENSORS = {"speed_noise_std": 0.0, "accel_noise_std": 0.0, "speed_quantum": 0.0, "accel_quantum": 0.0,
@@ -51,9 +51,9 @@ ZERO_SENSORS = {"speed_noise_std": 0.0, "accel_noise_std": 0.0, "speed_quantum":
 def test_a_plant_that_models_its_sensors_gets_none_from_ulmlpv():
     own = {"plant": "plants.shiftcar:SensedShiftCar"}
     sc = Scenario.model_validate({"vehicle": {**own, "sensors": ZERO_SENSORS}})
-    plant = build.build_vehicle(sc, seed=1)
+    plant = vehicle_scenario.build_vehicle(sc, seed=1)
     assert not isinstance(plant, SensedPlant)
-    assert "its own sensors (models_sensors)" in build.plant_description(sc)
+    assert "its own sensors (models_sensors)" in vehicle_scenario.plant_description(sc)
     from ulmlpv.experiments.preflight import check_vehicle
 
     check_vehicle(sc)
@@ -62,7 +62,7 @@ def test_a_plant_that_models_its_sensors_gets_none_from_ulmlpv():
                                           r"add none; set vehicle.sensors.delay_s to 0"):
         check_vehicle(both)
     with pytest.raises(ConfigError, match="models its sensors"):
-        build.build_vehicle(both)
+        vehicle_scenario.build_vehicle(both)
 
 
 def _robust(plant: str, cases: dict, **vehicle) -> Scenario:

@@ -63,16 +63,16 @@ def test_scenario_pedal_model_reaches_design_and_kernel_but_not_the_ipi():
 
     from ulmlpv.config.loader import load_scenario
     from ulmlpv.design import scheduled as S
+    from ulmlpv.design import vehicle as vehicle_design
     from ulmlpv.design.runtime import UlmRuntime
-    from ulmlpv.experiments import build
 
     nm = SimpleNamespace(T=0.164, meta={"T_throttle": 0.211, "T_brake": 0.117})
     sc = load_scenario("scenarios/paper.yaml", ["ulm.pedal_model=identified"]).scenario
-    assert build.pedal_lags(sc, nm) == (0.211, 0.117)
-    assert build.pedal_lags(load_scenario("scenarios/paper.yaml", []).scenario, nm) is None
+    assert vehicle_design.pedal_lags(sc, nm) == (0.211, 0.117)
+    assert vehicle_design.pedal_lags(load_scenario("scenarios/paper.yaml", []).scenario, nm) is None
     tables = S.GainTables(np.array([0.0, 100.0]), np.array([0.0, 50.0]), np.full((2, 2), 30.0),
                           np.array([0.0, 100.0]), np.full(2, 80.0))
-    ip = build.ip_controller(sc, tables, UlmRuntime(pedal_taus=(0.211, 0.117)))
+    ip = vehicle_design.ip_controller(sc, tables, UlmRuntime(pedal_taus=(0.211, 0.117)))
     assert ip.params[S.H_PEDAL_CT] == 0.0 and ip.params[S.H_PEDAL_CB] == 0.0
     p = S.pack_params(np.zeros((4, 1, 1)), np.zeros((4, 1, 1)), np.zeros((4, 1, 1)), np.zeros((4, 1, 1)),
                       [[10.0, 90.0], [0.0, 50.0]], tables, h=H, use_ulm=True, pedal_taus=(0.211, 0.117))

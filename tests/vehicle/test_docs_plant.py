@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from ulmlpv.config.schema import Scenario
-from ulmlpv.experiments import build
 from ulmlpv.vehicle import identify_nominal
+from ulmlpv.vehicle import scenario as vehicle_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -33,5 +33,5 @@ def test_docs_plant_identifies_to_its_own_numbers(monkeypatch):
     # payload reaches it through the declared keyword
     monkeypatch.setitem(sys.modules, "myplants", mod)
     sc = Scenario.model_validate({"vehicle": {"plant": "myplants:PointCar", "payload_kg": 100}})
-    assert build.build_vehicle(sc, sensed=False).mass == 1300.0
+    assert vehicle_scenario.build_vehicle(sc, sensed=False).mass == 1300.0
     assert np.isfinite(nom.F_t_table).all()

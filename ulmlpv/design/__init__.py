@@ -11,4 +11,7 @@
   signals, anti-windup) and its packed parameters.
 * :mod:`.runtime` - the controller boundary: :func:`~.runtime.runtime_controller` builds the
   run-time controller from a design result, with h and alpha taken from (or checked against) it.
+* :mod:`.vehicle` - the composition of a vehicle design from a scenario: the gain box, the
+  design specifications, the synthesis options, and the comparison's run-time controllers
+  (:func:`~.vehicle.runtime_controllers`).
 """

@@ -12,7 +12,6 @@ parallel       independent tasks, serial / process pool / Dask, seeds by positio
 statistics     reductions with paired bootstrap intervals, pedal activity, switches
 effort         effort-matched reductions on a pedal-activity frontier
 profiles       typed profile specs (RandomSpec, CycleSpec) and the profiles they make
-build          library objects from a validated scenario (vehicle, nominal model, designs, controllers)
 truth          the changed truth plant of a robustness case
 tasks          one closed-loop run as a typed task (SimTask) and its summary
 batch          many tasks, batched through the compiled loop where the plant allows

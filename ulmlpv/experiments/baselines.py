@@ -28,8 +28,8 @@ import numpy as np
 
 from ulmlpv.config.loader import LoadedScenario
 from ulmlpv.config.schema import Scenario, TransferFunction
+from ulmlpv.design.vehicle import DESIGN_OF
 from ulmlpv.errors import ConfigError, NumericalError
-from ulmlpv.experiments.build import DESIGN_OF
 from ulmlpv.experiments.cache import cache_key
 from ulmlpv.experiments.parallel import run_tasks
 from ulmlpv.experiments.profiles import RandomSpec, compare_scenario, profile_specs, with_random_count
@@ -132,7 +132,7 @@ def design_structures(controllers) -> tuple[str, ...]:
     Parameters
     ----------
     controllers : iterable of str
-        LPV controller names (keys of :data:`ulmlpv.experiments.build.DESIGN_OF`).
+        LPV controller names (keys of :data:`ulmlpv.design.vehicle.DESIGN_OF`).
     """
     return tuple(dict.fromkeys(DESIGN_OF[c] for c in controllers))
 

@@ -21,11 +21,11 @@ from collections.abc import Sequence
 
 import numba
 
-from ulmlpv.experiments.build import build_vehicle
 from ulmlpv.experiments.parallel import run_tasks, run_threaded
 from ulmlpv.experiments.profiles import make_profile
 from ulmlpv.experiments.tasks import SimTask, simulate_task, summarise_run, task_setup
 from ulmlpv.simulation.closed_loop import simulate_batch
+from ulmlpv.vehicle.scenario import build_vehicle
 
 #: Runs per chunk at most: one set-up serves them all, and the logged arrays of a chunk stay
 #: small (16 x 120 s x 100 Hz x 18 columns = 28 MB).

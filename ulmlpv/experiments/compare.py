@@ -21,10 +21,10 @@ from pathlib import Path
 
 from ulmlpv.config.loader import LoadedScenario
 from ulmlpv.config.schema import Scenario
+from ulmlpv.design.vehicle import DESIGN_OF
 from ulmlpv.errors import EXIT_GATE, EXIT_OK, ConfigError
 from ulmlpv.experiments.baselines import tune_baseline_stage, tuned_loaded, tuning_designs
 from ulmlpv.experiments.batch import Stopwatch, run_simulations
-from ulmlpv.experiments.build import DESIGN_OF, plant_description
 from ulmlpv.experiments.effort import matched_at_baseline, matched_reduction
 from ulmlpv.experiments.failures import divergence_error, keep_failed_runs
 from ulmlpv.experiments.profiles import compare_scenario, profile_specs
@@ -38,6 +38,7 @@ from ulmlpv.report.compare import report_markdown
 from ulmlpv.report.fields import METRICS
 from ulmlpv.report.figures import event_figures, paper_figures
 from ulmlpv.report.mpl import preload_matplotlib
+from ulmlpv.vehicle.scenario import plant_description
 
 #: The LPV baselines ``compare.tuned_baselines`` runs with the weights tune-baseline chose for them.
 TUNED = ("lpv_only", "lpv_ff", "lpv_2dof")

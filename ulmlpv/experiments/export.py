@@ -21,8 +21,8 @@ import numpy as np
 
 from ulmlpv.config.loader import LoadedScenario
 from ulmlpv.design.lpv import load_controller
+from ulmlpv.design.vehicle import CONTROLLERS, runtime_controllers
 from ulmlpv.errors import ConfigError, NumericalError
-from ulmlpv.experiments.build import CONTROLLERS, build_vehicle, runtime_controllers
 from ulmlpv.experiments.profiles import make_profile, profile_specs
 from ulmlpv.experiments.runs import Context, StageOutcome
 from ulmlpv.experiments.stages import designs_needed, stage_config, synth_stage
@@ -32,6 +32,7 @@ from ulmlpv.simulation.actuation import from_config
 from ulmlpv.simulation.closed_loop import simulate
 from ulmlpv.simulation.profiles import Profile
 from ulmlpv.vehicle.nominal import NominalModel
+from ulmlpv.vehicle.scenario import build_vehicle
 
 __all__ = ["EXPORTABLE", "ExportCheck", "export_stage", "verify_export"]
 

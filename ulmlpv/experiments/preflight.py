@@ -31,7 +31,6 @@ from pathlib import Path
 from ulmlpv.config.loader import LoadedScenario
 from ulmlpv.config.schema import FmuPlantConfig, Scenario
 from ulmlpv.errors import ConfigError, UsageError
-from ulmlpv.experiments.build import build_vehicle
 from ulmlpv.experiments.cases import CASE_FIELDS, case_scenario, plant_kind
 from ulmlpv.experiments.inputs import collect
 from ulmlpv.experiments.profiles import make_profile, profile_specs, with_random_count
@@ -40,6 +39,7 @@ from ulmlpv.vehicle import presets
 from ulmlpv.vehicle.fmu import probe_fmu
 from ulmlpv.vehicle.interface import check_sensors_once, load_plant_class, models_own_sensors, probe_plant
 from ulmlpv.vehicle.nominal import NominalModel
+from ulmlpv.vehicle.scenario import build_vehicle
 
 #: The controller sample times the closed-loop simulator accepts (s): 1 kHz .. 100 Hz
 #: (``ulmlpv.simulation.closed_loop._check_controller``; a test keeps the two equal).

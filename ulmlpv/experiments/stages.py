@@ -24,16 +24,9 @@ from ulmlpv.config.loader import LoadedScenario, section
 from ulmlpv.config.schema import STAGE_SECTIONS, Scenario
 from ulmlpv.design.lpv import DesignResult, DesignSpec, design, export_mat, precheck, save_controller
 from ulmlpv.design.runtime import INV_ALPHA
+from ulmlpv.design.vehicle import design_specs, gain_box, synthesis_options
 from ulmlpv.errors import ConfigError, NumericalError
 from ulmlpv.experiments.batch import Stopwatch, run_simulations
-from ulmlpv.experiments.build import (
-    BENCH_TASKS_PER_WORKER,
-    bench_points_task,
-    design_specs,
-    gain_box,
-    nominal_model,
-    synthesis_options,
-)
 from ulmlpv.experiments.cache import cache_key
 from ulmlpv.experiments.failures import divergence_error, keep_failed_runs
 from ulmlpv.experiments.inputs import collect, keyed
@@ -48,6 +41,7 @@ from ulmlpv.report.design_plot import design_plot
 from ulmlpv.report.figures import paper_figures
 from ulmlpv.report.mpl import preload_matplotlib
 from ulmlpv.vehicle.nominal import NominalModel
+from ulmlpv.vehicle.scenario import BENCH_TASKS_PER_WORKER, bench_points_task, nominal_model
 
 #: How often the identification bench reports its progress on stderr (s).
 BENCH_PROGRESS_PERIOD_S = 2.0
@@ -95,7 +89,7 @@ def identify(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
 
 def _bench_workers(ctx: Context, sc: Scenario):
     """``map_points`` for a user or FMU plant's bench: the points in chunks over ``ctx.jobs`` worker
-    processes, each with its own instance of the plant (:func:`ulmlpv.experiments.build.bench_points_task`)."""
+    processes, each with its own instance of the plant (:func:`ulmlpv.vehicle.scenario.bench_points_task`)."""
     sc_json = sc.model_dump(mode="json")
 
     def map_points(points, n_steps, n_avg, mass, dt):

@@ -17,7 +17,7 @@ import numpy as np
 
 from ulmlpv.config.schema import Scenario
 from ulmlpv.design.lpv import load_controller
-from ulmlpv.experiments.build import build_vehicle, runtime_controllers
+from ulmlpv.design.vehicle import runtime_controllers
 from ulmlpv.experiments.profiles import ProfileSpec, make_profile
 from ulmlpv.experiments.statistics import pedal_activity, pedal_switches
 from ulmlpv.experiments.truth import truth_run
@@ -27,6 +27,7 @@ from ulmlpv.simulation.events import brake_near_upshifts
 from ulmlpv.simulation.metrics import fraction_after_events, mae, max_abs, rms, switch_times, time_outside_band
 from ulmlpv.simulation.profiles import Profile
 from ulmlpv.vehicle.nominal import NominalModel
+from ulmlpv.vehicle.scenario import build_vehicle
 
 #: A closed loop that switches between throttle and brake more than this often (per second, on
 #: average) or keeps the pedal saturated more than this fraction of the time is a limit cycle:
@@ -56,7 +57,7 @@ class SimTask:
         Synthesis folder by design name or controller name (a tuned baseline has its own);
         empty for the iP controller.
     controller : str
-        Controller name (:data:`ulmlpv.experiments.build.CONTROLLERS`).
+        Controller name (:data:`ulmlpv.design.vehicle.CONTROLLERS`).
     profile : RandomSpec or CycleSpec
         The reference profile and the run's noise seed.
     keep_series : bool

@@ -16,11 +16,11 @@ from __future__ import annotations
 import numpy as np
 
 from ulmlpv.config.schema import RobustnessCase, Scenario
-from ulmlpv.experiments.build import build_vehicle
 from ulmlpv.simulation.closed_loop import SimResult, simulate
 from ulmlpv.simulation.faults import with_accel_bias
 from ulmlpv.simulation.profiles import Profile
 from ulmlpv.vehicle.presets import load_preset
+from ulmlpv.vehicle.scenario import build_vehicle
 
 
 def truth_changes(case: RobustnessCase) -> dict:

@@ -184,7 +184,7 @@ def report_markdown(sc: Scenario, res: dict, synth_summary: dict, representative
     representative : str
         The profile of the figures.
     plant : str
-        One line naming the truth plant (:func:`ulmlpv.experiments.build.plant_description`).
+        One line naming the truth plant (:func:`ulmlpv.vehicle.scenario.plant_description`).
     """
     names = res["controllers"]
     out = [f"# ulmlpv compare: {sc.name}", "", sc.description or "", ""]

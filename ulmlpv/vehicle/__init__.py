@@ -9,6 +9,9 @@
   (:mod:`.interface`).
 * :class:`NominalModel` - paper eqs. 10-15; :func:`identify_nominal` builds one from
   test-bench runs on a truth plant (:mod:`.identification`, :mod:`.bench`).
+* :mod:`.scenario` - the truth plant and nominal model of a scenario: the built-in vehicle, a
+  user's Python plant or an FMU with the scenario's sensors (:func:`~.scenario.build_vehicle`),
+  identified or read (:func:`~.scenario.nominal_model`).
 """
 
 from __future__ import annotations
