@@ -24,7 +24,6 @@ from ulmlpv.design.grid_design import GridSettings, grid_synthesis, tensor_point
 from ulmlpv.design.scheduled import box_axes, table_block, table_weights
 from ulmlpv.errors import InfeasibleError, UlmlpvError, VerificationError
 from ulmlpv.io import load_npz, save_npz
-from ulmlpv.synthesis.core import SynthesisOptions
 from ulmlpv.synthesis.plant import ControllerMatrices
 from ulmlpv.synthesis.polytope import box_vertices, hinfsyn_polytopic
 from ulmlpv.synthesis.precheck import fixed_modes, open_loop_modes_outside, pbh_margin, region_placeable
@@ -375,9 +374,7 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
 def _region_options(spec: DesignSpec) -> dict:
     """Pole region and back-off of a design, as synthesis options (both methods)."""
     return dict(r_max=spec.pole_bound, alpha_min=spec.alpha_min, zeta_min=spec.zeta_min,
-                gamma_backoff=spec.gamma_backoff,
-                # the synthesis's second back-off, never below the design's first
-                larger_backoff=max(SynthesisOptions.larger_backoff, spec.gamma_backoff))
+                gamma_backoff=spec.gamma_backoff)
 
 
 def _synthesise(spec: DesignSpec, name: str, plants, bounds, extra_options):

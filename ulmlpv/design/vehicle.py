@@ -21,7 +21,6 @@ from ulmlpv.design.lpv import DesignSpec
 from ulmlpv.design.runtime import UlmRuntime, ip_design, runtime_controller
 from ulmlpv.design.scheduled import GainTables
 from ulmlpv.errors import ConfigError
-from ulmlpv.synthesis.chain import STAGE_TOLERANCE_PRESETS
 from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter, lag_pole
 from ulmlpv.ulm.pedal import identified_lags
@@ -93,7 +92,7 @@ def design_specs(sc, nm) -> dict:
 
 def synthesis_options(sc) -> dict:
     """The solver options of the scenario's ``synthesis`` section (tolerances, Lyapunov bound,
-    the per-stage solver preset :data:`ulmlpv.synthesis.chain.STAGE_TOLERANCE_PRESETS`).
+    the solver preset: ``solver_preset`` of :class:`~ulmlpv.synthesis.SynthesisOptions`).
 
     Parameters
     ----------
@@ -104,8 +103,7 @@ def synthesis_options(sc) -> dict:
     opts = {"tolerances": {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t}}
     if sc.synthesis.lyapunov_bound is not None:
         opts["lyap_bound"] = sc.synthesis.lyapunov_bound
-    if sc.synthesis.solver_preset != "exact":
-        opts["stage_tolerances"] = STAGE_TOLERANCE_PRESETS[sc.synthesis.solver_preset]
+    opts["solver_preset"] = sc.synthesis.solver_preset
     return opts
 
 

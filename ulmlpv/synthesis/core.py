@@ -64,6 +64,7 @@ from ulmlpv.synthesis import riccati
 from ulmlpv.synthesis.chain import (
     REFINE_MIN_DECREASE,
     STAGE_KEYS,
+    STAGE_TOLERANCE_PRESETS,
     add_time,
     certificate_ok,
     conclude_chain,
@@ -174,6 +175,11 @@ class SynthesisOptions:
         :data:`ulmlpv.synthesis.chain.EARLY_STOP_TOLERANCES`, which stops the full-LMI
         gamma solve at a gap of 1e-6 (fewer iterations, a slightly higher gamma; the
         controller is verified as always). Empty by default.
+    solver_preset : {"exact", "no_refinement", "early_stop"}
+        A named ``stage_tolerances`` (:data:`ulmlpv.synthesis.chain.STAGE_TOLERANCE_PRESETS`),
+        used when ``stage_tolerances`` is not given: ``"exact"`` (the default, nothing changed),
+        ``"no_refinement"`` (Clarabel's iterative refinement off in the two full-LMI solves),
+        ``"early_stop"`` (the full-LMI gamma solve stopped at a gap of 1e-6).
     backend : {"clarabel", "cvxpy"}
         Solver route (:func:`ulmlpv.synthesis.solve.solve`); both end in Clarabel.
     blas_threads : int or None
@@ -248,6 +254,7 @@ class SynthesisOptions:
     margin_bound: float = 10.0
     tolerances: dict[str, Any] = field(default_factory=dict)
     stage_tolerances: dict[str, dict[str, Any]] = field(default_factory=dict)
+    solver_preset: str = "exact"
     backend: str = "clarabel"
     blas_threads: int | None = DEFAULT_BLAS_THREADS
     verify_rtol: float = 1e-3
@@ -274,8 +281,9 @@ class SynthesisOptions:
         ------
         UsageError
             An unknown option name, back-offs not ordered ``1 <= gamma_backoff <=
-            larger_backoff``, an unknown stage in ``stage_tolerances`` or a bad
-            ``frequency_scaling``.
+            larger_backoff`` (a ``gamma_backoff`` above the default ``larger_backoff`` raises
+            that too unless ``larger_backoff`` is given), an unknown stage in
+            ``stage_tolerances``, an unknown ``solver_preset`` or a bad ``frequency_scaling``.
         """
         known = set(cls.__dataclass_fields__)
         bad = sorted(set(kw) - known)
@@ -283,8 +291,15 @@ class SynthesisOptions:
             raise UsageError(f"unknown synthesis option(s): {', '.join(bad)}",
                              hint=f"known options: {', '.join(sorted(known))}")
         o = cls(**kw)
+        if "larger_backoff" not in kw and o.gamma_backoff > o.larger_backoff:
+            o.larger_backoff = o.gamma_backoff  # the last back-off step never below the first
         if o.gamma_backoff < 1.0 or o.larger_backoff < o.gamma_backoff:
             raise UsageError("need 1 <= gamma_backoff <= larger_backoff")
+        if o.solver_preset not in STAGE_TOLERANCE_PRESETS:
+            raise UsageError(f"unknown solver_preset {o.solver_preset!r}",
+                             hint=f"one of {', '.join(STAGE_TOLERANCE_PRESETS)}")
+        if "stage_tolerances" not in kw:
+            o.stage_tolerances = STAGE_TOLERANCE_PRESETS[o.solver_preset]
         fs = o.frequency_scaling
         if not (fs is None or fs == "auto" or (isinstance(fs, (int, float)) and fs > 0)):
             raise UsageError(f"frequency_scaling must be None, 'auto' or a positive "
