@@ -39,9 +39,9 @@ def test_posts_show_the_newest_message_and_go_with_their_design():
     with live.board(True) as folder:
         assert live.current() == folder and live.newest(folder) is None
         with live.posting("lpv_ulm"):
-            log.info("gamma solve %d: Solved", 1)
-            assert live.newest(folder) == "lpv_ulm: gamma solve 1: Solved"
-            assert _LiveColumn(folder).render(None).plain == "lpv_ulm: gamma solve 1: Solved"
+            log.info("gamma solve %d: solved", 1)
+            assert live.newest(folder) == "lpv_ulm: gamma solve 1: solved"
+            assert _LiveColumn(folder).render(None).plain == "lpv_ulm: gamma solve 1: solved"
         assert live.newest(folder) is None  # the design ended: its post is gone
     assert not folder.exists() and live.current() is None and log.level == level and not log.handlers
 
@@ -50,7 +50,7 @@ def test_nothing_is_posted_without_a_board(tmp_path):
     with live.board(False) as folder:
         assert folder is None
         with live.posting("lpv_ulm"):
-            logging.getLogger(live.SYNTHESIS_LOGGER).info("gamma solve 1: Solved")
+            logging.getLogger(live.SYNTHESIS_LOGGER).info("gamma solve 1: solved")
     assert not logging.getLogger(live.SYNTHESIS_LOGGER).handlers
 
 

@@ -8,7 +8,7 @@ from ulmlpv.errors import UsageError
 from ulmlpv.synthesis.core import SynthesisOptions
 from ulmlpv.synthesis.lmi import LMIProblem
 from ulmlpv.synthesis.scaling import balance_diagonal
-from ulmlpv.synthesis.solve import SolveResult
+from ulmlpv.synthesis.solve import SolveResult, SolverStatus
 
 
 def test_fallback_steps_order_widened_step_and_floor():
@@ -37,7 +37,7 @@ def test_timed_solve_retries_with_regularisation(monkeypatch):
     def failing(prob, backend, tolerances, blas_threads):
         assert blas_threads == SynthesisOptions().blas_threads
         calls.append(dict(tolerances))
-        return SolveResult(None, "NumericalError", 3, 0.5, 0.25, np.nan, "test")
+        return SolveResult(None, SolverStatus.NUMERICAL_ERROR, 3, 0.5, 0.25, np.nan, "test")
 
     monkeypatch.setattr(chain, "solve", failing)
     ladder = ({"static_regularization_constant": 1e-7}, {"static_regularization_constant": 1e-6})
@@ -48,7 +48,7 @@ def test_timed_solve_retries_with_regularisation(monkeypatch):
         assert len(calls) == 1 + len(retries)
         assert timings["k_solver"] == 0.5 * len(calls) and timings["k_setup"] == 0.25 * len(calls)
         if retries:
-            assert r.extra["retried_after"] == "NumericalError"
+            assert r.extra["retried_after"] == SolverStatus.NUMERICAL_ERROR
             assert calls[1:] == list(retries)
     # the user's tolerances win over the retry's
     calls.clear()
@@ -91,7 +91,7 @@ def test_stage_tolerances_override_the_common_ones_in_their_stage_only(monkeypat
 
     def record(prob, backend, tolerances, blas_threads):
         seen.append(tolerances)
-        return SolveResult(np.zeros(1), "Solved", 3, 0.5, 0.25, 0.0, "test")
+        return SolveResult(np.zeros(1), SolverStatus.SOLVED, 3, 0.5, 0.25, 0.0, "test")
 
     monkeypatch.setattr(chain, "solve", record)
     chain.timed_solve(LMIProblem(), opts, {}, "gamma_region")

@@ -9,6 +9,7 @@ from conftest import load, to_ss
 from ulmlpv.errors import UsageError
 from ulmlpv.synthesis import SynthesisOptions, hinfsyn
 from ulmlpv.synthesis.norms import hinfnorm
+from ulmlpv.synthesis.solve import SolverStatus
 
 ATOL = SynthesisOptions().gamma_atol
 
@@ -148,7 +149,7 @@ def test_failure_carries_the_riccati_optimum_and_leaves_no_subprocess(monkeypatc
 
     monkeypatch.setattr(ric, "start", start)
     monkeypatch.setattr(chain, "timed_solve", lambda *a, **k: SolveResult(
-        None, "NumericalError", 0, 0.0, 0.0, np.nan, "test"))
+        None, SolverStatus.NUMERICAL_ERROR, 0, 0.0, 0.0, np.nan, "test"))
     d = load("SP_Example2_11")
     with pytest.raises(UndecidedError) as err:  # the fallback would rescue it
         hinfsyn(to_ss(d), 1, 1, method="lmi", riccati_fallback=False, cross_check=True)

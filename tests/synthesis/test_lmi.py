@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ulmlpv.synthesis.lmi import LMIProblem, bblock
-from ulmlpv.synthesis.solve import _cone_data, solve
+from ulmlpv.synthesis.solve import SolverStatus, _cone_data, solve
 
 
 def _problem(rng):
@@ -51,8 +51,9 @@ def test_clarabel_and_cvxpy_backends_agree():
     prob.minimise(prob.selector("t") + prob.trace_row("X"))
     a = solve(prob, backend="clarabel")
     b = solve(prob, backend="cvxpy")
-    assert a.status == "Solved"
-    assert b.status in ("optimal", "optimal_inaccurate")
+    assert a.status == SolverStatus.SOLVED and a.solver_status == "Solved"
+    assert b.status in (SolverStatus.SOLVED, SolverStatus.ALMOST_SOLVED)
+    assert b.solver_status in ("optimal", "optimal_inaccurate")
     assert a.objective == pytest.approx(b.objective, rel=1e-5)
     eig = prob.lmi_eigs(a.x)
     assert min(e["min_eig"] for e in eig.values()) > -1e-7
@@ -63,3 +64,20 @@ def test_cone_data_shapes():
     A, b, cones = _cone_data(prob)
     assert A.shape == (b.size, prob.nv)
     assert [c[0] for c in cones] == ["psd", "psd"]
+
+
+def test_every_solver_status_has_a_word_in_the_one_vocabulary():
+    """Clarabel's statuses and cvxpy's map into SolverStatus once; only Clarabel's 'not run yet'
+    and 'stopped by a callback' (which ulmlpv never installs) are unknown."""
+    import clarabel
+    import cvxpy.settings as cs
+
+    from ulmlpv.synthesis.solve import solver_status
+
+    words = [n for n in dir(clarabel.SolverStatus) if not n.startswith("_")]
+    unknown = {w for w in words if solver_status(w) is SolverStatus.UNKNOWN}
+    assert unknown == {"Unsolved", "CallbackTerminated"}
+    for w in (cs.OPTIMAL, cs.OPTIMAL_INACCURATE, cs.INFEASIBLE, cs.INFEASIBLE_INACCURATE, cs.UNBOUNDED,
+              cs.UNBOUNDED_INACCURATE, cs.USER_LIMIT, cs.SOLVER_ERROR):
+        assert solver_status(w) is not SolverStatus.UNKNOWN, w
+    assert solver_status("AlmostSolved") is solver_status(cs.OPTIMAL_INACCURATE) is SolverStatus.ALMOST_SOLVED

@@ -7,6 +7,7 @@ from conftest import load, to_ss
 
 from ulmlpv.errors import UsageError
 from ulmlpv.synthesis import hinfsyn
+from ulmlpv.synthesis.solve import SolverStatus
 
 
 def test_pole_region_is_respected():
@@ -67,7 +68,7 @@ def _fail_conditioning_solves(monkeypatch):
 
     def fake(prob, opts, timings, key, *rest):
         if key == "controller" and "tX" in prob.variables:
-            return SolveResult(None, "NumericalError", 0, 0.0, 0.0, np.nan, "test")
+            return SolveResult(None, SolverStatus.NUMERICAL_ERROR, 0, 0.0, 0.0, np.nan, "test")
         return orig(prob, opts, timings, key, *rest)
 
     monkeypatch.setattr(chain, "timed_solve", fake)

@@ -2,9 +2,9 @@
 (:mod:`ulmlpv.synthesis.grid`) pipelines share.
 
 * **solves**: every solve is timed into ``timings[key + "_solver"]`` / ``"_setup"`` and
-  recorded in ``info["solves"]``; a solve that stops with ``NumericalError`` or
-  ``InsufficientProgress`` is retried with stronger KKT regularisation (each pipeline's
-  ladder, :data:`REGULARISATION_RETRIES` for the polytopic one);
+  recorded in ``info["solves"]`` (status in :class:`~ulmlpv.synthesis.solve.SolverStatus`); a
+  solve that stops with ``numerical_error`` or ``insufficient_progress`` is retried with
+  stronger KKT regularisation (each pipeline's ladder, :data:`REGULARISATION_RETRIES` for the polytopic one);
 * **plant scaling**: D22 dropped (restored by :func:`ulmlpv.synthesis.reconstruct.d22_transform`),
   the common state/input/output scaling (:mod:`ulmlpv.synthesis.scaling`), then one power of
   two on z so that the optimum is ~1 (:func:`scale_z`);
@@ -39,7 +39,7 @@ from ulmlpv.synthesis.lmi import LMIProblem
 from ulmlpv.synthesis.plant import Plant
 from ulmlpv.synthesis.precheck import fixed_modes
 from ulmlpv.synthesis.scaling import Scaling, compute_scaling, identity_scaling
-from ulmlpv.synthesis.solve import SolveResult, solve
+from ulmlpv.synthesis.solve import SolveResult, SolverStatus, solve
 
 __all__ = ["GAMMA_LYAP_BOUNDS", "Retries", "STATIC_REGULARISATION", "REGULARISATION_RETRIES",
            "CTRL_BOUND_EXPONENT", "EXCESS_BACKOFFS",
@@ -99,7 +99,7 @@ NO_REFINEMENT_TOLERANCES: dict[str, dict[str, Any]] = {
 STAGE_TOLERANCE_PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "exact": {}, "no_refinement": NO_REFINEMENT_TOLERANCES, "early_stop": EARLY_STOP_TOLERANCES}
 #: Solver statuses after which a solve is retried.
-RETRY_STATUSES = ("NumericalError", "InsufficientProgress")
+RETRY_STATUSES = (SolverStatus.NUMERICAL_ERROR, SolverStatus.INSUFFICIENT_PROGRESS)
 #: ``||Theta|| <= lyap_bound ** CTRL_BOUND_EXPONENT`` in the ``"bounded_lyapunov"`` step:
 #: the controller variables scale like ``X^1.5`` under a state scaling of the pair.
 CTRL_BOUND_EXPONENT = 1.5

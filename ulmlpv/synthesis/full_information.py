@@ -93,7 +93,7 @@ FI_DISK_FACTORS = (1e3, 1e4)
 #: regularisation of 1e-6. The conditioning problems are small (17 variables for a SISO
 #: mixed-sensitivity plant of order 5) and their KKT systems ill-conditioned: on the random
 #: mixed-sensitivity seed 1 with OpenBLAS's Haswell kernels, 4 of the chain's solves stopped
-#: with NumericalError at 1e-7 and reached AlmostSolved at 1e-6.
+#: with numerical_error at 1e-7 and reached almost_solved at 1e-6.
 FI_RETRIES: Retries = (STATIC_REGULARISATION, {"static_regularization_constant": 1e-6})
 
 
@@ -290,7 +290,7 @@ def _conditioning_steps(g_opt: float, opts: Any, g_floor: float,
     counterpart here.
 
     A disk is a separate step, not a retry inside one, because a solve can end
-    ``AlmostSolved`` with LMIs that check out to 3e-12 and a closed loop 0.4 % above its
+    ``almost_solved`` with LMIs that check out to 3e-12 and a closed loop 0.4 % above its
     gamma (random mixed-sensitivity seed 1, disk 1e3): another disk at the same back-off
     can verify where the next back-off would cost 1 %.
     """

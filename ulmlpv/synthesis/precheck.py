@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ulmlpv.synthesis.lmi import LMIProblem, bblock, scalar_eye, transpose
-from ulmlpv.synthesis.solve import solve
+from ulmlpv.synthesis.solve import SolverStatus, solve
 
 #: relative PBH margin below which a mode counts as uncontrollable / unobservable
 PBH_TOL = 1e-7
@@ -294,9 +294,9 @@ def _placement_problem(As, Bs, max_modulus, min_decay, min_damping, eps: float |
 def _placement_feasibility(As, Bs, max_modulus, min_decay, min_damping, eps) -> str:
     res = solve(_placement_problem(As, Bs, max_modulus, min_decay, min_damping, eps),
                 tolerances=PLACEMENT_TOLERANCES)
-    if res.status == "Solved":
+    if res.status == SolverStatus.SOLVED:
         return "feasible"
-    if res.status == "PrimalInfeasible":
+    if res.status == SolverStatus.INFEASIBLE:
         return "infeasible"
     return "unknown"
 
@@ -305,4 +305,4 @@ def _placement_margin(As, Bs, max_modulus, min_decay, min_damping) -> float | No
     """max t such that every region LMI is <= -t I with R >= t I and trace(R) = 1 (None: not solved)."""
     prob = _placement_problem(As, Bs, max_modulus, min_decay, min_damping, None)
     res = solve(prob, tolerances=PLACEMENT_TOLERANCES)
-    return float(prob.values(res.x)["t"]) if res.status == "Solved" and res.x is not None else None
+    return float(prob.values(res.x)["t"]) if res.status == SolverStatus.SOLVED and res.x is not None else None

@@ -8,12 +8,16 @@ Two back-ends take the same problem data:
   goes on small and medium LMIs (see ``benchmarks/bench_synthesis.py``).
 * ``"cvxpy"``: the same data as a cvxpy problem solved with Clarabel, kept as an
   independent cross-check of the assembly.
+
+Both back-ends' statuses are mapped once, here, into one vocabulary (:class:`SolverStatus`);
+the solver's own word stays in :attr:`SolveResult.solver_status`.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any
 
 import clarabel
@@ -22,8 +26,8 @@ import numpy as np
 from ulmlpv.synthesis.blas_threads import limited_blas_threads
 from ulmlpv.synthesis.lmi import LMIProblem, svec_index
 
-__all__ = ["SolveResult", "solve", "DEFAULT_TOLERANCES", "DEFAULT_BLAS_THREADS", "SOLVER_THREADS",
-           "SMALL_PROBLEM_NV"]
+__all__ = ["SolverStatus", "SolveResult", "solve", "solver_status", "SOLVED_STATUSES", "DEFAULT_TOLERANCES",
+           "DEFAULT_BLAS_THREADS", "SOLVER_THREADS", "SMALL_PROBLEM_NV"]
 
 #: Clarabel tolerances used unless overridden (tighter than Clarabel's 1e-8 gap defaults
 #: do not help: the limit is the conditioning of the LMI at the optimum).
@@ -49,23 +53,81 @@ SMALL_PROBLEM_NV = 200
 DEFAULT_BLAS_THREADS = 1
 
 
+class SolverStatus(StrEnum):
+    """How a solve ended, in one vocabulary for every back-end (:func:`solver_status` maps them).
+
+    A status is the solver's claim: ``solved`` and ``almost_solved`` return a point that is
+    checked independently before it is used; ``infeasible`` certifies nothing on its own
+    (:mod:`ulmlpv.synthesis.chain` decides what a failed solve means).
+    """
+
+    SOLVED = "solved"
+    #: solved to reduced accuracy (Clarabel's AlmostSolved, cvxpy's optimal_inaccurate)
+    ALMOST_SOLVED = "almost_solved"
+    #: the solver's certificate of primal infeasibility
+    INFEASIBLE = "infeasible"
+    ALMOST_INFEASIBLE = "almost_infeasible"
+    #: dual infeasible: the objective is unbounded below
+    UNBOUNDED = "unbounded"
+    ALMOST_UNBOUNDED = "almost_unbounded"
+    MAX_ITERATIONS = "max_iterations"
+    MAX_TIME = "max_time"
+    NUMERICAL_ERROR = "numerical_error"
+    INSUFFICIENT_PROGRESS = "insufficient_progress"
+    UNKNOWN = "unknown"
+
+
+#: Clarabel's statuses (``str(solution.status)``) and cvxpy's (``problem.status``) in :class:`SolverStatus`.
+_STATUS_MAP: dict[str, SolverStatus] = {
+    "Solved": SolverStatus.SOLVED, "AlmostSolved": SolverStatus.ALMOST_SOLVED,
+    "PrimalInfeasible": SolverStatus.INFEASIBLE, "AlmostPrimalInfeasible": SolverStatus.ALMOST_INFEASIBLE,
+    "DualInfeasible": SolverStatus.UNBOUNDED, "AlmostDualInfeasible": SolverStatus.ALMOST_UNBOUNDED,
+    "MaxIterations": SolverStatus.MAX_ITERATIONS, "MaxTime": SolverStatus.MAX_TIME,
+    "NumericalError": SolverStatus.NUMERICAL_ERROR, "InsufficientProgress": SolverStatus.INSUFFICIENT_PROGRESS,
+    "optimal": SolverStatus.SOLVED, "optimal_inaccurate": SolverStatus.ALMOST_SOLVED,
+    "infeasible": SolverStatus.INFEASIBLE, "infeasible_inaccurate": SolverStatus.ALMOST_INFEASIBLE,
+    "unbounded": SolverStatus.UNBOUNDED, "unbounded_inaccurate": SolverStatus.ALMOST_UNBOUNDED,
+    "user_limit": SolverStatus.MAX_ITERATIONS, "solver_error": SolverStatus.NUMERICAL_ERROR,
+}
+#: The statuses that return a point (to be checked).
+SOLVED_STATUSES = (SolverStatus.SOLVED, SolverStatus.ALMOST_SOLVED)
+
+
+def solver_status(raw: object) -> SolverStatus:
+    """A back-end's status in :class:`SolverStatus` (``unknown`` for a word it does not know).
+
+    Parameters
+    ----------
+    raw : object
+        Clarabel's ``solution.status`` or cvxpy's ``problem.status`` (or its string).
+
+    Examples
+    --------
+    >>> from ulmlpv.synthesis.solve import solver_status
+    >>> solver_status("AlmostSolved"), solver_status("optimal_inaccurate")
+    (<SolverStatus.ALMOST_SOLVED: 'almost_solved'>, <SolverStatus.ALMOST_SOLVED: 'almost_solved'>)
+    """
+    return _STATUS_MAP.get(str(raw), SolverStatus.UNKNOWN)
+
+
 @dataclass
 class SolveResult:
     """What came back from the solver, before anyone trusts it."""
 
     x: np.ndarray | None
-    status: str
+    status: SolverStatus
     iterations: int
     solve_time: float  # s, solver's own timing
     setup_time: float  # s, building the solver's data (matrices, cones)
     objective: float
     backend: str
     extra: dict = field(default_factory=dict)
+    #: the back-end's own word for ``status``
+    solver_status: str = ""
 
     @property
     def ok(self) -> bool:
-        return self.x is not None and self.status in ("Solved", "AlmostSolved", "optimal",
-                                                      "optimal_inaccurate")
+        return self.x is not None and self.status in SOLVED_STATUSES
 
 
 def _cone_data(prob: LMIProblem):
@@ -148,13 +210,13 @@ def _solve_clarabel(prob, tol, verbose):
     t1 = time.perf_counter()
     sol = solver.solve()
     t2 = time.perf_counter()
-    status = str(sol.status)
-    x = np.asarray(sol.x, dtype=float) if status in ("Solved", "AlmostSolved") else None
+    status = solver_status(sol.status)
+    x = np.asarray(sol.x, dtype=float) if status in SOLVED_STATUSES else None
     # Clarabel's solve_time excludes the python-side call; use the wall time of solve().
     return SolveResult(x=x, status=status, iterations=int(sol.iterations),
                        solve_time=t2 - t1, setup_time=t1 - t0,
                        objective=float(sol.obj_val), backend="clarabel",
-                       extra={"clarabel_solve_time": float(sol.solve_time)})
+                       extra={"clarabel_solve_time": float(sol.solve_time)}, solver_status=str(sol.status))
 
 
 def _solve_cvxpy(prob, tol, verbose):
@@ -200,9 +262,9 @@ def _solve_cvxpy(prob, tol, verbose):
     t2 = time.perf_counter()
     st = problem.solver_stats
     stime = float(st.solve_time) if st is not None and st.solve_time is not None else t2 - t1
-    status = problem.status
-    xv = None if x.value is None else np.asarray(x.value, dtype=float)
+    status = solver_status(problem.status)
+    xv = None if x.value is None or status not in SOLVED_STATUSES else np.asarray(x.value, dtype=float)
     return SolveResult(x=xv, status=status, iterations=int(getattr(st, "num_iters", 0) or 0),
                        solve_time=stime, setup_time=(t1 - t0) + (t2 - t1 - stime),
                        objective=float(problem.value) if problem.value is not None else np.nan,
-                       backend="cvxpy")
+                       backend="cvxpy", solver_status=str(problem.status))
