@@ -13,6 +13,7 @@ without pickle (npz) and :func:`controller_at` gives a ``control.StateSpace`` at
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
@@ -29,6 +30,9 @@ from ulmlpv.synthesis.polytope import box_vertices, hinfsyn_polytopic
 from ulmlpv.synthesis.precheck import fixed_modes, open_loop_modes_outside, pbh_margin, region_placeable
 from ulmlpv.synthesis.verify import closed_loop_matrices
 from ulmlpv.ulm.extended import DesignModel
+
+#: One line per finished design (INFO; the CLI shows it, a library user configures it).
+LOG = logging.getLogger("ulmlpv.design")
 
 if TYPE_CHECKING:
     pass
@@ -318,7 +322,7 @@ def precheck(spec: DesignSpec, name: str) -> dict:
         details={"design": name, "placement": verdict, "modes": [str(t[2]) for t in lines], "remedies": fixes})
 
 
-def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = None,
+def design(spec: DesignSpec, name: str, extra_options: dict | None = None,
            checks: dict | None = None) -> DesignResult:
     """Synthesise and verify one vehicle controller.
 
@@ -328,8 +332,6 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
         Everything the synthesis depends on.
     name : str
         Design name ("lpv_ulm", "lpv_only", ...), first in every message.
-    log : callable, optional
-        ``log(line)`` receives a one-line summary.
     extra_options : dict, optional
         Keyword arguments passed on to :func:`ulmlpv.synthesis.hinfsyn_polytopic` (tolerances, ...).
     checks : dict, optional
@@ -365,7 +367,7 @@ def design(spec: DesignSpec, name: str, log=None, extra_options: dict | None = N
             f"{name}: the interior grid check failed: {grid.get('diagnosis', 'no grid result')}",
             hint="narrow the scheduling box (design.speed_range, the gain range) or relax the weights",
         )
-    out = _result(spec, name, res, verts, t0, log, {"precheck": checks, "precheck_seconds": t_check})
+    out = _result(spec, name, res, verts, t0, {"precheck": checks, "precheck_seconds": t_check})
     if spec.grid is not None:
         out.axes = [np.asarray(a, float) for a in res.table_axes]
     return out
@@ -390,7 +392,7 @@ def _synthesise(spec: DesignSpec, name: str, plants, bounds, extra_options):
     )
 
 
-def _result(spec: DesignSpec, name: str, res, verts, t0: float, log, extra: dict) -> DesignResult:
+def _result(spec: DesignSpec, name: str, res, verts, t0: float, extra: dict) -> DesignResult:
     raw = [(K.A, K.B, K.C, K.D) for K in res.controllers]
     if spec.measure_accel:  # the acceleration-measurement filter of the synthesis plant runs in the controller
         raw = [with_measurement_filter(*k, spec.tau_in) for k in raw]
@@ -403,9 +405,8 @@ def _result(spec: DesignSpec, name: str, res, verts, t0: float, log, extra: dict
     info["controller_pole_max_modulus"] = kpoles
     info["controller_pole_max_times_h"] = kpoles * spec.h
     info["seconds"] = time.perf_counter() - t0
-    if log:
-        log(f"synth {name}: gamma {res.gamma:.4g}, {len(verts)} controllers, max |controller pole| {kpoles:.3g} rad/s, "
-            f"{info['seconds']:.1f} s")
+    LOG.info("synth %s: gamma %.4g, %d controllers, max |controller pole| %.3g rad/s, %.1f s", name, res.gamma,
+             len(verts), kpoles, info["seconds"])
     return DesignResult(
         name=name,
         AK=AK, BK=BK, CK=CK, DK=DK,
