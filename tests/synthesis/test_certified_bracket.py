@@ -225,3 +225,35 @@ def test_robust_siso_design_2_in_strongly_scaled_realisations(seed):
     opt = RIC["robust_siso_2"]
     assert gamma <= 1.005 * opt, (cond, gamma)
     assert info["gamma_lower_bound"] <= opt * (1 + 1e-6), (cond, info["gamma_lower_bound"])
+
+
+def test_every_result_has_its_typed_summary():
+    """``.summary`` reads the same figures on every route: LTI (gamma iteration and LMI),
+    polytopic and gridded."""
+    import control as ct
+
+    from ulmlpv.synthesis import SynthesisSummary, hinfsyn_grid, hinfsyn_polytopic
+
+    def vertex(a):
+        return ct.ss([[a]], [[1.0, 1.0]], [[1.0], [0.0], [1.0]], [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+
+    P = unstable_mixsens(*ONE_LINERS[0][0])
+    for method in ("auto", "lmi"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _, _, gamma, info = hinfsyn(P, 1, 1, method=method)
+        sm = info.summary
+        assert isinstance(sm, SynthesisSummary) and sm.gamma == gamma and sm.verified
+        assert sm.step == info["step"] and sm.gamma_lower_bound == info["gamma_lower_bound"]
+        assert sm.certified_by == info["gamma_bracket"]["certified_by"]
+        assert sm.closed_loop_norm == info["closed_loop_norm"] <= gamma * (1 + 1e-3)
+        assert sm.warnings == tuple(info[k] for k in ("gamma_gap", "gamma_excess") if k in info)
+        assert sm.solves == len(info.get("solves") or ())
+    res = hinfsyn_polytopic([vertex(-1.0), vertex(1.0)], 1, 1, bounds=[(-1.0, 1.0)],
+                            plant_at=lambda rho: vertex(float(rho[0])))
+    grid = hinfsyn_grid(lambda rho: vertex(float(rho)), np.linspace(-1.0, 1.0, 5), [lambda r: 1.0, lambda r: float(r)],
+                        [lambda r: 0.0, lambda r: 1.0], [(-0.5, 0.5)], 1, 1)
+    for r in (res, grid):
+        sm = r.summary
+        assert sm.gamma == r.gamma and sm.verified and sm.step == r.info["step"]
+        assert sm.gamma_opt == r.info["gamma_opt"] and sm.seconds == r.info["timings"]["total"] > 0

@@ -9,16 +9,20 @@ Public API:
 * :func:`box_vertices`, :func:`multilinear_weights`, :func:`add_input_filter`,
   :func:`interpolate_plants`;
 * :func:`hinfnorm` -- independent H-infinity norm (Hamiltonian level sets);
+* :class:`SynthesisSummary` -- the typed figures of every result (``.summary``: gamma, the
+  certified lower bound, verified, step, timings);
 * :class:`PoleRegion`, :class:`SynthesisOptions`, :class:`GammaExcessWarning`,
   :class:`GammaGapWarning`.
 
 Modules, bottom to top: ``plant`` (the partitioned generalised plant and controller
 matrices), ``lmi`` (LMI problems as data) and ``solve`` (Clarabel / cvxpy), ``formulation``
 and ``grid_lmi`` (the projected and change-of-variables LMIs), ``scaling``,
-``reconstruct`` (controller from the LMI variables), ``norms`` and ``verify`` (checks that
-do not trust the solver), ``riccati`` (SB10AD cross-check), ``precheck`` (fixed modes,
-region placeability), ``chain`` (the stages both pipelines share), ``core`` (the
-polytopic pipeline), ``grid`` (the gridded one), ``hinf`` and ``polytope`` (entry points).
+``reconstruct`` (controller from the LMI variables), ``result`` (the typed summary),
+``norms`` and ``verify`` (checks that do not trust the solver), ``riccati`` (SB10AD
+cross-check), ``precheck`` (fixed modes, region placeability), ``chain`` (the stages both
+pipelines share), ``core`` (the polytopic pipeline), ``grid`` (the gridded one), ``central``,
+``dgkf`` and ``lower_bound`` (the gamma iteration and the certified bounds), ``hinf`` and
+``polytope`` (entry points).
 """
 
 from ulmlpv.synthesis.chain import GammaExcessWarning
@@ -35,7 +39,9 @@ from ulmlpv.synthesis.polytope import (
     interpolate_plants,
     multilinear_weights,
 )
+from ulmlpv.synthesis.result import SynthesisSummary
 
 __all__ = ["GammaExcessWarning", "GammaGapWarning", "GridResult", "PolytopicResult", "PoleRegion", "SynthesisOptions",
+           "SynthesisSummary",
            "add_input_filter", "box_vertices", "hinfnorm", "hinfsyn", "hinfsyn_grid", "hinfsyn_polytopic",
            "interpolate_plants", "multilinear_weights"]

@@ -92,6 +92,7 @@ from ulmlpv.synthesis.lmi import LMIProblem, bblock
 from ulmlpv.synthesis.plant import ControllerMatrices, Plant, partition, weighted_sum
 from ulmlpv.synthesis.polytope import multilinear_weights
 from ulmlpv.synthesis.reconstruct import d22_transform, reconstruct, split_mn
+from ulmlpv.synthesis.result import SynthesisSummary
 from ulmlpv.synthesis.scaling import Scaling
 from ulmlpv.synthesis.solve import SolveResult
 from ulmlpv.synthesis.verify import check_frozen_loops, closed_loop_matrices
@@ -314,6 +315,11 @@ class GridResult:
         if self._state is None:
             raise UsageError("this result has no controller (gamma_only=True)")
         return _controller_at(self._state, rho, rho_dot)[0]
+
+    @property
+    def summary(self) -> SynthesisSummary:
+        """The result's figures, typed (:class:`~ulmlpv.synthesis.result.SynthesisSummary`)."""
+        return SynthesisSummary.from_info(self.gamma, self.info)
 
     def controller_at(self, rho: Any, rho_dot: Any = None) -> control.StateSpace:
         """:meth:`controller` as a ``control.StateSpace``.

@@ -16,6 +16,7 @@ from ulmlpv.synthesis.core import GammaGapWarning, SynthesisOptions, check_finit
 from ulmlpv.synthesis.dgkf import BISECTION_RTOL, STEP, central_synthesis, stalled
 from ulmlpv.synthesis.lower_bound import frequency_parrott_bound
 from ulmlpv.synthesis.plant import Plant, partition
+from ulmlpv.synthesis.result import SynthesisSummary
 from ulmlpv.synthesis.verify import closed_loop_matrices
 
 if TYPE_CHECKING:
@@ -103,6 +104,11 @@ class HinfInfo:
     def items(self) -> Any:
         """``(name, value)`` of every figure."""
         return self._d.items()
+
+    @property
+    def summary(self) -> SynthesisSummary:
+        """The figures, typed (:class:`~ulmlpv.synthesis.result.SynthesisSummary`)."""
+        return SynthesisSummary.from_info(float(self._d["gamma"]), self._d)
 
     def to_dict(self) -> dict[str, Any]:
         """Every figure as a plain dict (a copy)."""

@@ -34,6 +34,7 @@ from ulmlpv.synthesis.core import GridCheck, SynthesisOptions, synthesise
 from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.plant import BLOCKS, ControllerMatrices, Plant, partition, weighted_sum
 from ulmlpv.synthesis.reconstruct import d22_transform
+from ulmlpv.synthesis.result import SynthesisSummary
 from ulmlpv.synthesis.verify import check_frozen_loops
 
 if TYPE_CHECKING:
@@ -236,6 +237,11 @@ class PolytopicResult:
     bounds: np.ndarray | None = None
     _k0: list = field(default_factory=list, repr=False)
     _d22: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
+
+    @property
+    def summary(self) -> SynthesisSummary:
+        """The result's figures, typed (:class:`~ulmlpv.synthesis.result.SynthesisSummary`)."""
+        return SynthesisSummary.from_info(self.gamma, self.info)
 
     def controller_at(self, weights: Any) -> control.StateSpace:
         """Controller for convex vertex weights, as ``control.StateSpace``.
