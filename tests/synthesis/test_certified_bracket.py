@@ -257,3 +257,29 @@ def test_every_result_has_its_typed_summary():
         sm = r.summary
         assert sm.gamma == r.gamma and sm.verified and sm.step == r.info["step"]
         assert sm.gamma_opt == r.info["gamma_opt"] and sm.seconds == r.info["timings"]["total"] > 0
+
+
+def test_the_full_information_bound_certifies_a_problem_with_an_axis_zero():
+    """``x' = x + w + u``, ``z = [x; u]``, ``y = x + w``: A - B1 D21^-1 C2 = 0 puts a zero on the
+    axis (no two-Riccati certificate); the full-information optimum proves the bracket to 0.3 %."""
+    import control as ct
+
+    from ulmlpv.synthesis.hinf import FULL_INFORMATION
+
+    P = ct.ss([[1.0]], [[1.0, 1.0]], [[1.0], [0.0], [1.0]], [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    gamma, info, warned = _check(P)
+    assert info["gamma_bracket"]["certified_by"] == FULL_INFORMATION and not warned
+    assert 0.9999 < info["gamma_lower_bound"] <= 1.0 < gamma <= 1.0031
+
+
+@pytest.mark.parametrize("name", lti_names())
+def test_the_full_information_bound_is_below_every_optimum(name):
+    """On every shared benchmark and two strongly scaled realisations of it (measured on all 13
+    plants x 25 realisations of benchmarks/bench_realisation.py: at most 0.99997 x the optimum)."""
+    from ulmlpv.synthesis.lower_bound import full_information_bound
+
+    d = load(name)
+    P0, nmeas, ncon = to_ss(d), np.shape(d["C2"])[0], np.shape(d["B2"])[1]
+    opt = d["gamma_recomputed"]["slycot_sb10ad"]
+    for P in (P0, scaled_transform(P0, nmeas, ncon, 0, 3.0)[0], scaled_transform(P0, nmeas, ncon, 1, 3.0)[0]):
+        assert full_information_bound(partition(P, nmeas, ncon), 1.003 * opt) <= opt * (1 + 1e-6)

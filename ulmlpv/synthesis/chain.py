@@ -761,7 +761,7 @@ def run_chain(steps: list[Step], solve_one: Callable[[str, dict[str, Any], dict[
 
 def conclude_chain(result: dict[str, Any] | None, attempts: list[dict[str, Any]],
                    info: dict[str, Any], timings: dict[str, float], t_start: float, opts: Any,
-                   what: str, stacklevel: int, lower_bound: Callable[[], float | None] | None = None
+                   what: str, stacklevel: int, lower_bound: Callable[[float], float | None] | None = None
                    ) -> dict[str, Any]:
     """Close the timings, raise when no step verified, warn on a gamma well above the optimum.
 
@@ -817,7 +817,7 @@ def conclude_chain(result: dict[str, Any] | None, attempts: list[dict[str, Any]]
                                 f"{result['gamma']:.6g} = {ratio:.3g} x gamma_opt "
                                 f"{info['gamma_opt']:.6g}; the back-off steps failed "
                                 f"({'; '.join(a.get('failed', '') for a in attempts[:-1])})")
-        lb = lower_bound() if lower_bound is not None else None
+        lb = lower_bound(result["gamma"]) if lower_bound is not None else None
         if lb:
             info["gamma_lower_bound"] = lb
             info["gamma_excess"] += (f"; certified lower bound {lb:.6g} (the largest optimum of the frozen "

@@ -551,7 +551,7 @@ def _synthesise(plants: list[Plant], opts: SynthesisOptions, grid: GridCheck | N
     run.info["coordinates_cond"] = float(np.linalg.cond(Tcoord)) if Tcoord.size else 1.0
     result = conclude_chain(result, attempts, run.info, run.timings, t_start, opts,
                             "controller chain", stacklevel=3,
-                            lower_bound=lambda: frozen_lower_bound(run.plants, opts.gamma_atol))
+                            lower_bound=lambda g: frozen_lower_bound(run.plants, opts.gamma_atol, g))
     return _with_cross_check(result, run, ric_job)
 
 

@@ -27,7 +27,7 @@ from typing import Any
 from ulmlpv.errors import NumericalError
 from ulmlpv.synthesis.central import controller_candidates, existence, riccati_optimum
 from ulmlpv.synthesis.chain import without_d22
-from ulmlpv.synthesis.lower_bound import frequency_parrott_bound
+from ulmlpv.synthesis.lower_bound import frequency_parrott_bound, full_information_bound
 from ulmlpv.synthesis.plant import Plant
 from ulmlpv.synthesis.reconstruct import d22_transform
 from ulmlpv.synthesis.verify import check_closed_loop
@@ -146,18 +146,22 @@ def central_synthesis(plant: Plant, backoffs: tuple[float, ...], guess: float,
     return out
 
 
-def frozen_lower_bound(plants: list[Plant], atol: float = 0.0) -> float | None:
+def frozen_lower_bound(plants: list[Plant], atol: float = 0.0, upper: float | None = None) -> float | None:
     """The largest certified lower bound of the plants' LTI optima (:func:`riccati_optimum`, or
-    for a singular plant :func:`~ulmlpv.synthesis.lower_bound.frequency_parrott_bound`): a lower
-    bound on any gamma a polytopic or gridded design certifies, since its closed loop frozen at
-    each vertex or grid point has a norm at most that gamma.
+    for a singular plant the larger of
+    :func:`~ulmlpv.synthesis.lower_bound.frequency_parrott_bound` and, with ``upper``,
+    :func:`~ulmlpv.synthesis.lower_bound.full_information_bound`): a lower bound on any gamma a
+    polytopic or gridded design certifies, since its closed loop frozen at each vertex or grid
+    point has a norm at most that gamma.
 
     Parameters
     ----------
     plants : list of Plant
-        The vertex or grid plants (D22 as given).
+        The frozen plants (original coordinates, D22 as given).
     atol : float
-        The bisection's absolute floor (the options' ``gamma_atol``).
+        The bisection's absolute floor (``gamma_atol``).
+    upper : float, optional
+        A level every frozen plant is known to reach (the design's gamma).
 
     Returns
     -------
@@ -167,7 +171,11 @@ def frozen_lower_bound(plants: list[Plant], atol: float = 0.0) -> float | None:
     best: float | None = None
     for P in plants:
         _, br = riccati_optimum(without_d22(P), 1.0, rtol=BISECTION_RTOL, atol=atol)
-        lb = br.get("certified_lower") or frequency_parrott_bound(P)[0]  # singular: the weaker proof
+        lb = br.get("certified_lower")
+        if not lb:  # singular: the weaker proofs
+            lb = frequency_parrott_bound(P)[0]
+            if upper:
+                lb = max(lb, full_information_bound(without_d22(P), upper))
         if lb:
             best = max(best or 0.0, float(lb))
     return best

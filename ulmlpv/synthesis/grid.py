@@ -535,7 +535,7 @@ def hinfsyn_grid(plant_at: Callable[[Any], Any], grid: Any, basis: list[Callable
     result, attempts = _controller_stage(run, Ps, sc, Tcoord, g_opt)
     result = conclude_chain(result, attempts, info, timings, t_start, opts,
                             "grid controller chain", stacklevel=2,
-                            lower_bound=lambda: frozen_lower_bound(gp.plants, opts.gamma_atol))
+                            lower_bound=lambda g: frozen_lower_bound(gp.plants, opts.gamma_atol, g))
     att = result["attempt"]
     info.update(grid=att.get("grid"), dense_lmi=att.get("dense_lmi"),
                 controller_needs_rate=bool(run.n_theta > 1 or gopts.constant is None))

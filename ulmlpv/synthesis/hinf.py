@@ -14,7 +14,7 @@ from ulmlpv.synthesis.central import riccati_optimum
 from ulmlpv.synthesis.chain import GammaExcessWarning, backoff_ladder, excess_limit, without_d22
 from ulmlpv.synthesis.core import GammaGapWarning, SynthesisOptions, check_finite, synthesise
 from ulmlpv.synthesis.dgkf import BISECTION_RTOL, STEP, central_synthesis, stalled
-from ulmlpv.synthesis.lower_bound import frequency_parrott_bound
+from ulmlpv.synthesis.lower_bound import frequency_parrott_bound, full_information_bound
 from ulmlpv.synthesis.plant import Plant, partition
 from ulmlpv.synthesis.result import SynthesisSummary
 from ulmlpv.synthesis.verify import closed_loop_matrices
@@ -23,6 +23,10 @@ if TYPE_CHECKING:
     import control
 
 __all__ = ["hinfsyn", "HinfInfo"]
+
+#: ``certified_by`` of a bound from the full-information or full-control optimum
+#: (:func:`~ulmlpv.synthesis.lower_bound.full_information_bound`).
+FULL_INFORMATION = "full-information / full-control riccati"
 
 
 class HinfInfo:
@@ -305,9 +309,11 @@ def _riccati_failure(dg: dict[str, Any] | None) -> InfeasibleError | Verificatio
 def _certify(info: dict[str, Any], plant: Plant, opts: SynthesisOptions, dg: dict[str, Any] | None) -> None:
     """Put the certified lower bound on the optimum beside the returned gamma: from the gamma
     iteration's bracket (run here when the LMI route was asked for), or, where that has no
-    certificate (a singular problem), the frequency-wise Parrott bound
-    (:mod:`ulmlpv.synthesis.lower_bound`, weaker); ``info["gamma_lower_bound"]`` and
-    ``info["gamma_bracket"]`` (``lower``, ``upper``, ``certified_by``)."""
+    certificate (a singular problem), the frequency-wise Parrott bound; a bracket still wider
+    than :func:`~ulmlpv.synthesis.chain.excess_limit` is tightened by the full-information and
+    full-control optima where they prove more (:mod:`ulmlpv.synthesis.lower_bound`);
+    ``info["gamma_lower_bound"]`` and ``info["gamma_bracket"]`` (``lower``, ``upper``,
+    ``certified_by``)."""
     if dg is None:
         with limited_blas_threads(opts.blas_threads):
             g, br = riccati_optimum(without_d22(plant), float(info.get("gamma") or 1.0), rtol=BISECTION_RTOL,
@@ -325,6 +331,14 @@ def _certify(info: dict[str, Any], plant: Plant, opts: SynthesisOptions, dg: dic
         lb = float(br.get("certified_lower") or 0.0)
         info["gamma_bracket"] = {"lower": lb, "upper": gamma, "certified_by": "riccati", "tests": br.get("tests"),
                                  "unknown": br.get("unknown"), "riccati_optimum": g}
+    if gamma > excess_limit(opts) * lb and info.get("verified"):
+        # a wide bracket: the full-information and full-control optima bound it too (one side
+        # regular is enough)
+        fi = full_information_bound(without_d22(plant), gamma)
+        if fi > lb:
+            lb = fi
+            info["gamma_bracket"].update(lower=fi, certified_by=FULL_INFORMATION)
+            info["gamma_bracket"].pop("at_frequency", None)
     if lb > 0:
         info["gamma_lower_bound"] = lb
         info["gamma_vs_lower_bound"] = gamma / lb
@@ -356,8 +370,8 @@ def _warn_returned_gap(info: dict[str, Any], opts: SynthesisOptions) -> None:
     if gamma <= limit * lb or "gamma_gap" in info or "gamma_excess" in info:
         return
     by = (info.get("gamma_bracket") or {}).get("certified_by", "riccati")
-    why = "" if by == "riccati" else " (a singular problem: the Riccati certificate does not apply, " \
-        "and the frequency-wise Parrott bound is all that is proved)"
+    why = "" if by in ("riccati", FULL_INFORMATION) else " (a singular problem: the Riccati certificate does " \
+        "not apply, and the frequency-wise Parrott bound is all that is proved)"
     info["gamma_gap"] = (f"returned gamma {gamma:.6g} is {gamma / lb:.4g} x the certified lower bound {lb:.6g} "
                          f"(step {info.get('step')!r}, bound: {by}{why}): the optimum lies in [{lb:.6g}, {gamma:.6g}]; "
                          f"the controller is verified at {gamma:.6g}, a better one may exist")

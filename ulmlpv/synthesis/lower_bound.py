@@ -1,4 +1,10 @@
-"""A lower bound on the H-infinity optimum that needs no solver: the frequency-wise Parrott bound.
+"""Lower bounds on the H-infinity optimum for the problems the two-Riccati test cannot certify.
+
+:func:`frequency_parrott_bound` needs no solver and holds on every plant;
+:func:`full_information_bound` (the full-information and full-control optima, one Riccati
+equation each) needs one side regular and is usually far tighter.
+
+The frequency-wise Parrott bound:
 
 At every frequency the closed loop is ``Tzw = P11 + P12 Q P21`` for some Q (the Youla form), so
 for every W with orthonormal columns orthogonal to the range of ``P12(jw)`` and every V with
@@ -12,7 +18,8 @@ to the range up to rounding on any plant, singular or not; a rank-deficient P12 
 bound smaller, never wrong. The bound at infinite frequency is the Parrott bound of D11. It is
 weak for many plants (a controller can do far worse than these directions) but it is a proof
 on every plant, which is what :func:`ulmlpv.synthesis.hinfsyn` states beside the gamma of a
-singular problem, where the Riccati certificate does not apply.
+singular problem, where the Riccati certificate does not apply, unless the full-information
+or full-control optimum proves more.
 """
 
 from __future__ import annotations
@@ -20,9 +27,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from ulmlpv.synthesis.central import _care, _conditioning_floor, _hamiltonian, _psd, unit_level
 from ulmlpv.synthesis.plant import Plant
 
-__all__ = ["frequency_parrott_bound", "N_FREQUENCIES", "DECADES"]
+__all__ = ["frequency_parrott_bound", "full_information_bound", "N_FREQUENCIES", "DECADES"]
 
 FloatArray = NDArray[np.float64]
 
@@ -30,6 +38,9 @@ FloatArray = NDArray[np.float64]
 N_FREQUENCIES = 400
 #: The grid spans the plant's eigenvalue moduli widened by this many decades on each side.
 DECADES = 3.0
+#: Fractions of the reached level at which :func:`full_information_bound` looks for its first
+#: certified failure, in turn.
+PROBES = (0.999, 0.99, 0.97, 0.9, 0.8, 0.6, 0.4, 0.2, 0.1, 0.01)
 
 
 def _at(P: Plant, s: complex) -> tuple[NDArray[np.complex128], NDArray[np.complex128], NDArray[np.complex128]]:
@@ -89,3 +100,130 @@ def frequency_parrott_bound(P: Plant, n_frequencies: int = N_FREQUENCIES) -> tup
         if np.isfinite(b) and b > best:
             best, where = b, float(w)
     return best, where
+
+
+def _fi_verdict(P0: Plant, gamma: float) -> str:
+    """Whether a full-information controller (one that measures x and w) reaches ``gamma`` on
+    ``P0`` (D22 = 0, D12 of full column rank): ``"feasible"``, ``"infeasible"`` (certified:
+    the FI Parrott condition, or X not >= 0 by more than its error allows) or ``"unknown"``.
+
+    At level 1 of ``P0`` scaled by 1/gamma and with D12 normalised to ``[0; I]``, a FI
+    controller exists iff ``||D11 rows not reached by u|| < 1`` and the X Riccati equation of
+    :func:`ulmlpv.synthesis.central.riccati_pair` has a stabilising solution X >= 0. Eigenvalues
+    of its Hamiltonian on the axis are left "unknown" (computed eigenvalues near the axis depend
+    on the realisation)."""
+    Pg = unit_level(P0, gamma)
+    n, nw, nu, nz, _ = Pg.dims
+    U, s, Vt = np.linalg.svd(Pg.D12)
+    Uz = np.hstack([U[:, nu:], U[:, :nu]])
+    Tu = Vt.T / s[None, :]
+    C1, D11, B2 = Uz.T @ Pg.C1, Uz.T @ Pg.D11, Pg.B2 @ Tu
+    D12 = Uz.T @ Pg.D12 @ Tu
+    top = D11[: nz - nu]
+    if top.size and not np.linalg.norm(top, 2) < 1.0:
+        return "infeasible"
+    if not n:
+        return "feasible"
+    B = np.hstack([Pg.B1, B2])
+    D1 = np.hstack([D11, D12])
+    R = D1.T @ D1 - np.diag(np.r_[np.ones(nw), np.zeros(nu)])
+    if np.linalg.cond(R) > 1.0 / np.finfo(float).eps:
+        return "unknown"
+    eq = (Pg.A, B, C1.T @ C1, R, C1.T @ D1)
+    H = _hamiltonian(*eq)
+    ev = np.linalg.eigvals(H)
+    if float(np.min(np.abs(ev.real))) <= 1e-8 * float(np.max(np.abs(ev))):
+        return "unknown"
+    try:
+        X, err, _ = _care(*eq)
+    except (np.linalg.LinAlgError, ValueError):
+        return "unknown"
+    if not np.all(np.isfinite(X)):
+        return "unknown"
+    verdict = _psd(X, max(err, _conditioning_floor(H, X)))[0]
+    return {"pass": "feasible", "fail": "infeasible"}.get(verdict, "unknown")
+
+
+def _dual(P: Plant) -> Plant:
+    """The transposed plant: its full-information problem is ``P``'s full-control problem."""
+    return Plant(P.A.T, P.C1.T, P.C2.T, P.B1.T, P.B2.T, P.D11.T, P.D21.T, P.D12.T, P.D22.T)
+
+
+def full_information_bound(P: Plant, upper: float, rtol: float = 1e-4, max_tests: int = 60) -> float:
+    """A certified lower bound on the output-feedback optimum from the full-information and the
+    full-control problems.
+
+    A controller that measures only y is also one that could measure x and w, so the
+    full-information optimum is at most the output-feedback one, and so is the full-control
+    optimum (its dual, on the transposed plant). Each needs only one side regular: D12 of full
+    column rank (full information) or D21 of full row rank (full control), so it bounds
+    singular problems the two-Riccati test cannot take. The level is found by bisection on
+    certified verdicts only (an undecided level is passed over), started by the first
+    certified failure of :data:`PROBES` below ``upper``.
+
+    Parameters
+    ----------
+    P : Plant
+        Generalised plant (D22 plays no part).
+    upper : float
+        A level known to be reached (the returned gamma), > 0.
+    rtol : float
+        Relative width at which the bisection stops.
+    max_tests : int
+        Cap on the Riccati tests of each side.
+
+    Returns
+    -------
+    float
+        The highest level certified unreachable (0.0 when neither side proves anything).
+
+    Examples
+    --------
+    ``x' = x + w + u``, ``z = [x; u]``, ``y = x + w``: an axis zero on the measurement side makes
+    the two-Riccati route refuse it, the full-information side still proves that no controller
+    reaches a level below 1:
+
+    >>> import numpy as np
+    >>> from ulmlpv.synthesis.lower_bound import full_information_bound
+    >>> from ulmlpv.synthesis.plant import Plant
+    >>> one, zero = np.ones((1, 1)), np.zeros((1, 1))
+    >>> P = Plant(one, one, one, np.array([[1.0], [0.0]]), one, np.zeros((2, 1)), np.array([[0.0], [1.0]]),
+    ...           one, zero)
+    >>> round(full_information_bound(P, 1.003), 3)
+    1.0
+    """
+    best = 0.0
+    for Q in (P, _dual(P)):
+        _, nw, nu, nz, _ = Q.dims
+        if nu > nz or not nu:
+            continue
+        s = np.linalg.svd(Q.D12, compute_uv=False)
+        if not (s[0] > 0 and s[-1] > 1e-10 * s[0]):
+            continue
+        hi, lo, tests = float(upper), 0.0, 0
+        for r in PROBES:  # down from the reached level to the first certified failure
+            g = float(upper) * r
+            verdict = _fi_verdict(Q, g)
+            tests += 1
+            if verdict == "feasible":
+                hi = g
+            elif verdict == "infeasible":
+                lo = g
+                break
+        if not lo:
+            continue
+        while hi > lo * (1.0 + rtol) and tests < max_tests:
+            for frac in (0.5, 0.3, 0.7):  # an undecided level: other splits of the bracket
+                mid = float(lo * (hi / lo) ** frac)
+                verdict = _fi_verdict(Q, mid)
+                tests += 1
+                if verdict != "unknown":
+                    break
+            if verdict == "infeasible":
+                lo = mid
+            elif verdict == "feasible":
+                hi = mid
+            else:
+                break
+        best = max(best, lo)
+    return best
