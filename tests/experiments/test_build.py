@@ -18,7 +18,7 @@ def test_the_exact_preset_passes_no_stage_tolerances():
 
 def test_the_default_preset_switches_off_the_kkt_refinement_of_the_full_lmi_solves():
     stages = SynthesisOptions.from_kwargs(synthesis_options(Scenario())).stage_tolerances
-    assert stages is NO_REFINEMENT_TOLERANCES
+    assert stages == NO_REFINEMENT_TOLERANCES
     assert {k: v["iterative_refinement_enable"] for k, v in stages.items()} == {
         "gamma_region": False, "controller": False}
 
@@ -27,7 +27,7 @@ def test_the_default_preset_switches_off_the_kkt_refinement_of_the_full_lmi_solv
 def test_a_named_preset_reaches_the_synthesis(name):
     sc = Scenario.model_validate({"synthesis": {"solver_preset": name}})
     opts = SynthesisOptions.from_kwargs(synthesis_options(sc))
-    assert opts.stage_tolerances is STAGE_TOLERANCE_PRESETS[name]
+    assert opts.stage_tolerances == STAGE_TOLERANCE_PRESETS[name]
     assert set(opts.stage_tolerances) <= set(STAGE_KEYS)
     assert STAGE_TOLERANCE_PRESETS["no_refinement"] is NO_REFINEMENT_TOLERANCES
 

@@ -720,7 +720,9 @@ def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int =
         (tests without a verdict whose central controller verified at that level, counted as
         passing), ``balanced`` (passes decided in :func:`schur_balanced` coordinates, tried when
         the given ones leave a test undecided), ``uncertified`` (failures found only there:
-        they steer the bisection, they certify nothing), ``tests`` and, on failure, ``failed``.
+        they steer the bisection, they certify nothing), ``contradicted`` (passes below a certified
+        failure, counted as undecided: the existence test is monotone in gamma, its verdicts
+        near the rounding limit need not be), ``tests`` and, on failure, ``failed``.
     """
     try:
         Pn = normalise(P0)[0]
@@ -732,7 +734,7 @@ def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int =
     pb = parrott_bound(Pn)
     floor = max(pb, atol) if atol > 0 else max(pb, guess * 1e-12)
     rep: dict[str, Any] = {"tests": 0, "unknown": 0, "settled": 0, "balanced": 0, "uncertified": 0,
-                           "certified_lower": pb}
+                           "contradicted": 0, "certified_lower": pb}
 
     realisations = [P0]
 
@@ -746,15 +748,19 @@ def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int =
                 realisations.append(schur_balanced(P0))
             Pl, nm, pair, r = existence(realisations[k], g, keep_unknown=True)
             rep["last_failed"] = r.get("failed")
-            if r.get("ok"):
+            below = g < rep["certified_lower"]  # a pass there contradicts a certified failure above it
+            if r.get("ok") and not below:
                 rep["balanced"] += k
                 return True
+            if r.get("ok"):
+                rep["contradicted"] += 1
+                continue
             if r.get("verdict") == "infeasible":
                 # a certificate from the given coordinates; the axis test (computed eigenvalues:
-                # realisation-dependent near the axis) only when both realisations agree; the
+                # realisation-dependent near the axis) only when both realisations find it; the
                 # balanced coordinates alone steer the search and prove nothing (their scaling
                 # by 1e-8 .. 1e11 can make an error estimate optimistic)
-                if (k == 0 and not r.get("axis")) or (k == 1 and axis):
+                if (k == 0 and not r.get("axis")) or (k == 1 and axis and r.get("axis")):
                     rep["certified_lower"] = max(rep["certified_lower"], g)
                     return False
                 axis = bool(r.get("axis"))
@@ -762,7 +768,8 @@ def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int =
                     rep["uncertified"] += 1
                     return False
                 continue
-            if pair is not None and Pl is not None and nm is not None and _settles(P0, Pl, nm, pair, g):
+            if not below and pair is not None and Pl is not None and nm is not None and \
+                    _settles(P0, Pl, nm, pair, g):
                 rep["settled"] += 1  # "unknown", but its central controller verifies at g: a proof
                 return True
         rep["unknown"] += 1

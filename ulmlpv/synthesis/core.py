@@ -299,7 +299,7 @@ class SynthesisOptions:
             raise UsageError(f"unknown solver_preset {o.solver_preset!r}",
                              hint=f"one of {', '.join(STAGE_TOLERANCE_PRESETS)}")
         if "stage_tolerances" not in kw:
-            o.stage_tolerances = STAGE_TOLERANCE_PRESETS[o.solver_preset]
+            o.stage_tolerances = {k: dict(v) for k, v in STAGE_TOLERANCE_PRESETS[o.solver_preset].items()}
         fs = o.frequency_scaling
         if not (fs is None or fs == "auto" or (isinstance(fs, (int, float)) and fs > 0)):
             raise UsageError(f"frequency_scaling must be None, 'auto' or a positive "

@@ -338,7 +338,7 @@ def _certify(info: dict[str, Any], plant: Plant, opts: SynthesisOptions, dg: dic
         if fi > lb:
             lb = fi
             info["gamma_bracket"].update(lower=fi, certified_by=FULL_INFORMATION)
-            info["gamma_bracket"].pop("at_frequency", None)
+            info["gamma_bracket"].pop("at_frequency", None)  # the Parrott bound's; why_not_riccati stays true
     if lb > 0:
         info["gamma_lower_bound"] = lb
         info["gamma_vs_lower_bound"] = gamma / lb
