@@ -576,11 +576,10 @@ class ExportedController:
 
     Examples
     --------
-    See :func:`export_fmu`.
-
-    >>> from ulmlpv import ExportedController
-    >>> [f for f in ("fmu", "h", "compiled", "bit_identical") if f in ExportedController.__dataclass_fields__]
-    ['fmu', 'h', 'compiled', 'bit_identical']
+    >>> import ulmlpv
+    >>> e = ulmlpv.export_fmu("scenarios/paper.yaml", "lpv_ulm")     # the FMU stays in the cache folder
+    >>> e.controller, e.compiled, e.fmu.suffix, e.fmu.parent == e.path
+    ('lpv_ulm', True, '.fmu', True)
     """
 
     controller: str

@@ -275,7 +275,7 @@ def test_the_full_information_bound_certifies_a_problem_with_an_axis_zero():
 @pytest.mark.parametrize("name", lti_names())
 def test_the_full_information_bound_is_below_every_optimum(name):
     """On every shared benchmark and two strongly scaled realisations of it (measured on all 13
-    plants x 25 realisations of benchmarks/bench_realisation.py: at most 0.99997 x the optimum)."""
+    plants x 25 realisations of benchmarks/bench_realisation.py: at most 0.99999 x the optimum)."""
     from ulmlpv.synthesis.lower_bound import full_information_bound
 
     d = load(name)

@@ -47,7 +47,7 @@ from ulmlpv.synthesis.verify import check_closed_loop
 
 __all__ = ["Normalisation", "normalise", "parrott_bound", "riccati_pair", "central_controller",
            "unit_level", "existence", "controller_at", "controller_candidates", "riccati_optimum", "regular",
-           "schur_balanced",
+           "schur_balanced", "d12_rotation",
            "RANK_RTOL", "PSD_RTOL", "ERROR_FACTOR", "MAX_ERROR", "CERTIFY_FACTOR", "RHO_ATOL", "AXIS_RTOL",
            "AXIS_SEPARATION", "REGULAR_RTOL", "CERTIFY_STEPS", "EXPAND", "GAMMA_MAX"]
 
@@ -112,6 +112,26 @@ class Normalisation:
         return ControllerMatrices(K.A, K.B @ self.Ty, self.Tu @ K.C, self.Tu @ K.D @ self.Ty)
 
 
+def d12_rotation(D12: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``Uz`` (orthogonal, null-space columns first) and ``Tu`` with ``Uz^T D12 Tu = [0; I]``.
+
+    Parameters
+    ----------
+    D12 : ndarray, shape (nz, nu)
+        Of full column rank.
+
+    Raises
+    ------
+    NumericalError
+        D12 rank deficient (its smallest singular value below :data:`RANK_RTOL` of the largest).
+    """
+    nu = D12.shape[1]
+    U, s, Vt = np.linalg.svd(D12)
+    if s.size and not (s[0] > 0 and s[-1] > RANK_RTOL * s[0]):
+        raise NumericalError(f"D12 is rank deficient (singular values {s}): singular problem")
+    return np.hstack([U[:, nu:], U[:, :nu]]), Vt.T / s[None, :]
+
+
 def normalise(P: Plant) -> tuple[Plant, Normalisation]:
     """Transform ``P`` (D22 = 0) to ``D12 = [0; I]``, ``D21 = [0, I]`` by SVDs.
 
@@ -137,14 +157,10 @@ def normalise(P: Plant) -> tuple[Plant, Normalisation]:
     if nu > nz or ny > nw:
         raise NumericalError("D12 cannot have full column rank (nu > nz) or D21 full row "
                              "rank (ny > nw): singular problem")
-    U, s, Vt = np.linalg.svd(P.D12)
+    Uz, Tu = d12_rotation(P.D12)
     U2, s2, V2t = np.linalg.svd(P.D21)
-    for name, sv in (("D12", s), ("D21", s2)):
-        if sv.size and not (sv[0] > 0 and sv[-1] > RANK_RTOL * sv[0]):
-            raise NumericalError(f"{name} is rank deficient (singular values {sv}): "
-                                 f"singular problem")
-    Uz = np.hstack([U[:, nu:], U[:, :nu]])
-    Tu = Vt.T / s[None, :]
+    if s2.size and not (s2[0] > 0 and s2[-1] > RANK_RTOL * s2[0]):
+        raise NumericalError(f"D21 is rank deficient (singular values {s2}): singular problem")
     V2 = V2t.T
     Vw = np.hstack([V2[:, ny:], V2[:, :ny]])
     Ty = (U2 / s2[None, :]).T

@@ -281,12 +281,18 @@ class GridResult:
 
     Examples
     --------
-    See :func:`hinfsyn_grid`; ``res.controller_at(rho, rho_dot)`` is the controller at a point
-    (and rate) of the box:
+    ``res.controller_at(rho, rho_dot)`` is the controller at a point (and rate) of the box,
+    ``res.summary`` the typed figures. Two frozen points, a constant Lyapunov pair:
 
-    >>> from ulmlpv.synthesis import GridResult
-    >>> [f for f in ("gamma", "info", "grid", "rate_bounds") if f in GridResult.__dataclass_fields__]
-    ['gamma', 'info', 'grid', 'rate_bounds']
+    >>> import numpy as np
+    >>> import control as ct
+    >>> from ulmlpv.synthesis import hinfsyn_grid
+    >>> V = [ct.ss([[a]], [[1.0, 1.0]], [[1.0], [0.0], [1.0]], [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    ...      for a in (-1.0, 1.0)]
+    >>> res = hinfsyn_grid(lambda rho: V[int(rho > 0)], np.array([-1.0, 1.0]), [lambda r: 1.0], [lambda r: 0.0],
+    ...                    [(0.0, 0.0)], nmeas=1, ncon=1)
+    >>> res.summary.step, res.summary.verified, res.grid.shape
+    ('backoff', True, (2, 1))
     """
 
     gamma: float

@@ -27,7 +27,18 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ulmlpv.synthesis.central import _care, _conditioning_floor, _hamiltonian, _psd, unit_level
+from ulmlpv.errors import NumericalError
+from ulmlpv.synthesis.central import (
+    AXIS_RTOL,
+    SPLITS,
+    _axis_distance,
+    _care,
+    _conditioning_floor,
+    _hamiltonian,
+    _psd,
+    d12_rotation,
+    unit_level,
+)
 from ulmlpv.synthesis.plant import Plant
 
 __all__ = ["frequency_parrott_bound", "full_information_bound", "N_FREQUENCIES", "DECADES"]
@@ -114,9 +125,10 @@ def _fi_verdict(P0: Plant, gamma: float) -> str:
     on the realisation)."""
     Pg = unit_level(P0, gamma)
     n, nw, nu, nz, _ = Pg.dims
-    U, s, Vt = np.linalg.svd(Pg.D12)
-    Uz = np.hstack([U[:, nu:], U[:, :nu]])
-    Tu = Vt.T / s[None, :]
+    try:
+        Uz, Tu = d12_rotation(Pg.D12)
+    except NumericalError:
+        return "unknown"
     C1, D11, B2 = Uz.T @ Pg.C1, Uz.T @ Pg.D11, Pg.B2 @ Tu
     D12 = Uz.T @ Pg.D12 @ Tu
     top = D11[: nz - nu]
@@ -131,8 +143,8 @@ def _fi_verdict(P0: Plant, gamma: float) -> str:
         return "unknown"
     eq = (Pg.A, B, C1.T @ C1, R, C1.T @ D1)
     H = _hamiltonian(*eq)
-    ev = np.linalg.eigvals(H)
-    if float(np.min(np.abs(ev.real))) <= 1e-8 * float(np.max(np.abs(ev))):
+    d, radius = _axis_distance(H)
+    if d <= AXIS_RTOL * radius:
         return "unknown"
     try:
         X, err, _ = _care(*eq)
@@ -197,8 +209,9 @@ def full_information_bound(P: Plant, upper: float, rtol: float = 1e-4, max_tests
         _, nw, nu, nz, _ = Q.dims
         if nu > nz or not nu:
             continue
-        s = np.linalg.svd(Q.D12, compute_uv=False)
-        if not (s[0] > 0 and s[-1] > 1e-10 * s[0]):
+        try:
+            d12_rotation(Q.D12)
+        except NumericalError:
             continue
         hi, lo, tests = float(upper), 0.0, 0
         for r in PROBES:  # down from the reached level to the first certified failure
@@ -213,7 +226,7 @@ def full_information_bound(P: Plant, upper: float, rtol: float = 1e-4, max_tests
         if not lo:
             continue
         while hi > lo * (1.0 + rtol) and tests < max_tests:
-            for frac in (0.5, 0.3, 0.7):  # an undecided level: other splits of the bracket
+            for frac in SPLITS:  # an undecided level: other splits of the bracket
                 mid = float(lo * (hi / lo) ** frac)
                 verdict = _fi_verdict(Q, mid)
                 tests += 1

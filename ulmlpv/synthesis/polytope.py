@@ -223,12 +223,16 @@ class PolytopicResult:
 
     Examples
     --------
-    See :func:`hinfsyn_polytopic`; ``res.controller_at_rho(rho)`` is the controller at a point of
-    the box, ``res.controller_at(weights)`` at convex vertex weights:
+    ``res.controller_at_rho(rho)`` is the controller at a point of the box,
+    ``res.controller_at(weights)`` at convex vertex weights, ``res.summary`` the typed figures:
 
-    >>> from ulmlpv.synthesis import PolytopicResult
-    >>> [f for f in ("controllers", "gamma", "info", "bounds") if f in PolytopicResult.__dataclass_fields__]
-    ['controllers', 'gamma', 'info', 'bounds']
+    >>> import control as ct
+    >>> from ulmlpv.synthesis import hinfsyn_polytopic
+    >>> V = [ct.ss([[a]], [[1.0, 1.0]], [[1.0], [0.0], [1.0]], [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    ...      for a in (-1.0, 1.0)]
+    >>> res = hinfsyn_polytopic(V, 1, 1, bounds=[(-1.0, 1.0)])
+    >>> res.summary.step, res.summary.verified, round(res.gamma / res.summary.gamma_opt, 4)
+    ('backoff', True, 1.003)
     """
 
     controllers: list
