@@ -129,7 +129,7 @@ def vehicle(scenario: str, name: str) -> None:
     for method, sp in (("grid", spec), ("polytopic", replace(spec, grid=None))):
         load0 = os.getloadavg()[0]
         t0 = time.perf_counter()
-        r = design(sp, name, extra_options=synthesis_options(sc))
+        r = design(sp, name, options=synthesis_options(sc))
         dt = time.perf_counter() - t0
         table = "x".join(str(len(a)) for a in r.table_axes)
         gate = r.info.get("grid") or {}

@@ -37,7 +37,7 @@ def main() -> None:
     t_pre = time.perf_counter() - t0
     t0 = time.perf_counter()
     try:
-        lpv.design(spec, "lpv_ulm", checks={"skipped": True}, extra_options=vehicle_design.synthesis_options(sc))
+        lpv.design(spec, "lpv_ulm", options=vehicle_design.synthesis_options(sc), checks=lpv.Precheck.skip())
         ref = "solved"
     except InfeasibleError as exc:
         ref = "infeasible: " + exc.message[:60]

@@ -185,7 +185,7 @@ def vehicle_designs():
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            r = design(spec, name, extra_options=opts)
+            r = design(spec, name, options=opts)
         total = time.perf_counter() - t0
         info = r.info
         first = next(s["seconds"] for s in info["solves"] if s["stage"] == "gamma_region")
@@ -203,7 +203,7 @@ def _one_design(task):
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = design(spec, name, extra_options=opts)
+        r = design(spec, name, options=opts)
     total = time.perf_counter() - t0
     solves = r.info["solves"]
     return {"total": total, "gamma": r.gamma, "verified": bool(r.info["verified"]),

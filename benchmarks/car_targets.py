@@ -76,7 +76,7 @@ def _designs(loaded, nm, log) -> dict:
             out[name] = load_controller(path)
             continue
         t0 = time.perf_counter()
-        r = design(specs[name], name, extra_options=vehicle_design.synthesis_options(sc))
+        r = design(specs[name], name, options=vehicle_design.synthesis_options(sc))
         save_controller(path, r)
         log(f"synth {name}: gamma {r.gamma:.4g} in {time.perf_counter() - t0:.0f} s")
         out[name] = r

@@ -17,8 +17,12 @@ nominal:
   source: identify
   gain_kind: secant
 synthesis:
+  # The vehicle designs' choice over the library's defaults (1.003, exact; ulmlpv/defaults.py):
+  # a 2 % back-off from the optimum for a better-conditioned controller, and the two full-LMI
+  # solves without Clarabel's iterative refinement, about 1.3-2x faster (gamma within 0.04 %;
+  # a solve that stops numerically is retried with it). docs/method.md, section 6.
   gamma_backoff: 1.02
-  grid_points: 5
+  solver_preset: no_refinement
 simulation:
   plant_dt: 0.001
   controller_dt: 0.01

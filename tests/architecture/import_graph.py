@@ -17,7 +17,8 @@ PACKAGE = ROOT / "ulmlpv"
 
 #: The pipeline, bottom to top: a module may import from its own layer and the layers below.
 LAYERS: list[tuple[str, ...]] = [
-    ("ulmlpv", "ulmlpv.blas_kernel", "ulmlpv.codehash", "ulmlpv.errors", "ulmlpv.io", "ulmlpv.boundary", "ulmlpv.jit"),
+    ("ulmlpv", "ulmlpv.blas_kernel", "ulmlpv.codehash", "ulmlpv.defaults", "ulmlpv.errors", "ulmlpv.io",
+     "ulmlpv.boundary", "ulmlpv.jit"),
     ("ulmlpv.config",),
     ("ulmlpv.synthesis",),
     ("ulmlpv.vehicle",),

@@ -9,6 +9,8 @@ vehicle:
 ulm:
   alpha: 20.0
 synthesis:
+  gamma_backoff: 1.02
+  solver_preset: no_refinement
   grid_points: 3
 simulation:
   random:

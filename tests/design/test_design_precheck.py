@@ -39,7 +39,7 @@ def test_ulm_loop_outside_the_region_is_refused_with_cause_and_remedy(shiftcar_s
 
 def test_the_same_plant_passes_at_the_suggested_alpha(shiftcar_specs):
     rec = precheck(shiftcar_specs(10.0)["lpv_ulm"], "lpv_ulm")
-    assert "infeasible" not in rec["placement"].values()
+    assert "infeasible" not in rec.placement.values() and not rec.skipped
 
 
 def test_the_alpha_remedy_is_checked_on_the_same_filter():
@@ -52,7 +52,7 @@ def test_the_alpha_remedy_is_checked_on_the_same_filter():
 
     ulm = UlmSetup(alpha=5.0, kind="paper", T=0.03, h=0.01, acceleration="estimated", alpha_gain_ratio=None)
     spec = DesignSpec(DesignModel(1500.0, 0.396, 0.3), Weights.from_config(WeightsConfig()), 0.05, (10.0, 200.0),
-                      (1.0, 40.0), ulm, 0.01, gamma_backoff=1.02, grid_points=5)
+                      (1.0, 40.0), ulm, 0.01, grid_points=5)
     other = _with_alpha(spec, 20.0).ulm
     assert other.alpha == 20.0
     assert (other.kind, other.T, other.acceleration, other.tau, other.h) == ("paper", 0.03, "estimated", 0.1, 0.01)

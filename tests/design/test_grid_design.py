@@ -177,7 +177,7 @@ def test_vehicle_lpv_only_through_the_grid_method_runs_as_tabulated():
     sc = load_scenario(ROOT / "scenarios" / "grid.yaml", ["synthesis.grid.points={b: 2, P_d: 2}"]).scenario
     spec = design_specs(sc, nominal_model(sc))["lpv_only"]
     assert spec.grid is not None and spec.grid.basis == ("P_d",)
-    r = design(spec, "lpv_only", extra_options=synthesis_options(sc))
+    r = design(spec, "lpv_only", options=synthesis_options(sc))
     assert r.info["verified"] and r.info["table_check"]["ok"] and r.info["library_grid"]["ok"]
     assert [len(a) for a in r.axes] == [3, 3] and r.AK.shape[0] == 9
     assert r.info["grid_method"]["unbounded_rate"] == ["b"]

@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
+from ulmlpv import defaults
 from ulmlpv.errors import ConfigError
 
 SCHEMA_VERSION = 1
@@ -414,22 +415,25 @@ class GridSynthesisConfig(_Strict):
 
 
 class SynthesisConfig(_Strict):
-    """LMI synthesis options (docs/method.md §6). Read by: synth.
+    """LMI synthesis options (docs/method.md §6), their defaults those of :mod:`ulmlpv.defaults`. Read by: synth.
 
     ``method`` and ``grid`` enter the cache key only when ``method`` is ``grid``
     (:func:`ulmlpv.config.loader.section`), so polytopic scenarios keep their keys.
     """
 
-    gamma_backoff: float = Field(1.02, ge=1.0, le=10.0)
-    lyapunov_bound: float | None = Field(None, gt=0.0, le=1.0e12)
+    gamma_backoff: float = Field(defaults.GAMMA_BACKOFF, ge=1.0, le=10.0)
+    lyapunov_bound: float = Field(defaults.LYAPUNOV_BOUND, gt=0.0, le=1.0e12)
     pole_region: PoleRegionConfig = PoleRegionConfig()
-    grid_points: int = Field(5, ge=2, le=50, description="per scheduling axis, a-posteriori check")
-    tolerance: float = Field(1e-9, gt=0.0, le=1e-2, description="Clarabel gap and feasibility tolerances")
+    grid_points: int = Field(defaults.GRID_CHECK_POINTS, ge=2, le=50,
+                             description="per scheduling axis, a-posteriori check")
+    tolerance: float = Field(defaults.TOLERANCE, gt=0.0, le=1e-2,
+                             description="Clarabel gap and feasibility tolerances")
     solver_preset: Literal["exact", "no_refinement", "early_stop"] = Field(
-        "no_refinement", description="no_refinement (default): Clarabel's iterative refinement of the KKT "
-        "solutions off in the two full-LMI solves, about 1.3-2x faster on the vehicle designs; exact: "
-        "refinement on (gamma within 0.04 % of no_refinement's); early_stop: "
-        "the full-LMI gamma solve stopped at a 1e-6 gap (ulmlpv.synthesis.chain)")
+        defaults.SOLVER_PRESET, description="exact (default): Clarabel's iterative refinement on; "
+        "no_refinement (configs/default.yaml, the vehicle scenarios'): refinement off in the two full-LMI "
+        "solves, about 1.3-2x faster on the vehicle designs (gamma within 0.04 % of exact's; a solve that "
+        "stops numerically is retried with it on); early_stop: the full-LMI gamma solve stopped at a 1e-6 "
+        "gap (ulmlpv.synthesis.chain)")
     method: Literal["polytopic", "grid"] = Field(
         "polytopic", description="polytopic: quadratic Lyapunov function on the box vertices; grid: "
         "parameter-dependent Lyapunov function on a grid with rate bounds (synthesis.grid)")

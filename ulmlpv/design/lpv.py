@@ -25,6 +25,7 @@ from ulmlpv.design.grid_design import GridSettings, grid_synthesis, tensor_point
 from ulmlpv.design.scheduled import box_axes, table_block, table_weights
 from ulmlpv.errors import InfeasibleError, UlmlpvError, VerificationError
 from ulmlpv.io import load_npz, save_npz
+from ulmlpv.synthesis.core import SynthesisOptions
 from ulmlpv.synthesis.plant import ControllerMatrices
 from ulmlpv.synthesis.polytope import box_vertices, hinfsyn_polytopic
 from ulmlpv.synthesis.precheck import fixed_modes, open_loop_modes_outside, pbh_margin, region_placeable
@@ -61,8 +62,6 @@ class DesignSpec:
         Controller sample time, s (sets the default pole-modulus bound).
     r_max, alpha_min, zeta_min : float or None
         Closed-loop pole region; ``r_max=None`` means 0.5/h rad/s.
-    gamma_backoff : float
-        The first back-off of the synthesis (``synthesis.gamma_backoff``: its default lives there).
     grid_points : int
         Points per scheduling axis of the a-posteriori check (``synthesis.grid_points``).
     measure_accel : bool
@@ -78,7 +77,6 @@ class DesignSpec:
     speed_range: tuple[float, float]
     ulm: UlmSetup | None
     h: float
-    gamma_backoff: float
     grid_points: int
     alpha_range: tuple[float, float] | None = None
     r_max: float | None = None
@@ -250,7 +248,36 @@ def _remedies(spec: DesignSpec) -> list[str]:
     return out
 
 
-def precheck(spec: DesignSpec, name: str) -> dict:
+@dataclass(frozen=True)
+class Precheck:
+    """What :func:`precheck` found for a design it passed.
+
+    Parameters
+    ----------
+    placement : dict of str to str
+        The placement LMIs' verdict on each side (``"control input"``, ``"measurement"``);
+        ``"infeasible"`` never (that raises); empty when the check was skipped.
+    region : str
+        The pole region, as text (``"|s| < 50 rad/s"``).
+    skipped : bool
+        The caller skipped the check (:meth:`skip`).
+    """
+
+    placement: dict[str, str]
+    region: str
+    skipped: bool = False
+
+    @classmethod
+    def skip(cls) -> Precheck:
+        """A pre-check not made (the synthesis runs without it)."""
+        return cls({}, "", skipped=True)
+
+    def record(self) -> dict[str, object]:
+        """The JSON record of the design's ``info["precheck"]``."""
+        return {"skipped": True} if self.skipped else {"placement": dict(self.placement), "region": self.region}
+
+
+def precheck(spec: DesignSpec, name: str) -> Precheck:
     """Refuse a design the LMIs cannot solve, before solving them (:mod:`ulmlpv.synthesis.precheck`).
 
     1. PBH at every vertex: a mode outside the pole region (or unstable) that is
@@ -268,8 +295,8 @@ def precheck(spec: DesignSpec, name: str) -> dict:
 
     Returns
     -------
-    dict
-        The record of the checks (placement verdicts, region).
+    Precheck
+        The placement verdicts and the region.
 
     Raises
     ------
@@ -291,10 +318,9 @@ def precheck(spec: DesignSpec, name: str) -> dict:
                      f"({region_text}), or relax synthesis.pole_region",
                 details={"design": name, "vertex": i, "mode": str(fixed[0].eigenvalue)})
     verdict = _placeable(spec)
-    record = {"placement": verdict, "region": region_text}
     bad = [side for side, v in verdict.items() if v == "infeasible"]
     if not bad:
-        return record
+        return Precheck(dict(verdict), region_text)
     lines = []
     for i, rho in enumerate(verts):
         P = spec.plant_at(rho)
@@ -322,20 +348,22 @@ def precheck(spec: DesignSpec, name: str) -> dict:
         details={"design": name, "placement": verdict, "modes": [str(t[2]) for t in lines], "remedies": fixes})
 
 
-def design(spec: DesignSpec, name: str, extra_options: dict | None = None,
-           checks: dict | None = None) -> DesignResult:
+def design(spec: DesignSpec, name: str, options: SynthesisOptions | None = None,
+           checks: Precheck | None = None) -> DesignResult:
     """Synthesise and verify one vehicle controller.
 
     Parameters
     ----------
     spec : DesignSpec
-        Everything the synthesis depends on.
+        Everything the synthesis depends on but the solver's settings.
     name : str
         Design name ("lpv_ulm", "lpv_only", ...), first in every message.
-    extra_options : dict, optional
-        Keyword arguments passed on to :func:`ulmlpv.synthesis.hinfsyn_polytopic` (tolerances, ...).
-    checks : dict, optional
-        The record of a :func:`precheck` already passed (it is then not repeated).
+    options : SynthesisOptions, optional
+        The solver's settings (back-off, tolerances, preset; a scenario's are
+        :func:`ulmlpv.design.vehicle.synthesis_options`); the pole region is the spec's.
+        Default: :class:`~ulmlpv.synthesis.SynthesisOptions`'s defaults.
+    checks : Precheck, optional
+        A :func:`precheck` already passed (it is then not repeated), or ``Precheck.skip()``.
 
     Raises
     ------
@@ -350,12 +378,12 @@ def design(spec: DesignSpec, name: str, extra_options: dict | None = None,
     try:
         if spec.grid is not None:
             res = grid_synthesis(spec.plant_at, bounds, spec.rho_names, spec.nmeas, spec.grid, name,
-                                 **_region_options(spec), **(extra_options or {}))
+                                 **_keywords(spec, options))
             verts = tensor_points(res.table_axes)
         else:
             verts = box_vertices(bounds)
             plants = [spec.plant_at(r).to_statespace() for r in verts]
-            res = _synthesise(spec, name, plants, bounds, extra_options)
+            res = _synthesise(spec, plants, options)
     except UlmlpvError as exc:
         if not exc.message.startswith(f"{name}:"):
             exc.message = f"{name}: {exc.message}"
@@ -367,19 +395,20 @@ def design(spec: DesignSpec, name: str, extra_options: dict | None = None,
             f"{name}: the interior grid check failed: {grid.get('diagnosis', 'no grid result')}",
             hint="narrow the scheduling box (design.speed_range, the gain range) or relax the weights",
         )
-    out = _result(spec, name, res, verts, t0, {"precheck": checks, "precheck_seconds": t_check})
+    out = _result(spec, name, res, verts, t0, {"precheck": checks.record(), "precheck_seconds": t_check})
     if spec.grid is not None:
         out.axes = [np.asarray(a, float) for a in res.table_axes]
     return out
 
 
-def _region_options(spec: DesignSpec) -> dict:
-    """Pole region and back-off of a design, as synthesis options (both methods)."""
-    return dict(r_max=spec.pole_bound, alpha_min=spec.alpha_min, zeta_min=spec.zeta_min,
-                gamma_backoff=spec.gamma_backoff)
+def _keywords(spec: DesignSpec, options: SynthesisOptions | None) -> dict:
+    """The synthesis entry points' keywords: the options, and the spec's pole region over them."""
+    kw = (options or SynthesisOptions()).keywords()
+    kw.update(r_max=spec.pole_bound, alpha_min=spec.alpha_min, zeta_min=spec.zeta_min)
+    return kw
 
 
-def _synthesise(spec: DesignSpec, name: str, plants, bounds, extra_options):
+def _synthesise(spec: DesignSpec, plants, options: SynthesisOptions | None):
     return hinfsyn_polytopic(
         plants,
         nmeas=spec.nmeas,
@@ -387,8 +416,7 @@ def _synthesise(spec: DesignSpec, name: str, plants, bounds, extra_options):
         bounds=spec.bounds,
         plant_at=lambda rho: spec.plant_at(rho).to_statespace(),
         grid_points=spec.grid_points,
-        **_region_options(spec),
-        **(extra_options or {}),
+        **_keywords(spec, options),
     )
 
 

@@ -21,6 +21,7 @@ from ulmlpv.design.lpv import DesignSpec
 from ulmlpv.design.runtime import UlmRuntime, ip_design, runtime_controller
 from ulmlpv.design.scheduled import GainTables
 from ulmlpv.errors import ConfigError
+from ulmlpv.synthesis.core import SynthesisOptions
 from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter, lag_pole
 from ulmlpv.ulm.pedal import identified_lags
@@ -80,7 +81,7 @@ def design_specs(sc, nm) -> dict:
         model=model, weights=weights, tau_in=sc.design.input_filter_tau, b_range=gain_box(sc, nm),
         speed_range=tuple(sc.design.speed_range), h=h,
         r_max=pr.max_modulus, alpha_min=pr.min_decay or None, zeta_min=pr.min_damping or None,
-        gamma_backoff=sc.synthesis.gamma_backoff, grid_points=sc.synthesis.grid_points,
+        grid_points=sc.synthesis.grid_points,
         grid=GridSettings.from_config(sc.synthesis.grid) if sc.synthesis.method == "grid" else None,
     )
     return {
@@ -90,21 +91,30 @@ def design_specs(sc, nm) -> dict:
     }
 
 
-def synthesis_options(sc) -> dict:
-    """The solver options of the scenario's ``synthesis`` section (tolerances, Lyapunov bound,
-    the solver preset: ``solver_preset`` of :class:`~ulmlpv.synthesis.SynthesisOptions`).
+def synthesis_options(sc) -> SynthesisOptions:
+    """The solver's settings of the scenario's ``synthesis`` section: back-off, tolerances,
+    Lyapunov bound and solver preset (the pole region is the design's, :func:`design_specs`).
+
+    Every synthesis of a scenario, from the CLI or the library, takes its options from here.
 
     Parameters
     ----------
     sc : Scenario
         The validated scenario.
+
+    Examples
+    --------
+    >>> from ulmlpv.config.schema import Scenario
+    >>> from ulmlpv.design.vehicle import synthesis_options
+    >>> o = synthesis_options(Scenario.model_validate({"synthesis": {"gamma_backoff": 1.02}}))
+    >>> o.gamma_backoff, o.solver_preset, o.tolerances["tol_feas"]
+    (1.02, 'exact', 1e-09)
     """
-    t = sc.synthesis.tolerance
-    opts = {"tolerances": {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t}}
-    if sc.synthesis.lyapunov_bound is not None:
-        opts["lyap_bound"] = sc.synthesis.lyapunov_bound
-    opts["solver_preset"] = sc.synthesis.solver_preset
-    return opts
+    s = sc.synthesis
+    t = s.tolerance
+    return SynthesisOptions.from_kwargs({
+        "gamma_backoff": s.gamma_backoff, "lyap_bound": s.lyapunov_bound, "solver_preset": s.solver_preset,
+        "tolerances": {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t}})
 
 
 # ----------------------------------------------------------------------------- run time

@@ -296,7 +296,7 @@ def design_task(task: tuple) -> DesignResult | DesignFailure:
     name, spec, opts, checks = task
     try:
         with posting(name):  # the live line of a terminal (ulmlpv.experiments.live)
-            return design(spec, name, extra_options=opts, checks=checks)
+            return design(spec, name, options=opts, checks=checks)
     except NumericalError as exc:
         return DesignFailure.of(exc)
 

@@ -83,11 +83,13 @@ EARLY_STOP_GAP = 1e-6
 #: ``benchmarks/bench_synthesis.py --options``).
 EARLY_STOP_TOLERANCES: dict[str, dict[str, Any]] = {
     "gamma_region": {"tol_gap_rel": EARLY_STOP_GAP, "tol_gap_abs": EARLY_STOP_GAP}}
-#: ``stage_tolerances`` preset (the library's ``hinfsyn_polytopic`` default is off; the scenario
-#: default ``synthesis.solver_preset`` uses it) that switches off Clarabel's iterative
-#: refinement of the KKT solutions in the two full-LMI stages: the refinement's sparse
-#: products are about a third of an LPV+ULM full-LMI iteration, and the a-posteriori checks
-#: of the certificate and the closed loops stay the gate. On the vehicle designs (both
+#: ``stage_tolerances`` preset (the vehicle designs', set in ``configs/default.yaml``) that switches
+#: off Clarabel's iterative refinement of the KKT solutions in the two full-LMI stages: the
+#: refinement's sparse products are about a third of an LPV+ULM full-LMI iteration, and the
+#: a-posteriori checks of the certificate and the closed loops stay the gate. A solve that
+#: stops numerically without it is tried again with it (:func:`timed_solve`): on the LMI
+#: Control Toolbox missile the full-LMI solves at the back-offs stop numerically without it,
+#: and the retries certify the gamma the "exact" preset does. On the vehicle designs (both
 #: verified) gamma moves by +0.037 % / -0.027 % and the pair of designs synthesises about 2x
 #: faster (``benchmarks/bench_synthesis.py --options --parallel`` measures both). Combined
 #: with :data:`EARLY_STOP_TOLERANCES` gamma moved by -1.5 % / +2.1 %: the two do not add
@@ -95,7 +97,7 @@ EARLY_STOP_TOLERANCES: dict[str, dict[str, Any]] = {
 NO_REFINEMENT_TOLERANCES: dict[str, dict[str, Any]] = {
     stage: {"iterative_refinement_enable": False} for stage in ("gamma_region", "controller")}
 #: The ``stage_tolerances`` presets by the name a scenario gives them (``synthesis.solver_preset``;
-#: the scenario default is "no_refinement"): "exact" keeps Clarabel's iterative refinement on.
+#: the default :data:`ulmlpv.defaults.SOLVER_PRESET` is "exact", which keeps Clarabel's iterative refinement on).
 STAGE_TOLERANCE_PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "exact": {}, "no_refinement": NO_REFINEMENT_TOLERANCES, "early_stop": EARLY_STOP_TOLERANCES}
 #: Solver statuses after which a solve is retried.
@@ -237,7 +239,10 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
         Stage name of the timings.
     retries : tuple of dict
         Clarabel settings tried in turn while the solve has no solution and stopped with
-        one of :data:`RETRY_STATUSES` (clarabel back-end only; ``()``: no retry).
+        one of :data:`RETRY_STATUSES` (clarabel back-end only; ``()``: no retry). When the
+        stage's settings switch Clarabel's iterative refinement off
+        (:data:`NO_REFINEMENT_TOLERANCES`), the first retry switches it on again and so do
+        the ones after it.
 
     Returns
     -------
@@ -246,11 +251,16 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
     """
     tol = solver_settings(opts, key)
     r = solve(prob, backend=opts.backend, tolerances=tol, blas_threads=opts.blas_threads)
-    for retry in retries if opts.backend == "clarabel" else ():
+    ladder = [{**retry, **tol} for retry in retries]
+    if tol.get("iterative_refinement_enable") is False:
+        # a preset switched the refinement off for speed: a numerical stop is retried with it on
+        # first, then along the ladder with it on ("exact"'s tries)
+        exact = {k: v for k, v in tol.items() if k != "iterative_refinement_enable"}
+        ladder = [exact] + [{**retry, **exact} for retry in retries]
+    for settings in ladder if opts.backend == "clarabel" else ():
         if r.x is not None or r.status not in RETRY_STATUSES:
             break
-        r2 = solve(prob, backend=opts.backend, tolerances={**retry, **tol},
-                   blas_threads=opts.blas_threads)
+        r2 = solve(prob, backend=opts.backend, tolerances=settings, blas_threads=opts.blas_threads)
         r2.solve_time += r.solve_time
         r2.setup_time += r.setup_time
         r2.extra["retried_after"] = r.status

@@ -59,6 +59,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ulmlpv import defaults
 from ulmlpv.errors import InfeasibleError, NumericalError, UndecidedError, UsageError, VerificationError
 from ulmlpv.synthesis import riccati
 from ulmlpv.synthesis.chain import (
@@ -128,7 +129,12 @@ class GammaGapWarning(UserWarning):
 
 @dataclass
 class SynthesisOptions:
-    """Options of :func:`ulmlpv.synthesis.hinfsyn` and ``hinfsyn_polytopic``.
+    """Options of :func:`ulmlpv.synthesis.hinfsyn_polytopic`, ``hinfsyn_grid`` and ``hinfsyn``.
+
+    The defaults of the knobs a scenario sets (``gamma_backoff``, ``solver_preset``,
+    ``lyap_bound``, the tolerances) are :mod:`ulmlpv.defaults`', the scenario schema's too;
+    :func:`~ulmlpv.synthesis.hinfsyn` has two of its own
+    (:data:`~ulmlpv.synthesis.hinf.HINFSYN_DEFAULTS`).
 
     Parameters
     ----------
@@ -178,7 +184,8 @@ class SynthesisOptions:
     solver_preset : {"exact", "no_refinement", "early_stop"}
         A named ``stage_tolerances`` (:data:`ulmlpv.synthesis.chain.STAGE_TOLERANCE_PRESETS`),
         used when ``stage_tolerances`` is not given: ``"exact"`` (the default, nothing changed),
-        ``"no_refinement"`` (Clarabel's iterative refinement off in the two full-LMI solves),
+        ``"no_refinement"`` (Clarabel's iterative refinement off in the two full-LMI solves,
+        switched on again for a retry after a numerical stop),
         ``"early_stop"`` (the full-LMI gamma solve stopped at a gap of 1e-6).
     backend : {"clarabel", "cvxpy"}
         Solver route (:func:`ulmlpv.synthesis.solve.solve`); both end in Clarabel.
@@ -233,15 +240,15 @@ class SynthesisOptions:
     Examples
     --------
     >>> from ulmlpv.synthesis import SynthesisOptions
-    >>> o = SynthesisOptions.from_kwargs({"gamma_backoff": 1.02})
-    >>> o.gamma_backoff, o.max_gamma_ratio, SynthesisOptions().gamma_backoff
-    (1.02, 2.0, 1.003)
+    >>> o = SynthesisOptions.from_kwargs({"gamma_backoff": 1.1})
+    >>> o.gamma_backoff, o.larger_backoff, SynthesisOptions().gamma_backoff, o.solver_preset
+    (1.1, 1.1, 1.003, 'exact')
     """
 
-    gamma_backoff: float = 1.003
+    gamma_backoff: float = defaults.GAMMA_BACKOFF
     widened_backoff: float = 1.01
     larger_backoff: float = 1.05
-    lyap_bound: float = 1e6
+    lyap_bound: float = defaults.LYAPUNOV_BOUND
     alpha_min: float | None = None
     r_max: float | None = None
     zeta_min: float | None = None
@@ -254,7 +261,7 @@ class SynthesisOptions:
     margin_bound: float = 10.0
     tolerances: dict[str, Any] = field(default_factory=dict)
     stage_tolerances: dict[str, dict[str, Any]] = field(default_factory=dict)
-    solver_preset: str = "exact"
+    solver_preset: str = defaults.SOLVER_PRESET
     backend: str = "clarabel"
     blas_threads: int | None = DEFAULT_BLAS_THREADS
     verify_rtol: float = 1e-3
@@ -309,6 +316,24 @@ class SynthesisOptions:
             raise UsageError(f"unknown stage(s) in stage_tolerances: {', '.join(stages)}",
                              hint=f"known stages: {', '.join(STAGE_KEYS)}")
         return o
+
+    def keywords(self) -> dict[str, Any]:
+        """Every option as the keyword arguments of an entry point (``hinfsyn_polytopic(..., **kw)``).
+
+        ``SynthesisOptions.from_kwargs(o.keywords())`` is ``o`` again (the preset's stage
+        tolerances and the back-offs are passed as they are, not derived again).
+
+        Examples
+        --------
+        >>> from ulmlpv.synthesis import SynthesisOptions
+        >>> o = SynthesisOptions.from_kwargs({"solver_preset": "no_refinement", "gamma_backoff": 1.02})
+        >>> SynthesisOptions.from_kwargs(o.keywords()) == o
+        True
+        """
+        kw = {f: getattr(self, f) for f in self.__dataclass_fields__}
+        kw["tolerances"] = dict(self.tolerances)
+        kw["stage_tolerances"] = {k: dict(v) for k, v in self.stage_tolerances.items()}
+        return kw
 
     @property
     def region(self) -> PoleRegion:

@@ -22,7 +22,12 @@ from ulmlpv.synthesis.verify import closed_loop_matrices
 if TYPE_CHECKING:
     import control
 
-__all__ = ["hinfsyn", "HinfInfo"]
+__all__ = ["hinfsyn", "HinfInfo", "HINFSYN_DEFAULTS"]
+
+#: The two options :func:`hinfsyn` defaults differently from :class:`SynthesisOptions` (whose
+#: defaults are :mod:`ulmlpv.defaults`'): both are off on the polytopic and grid routes, which
+#: have a scheduled plant (no full-information shortcut) and may have a pole region.
+HINFSYN_DEFAULTS: dict[str, object] = {"full_information": True, "frequency_scaling": "auto"}
 
 #: ``certified_by`` of a bound from the full-information or full-control optimum
 #: (:func:`~ulmlpv.synthesis.lower_bound.full_information_bound`).
@@ -142,9 +147,10 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     **options
         See :class:`ulmlpv.synthesis.core.SynthesisOptions` (``gamma_backoff``,
         ``alpha_min``, ``r_max``, ``zeta_min``, ``lyap_bound``, ``tolerances``, ...);
-        ``full_information`` defaults to True here (a plant whose measurement recovers
-        the disturbance is solved by :mod:`ulmlpv.synthesis.full_information` first on the
-        LMI route) and ``frequency_scaling`` to ``"auto"`` (:mod:`ulmlpv.synthesis.frequency`).
+        Two default differently here (:data:`HINFSYN_DEFAULTS`): ``full_information`` is True
+        (a plant whose measurement recovers the disturbance is solved by
+        :mod:`ulmlpv.synthesis.full_information` first on the LMI route) and
+        ``frequency_scaling`` is ``"auto"`` (:mod:`ulmlpv.synthesis.frequency`).
         Only here, not options of the polytopic entry point:
         ``method``: ``"auto"`` (default; as above), ``"riccati"`` (the gamma iteration
         only: a :class:`~ulmlpv.errors.UsageError` for a singular problem or a pole region)
@@ -211,8 +217,7 @@ def hinfsyn(P: control.StateSpace, nmeas: int, ncon: int, **options: Any
     """
     method = _method(options.pop("method", "auto"))
     mode = _fallback_mode(options.pop("riccati_fallback", "failure"))
-    opts = SynthesisOptions.from_kwargs({"full_information": True,
-                                         "frequency_scaling": "auto", **options})
+    opts = SynthesisOptions.from_kwargs({**HINFSYN_DEFAULTS, **options})
     plant = partition(P, nmeas, ncon)
     check_finite([plant])
     dg = None

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ulmlpv import defaults
 from ulmlpv.errors import UsageError
 from ulmlpv.synthesis.core import GridCheck, SynthesisOptions, synthesise
 from ulmlpv.synthesis.formulation import PoleRegion
@@ -307,7 +308,7 @@ def _grid_checker(plants: list[Plant], bounds: FloatArray | None,
 
 def hinfsyn_polytopic(vertices: list[control.StateSpace], nmeas: int, ncon: int,
                       bounds: Any = None, plant_at: Callable[[Any], Any] | None = None,
-                      grid_points: int = 5, **options: Any) -> PolytopicResult:
+                      grid_points: int = defaults.GRID_CHECK_POINTS, **options: Any) -> PolytopicResult:
     """Polytopic LPV H-inf synthesis: common (X, Y), one controller per vertex.
 
     Parameters

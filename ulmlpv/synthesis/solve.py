@@ -23,18 +23,18 @@ from typing import Any
 import clarabel
 import numpy as np
 
+from ulmlpv import defaults
 from ulmlpv.synthesis.blas_threads import limited_blas_threads
 from ulmlpv.synthesis.lmi import LMIProblem, svec_index
 
 __all__ = ["SolverStatus", "SolveResult", "solve", "solver_status", "SOLVED_STATUSES", "DEFAULT_TOLERANCES",
            "DEFAULT_BLAS_THREADS", "SOLVER_THREADS", "SMALL_PROBLEM_NV"]
 
-#: Clarabel tolerances used unless overridden (tighter than Clarabel's 1e-8 gap defaults
-#: do not help: the limit is the conditioning of the LMI at the optimum).
+#: Clarabel tolerances used unless overridden (:data:`ulmlpv.defaults.TOLERANCE`).
 DEFAULT_TOLERANCES = {
-    "tol_gap_abs": 1e-9,
-    "tol_gap_rel": 1e-9,
-    "tol_feas": 1e-9,
+    "tol_gap_abs": defaults.TOLERANCE,
+    "tol_gap_rel": defaults.TOLERANCE,
+    "tol_feas": defaults.TOLERANCE,
     "max_iter": 200,
 }
 #: Threads of Clarabel's sparse factorisation (its ``max_threads``; 0 would take one per core).
