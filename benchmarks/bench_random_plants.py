@@ -108,7 +108,7 @@ def own_norm_ratio(P, nmeas, ncon, gamma):
         return np.nan
     Km = ControllerMatrices(*(np.atleast_2d(np.asarray(M, dtype=float)) for M in K))
     g = BACKOFF * gamma
-    return check_closed_loop(partition(P, nmeas, ncon), Km, g)["norm"] / g
+    return check_closed_loop(partition(P, nmeas, ncon), Km, g).norm / g
 
 
 def regular(rng, n, spread):

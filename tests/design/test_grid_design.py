@@ -168,7 +168,7 @@ def test_grid_synthesis_table_equals_the_grid_controller_at_table_points():
     K = bad[7]
     bad[7] = ControllerMatrices(K.A, K.B, 50.0 * K.C, 50.0 * K.D)
     rep = check_table(bad, g.table_axes, small_plant, g.gamma, 1e-3, PoleRegion(r_max=50.0))
-    assert not rep["ok"] and "run-time table at rho=" in rep["diagnosis"]
+    assert not rep.ok and "run-time table at rho=" in rep.diagnosis
 
 
 @pytest.mark.slow

@@ -1,43 +1,32 @@
 """The OpenBLAS cap of the Clarabel solves (ulmlpv.synthesis.blas_threads)."""
 
-import sys
-
 import numpy as np
 import pytest
 import scipy.linalg  # noqa: F401 - loads scipy's OpenBLAS, the one Clarabel calls
+from threadpoolctl import threadpool_info
 
 from ulmlpv.synthesis import blas_threads
 from ulmlpv.synthesis.formulation import projected_problem
 from ulmlpv.synthesis.plant import Plant
 from ulmlpv.synthesis.solve import solve
 
-MAPS_TEXT = """\
-7f00-7f01 r-xp 00000000 08:01 1 /venv/numpy.libs/libscipy_openblas64_-32a4b2a6.so
-7f01-7f02 r--p 00001000 08:01 1 /venv/numpy.libs/libscipy_openblas64_-32a4b2a6.so
-7f02-7f03 r-xp 00000000 08:01 2 /venv/scipy.libs/libscipy_openblas-6cdc3b4a.so
-7f03-7f04 r-xp 00000000 08:01 3 /usr/lib/libopenblas_helper.txt
-7f04-7f05 r-xp 00000000 08:01 4 /usr/lib/libm.so.6
-7f05-7f06 rw-p 00000000 00:00 0 [heap]
-"""
 
-
-def test_loaded_openblas_reads_each_library_once():
-    assert blas_threads._loaded_openblas(MAPS_TEXT) == [
-        "/venv/numpy.libs/libscipy_openblas64_-32a4b2a6.so",
-        "/venv/scipy.libs/libscipy_openblas-6cdc3b4a.so"]
-
-
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/maps")
-def test_pools_are_capped_inside_and_restored_after():
-    pools = blas_threads.openblas_pools()
-    if not pools:
+def test_both_wheels_openblas_pools_are_seen():
+    paths = [i["filepath"] for i in threadpool_info() if i.get("internal_api") == "openblas"]
+    if not paths:
         pytest.skip("no OpenBLAS loaded")
-    before = [p.get() for p in pools]
+    assert any("numpy" in p for p in paths) and any("scipy" in p for p in paths), paths
+
+
+def test_pools_are_capped_inside_and_restored_after():
+    before = blas_threads.blas_threads()
+    if not before:
+        pytest.skip("no BLAS loaded")
     with blas_threads.limited_blas_threads(1):
-        assert all(p.get() == 1 for p in pools)
-    assert [p.get() for p in pools] == before
+        assert set(blas_threads.blas_threads()) == {1}
+    assert blas_threads.blas_threads() == before
     with blas_threads.limited_blas_threads(None):
-        assert [p.get() for p in pools] == before
+        assert blas_threads.blas_threads() == before
 
 
 def _small_plant() -> Plant:

@@ -29,11 +29,11 @@ def test_hinfnorm_brackets_dense_sweep(seed, n, m, p, spread, with_d):
     sweep = sigma_max(A, B, C, D, w).max()
     # the norm is an upper bound of every sampled value and close to the best one
     assert sweep <= g * (1 + 1e-7)
-    assert info["lower"] <= g <= info["lower"] * (1 + 3e-7)
+    assert info.lower <= g <= info.lower * (1 + 3e-7)
     # the reported peak really attains the lower end of the bracket
-    wp = info["peak_frequency"]
+    wp = info.peak_frequency
     at_peak = np.linalg.norm(D, 2) if not np.isfinite(wp) else sigma_max(A, B, C, D, [wp])[0]
-    assert at_peak == pytest.approx(info["lower"], rel=1e-9)
+    assert at_peak == pytest.approx(info.lower, rel=1e-9)
 
 
 def test_hinfnorm_matches_control_norm():
@@ -54,7 +54,7 @@ def test_lightly_damped_peak_is_found():
     C = np.array([[1.0, 0.0]])
     g, info = hinfnorm(A, B, C, np.zeros((1, 1)))
     assert g == pytest.approx(1 / (2 * z * np.sqrt(1 - z**2)), rel=1e-6)
-    assert info["peak_frequency"] == pytest.approx(wn * np.sqrt(1 - 2 * z**2), rel=1e-4)
+    assert info.peak_frequency == pytest.approx(wn * np.sqrt(1 - 2 * z**2), rel=1e-4)
 
 
 def test_unstable_and_static_cases():
@@ -63,4 +63,4 @@ def test_unstable_and_static_cases():
     D = np.array([[3.0, 0.0], [0.0, -4.0]])
     g, info = hinfnorm(np.array([[-1.0]]), np.zeros((1, 2)), np.ones((2, 1)), D)
     assert g == pytest.approx(4.0)
-    assert info["peak_frequency"] == np.inf
+    assert info.peak_frequency == np.inf

@@ -1,6 +1,8 @@
 """Options: pole regions, fallback reporting, refusals, exported names."""
 
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import load, to_ss
@@ -141,7 +143,7 @@ def test_a_result_at_the_larger_backoff_is_not_silent(monkeypatch):
     def gate(P, K, gamma, **kw):
         out = orig(P, K, gamma, **kw)
         calls.append(gamma)
-        return {**out, "ok": False, "stable": False, "max_real_pole": 1.0} if len(calls) <= 6 else out
+        return replace(out, ok=False, stable=False, max_real_pole=1.0) if len(calls) <= 6 else out
 
     monkeypatch.setattr(core, "check_closed_loop", gate)
     P = to_ss(load("SGC97_Example7_Hinf"))

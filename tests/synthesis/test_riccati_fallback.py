@@ -50,8 +50,8 @@ def test_riccati_optimum_and_central_controller_match_sb10ad(seed, n, spread):
     K, erep = controller_at(p, 1.003 * g)
     assert K is not None, erep
     c = check_closed_loop(p, K, 1.003 * g, rtol=0.0)
-    assert c["ok"], c
-    assert g_ric * (1 - 1e-6) <= c["norm"] <= 1.003 * g
+    assert c.ok, c
+    assert g_ric * (1 - 1e-6) <= c.norm <= 1.003 * g
     # just below the optimum the existence test fails
     assert controller_at(p, g_ric * (1 - 1e-4))[0] is None
 
@@ -68,7 +68,7 @@ def test_normalisation_and_d22():
     assert g == pytest.approx(g_ric, rel=1e-6)
     K0, _ = controller_at(without_d22(p), 1.003 * g)
     c = check_closed_loop(p, d22_transform(K0, p.D22), 1.003 * g, rtol=0.0)
-    assert c["ok"] and c["norm"] >= g_ric * (1 - 1e-6), c
+    assert c.ok and c.norm >= g_ric * (1 - 1e-6), c
 
 
 #: SB10AD's optimum (job=1, gamma0 1e8, gtol 1e-9, as benchmarks/bench_random_plants.py

@@ -38,7 +38,10 @@ from ulmlpv.errors import ConfigError, VerificationError
 from ulmlpv.synthesis import GridResult, hinfsyn_grid
 from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.plant import ControllerMatrices, Plant
-from ulmlpv.synthesis.verify import check_frozen_loops
+from ulmlpv.synthesis.verify import FrozenLoops, check_frozen_loops
+
+#: What :func:`check_table` covers, in the design's record (``info["table_check"]``).
+TABLE_CHECK = {"source": "plant_at", "what": "table points and midpoints (factor 2)"}
 
 
 @dataclass(frozen=True)
@@ -260,7 +263,7 @@ def interpolate_table(controllers: list[ControllerMatrices], axes: list[np.ndarr
 
 
 def check_table(controllers: list[ControllerMatrices], axes: list[np.ndarray], plant_at: Callable[[Any], Plant],
-                gamma: float, rtol: float, region: PoleRegion) -> dict[str, Any]:
+                gamma: float, rtol: float, region: PoleRegion) -> FrozenLoops:
     """Frozen closed loops of the interpolated table at its points and every midpoint between them.
 
     Parameters
@@ -277,11 +280,15 @@ def check_table(controllers: list[ControllerMatrices], axes: list[np.ndarray], p
         Relative slack of the norm check.
     region : PoleRegion
         The closed-loop pole region.
+
+    Returns
+    -------
+    FrozenLoops
+        The check (:data:`TABLE_CHECK` says what it covered, in the design's record).
     """
     pts = tensor_points(refine_axes(axes, 2))
-    rep = check_frozen_loops(pts, lambda rho: (plant_at(rho), interpolate_table(controllers, axes, rho)), gamma,
-                             rtol, region, "run-time table at rho={rho}: frozen closed loop {what}")
-    return {**rep, "source": "plant_at", "what": "table points and midpoints (factor 2)"}
+    return check_frozen_loops(pts, lambda rho: (plant_at(rho), interpolate_table(controllers, axes, rho)), gamma,
+                              rtol, region, "run-time table at rho={rho}: frozen closed loop {what}")
 
 
 def grid_synthesis(plant_at: Callable[[Any], Plant], bounds: np.ndarray, names: list[str], nmeas: int,
@@ -322,7 +329,8 @@ def grid_synthesis(plant_at: Callable[[Any], Plant], bounds: np.ndarray, names: 
     controllers = [res.controller(rho) for rho in tensor_points(taxes)]
     region = PoleRegion(options.get("alpha_min"), options.get("r_max"), options.get("zeta_min"))
     rtol = float(options.get("verify_rtol", 1e-3))
-    table = check_table(controllers, taxes, plant_at, res.gamma, rtol, region)
+    checked = check_table(controllers, taxes, plant_at, res.gamma, rtol, region)
+    table = {**checked.record(), **TABLE_CHECK}
     info = dict(res.info)
     info["grid_method"] = {
         "axes": [a.tolist() for a in axes], "names": list(names), "basis": ["1", *settings.basis],
@@ -334,8 +342,8 @@ def grid_synthesis(plant_at: Callable[[Any], Plant], bounds: np.ndarray, names: 
     info["table_check"] = table
     # the gate the vehicle pipeline reads (``info["grid"]``) is the check of what runs: the table
     info["grid"] = table
-    if not table["ok"]:
+    if not checked.ok:
         raise VerificationError(f"{name}: the run-time table of the grid design fails its check: "
-                                f"{table['diagnosis']}", hint="raise synthesis.grid.table_factor (a denser table)",
+                                f"{checked.diagnosis}", hint="raise synthesis.grid.table_factor (a denser table)",
                                 details={"table_check": table})
     return GridDesign(float(res.gamma), info, controllers, taxes, res)

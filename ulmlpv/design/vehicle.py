@@ -11,20 +11,26 @@ range, ...) is a :class:`~ulmlpv.errors.ConfigError` naming the keys.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ulmlpv.design.generalised import UlmSetup, Weights
 from ulmlpv.design.grid_design import GridSettings
-from ulmlpv.design.lpv import DesignSpec
+from ulmlpv.design.lpv import DesignResult, DesignSpec
 from ulmlpv.design.runtime import UlmRuntime, ip_design, runtime_controller
-from ulmlpv.design.scheduled import GainTables
+from ulmlpv.design.scheduled import GainTables, KernelController
 from ulmlpv.errors import ConfigError
 from ulmlpv.synthesis.core import SynthesisOptions
 from ulmlpv.ulm.extended import DesignModel
 from ulmlpv.ulm.filters import UlmFilter, lag_pole
 from ulmlpv.ulm.pedal import identified_lags
+
+if TYPE_CHECKING:
+    from ulmlpv.config.schema import Scenario, UlmConfig
+    from ulmlpv.vehicle.nominal import NominalModel
 
 __all__ = ["CONTROLLERS", "DESIGN_OF", "gain_box", "design_specs", "synthesis_options", "acceleration_mode",
            "ulm_filter", "pedal_lags", "gain_tables", "runtime_controllers", "ip_controller"]
@@ -39,7 +45,7 @@ DESIGN_OF = {"lpv_ulm": "lpv_ulm", "lpv_only": "lpv_only", "lpv_ff": "lpv_only",
 MIN_GAIN_FRACTION = 0.05
 
 
-def gain_box(sc, nm) -> tuple[float, float]:
+def gain_box(sc: Scenario, nm: NominalModel) -> tuple[float, float]:
     """The box of b (N per % pedal): throttle and brake gains over the design speed range.
 
     Parameters
@@ -58,7 +64,7 @@ def gain_box(sc, nm) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def design_specs(sc, nm) -> dict:
+def design_specs(sc: Scenario, nm: NominalModel) -> dict[str, DesignSpec]:
     """DesignSpec of the LPV+ULM, LPV-only and 2-DOF LPV designs (same weights and box; the
     2-DOF design measures a_ref - a_m as well).
 
@@ -91,7 +97,7 @@ def design_specs(sc, nm) -> dict:
     }
 
 
-def synthesis_options(sc) -> SynthesisOptions:
+def synthesis_options(sc: Scenario) -> SynthesisOptions:
     """The solver's settings of the scenario's ``synthesis`` section: back-off, tolerances,
     Lyapunov bound and solver preset (the pole region is the design's, :func:`design_specs`).
 
@@ -118,7 +124,7 @@ def synthesis_options(sc) -> SynthesisOptions:
 
 
 # ----------------------------------------------------------------------------- run time
-def acceleration_mode(u) -> str:
+def acceleration_mode(u: UlmConfig) -> str:
     """The ULM's acceleration signal: "raw" a_m, "filtered" a_m through G, or "estimated" G_f[v_m].
 
     Parameters
@@ -131,7 +137,7 @@ def acceleration_mode(u) -> str:
     return "filtered" if u.filter.acceleration else "raw"
 
 
-def ulm_filter(sc):
+def ulm_filter(sc: Scenario) -> UlmFilter:
     """The scenario's filter G (:class:`ulmlpv.ulm.filters.UlmFilter`) at the controller sample time.
 
     Parameters
@@ -143,7 +149,7 @@ def ulm_filter(sc):
     return UlmFilter(f.kind, f.tau, f.T, sc.simulation.controller_dt)
 
 
-def pedal_lags(sc, nm) -> tuple[float, float] | None:
+def pedal_lags(sc: Scenario, nm: NominalModel) -> tuple[float, float] | None:
     """The ULM's run-time pedal model: (T_throttle, T_brake) of the identified nominal model, s, or None.
 
     The synthesis model has the nominal model's one T in its place (the design model's own
@@ -161,7 +167,7 @@ def pedal_lags(sc, nm) -> tuple[float, float] | None:
     return identified_lags(nm.meta, nm.T)
 
 
-def gain_tables(nm, kind: str):
+def gain_tables(nm: NominalModel, kind: str) -> GainTables:
     """The nominal model's throttle and brake gain tables (N per % pedal) for the run-time kernel.
 
     Parameters
@@ -188,7 +194,8 @@ class _NomRef:
         return self.nm.u_nomref(prof.v, prof.a, prof.jerk)
 
 
-def runtime_controllers(sc, designs: dict, nm, names=None) -> dict:
+def runtime_controllers(sc: Scenario, designs: Mapping[str, DesignResult], nm: NominalModel,
+                        names: Sequence[str] | None = None) -> dict[str, KernelController]:
     """The kernel controllers of the comparison, by name (see :data:`CONTROLLERS`).
 
     Each is built by :func:`ulmlpv.design.runtime.runtime_controller`, which takes h and
@@ -233,7 +240,7 @@ def runtime_controllers(sc, designs: dict, nm, names=None) -> dict:
     return out
 
 
-def ip_controller(sc, tables, ulm):
+def ip_controller(sc: Scenario, tables: GainTables, ulm: UlmRuntime) -> KernelController:
     """Fliess-Join iPI: u = G[u] + (a_ref - a_m + K_P e + K_I int e) / alpha, no nominal model.
 
     The same kernel with the ULM on (form "disturbance", u_nomref = 0, so the law is

@@ -698,7 +698,7 @@ def _settles(P0: Plant, Pn: Plant, nm: Normalisation, pair: dict[str, FloatArray
         return False
     if not all(np.all(np.isfinite(M)) for M in (K.A, K.B, K.C, K.D)):
         return False
-    return bool(check_closed_loop(P0, K, gamma, rtol=0.0)["ok"])
+    return check_closed_loop(P0, K, gamma, rtol=0.0).ok
 
 
 def riccati_optimum(P0: Plant, guess: float, rtol: float = 1e-4, max_iter: int = 80,

@@ -520,7 +520,7 @@ def _synthesise_time_scaled(plants: list[Plant], w0: float, opts: SynthesisOptio
     res["controllers"] = [unscale_frequency(k, w0) for k in res["controllers"]]
     res["controllers0"] = [unscale_frequency(k, w0) for k in res["controllers0"]]
     info = res["info"]
-    checks = [check_closed_loop(P, K, res["gamma"], rtol=opts.verify_rtol)
+    checks = [check_closed_loop(P, K, res["gamma"], rtol=opts.verify_rtol).record()
               for P, K in zip(plants, res["controllers"])]
     info["frequency_scaling"] = {"w0": w0, "scaled_vertices": info["verification"]["vertices"]}
     info["verification"]["vertices"] = checks
@@ -759,7 +759,7 @@ def _evaluate_step(run: _Run, Ps: list[Plant], sc: Scaling, D22: FloatArray,
         att["failed"] = f"D22 transformation: {exc}"
         return None
     gamma = sc.unscale_gamma(g_s)
-    vchecks = [check_closed_loop(P, K, gamma, rtol=opts.verify_rtol, region=run.region)
+    vchecks = [check_closed_loop(P, K, gamma, rtol=opts.verify_rtol, region=run.region).record()
                for P, K in zip(run.plants, Kd)]
     att["vertices"] = vchecks
     ok = lmi_ok and all(c["ok"] for c in vchecks)

@@ -129,14 +129,13 @@ def central_synthesis(plant: Plant, backoffs: tuple[float, ...], guess: float,
                     failures.append(f"D22 transformation: {exc}")
                     continue
                 chk = check_closed_loop(plant, K, gamma, rtol=verify_rtol)
-                att.update(vertices=[chk], candidate=k, balanced=balanced,
-                           controller_poles_max_modulus=K.max_pole_modulus(), verified=bool(chk["ok"]))
-                LOG.info("step %s: gamma %.5g %s", STEP, gamma, "verified" if chk["ok"] else "rejected")
-                if chk["ok"]:
+                att.update(vertices=[chk.record()], candidate=k, balanced=balanced,
+                           controller_poles_max_modulus=K.max_pole_modulus(), verified=chk.ok)
+                LOG.info("step %s: gamma %.5g %s", STEP, gamma, "verified" if chk.ok else "rejected")
+                if chk.ok:
                     out.update(verified=True, gamma=gamma, controller=K, controller0=K0, attempt=att)
                     break
-                failures.append(f"closed loop unstable (max Re pole {chk['max_real_pole']:.3g})"
-                                if not chk["stable"] else f"closed-loop norm {chk['norm']:.6g} > gamma {gamma:.6g}")
+                failures.append(f"closed loop {chk.failure()}" if not chk.stable else f"closed-loop {chk.failure()}")
             if out["verified"]:
                 break
         if out["verified"]:

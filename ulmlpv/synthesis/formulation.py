@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from ulmlpv.synthesis.lmi import LMIProblem, bblock, scalar_eye, transpose
 from ulmlpv.synthesis.plant import Plant
 
-__all__ = ["PoleRegion", "projected_problem", "full_problem", "null_basis", "NULL_RTOL",
+__all__ = ["PoleRegion", "RegionCheck", "projected_problem", "full_problem", "null_basis", "NULL_RTOL",
            "hinf_block", "projected_r_block", "projected_s_block", "region_phi",
            "region_lmis", "theta_block", "coupling_block", "DEFAULT_EPS", "REGION_RTOL",
            "DEFAULT_CTRL_WEIGHT"]
@@ -89,7 +89,7 @@ class PoleRegion:
         """Whether any sub-region is requested."""
         return any(v is not None for v in (self.alpha_min, self.r_max, self.zeta_min))
 
-    def contains(self, poles: np.ndarray, rtol: float = REGION_RTOL) -> dict[str, Any]:
+    def contains(self, poles: np.ndarray, rtol: float = REGION_RTOL) -> RegionCheck:
         """Check poles against each active sub-region; returns the worst figures.
 
         Parameters
@@ -101,30 +101,56 @@ class PoleRegion:
 
         Returns
         -------
-        dict
-            ``ok`` and, per active sub-region, ``max_real``, ``max_modulus`` or
-            ``min_damping`` (the worst pole's figure).
+        RegionCheck
+            ``ok`` and, per active sub-region, the worst pole's figure.
+
+        Examples
+        --------
+        >>> from ulmlpv.synthesis import PoleRegion
+        >>> c = PoleRegion(alpha_min=0.5, r_max=10.0).contains([-1.0 + 2.0j, -1.0 - 2.0j, -20.0])
+        >>> c.ok, c.max_real, round(c.max_modulus, 3)
+        (False, -1.0, 20.0)
         """
         p = np.atleast_1d(poles)
-        out: dict[str, Any] = {"ok": True}
         if p.size == 0:
-            return out
+            return RegionCheck(True)
         ok = True
+        max_real = max_modulus = min_damping = None
         if self.alpha_min is not None:
-            worst = float(np.max(p.real))
-            out["max_real"] = worst
-            ok &= worst < -self.alpha_min * (1 - rtol)
+            max_real = float(np.max(p.real))
+            ok &= max_real < -self.alpha_min * (1 - rtol)
         if self.r_max is not None:
-            worst = float(np.max(np.abs(p)))
-            out["max_modulus"] = worst
-            ok &= worst < self.r_max * (1 + rtol)
+            max_modulus = float(np.max(np.abs(p)))
+            ok &= max_modulus < self.r_max * (1 + rtol)
         if self.zeta_min is not None:
             zeta = -p.real / np.maximum(np.abs(p), _TINY)
-            worst = float(np.min(zeta))
-            out["min_damping"] = worst
-            ok &= worst > self.zeta_min - rtol
-        out["ok"] = bool(ok)
-        return out
+            min_damping = float(np.min(zeta))
+            ok &= min_damping > self.zeta_min - rtol
+        return RegionCheck(bool(ok), max_real, max_modulus, min_damping)
+
+
+@dataclass(frozen=True)
+class RegionCheck:
+    """Poles against a :class:`PoleRegion` (:meth:`PoleRegion.contains`).
+
+    Parameters
+    ----------
+    ok : bool
+        Every pole inside every active sub-region.
+    max_real, max_modulus, min_damping : float or None
+        The worst pole's real part (rad/s), modulus (rad/s) and damping ratio, for the
+        active sub-regions (None for the others).
+    """
+
+    ok: bool
+    max_real: float | None = None
+    max_modulus: float | None = None
+    min_damping: float | None = None
+
+    def record(self) -> dict[str, Any]:
+        """The JSON form: ``ok`` and the figures of the active sub-regions."""
+        return {"ok": self.ok, **{k: v for k, v in (("max_real", self.max_real), ("max_modulus", self.max_modulus),
+                                                     ("min_damping", self.min_damping)) if v is not None}}
 
 
 def null_basis(M: np.ndarray, rtol: float = NULL_RTOL) -> FloatArray:

@@ -421,10 +421,10 @@ def synthesise_full_information(plant: Plant, opts: Any, timings: dict[str, floa
             return None
         gamma = sc.unscale_gamma(float(kw.get("gamma_fixed", vals.get("g", np.nan))))
         chk = check_closed_loop(plant, Kd, gamma, rtol=opts.verify_rtol)
-        att["vertices"] = [chk]
+        att["vertices"] = [chk.record()]
         att["controller_poles_max_modulus"] = Kd.max_pole_modulus()
         add_time(timings, "verify", t0)
-        return lmi_ok and chk["ok"], gamma, {"controllers": [Kd], "controllers0": [K0]}
+        return lmi_ok and chk.ok, gamma, {"controllers": [Kd], "controllers0": [K0]}
 
     def diagnose(att: dict[str, Any]) -> str:
         c = (att.get("vertices") or [{}])[0]

@@ -811,8 +811,8 @@ def _verify(st: _ControllerState, G: FloatArray, R: FloatArray, dense: FloatArra
     dense_lmi = {"worst_rel_margin": m_w, "rho": np.asarray(rho_w).tolist(),
                  "rho_dot": np.asarray(rd_w).tolist(), "ok": bool(m_w >= -opts.lmi_tol),
                  "points": int(dense.shape[0]), "gate": bool(gopts.dense_lmi_gate)}
-    grid_rep = {**frozen, "source": "plant_at", "factor": int(gopts.dense_factor)}
-    ok = design["ok"] and frozen["ok"] and (dense_lmi["ok"] or not gopts.dense_lmi_gate)
+    grid_rep = {**frozen.record(), "source": "plant_at", "factor": int(gopts.dense_factor)}
+    ok = design["ok"] and frozen.ok and (dense_lmi["ok"] or not gopts.dense_lmi_gate)
     return ok, {"dissipation": design, "grid": grid_rep, "dense_lmi": dense_lmi}
 
 

@@ -12,12 +12,13 @@ This module is the independent check of the LMI synthesis; it shares no code wit
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["hinfnorm", "sigma_max", "is_stable", "SWEEP_POINTS", "SWEEP_DECADE_MARGIN"]
+__all__ = ["hinfnorm", "NormBracket", "sigma_max", "is_stable", "SWEEP_POINTS", "SWEEP_DECADE_MARGIN"]
 
 #: Points of the coarse log sweep behind the first lower bound (narrow peaks between the
 #: pole frequencies are not missed by the first level).
@@ -81,8 +82,30 @@ def is_stable(A: Any, margin: float = 0.0) -> bool:
     return bool(np.max(np.linalg.eigvals(A).real) < -margin)
 
 
+@dataclass(frozen=True)
+class NormBracket:
+    """How :func:`hinfnorm` found the norm.
+
+    Parameters
+    ----------
+    lower, upper : float
+        The bracket: ``lower <= ||G||_inf <= upper`` (``upper`` is the norm returned; ``inf``
+        for an unstable ``A``).
+    peak_frequency : float
+        Where ``lower`` is reached, rad/s (``inf`` when the peak is at infinite frequency,
+        i.e. set by ``D``; ``nan`` for an unstable ``A``).
+    iterations : int
+        Level-set iterations made.
+    """
+
+    lower: float
+    upper: float
+    peak_frequency: float
+    iterations: int
+
+
 def hinfnorm(A: Any, B: Any, C: Any, D: Any, tol: float = 1e-7, max_iter: int = 100
-             ) -> tuple[float, dict[str, Any]]:
+             ) -> tuple[float, NormBracket]:
     """H-infinity norm of a stable continuous-time system.
 
     Parameters
@@ -98,15 +121,14 @@ def hinfnorm(A: Any, B: Any, C: Any, D: Any, tol: float = 1e-7, max_iter: int = 
     -------
     norm : float
         The upper end of the bracket (``inf`` if ``A`` is not Hurwitz).
-    info : dict
-        ``lower``, ``upper``, ``peak_frequency`` (rad/s; ``inf`` when the peak is at
-        infinite frequency, i.e. set by ``D``), ``iterations``.
+    info : NormBracket
+        The bracket, the peak frequency and the iterations.
 
     Examples
     --------
     >>> from ulmlpv.synthesis import hinfnorm
     >>> norm, info = hinfnorm([[-0.2, 1.0], [-1.0, -0.2]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]])
-    >>> round(norm, 4), round(info["peak_frequency"], 3)      # a resonance near 1 rad/s
+    >>> round(norm, 4), round(info.peak_frequency, 3)      # a resonance near 1 rad/s
     (2.5, 0.98)
     """
     A = np.asarray(A, dtype=float)
@@ -114,24 +136,19 @@ def hinfnorm(A: Any, B: Any, C: Any, D: Any, tol: float = 1e-7, max_iter: int = 
     C = np.asarray(C, dtype=float)
     D = np.asarray(D, dtype=float)
     n = A.shape[0]
-    p, m = D.shape
-    info = {"lower": 0.0, "upper": np.inf, "peak_frequency": np.nan, "iterations": 0}
     if n and not is_stable(A):
-        return np.inf, info
+        return np.inf, NormBracket(0.0, np.inf, np.nan, 0)
     dnorm = float(np.linalg.norm(D, 2)) if D.size else 0.0
     if n == 0 or B.size == 0 or C.size == 0 or not np.any(B) or not np.any(C):
-        info.update(lower=dnorm, upper=dnorm, peak_frequency=np.inf)
-        return dnorm, info
+        return dnorm, NormBracket(dnorm, dnorm, np.inf, 0)
 
     lower, wpeak = _initial_lower_bound(A, B, C, D, dnorm)
     scale_h = max(1.0, np.linalg.norm(A, 1))
     for it in range(1, max_iter + 1):
-        info["iterations"] = it
         g = (1.0 + 2.0 * tol) * lower
         w_im = _imag_axis_frequencies(A, B, C, D, g, scale_h)
         if w_im.size == 0:
-            info.update(lower=lower, upper=g, peak_frequency=wpeak)
-            return g, info
+            return g, NormBracket(lower, g, wpeak, it)
         w_im = np.sort(w_im)
         if w_im.size == 1:
             mids = w_im
@@ -144,11 +161,10 @@ def hinfnorm(A: Any, B: Any, C: Any, D: Any, tol: float = 1e-7, max_iter: int = 
         if sv[k] <= lower * (1.0 + tol):
             # eigenvalues were flagged imaginary only within rounding: the level is
             # not exceeded by more than tol anywhere we can see
-            info.update(lower=lower, upper=g, peak_frequency=wpeak)
-            return g, info
+            return g, NormBracket(lower, g, wpeak, it)
         lower, wpeak = float(sv[k]), float(mids[k])
-    info.update(lower=lower, upper=(1.0 + 2.0 * tol) * lower, peak_frequency=wpeak)
-    return info["upper"], info
+    upper = (1.0 + 2.0 * tol) * lower
+    return upper, NormBracket(lower, upper, wpeak, max_iter)
 
 
 def _initial_lower_bound(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,

@@ -300,8 +300,7 @@ def _grid_checker(plants: list[Plant], bounds: FloatArray | None,
         points = (np.asarray(point) for point in itertools.product(*axes))
         rep = check_frozen_loops(points, loop_at, gamma, opts.verify_rtol, region,
                                  "grid point rho={rho}: closed loop {what}")
-        rep["source"] = "plant_at" if plant_at is not None else "multilinear interpolation"
-        return rep
+        return {**rep.record(), "source": "plant_at" if plant_at is not None else "multilinear interpolation"}
 
     return check
 
