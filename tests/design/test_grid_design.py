@@ -22,6 +22,7 @@ from ulmlpv.design.scheduled import (
     H_NP,
     H_NV,
     GainTables,
+    VertexControllers,
     _frozen_controller,
     box_axes,
     pack_params,
@@ -85,7 +86,7 @@ def _table_design(axes, nx=3, seed=0):
 def test_kernel_interpolates_the_table_as_numpy_does(tmp_path):
     axes = [np.array([10.0, 100.0, 200.0]), np.array([1.0, 10.0, 25.0, 40.0])]
     d = _table_design(axes)
-    p = pack_params(d.AK, d.BK, d.CK, d.DK, d.bounds, TABLES, h=0.01, use_ulm=False, axes=d.axes)
+    p = pack_params(d.vertex_controllers, TABLES, h=0.01)
     assert p[H_NV] == 12 and p[H_NP] == 2
     table = [ControllerMatrices(*m) for m in zip(d.AK, d.BK, d.CK, d.DK)]
     rng = np.random.default_rng(2)
@@ -106,7 +107,7 @@ def test_a_table_of_the_wrong_size_is_refused():
     axes = [np.array([10.0, 100.0, 200.0]), np.array([1.0, 40.0])]
     d = _table_design(axes)
     with pytest.raises(ValueError, match="table"):
-        pack_params(d.AK[:5], d.BK[:5], d.CK[:5], d.DK[:5], d.bounds, TABLES, h=0.01, use_ulm=False, axes=axes)
+        pack_params(VertexControllers(d.AK[:5], d.BK[:5], d.CK[:5], d.DK[:5], d.bounds, axes), TABLES, h=0.01)
 
 
 def test_basis_and_rate_box_leave_the_unbounded_parameter_out():

@@ -5,8 +5,8 @@ import pytest
 
 from ulmlpv.boundary import Controller
 from ulmlpv.design.lpv import DesignResult
-from ulmlpv.design.runtime import UlmRuntime, alpha_range, ip_design, runtime_controller
-from ulmlpv.design.scheduled import H_ALPHA_RATIO, H_AP, H_H, H_OFF, H_USE_ULM, O_RHO_EXTRA, GainTables
+from ulmlpv.design.runtime import alpha_range, ip_design, runtime_controller
+from ulmlpv.design.scheduled import H_ALPHA_RATIO, H_AP, H_H, H_OFF, H_USE_ULM, O_RHO_EXTRA, GainTables, UlmRuntime
 from ulmlpv.errors import ConfigError
 from ulmlpv.ulm.law import alpha_pct
 

@@ -5,7 +5,7 @@ import pytest
 
 from ulmlpv.boundary import M_AM, M_EXTRA, M_GEAR, M_SHIFT, M_UPREV, M_VM, M_VREF, M_WE
 from ulmlpv.design import scheduled as S
-from ulmlpv.design.scheduled import GainTables, KernelController, pack_params
+from ulmlpv.design.scheduled import GainTables, KernelController, UlmRuntime, VertexControllers, pack_params
 
 H = 0.01
 
@@ -14,8 +14,9 @@ def _ctrl(b=30.0, **kw):
     nv = 4
     tables = GainTables(np.array([0.0, 100.0]), np.array([0.0, 100.0]), np.full((2, 2), b),
                         np.array([0.0, 100.0]), np.full(2, b))
-    p = pack_params(np.zeros((nv, 1, 1)), np.zeros((nv, 1)), np.zeros((nv, 1)), np.zeros(nv),
-                    [[1.0, 200.0], [0.0, 50.0]], tables, h=H, use_ulm=True, phi=0.9, alpha=5.0, **kw)
+    K = VertexControllers(np.zeros((nv, 1, 1)), np.zeros((nv, 1)), np.zeros((nv, 1)), np.zeros(nv),
+                          [[1.0, 200.0], [0.0, 50.0]])
+    p = pack_params(K, tables, h=H, ulm=UlmRuntime(phi=0.9, **kw), alpha=5.0)
     return KernelController("t", H, p)
 
 
@@ -34,8 +35,9 @@ def test_scheduling_uses_measurements_with_hysteresis():
     pedal, speed = np.array([0.0, 50.0, 100.0]), np.array([0.0, 20.0, 40.0])
     tables = GainTables(pedal, speed, 10.0 + pedal[:, None] + 0.5 * speed[None, :], pedal, 50.0 + 0.25 * pedal)
     nv = 4
-    p = pack_params(np.zeros((nv, 1, 1)), np.zeros((nv, 1)), np.zeros((nv, 1)), np.zeros(nv),
-                    [[1.0, 200.0], [0.0, 30.0]], tables, h=H, use_ulm=False, band=0.5, u_floor=5.0)
+    K = VertexControllers(np.zeros((nv, 1, 1)), np.zeros((nv, 1)), np.zeros((nv, 1)), np.zeros(nv),
+                          [[1.0, 200.0], [0.0, 30.0]])
+    p = pack_params(K, tables, h=H, band=0.5, u_floor=5.0)
     c = KernelController("t", H, p)
     cs = c.initial_state(10.0)
     assert S.scheduling_point(cs, p, 20.0, 12.0).tolist() == [10.0 + 20.0 + 6.0, 12.0]
@@ -115,8 +117,9 @@ def _rho_b_side_changes(**kw):
     pedal, speed = np.array([0.0, 100.0]), np.array([0.0, 100.0])
     tables = GainTables(pedal, speed, np.full((2, 2), 30.0), pedal, np.full(2, 90.0))
     nv = 4
-    p = pack_params(np.zeros((nv, 1, 1)), np.zeros((nv, 1)), np.zeros((nv, 1)), np.zeros(nv),
-                    [[1.0, 200.0], [0.0, 50.0]], tables, h=H, use_ulm=False, **kw)
+    K = VertexControllers(np.zeros((nv, 1, 1)), np.zeros((nv, 1)), np.zeros((nv, 1)), np.zeros(nv),
+                          [[1.0, 200.0], [0.0, 50.0]])
+    p = pack_params(K, tables, h=H, **kw)
     c = KernelController("t", H, p)
     cs = c.initial_state(10.0)
     return np.array([_step(c, cs, 0.0, u_prev=-20.0 if 40 <= k < 100 else 20.0)["rho_b"] for k in range(160)])

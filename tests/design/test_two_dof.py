@@ -10,6 +10,7 @@ from ulmlpv.design.scheduled import (
     N_CSTATE_EXTRA,
     OUT_NAMES,
     GainTables,
+    VertexControllers,
     controller_kernel,
     pack_params,
 )
@@ -91,12 +92,12 @@ def test_kernel_uses_both_measurements():
     C = np.tile(np.array([[0.0, 0.0]]), (nv, 1, 1))
     D = np.tile(np.array([[3.0, 5.0]]), (nv, 1, 1))
     bounds = np.array([[10.0, 100.0], [1.0, 40.0]])
-    p = pack_params(A, B, C, D, bounds, _tables(), h=0.01, use_ulm=False)
+    p = pack_params(VertexControllers(A, B, C, D, bounds), _tables(), h=0.01)
     meas = _meas(v_ref=10.0, a_ref=0.5, v_m=9.9, a_m=0.2)  # y1 = 0.1, y2 = 0.3
     u, x = _step(p, nx, meas)
     assert np.isclose(u, 3 * 0.1 + 5 * 0.3)
     assert x[0] > 0 and np.isclose(x[1] / x[0], 2 * 0.3 / 0.1, rtol=1e-6)
-    p1 = pack_params(A, B[:, :, :1], C, D[:, :, :1], bounds, _tables(), h=0.01, use_ulm=False)
+    p1 = pack_params(VertexControllers(A, B[:, :, :1], C, D[:, :, :1], bounds), _tables(), h=0.01)
     u1, _ = _step(p1, nx, meas)
     assert np.isclose(u1, 3 * 0.1)  # one measurement: a_m ignored, as before
 
@@ -110,7 +111,7 @@ def test_accelerometer_offset_reaches_only_the_controller():
     C, D = np.zeros((nv, 1, nx)), np.tile(np.array([[0.0, 1.0]]), (nv, 1, 1))
     Aa, Ba, Ca, Da = with_input_filter(A[0], B[0], C[0], D[0], 0.05)
     assert Ba.shape == (2, 2) and Da.shape == (1, 2)
-    p = pack_params(A, B, C, D, np.array([[10.0, 100.0], [1.0, 40.0]]), _tables(), h=0.01, use_ulm=False)
+    p = pack_params(VertexControllers(A, B, C, D, np.array([[10.0, 100.0], [1.0, 40.0]])), _tables(), h=0.01)
     c = with_accel_bias(KernelController("x", 0.01, p), 0.25)
     meas = _meas(v_ref=10.0, a_ref=0.5, v_m=10.0, a_m=0.5)
     cs, out = _buffers(nx)

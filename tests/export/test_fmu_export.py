@@ -23,7 +23,7 @@ pytest.importorskip("fmpy", reason="the exporter needs the fmi extra (pip instal
 sys.path.insert(0, str(ROOT / "tests" / "plants"))
 from fmu_car import compiler  # noqa: E402
 
-from ulmlpv.design.scheduled import GainTables, KernelController, pack_params  # noqa: E402
+from ulmlpv.design.scheduled import GainTables, KernelController, UlmRuntime, VertexControllers, pack_params  # noqa: E402
 from ulmlpv.export import Recording, export_fmu, replay, run_fmu  # noqa: E402
 from ulmlpv.export.fmu import (
     OUTPUTS,  # noqa: E402
@@ -42,13 +42,14 @@ ACTUATION = dict(command_tau=0.03, brake_on_pct=5.0, brake_off_pct=1.5, throttle
                  tip_out_brake_delay_s=0.3)
 #: name -> (pack_params keywords, scheduling parameters, measurements, table axes or None, actuation layer on)
 CASES = {
-    "paper": (dict(use_ulm=True, ulm_filter=ULM_FILTER, alpha=5.0), 2, 1, None, False),
-    "car": (dict(use_ulm=True, ulm_filter=ULM_FILTER, acceleration="filtered", shift_hold=0.0, shift_release=0.3,
-                 alpha_gain_ratio=2.0, mass=1500.0, pedal_taus=(0.12, 0.08), gain_tau=1.0), 2, 1, None, True),
-    "grid_2dof": (dict(use_ulm=True, ulm_filter=ULM_FILTER, acceleration="estimated", form="disturbance",
-                       add_ff=True, rho_extra=0.1, shift_hold=0.2), 3, 2,
+    "paper": (dict(ulm=UlmRuntime(filter=ULM_FILTER), alpha=5.0), 2, 1, None, False),
+    "car": (dict(ulm=UlmRuntime(filter=ULM_FILTER, acceleration="filtered", shift_hold=0.0, shift_release=0.3,
+                                alpha_gain_ratio=2.0, mass=1500.0, pedal_taus=(0.12, 0.08)), gain_tau=1.0),
+            2, 1, None, True),
+    "grid_2dof": (dict(ulm=UlmRuntime(filter=ULM_FILTER, acceleration="estimated", form="disturbance", shift_hold=0.2),
+                       add_ff=True, rho_extra=0.1), 3, 2,
                   [[10.0, 60.0, 200.0], [1.0, 10.0, 20.0, 40.0], [0.05, 0.2]], True),
-    "lpv_ff": (dict(use_ulm=False, add_ff=True, phi=0.8), 2, 1, None, False),
+    "lpv_ff": (dict(add_ff=True), 2, 1, None, False),
 }
 
 
@@ -74,9 +75,9 @@ def _controller(case: str) -> tuple[KernelController, np.ndarray]:
     tables = GainTables(pedal=np.array([0.0, 5.0, 20.0, 50.0, 100.0]), speed=np.array([0.0, 10.0, 20.0, 40.0]),
                         throttle=rng.uniform(20.0, 80.0, (5, 4)), brake_pedal=np.array([0.0, 10.0, 50.0, 100.0]),
                         brake=np.array([150.0, 130.0, 120.0, 110.0]))
-    p = pack_params(A, B, C, D, bounds, tables, h=H, axes=axes, **kw)
+    p = pack_params(VertexControllers(A, B, C, D, bounds, axes), tables, h=H, **kw)
     nm = _nominal()
-    ff = kw.get("add_ff") or kw.get("use_ulm")
+    ff = kw.get("add_ff") or kw.get("ulm") is not None
     ctrl = KernelController(case, H, p, u_nomref=(lambda prof: nm.u_nomref(prof.v, prof.a, prof.jerk)) if ff else None)
     return ctrl, actuation_params(True, **ACTUATION) if act else actuation_params(False)
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from ulmlpv.design.scheduled import GainTables, KernelController, pack_params
+from ulmlpv.design.scheduled import GainTables, KernelController, UlmRuntime, VertexControllers, pack_params
 from ulmlpv.ulm.extended import DesignModel, extended_model, zoh
 from ulmlpv.ulm.filters import UlmFilter, lag_pole
 
@@ -24,9 +24,10 @@ def _kernel(b, alpha, form, kind, tau, lpv=(-1.0, 2.0, 0.5), T=0.05, acceleratio
     C = np.full((nv, 1), c)
     D = np.zeros(nv)
     filt = UlmFilter(kind, tau, T, H).discrete() if kind == "paper" or acceleration != "raw" else None
-    p = pack_params(A, B, C, D, [[b - 1, b + 1], [0, 50]], _const_tables(b), h=H, use_ulm=True, form=form,
-                    phi=lag_pole(H, kind, tau) if kind != "paper" else 0.0, alpha=alpha, band=0.5,
-                    ulm_filter=filt, acceleration=acceleration, pedal_taus=pedal_taus)
+    ulm = UlmRuntime(form=form, phi=lag_pole(H, kind, tau) if kind != "paper" else 0.0, filter=filt,
+                     acceleration=acceleration, pedal_taus=pedal_taus)
+    p = pack_params(VertexControllers(A, B, C, D, [[b - 1, b + 1], [0, 50]]), _const_tables(b), h=H, ulm=ulm,
+                    alpha=alpha, band=0.5)
     return KernelController("t", H, p)
 
 

@@ -64,7 +64,7 @@ def test_scenario_pedal_model_reaches_design_and_kernel_but_not_the_ipi():
     from ulmlpv.config.loader import load_scenario
     from ulmlpv.design import scheduled as S
     from ulmlpv.design import vehicle as vehicle_design
-    from ulmlpv.design.runtime import UlmRuntime
+    from ulmlpv.design.scheduled import UlmRuntime
 
     nm = SimpleNamespace(T=0.164, meta={"T_throttle": 0.211, "T_brake": 0.117})
     sc = load_scenario("scenarios/paper.yaml", ["ulm.pedal_model=identified"]).scenario
@@ -74,7 +74,8 @@ def test_scenario_pedal_model_reaches_design_and_kernel_but_not_the_ipi():
                           np.array([0.0, 100.0]), np.full(2, 80.0))
     ip = vehicle_design.ip_controller(sc, tables, UlmRuntime(pedal_taus=(0.211, 0.117)))
     assert ip.params[S.H_PEDAL_CT] == 0.0 and ip.params[S.H_PEDAL_CB] == 0.0
-    p = S.pack_params(np.zeros((4, 1, 1)), np.zeros((4, 1, 1)), np.zeros((4, 1, 1)), np.zeros((4, 1, 1)),
-                      [[10.0, 90.0], [0.0, 50.0]], tables, h=H, use_ulm=True, pedal_taus=(0.211, 0.117))
+    K = S.VertexControllers(np.zeros((4, 1, 1)), np.zeros((4, 1, 1)), np.zeros((4, 1, 1)), np.zeros((4, 1, 1)),
+                            [[10.0, 90.0], [0.0, 50.0]])
+    p = S.pack_params(K, tables, h=H, ulm=UlmRuntime(pedal_taus=(0.211, 0.117)))
     assert p[S.H_PEDAL_CT] == pytest.approx(pedal_gain(H, 0.211))
     assert p[S.H_PEDAL_CB] == pytest.approx(pedal_gain(H, 0.117))

@@ -22,7 +22,7 @@ import numpy as np
 
 from ulmlpv.design.generalised import GeneralisedPlant, UlmSetup, Weights, generalised_plant
 from ulmlpv.design.grid_design import GridSettings, grid_synthesis, tensor_points
-from ulmlpv.design.scheduled import box_axes, table_block, table_weights
+from ulmlpv.design.scheduled import VertexControllers, box_axes, table_block, table_weights
 from ulmlpv.errors import InfeasibleError, UlmlpvError, VerificationError
 from ulmlpv.io import load_npz, save_npz
 from ulmlpv.synthesis.core import SynthesisOptions
@@ -155,6 +155,11 @@ class DesignResult:
     tau_in: float
     info: dict = field(default_factory=dict)
     axes: list | None = None  # a grid design's table axes (AK... in C order of the table); None: box vertices
+
+    @property
+    def vertex_controllers(self) -> VertexControllers:
+        """The matrices the run-time kernel interpolates, with their box (or table)."""
+        return VertexControllers(self.AK, self.BK, self.CK, self.DK, self.bounds, self.axes)
 
     @property
     def table_axes(self) -> list[np.ndarray]:

@@ -20,12 +20,11 @@ that it goes through the same call.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from ulmlpv.design.lpv import DesignResult
-from ulmlpv.design.scheduled import GainTables, KernelController, pack_params
+from ulmlpv.design.scheduled import GainTables, KernelController, UlmRuntime, pack_params
 from ulmlpv.errors import ConfigError
 from ulmlpv.ulm.law import alpha_pct
 
@@ -33,44 +32,6 @@ from ulmlpv.ulm.law import alpha_pct
 INV_ALPHA = "inv_alpha"
 #: Vertices of the iPI's (constant) two-parameter box.
 _IP_VERTICES = 4
-
-
-@dataclass(frozen=True)
-class UlmRuntime:
-    """How the ULM runs in the kernel (what the synthesis does not record).
-
-    Parameters
-    ----------
-    form : str
-        Law form, "feedforward" (c_ff = 1) or "disturbance" (c_ff = 0).
-    phi : float
-        Pole of the first-order filter recursion, used when ``filter`` is None.
-    filter : tuple of ndarray or None
-        The filter G at h as (A_d, B_d, C_lp, C_der) of :meth:`ulmlpv.ulm.filters.UlmFilter.discrete`.
-    acceleration : str
-        The ULM's acceleration signal: "raw" a_m, "filtered" a_m through G, "estimated" G_f[v_m].
-    shift_hold : float or None
-        Hold Delta_hat during shifts and this long after, s (None: no shift handling).
-    shift_release : float
-        After the hold, ramp Delta_hat linearly back onto the live estimate over this long, s (0: a step).
-    alpha_gain_ratio : float or None
-        r > 0: alpha_pct = r b / m follows the pedal gain (needs ``mass``); None: alpha fixed or scheduled.
-    mass : float
-        Vehicle mass of the nominal model, kg (only with ``alpha_gain_ratio``).
-    pedal_taus : (float, float) or None
-        The ULM's pedal model: throttle and brake lags (s) in front of G's pedal inputs
-        (:mod:`ulmlpv.ulm.pedal`); None: none.
-    """
-
-    form: str = "feedforward"
-    phi: float = 0.0
-    filter: tuple | None = None
-    acceleration: str = "raw"
-    shift_hold: float | None = None
-    shift_release: float = 0.0
-    alpha_gain_ratio: float | None = None
-    mass: float = 0.0
-    pedal_taus: tuple[float, float] | None = None
 
 
 def alpha_range(result: DesignResult) -> tuple[float, float] | None:
@@ -175,17 +136,9 @@ def runtime_controller(result: DesignResult, tables: GainTables, *, ulm: UlmRunt
     ConfigError
         The run-time alpha does not fit the design (:func:`runtime_alpha`).
     """
-    kw: dict = {}
-    if ulm is not None:
-        a, rho_extra = runtime_alpha(result, alpha, ulm)
-        kw = dict(form=ulm.form, phi=ulm.phi, alpha=a, rho_extra=rho_extra, shift_hold=ulm.shift_hold,
-                  shift_release=ulm.shift_release,
-                  ulm_filter=ulm.filter, acceleration=ulm.acceleration, pedal_taus=ulm.pedal_taus)
-        if ulm.alpha_gain_ratio is not None:
-            kw.update(alpha_gain_ratio=ulm.alpha_gain_ratio, mass=ulm.mass)
-    p = pack_params(result.AK, result.BK, result.CK, result.DK, result.bounds, tables, h=result.h,
-                    use_ulm=ulm is not None, add_ff=add_ff, band=band, u_floor=u_floor, gain_tau=gain_tau,
-                    axes=result.axes, **kw)
+    a, rho_extra = runtime_alpha(result, alpha, ulm) if ulm is not None else (1.0, None)
+    p = pack_params(result.vertex_controllers, tables, h=result.h, ulm=ulm, alpha=a, rho_extra=rho_extra,
+                    add_ff=add_ff, band=band, u_floor=u_floor, gain_tau=gain_tau)
     return KernelController(name or result.name, result.h, p, u_nomref)
 
 

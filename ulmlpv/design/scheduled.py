@@ -538,83 +538,126 @@ class GainTables:
     brake: np.ndarray
 
 
-def pack_params(
-    vertices_A, vertices_B, vertices_C, vertices_D, bounds, tables: GainTables, *, h: float,
-    use_ulm: bool, form: str = "feedforward", add_ff: bool = False, phi: float = 0.0, alpha: float = 1.0,
-    band: float = 0.5, u_floor: float = 5.0, rho_extra: float | None = None,
-    shift_hold: float | None = None, shift_release: float = 0.0, alpha_gain_ratio: float | None = None,
-    mass: float = 0.0, ulm_filter=None, acceleration: str = "raw", gain_tau: float = 0.0, axes=None,
-    pedal_taus: tuple[float, float] | None = None,
-) -> np.ndarray:
+@dataclass(frozen=True)
+class UlmRuntime:
+    """How the ULM runs in the kernel (what the synthesis does not record).
+
+    Parameters
+    ----------
+    form : str
+        Law form, "feedforward" (c_ff = 1) or "disturbance" (c_ff = 0).
+    phi : float
+        Pole of the first-order filter recursion, used when ``filter`` is None.
+    filter : tuple of ndarray or None
+        The filter G at h as (A_d, B_d, C_lp, C_der) of :meth:`ulmlpv.ulm.filters.UlmFilter.discrete`.
+    acceleration : str
+        The ULM's acceleration signal: "raw" a_m, "filtered" a_m through G, "estimated" G_f[v_m].
+    shift_hold : float or None
+        Hold Delta_hat during shifts and this long after, s (None: no shift handling).
+    shift_release : float
+        After the hold, ramp Delta_hat linearly back onto the live estimate over this long, s (0: a step).
+    alpha_gain_ratio : float or None
+        r > 0: alpha_pct = r b / m follows the pedal gain (needs ``mass``); None: alpha fixed or scheduled.
+    mass : float
+        Vehicle mass of the nominal model, kg (only with ``alpha_gain_ratio``).
+    pedal_taus : (float, float) or None
+        The ULM's pedal model: throttle and brake lags (s) in front of G's pedal inputs
+        (:mod:`ulmlpv.ulm.pedal`); None: none.
+    """
+
+    form: str = "feedforward"
+    phi: float = 0.0
+    filter: tuple | None = None
+    acceleration: str = "raw"
+    shift_hold: float | None = None
+    shift_release: float = 0.0
+    alpha_gain_ratio: float | None = None
+    mass: float = 0.0
+    pedal_taus: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class VertexControllers:
+    """The controllers the kernel interpolates: one per box vertex, or per point of a table.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        Shapes (nv, nx, nx), (nv, nx, ny), (nv, 1, nx), (nv, 1, ny), input filter included;
+        ny = 1, or 2 for the 2-DOF baseline; nv = 2**npar, or the size of the table ``axes``.
+    bounds : array_like, shape (npar, 2)
+        Scheduling box, vertex order of :func:`ulmlpv.synthesis.box_vertices`; rho is clipped to it.
+    axes : sequence of array_like or None
+        A tensor table of controllers (a grid design): axis values per parameter, the matrices
+        in C order of the table (:func:`table_weights`); None: the box vertices.
+    """
+
+    A: object
+    B: object
+    C: object
+    D: object
+    bounds: object
+    axes: object = None
+
+
+def pack_params(controllers: VertexControllers, tables: GainTables, *, h: float, ulm: UlmRuntime | None = None,
+                alpha: float = 1.0, rho_extra: float | None = None, add_ff: bool = False, band: float = 0.5,
+                u_floor: float = 5.0, gain_tau: float = 0.0) -> np.ndarray:
     """Flatten a controller into the kernel's parameter vector (header ``H_*``, blocks ``O_*``).
 
     Parameters
     ----------
-    vertices_A, vertices_B, vertices_C, vertices_D : array_like
-        Vertex controllers (input filter included), shapes (nv, nx, nx), (nv, nx, ny),
-        (nv, 1, nx), (nv, 1, ny); ny = 1, or 2 for the 2-DOF baseline; nv = 2**npar, or the
-        size of the table ``axes``.
-    bounds : array_like, shape (npar, 2)
-        Scheduling box, vertex order of :func:`ulmlpv.synthesis.box_vertices`; rho is clipped to it.
+    controllers : VertexControllers
+        The matrices to interpolate and their box (or table).
     tables : GainTables
         Pedal-to-force gains for the run-time scheduling, N/%.
     h : float
         Controller sample time, s.
-    use_ulm : bool
-        Run the ULM (u_ULM) beside the LPV part.
-    form : str
-        ULM law form, "feedforward" or "disturbance".
-    add_ff : bool
-        Add u_nomref to the command.
-    phi : float
-        Pole of the first-order ULM filter recursion (used when ``ulm_filter`` is None).
+    ulm : UlmRuntime or None
+        Run the ULM (u_ULM) beside the LPV part with these settings; None: the LPV part alone.
     alpha : float
         ULM alpha, paper units (m/s^2 per full pedal).
+    rho_extra : float or None
+        Frozen third scheduling value (1/alpha of a design scheduled over alpha); None: none.
+    add_ff : bool
+        Add u_nomref to the command.
     band : float
         Hysteresis half-width of the throttle / brake side, %.
     u_floor : float
         Pedal floor of the gain lookups, %.
-    rho_extra : float or None
-        Frozen third scheduling value (1/alpha of a design scheduled over alpha); None: none.
-    shift_hold : float or None
-        Hold Delta_hat during shifts and this long after, s (None: no shift handling).
-    shift_release : float
-        After a shift hold, ramp the estimate used linearly onto the live one over this long, s
-        (0: a step; only with ``shift_hold``).
-    alpha_gain_ratio : float or None
-        r: alpha_pct = r b / m at run time instead of the fixed ``alpha`` (None: fixed).
-    mass : float
-        Vehicle mass for ``alpha_gain_ratio``, kg.
-    ulm_filter : tuple of ndarray or None
-        The filter G as (A_d, B_d, C_lp, C_der) of :meth:`ulmlpv.ulm.filters.UlmFilter.discrete`
-        (None: the first-order recursion of pole ``phi``).
-    acceleration : str
-        The ULM's acceleration: "raw" (a_m as measured), "filtered" (a_m through G) or
-        "estimated" (G_f on the measured speed).
     gain_tau : float
         Time constant of the lag on falls of the gain b that schedules the LPV matrices, s (rises
         are taken at once; 0: unfiltered; :func:`lpv_schedule`). The ULM's alpha follows the unfiltered b.
-    axes : sequence of array_like or None
-        A tensor table of controllers (a grid design): axis values per parameter, the matrices
-        in C order of the table (:func:`table_weights`); None: the box vertices.
-    pedal_taus : (float, float) or None
-        The ULM's pedal model (:mod:`ulmlpv.ulm.pedal`): the throttle and brake lags (s) that G's
-        two pedal inputs pass through first; None: none (G reads the pedal itself).
 
     Raises
     ------
     ValueError
         A vertex count that is not 2**npar (or the table's size), a filter of order > 2, a
         non-positive ratio or mass, or a negative ``shift_release`` or ``gain_tau``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from ulmlpv.design.scheduled import H_NV, H_USE_ULM, GainTables, UlmRuntime, VertexControllers, pack_params
+    >>> tables = GainTables(np.array([0.0, 100.0]), np.array([0.0, 40.0]), np.full((2, 2), 60.0),
+    ...                     np.array([0.0, 100.0]), np.full(2, 120.0))
+    >>> K = VertexControllers(np.zeros((4, 1, 1)), np.zeros((4, 1, 1)), np.zeros((4, 1, 1)), np.ones((4, 1, 1)),
+    ...                       [[10.0, 200.0], [1.0, 40.0]])
+    >>> p = pack_params(K, tables, h=0.01, ulm=UlmRuntime(phi=0.9), alpha=5.0)
+    >>> int(p[H_NV]), bool(p[H_USE_ULM])
+    (4, True)
     """
-    Av = np.ascontiguousarray(vertices_A, float)
+    u = ulm if ulm is not None else UlmRuntime()
+    phi, ulm_filter = u.phi, u.filter
+    Av = np.ascontiguousarray(controllers.A, float)
     nv, nx, _ = Av.shape
-    ny = np.asarray(vertices_B).size // (nv * nx)  # measurements: 1, or 2 for the 2-DOF baseline
-    Bv = np.asarray(vertices_B, float).reshape(nv, nx, ny)
-    Cv = np.asarray(vertices_C, float).reshape(nv, nx)
-    Dv = np.asarray(vertices_D, float).reshape(nv, ny)
-    bounds = np.asarray(bounds, float)
+    ny = np.asarray(controllers.B).size // (nv * nx)  # measurements: 1, or 2 for the 2-DOF baseline
+    Bv = np.asarray(controllers.B, float).reshape(nv, nx, ny)
+    Cv = np.asarray(controllers.C, float).reshape(nv, nx)
+    Dv = np.asarray(controllers.D, float).reshape(nv, ny)
+    bounds = np.asarray(controllers.bounds, float)
     npar = bounds.shape[0]
+    axes = controllers.axes
     if axes is None:
         if nv != 2**npar:
             raise ValueError(f"{nv} vertices for {npar} scheduling parameters (expected {2**npar})")
@@ -634,29 +677,29 @@ def pack_params(
     ]
     p = np.zeros(HEADER)
     p[H_NX], p[H_NV], p[H_NP], p[H_NY] = nx, nv, npar, ny
-    p[H_USE_ULM] = 1.0 if use_ulm else 0.0
-    p[H_CFF] = FORMS[form]
+    p[H_USE_ULM] = 1.0 if ulm is not None else 0.0
+    p[H_CFF] = FORMS[u.form]
     p[H_CADD] = 1.0 if add_ff else 0.0
     p[H_PHI] = phi
     p[H_AP] = alpha_pct(alpha)
     p[H_BAND] = band
     p[H_H] = h
     p[H_UFLOOR] = u_floor
-    p[H_SHIFT_HOLD] = -1.0 if shift_hold is None else float(shift_hold)
-    if not shift_release >= 0.0:
-        raise ValueError(f"shift_release must be >= 0 s, got {shift_release}")
-    p[H_SHIFT_RELEASE] = float(shift_release)
+    p[H_SHIFT_HOLD] = -1.0 if u.shift_hold is None else float(u.shift_hold)
+    if not u.shift_release >= 0.0:
+        raise ValueError(f"shift_release must be >= 0 s, got {u.shift_release}")
+    p[H_SHIFT_RELEASE] = float(u.shift_release)
     if not gain_tau >= 0.0:
         raise ValueError(f"gain_tau must be >= 0 s, got {gain_tau}")
     p[H_GAIN_SMOOTH] = 1.0 - math.exp(-h / gain_tau) if gain_tau > 0.0 else 0.0
-    p[H_ACC_MODE] = ACC_MODES[acceleration]
-    if alpha_gain_ratio is not None:
-        if not (alpha_gain_ratio > 0 and mass > 0):
+    p[H_ACC_MODE] = ACC_MODES[u.acceleration]
+    if u.alpha_gain_ratio is not None:
+        if not (u.alpha_gain_ratio > 0 and u.mass > 0):
             raise ValueError("alpha_gain_ratio and mass must be positive")
-        p[H_ALPHA_RATIO] = alpha_gain_ratio
-        p[H_MASS] = mass
-    if pedal_taus is not None:
-        p[H_PEDAL_CT], p[H_PEDAL_CB] = (pedal_gain(h, float(t)) for t in pedal_taus)
+        p[H_ALPHA_RATIO] = u.alpha_gain_ratio
+        p[H_MASS] = u.mass
+    if u.pedal_taus is not None:
+        p[H_PEDAL_CT], p[H_PEDAL_CB] = (pedal_gain(h, float(t)) for t in u.pedal_taus)
     p[H_NTG_U] = len(tables.pedal)
     p[H_NTG_V] = len(tables.speed)
     p[H_NBG] = len(tables.brake_pedal)

@@ -20,8 +20,8 @@ import numpy as np
 from ulmlpv.design.generalised import UlmSetup, Weights
 from ulmlpv.design.grid_design import GridSettings
 from ulmlpv.design.lpv import DesignResult, DesignSpec
-from ulmlpv.design.runtime import UlmRuntime, ip_design, runtime_controller
-from ulmlpv.design.scheduled import GainTables, KernelController
+from ulmlpv.design.runtime import ip_design, runtime_controller
+from ulmlpv.design.scheduled import GainTables, KernelController, UlmRuntime
 from ulmlpv.errors import ConfigError
 from ulmlpv.synthesis.core import SynthesisOptions
 from ulmlpv.ulm.extended import DesignModel
