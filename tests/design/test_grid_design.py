@@ -32,6 +32,7 @@ from ulmlpv.design.scheduled import (
 )
 from ulmlpv.design.vehicle import design_specs, synthesis_options
 from ulmlpv.errors import ConfigError
+from ulmlpv.synthesis import SynthesisOptions
 from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.plant import ControllerMatrices, partition
 from ulmlpv.vehicle.scenario import nominal_model
@@ -146,7 +147,7 @@ def test_grid_synthesis_table_equals_the_grid_controller_at_table_points():
     st = GridSettings(points=(("P_d", 3), ("b", 2)), basis=("P_d",), rate_bounds=(("P_d", 1.0),), constant="Y",
                       table_factor=2, dense_factor=2)
     bounds = np.array([[0.5, 2.0], [0.0, 2.0]])
-    g = grid_synthesis(small_plant, bounds, ["b", "P_d"], 1, st, "small", r_max=50.0)
+    g = grid_synthesis(small_plant, bounds, ["b", "P_d"], 1, st, "small", SynthesisOptions.from_kwargs({"r_max": 50.0}))
     assert g.info["verified"] and g.info["table_check"]["ok"]
     assert g.info["grid_method"]["unbounded_rate"] == ["b"] and not g.info["grid_method"]["controller_needs_rate"]
     assert [len(a) for a in g.table_axes] == [3, 5]

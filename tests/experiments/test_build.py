@@ -69,3 +69,15 @@ def test_a_gamma_backoff_above_the_larger_one_carries_it_along():
         SynthesisOptions.from_kwargs({"gamma_backoff": 1.08, "larger_backoff": 1.05})
     with pytest.raises(UsageError, match="solver_preset"):
         SynthesisOptions.from_kwargs({"solver_preset": "fastest"})
+
+
+def test_options_over_a_base_keep_its_preset_unless_told():
+    """``hinfsyn_polytopic(..., options=base, **kw)``: the base's resolved preset and back-offs are
+    taken over as they are; a new ``solver_preset`` or ``gamma_backoff`` is resolved again."""
+    base = SynthesisOptions.from_kwargs({"solver_preset": "no_refinement", "gamma_backoff": 1.02})
+    over = SynthesisOptions.from_kwargs({"r_max": 50.0}, base=base)
+    assert replace(over, r_max=None) == base and over.r_max == 50.0
+    assert SynthesisOptions.from_kwargs({"solver_preset": "exact"}, base=base).stage_tolerances == {}
+    assert SynthesisOptions.from_kwargs({"gamma_backoff": 1.08}, base=base).larger_backoff == 1.08
+    with pytest.raises(UsageError):
+        SynthesisOptions.from_kwargs({"gamma_backoff": 0.9}, base=base)

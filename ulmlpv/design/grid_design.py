@@ -35,7 +35,7 @@ import numpy as np
 
 from ulmlpv.design.scheduled import table_block, table_weights
 from ulmlpv.errors import ConfigError, VerificationError
-from ulmlpv.synthesis import GridResult, hinfsyn_grid
+from ulmlpv.synthesis import GridResult, SynthesisOptions, hinfsyn_grid
 from ulmlpv.synthesis.formulation import PoleRegion
 from ulmlpv.synthesis.plant import ControllerMatrices, Plant
 from ulmlpv.synthesis.verify import FrozenLoops, check_frozen_loops
@@ -292,7 +292,7 @@ def check_table(controllers: list[ControllerMatrices], axes: list[np.ndarray], p
 
 
 def grid_synthesis(plant_at: Callable[[Any], Plant], bounds: np.ndarray, names: list[str], nmeas: int,
-                   settings: GridSettings, name: str, **options: Any) -> GridDesign:
+                   settings: GridSettings, name: str, options: SynthesisOptions) -> GridDesign:
     """:func:`ulmlpv.synthesis.hinfsyn_grid` on the vehicle plant, tabulated and checked.
 
     Parameters
@@ -309,7 +309,7 @@ def grid_synthesis(plant_at: Callable[[Any], Plant], bounds: np.ndarray, names: 
         Grid, basis, rates, table.
     name : str
         Design name, first in every message.
-    **options
+    options : SynthesisOptions
         Passed on to :func:`ulmlpv.synthesis.hinfsyn_grid` (pole region, back-off, tolerances).
 
     Raises
@@ -324,12 +324,10 @@ def grid_synthesis(plant_at: Callable[[Any], Plant], bounds: np.ndarray, names: 
     axes = design_axes(bounds, names, settings)
     basis, grads, rb = lyapunov_basis(names, bounds, settings)
     res = hinfsyn_grid(plant_at, tensor_points(axes), basis, grads, rb, nmeas, 1, constant=settings.constant,
-                       dense_factor=settings.dense_factor, **options)
+                       dense_factor=settings.dense_factor, options=options)
     taxes = refine_axes(axes, settings.table_factor)
     controllers = [res.controller(rho) for rho in tensor_points(taxes)]
-    region = PoleRegion(options.get("alpha_min"), options.get("r_max"), options.get("zeta_min"))
-    rtol = float(options.get("verify_rtol", 1e-3))
-    checked = check_table(controllers, taxes, plant_at, res.gamma, rtol, region)
+    checked = check_table(controllers, taxes, plant_at, res.gamma, options.verify_rtol, options.region)
     table = {**checked.record(), **TABLE_CHECK}
     info = dict(res.info)
     info["grid_method"] = {

@@ -383,7 +383,7 @@ def design(spec: DesignSpec, name: str, options: SynthesisOptions | None = None,
     try:
         if spec.grid is not None:
             res = grid_synthesis(spec.plant_at, bounds, spec.rho_names, spec.nmeas, spec.grid, name,
-                                 **_keywords(spec, options))
+                                 _options(spec, options))
             verts = tensor_points(res.table_axes)
         else:
             verts = box_vertices(bounds)
@@ -406,11 +406,10 @@ def design(spec: DesignSpec, name: str, options: SynthesisOptions | None = None,
     return out
 
 
-def _keywords(spec: DesignSpec, options: SynthesisOptions | None) -> dict:
-    """The synthesis entry points' keywords: the options, and the spec's pole region over them."""
-    kw = (options or SynthesisOptions()).keywords()
-    kw.update(r_max=spec.pole_bound, alpha_min=spec.alpha_min, zeta_min=spec.zeta_min)
-    return kw
+def _options(spec: DesignSpec, options: SynthesisOptions | None) -> SynthesisOptions:
+    """The solver's options with the spec's pole region."""
+    return replace(options or SynthesisOptions(), r_max=spec.pole_bound, alpha_min=spec.alpha_min,
+                   zeta_min=spec.zeta_min)
 
 
 def _synthesise(spec: DesignSpec, plants, options: SynthesisOptions | None):
@@ -421,7 +420,7 @@ def _synthesise(spec: DesignSpec, plants, options: SynthesisOptions | None):
         bounds=spec.bounds,
         plant_at=lambda rho: spec.plant_at(rho).to_statespace(),
         grid_points=spec.grid_points,
-        **_keywords(spec, options),
+        options=_options(spec, options),
     )
 
 

@@ -276,13 +276,16 @@ class SynthesisOptions:
     frequency_scaling: str | float | None = None
 
     @classmethod
-    def from_kwargs(cls, kw: dict[str, Any]) -> SynthesisOptions:
+    def from_kwargs(cls, kw: dict[str, Any], base: SynthesisOptions | None = None) -> SynthesisOptions:
         """Options from the keyword arguments of an entry point, checked.
 
         Parameters
         ----------
         kw : dict
-            Option names (the fields above) and values; missing ones take the defaults.
+            Option names (the fields above) and values; missing ones take ``base``'s, or the defaults.
+        base : SynthesisOptions, optional
+            Options to start from (as they are: their preset's stage tolerances and back-offs are
+            taken over unless ``kw`` sets ``solver_preset`` or ``gamma_backoff``).
 
         Raises
         ------
@@ -297,7 +300,7 @@ class SynthesisOptions:
         if bad:
             raise UsageError(f"unknown synthesis option(s): {', '.join(bad)}",
                              hint=f"known options: {', '.join(sorted(known))}")
-        o = cls(**kw)
+        o = cls(**{**(base.keywords() if base is not None else {}), **kw})
         if "larger_backoff" not in kw and o.gamma_backoff > o.larger_backoff:
             o.larger_backoff = o.gamma_backoff  # the last back-off step never below the first
         if o.gamma_backoff < 1.0 or o.larger_backoff < o.gamma_backoff:
@@ -305,7 +308,7 @@ class SynthesisOptions:
         if o.solver_preset not in STAGE_TOLERANCE_PRESETS:
             raise UsageError(f"unknown solver_preset {o.solver_preset!r}",
                              hint=f"one of {', '.join(STAGE_TOLERANCE_PRESETS)}")
-        if "stage_tolerances" not in kw:
+        if "stage_tolerances" not in kw and (base is None or "solver_preset" in kw):
             o.stage_tolerances = {k: dict(v) for k, v in STAGE_TOLERANCE_PRESETS[o.solver_preset].items()}
         fs = o.frequency_scaling
         if not (fs is None or fs == "auto" or (isinstance(fs, (int, float)) and fs > 0)):

@@ -449,7 +449,7 @@ def _dissipation_margin(st: _ControllerState, rho: Any, rho_dot: Any, gamma_s: f
 
 def hinfsyn_grid(plant_at: Callable[[Any], Any], grid: Any, basis: list[Callable[[Any], float]],
                  basis_derivatives: list[Callable[[Any], Any]], rate_bounds: Any, nmeas: int,
-                 ncon: int, **options: Any) -> GridResult:
+                 ncon: int, options: SynthesisOptions | None = None, **kwargs: Any) -> GridResult:
     """Grid-based LPV H-inf synthesis with parameter-dependent Lyapunov matrices.
 
     Parameters
@@ -468,8 +468,11 @@ def hinfsyn_grid(plant_at: Callable[[Any], Any], grid: Any, basis: list[Callable
         ``rho_dot_i in [lo_i, hi_i]`` (finite, ``lo <= hi``; ``lo == hi == 0`` is the
         frozen-parameter design). For unbounded rates use ``constant="XY"``.
     nmeas, ncon : int
-    **options
-        :class:`~ulmlpv.synthesis.SynthesisOptions` (``gamma_backoff``,
+        Measurements (last outputs) and control inputs (last inputs).
+    options : SynthesisOptions, optional
+        The options to start from (default: :class:`~ulmlpv.synthesis.SynthesisOptions`'s defaults).
+    **kwargs
+        Options over them by name: :class:`~ulmlpv.synthesis.SynthesisOptions` (``gamma_backoff``,
         ``larger_backoff``, ``lyap_bound``, ``alpha_min``, ``r_max``, ``zeta_min``,
         ``eps``, ``scale``, ``ctrl_weight``, ``margin_fraction``, ``margin_bound``,
         ``tolerances``, ``backend``, ``verify_rtol``, ``lmi_tol``, ``raise_on_failure``,
@@ -509,8 +512,8 @@ def hinfsyn_grid(plant_at: Callable[[Any], Any], grid: Any, basis: list[Callable
     1
     """
     t_start = time.perf_counter()
-    gopts, rest = GridOptions.split(dict(options))
-    opts = SynthesisOptions.from_kwargs(rest)
+    gopts, rest = GridOptions.split(dict(kwargs))
+    opts = SynthesisOptions.from_kwargs(rest, base=options)
     gp = _grid_problem(plant_at, grid, basis, basis_derivatives, rate_bounds, nmeas, ncon, gopts)
     timings: dict[str, float] = {}
     P0, sc, Ps = scale_plants(gp.plants, opts, timings)

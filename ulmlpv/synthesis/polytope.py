@@ -307,7 +307,8 @@ def _grid_checker(plants: list[Plant], bounds: FloatArray | None,
 
 def hinfsyn_polytopic(vertices: list[control.StateSpace], nmeas: int, ncon: int,
                       bounds: Any = None, plant_at: Callable[[Any], Any] | None = None,
-                      grid_points: int = defaults.GRID_CHECK_POINTS, **options: Any) -> PolytopicResult:
+                      grid_points: int = defaults.GRID_CHECK_POINTS, options: SynthesisOptions | None = None,
+                      **kwargs: Any) -> PolytopicResult:
     """Polytopic LPV H-inf synthesis: common (X, Y), one controller per vertex.
 
     Parameters
@@ -328,8 +329,10 @@ def hinfsyn_polytopic(vertices: list[control.StateSpace], nmeas: int, ncon: int,
         not covered by the LMI certificate; the grid check then says so honestly.
     grid_points : int
         Points per parameter of the grid check (including the vertices); 0 or 1 disables.
-    **options
-        As :func:`ulmlpv.synthesis.hinfsyn`.
+    options : SynthesisOptions, optional
+        The options to start from (default: :class:`SynthesisOptions`'s defaults).
+    **kwargs
+        Options over them, by name (the fields of :class:`SynthesisOptions`).
 
     Returns
     -------
@@ -363,7 +366,7 @@ def hinfsyn_polytopic(vertices: list[control.StateSpace], nmeas: int, ncon: int,
         if bounds.shape[0] != p:
             raise UsageError(f"bounds give {bounds.shape[0]} parameters, {nvert} vertices "
                              f"need {p}")
-    opts = SynthesisOptions.from_kwargs(options)
+    opts = SynthesisOptions.from_kwargs(kwargs, base=options)
     plants = [partition(V, nmeas, ncon) for V in vertices]
     grid = None
     if grid_points and grid_points > 1 and p > 0:
