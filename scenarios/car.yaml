@@ -31,8 +31,9 @@ design:
   # throttle/brake limit cycle. The lag slows the LPV baselines' flat-road tracking a little.
   gain_schedule_tau_s: 1.0
 synthesis:
-  # Clarabel's iterative refinement on in the full-LMI solves ("no_refinement", the default, is
-  # about 1.3-2x faster, gamma within 0.04 %, another verified realisation).
+  # Clarabel's iterative refinement on in the full-LMI solves (the base configs/default.yaml's
+  # "no_refinement" is about 1.3-2x faster on paper.yaml, gamma within 0.04 %, another verified
+  # realisation; benchmarks/bench_car_synthesis.py measures both here).
   solver_preset: exact
 simulation:
   actuation:
