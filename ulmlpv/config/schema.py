@@ -662,7 +662,8 @@ class Scenario(_Strict):
         if self.ulm.filter.kind == "lag" and self.ulm.filter.tau < h:
             raise ValueError(
                 f"ulm.filter.tau = {self.ulm.filter.tau} s is below the controller sample time "
-                f"(simulation.controller_dt = {h} s); use ulm.filter.kind: delay for a one-sample delay, or tau >= 5 h"
+                f"(simulation.controller_dt = {h} s); give tau >= 5 h (the LPV+ULM design needs the filter's mode "
+                f"inside the pole region, |s| < 0.5/h by default)"
             )
         if self.ulm.filter.kind == "paper" and self.ulm.filter.T < h:
             raise ValueError(
