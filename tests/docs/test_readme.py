@@ -32,7 +32,9 @@ MAX_README_LINES = 250
 @pytest.mark.slow
 def test_readme_headline_is_what_the_demo_computes(tmp_path):
     """The demo's comparison, cold in an empty results folder: its headline rendered as the
-    README's block, to the last printed digit, and the same cells in what the demo prints."""
+    README's block, to the last printed digit, and the same cells in what the demo prints.
+    The longest test (about 3 minutes beside the other worker's tests on 2 cores): the README's
+    headline is checked against what the code computes from nothing, 11 syntheses included."""
     args = GROUPS["headline"][0]
     res = run_cli(*args, "-j", "2", "--format", "json", "--quiet", "--results-dir", tmp_path, timeout=1800)
     assert res.returncode == 0, res.stderr[-3000:]

@@ -57,6 +57,8 @@ def car(tmp_path_factory):
 
 
 def test_identify_synth_and_compare_run_on_an_fmu_plant(car):
+    """The three commands end to end through fmpy (about 45 s on 2 cores: the bench points are FMU
+    steps, then two cold syntheses and a short comparison; the point is the whole path)."""
     results = car / "results"
     ident = run_cli("identify", _scenario(car), "--results-dir", results, "--format", "json", timeout=300)
     assert ident.returncode == 0, ident.stderr[-2000:]

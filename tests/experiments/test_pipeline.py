@@ -23,6 +23,7 @@ def results(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def synth_out(results):
+    """The module's designs, synthesised once (about 30 s on 2 cores) and shared by its tests."""
     res = run_cli("synth", FAST, "--results-dir", results, "--format", "json", "-j", "2", timeout=900)
     assert res.returncode == 0, res.stderr[-2000:]
     return json.loads(res.stdout)
@@ -202,6 +203,8 @@ def test_destabilising_alpha_is_exit_3_with_a_failed_record(results):
 
 
 def test_tune_alpha_grid(synth_out, results):
+    """Two grid points, each an LPV+ULM synthesis and its runs (about 30 s on 2 cores; the one at
+    alpha = 5 is the module's cached design)."""
     res = run_cli("tune-alpha", FAST, "--grid", "--results-dir", results, "--format", "json", timeout=900)
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout)

@@ -55,7 +55,8 @@ def test_only_a_plant_at_alpha_5_stops_with_the_diagnosis_before_any_solve(only_
 
 @pytest.fixture(scope="module")
 def pipeline(results):
-    """synth (both designs, -j 2), simulate, compare on tests/data/shiftcar.yaml (alpha = 20)."""
+    """synth (both designs, -j 2), simulate, compare on tests/data/shiftcar.yaml (alpha = 20): once for
+    the module (about 45 s on 2 cores, two cold syntheses of a plant nobody here tuned for)."""
     t0 = time.perf_counter()
     out = {}
     for cmd in ("synth", "simulate", "compare"):

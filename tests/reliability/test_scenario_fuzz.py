@@ -362,6 +362,8 @@ def test_cli_config_show_exits_0_or_2_without_traceback(m):
 @CLI
 @given(mutations())
 def test_cli_synth_on_invalid_scenario_exits_2_and_writes_nothing(m):
+    """A real CLI process per example (30 of them, about 40 s: the exit code, stderr and the empty
+    results folder are what is tested, so it cannot run in-process)."""
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         f = _write(tmp, m)
