@@ -392,7 +392,7 @@ class LMIProblem:
         """
         return {nm: v.value(x) for nm, v in self.variables.items()}
 
-    def lmi_eigs(self, x: np.ndarray) -> dict:
+    def lmi_eigs(self, x: np.ndarray) -> dict[str, dict[str, float]]:
         """For each LMI ``F >= 0``: minimum eigenvalue and that divided by ``max(1, ||F||)``.
 
         Computed from the original functions, not from the solver's slack.

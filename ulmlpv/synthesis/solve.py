@@ -16,9 +16,9 @@ the solver's own word stays in :attr:`SolveResult.solver_status`.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Any
 
 import clarabel
 import numpy as np
@@ -163,7 +163,7 @@ def _pad(M, nv):
     return sp.hstack([M, sp.csc_matrix((M.shape[0], nv - M.shape[1]))], format="csc")
 
 
-def solve(prob: LMIProblem, backend: str = "clarabel", tolerances: dict[str, Any] | None = None,
+def solve(prob: LMIProblem, backend: str = "clarabel", tolerances: Mapping[str, float | int | bool] | None = None,
           verbose: bool = False, blas_threads: int | None = DEFAULT_BLAS_THREADS) -> SolveResult:
     """Solve ``prob``; never raises on solver failure (the status says what happened).
 
