@@ -41,6 +41,7 @@ def _one(path: Path, name: str, overrides: list[str]) -> dict:
 
 
 def main() -> None:
+    """Print the table of the module docstring."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--designs", default="lpv_ulm,lpv_only")
     ap.add_argument("--presets", default="exact,no_refinement")

@@ -54,7 +54,7 @@ import numpy as np
 from ulmlpv.config.loader import load_scenario
 from ulmlpv.design import vehicle as vehicle_design
 from ulmlpv.design.lpv import design
-from ulmlpv.synthesis import box_vertices, hinfsyn_polytopic
+from ulmlpv.synthesis import SynthesisOptions, box_vertices, hinfsyn_polytopic
 from ulmlpv.synthesis.chain import EARLY_STOP_TOLERANCES, NO_REFINEMENT_TOLERANCES
 from ulmlpv.vehicle import scenario as vehicle_scenario
 
@@ -220,7 +220,7 @@ def _controller_change(a, b):
 
 def _round(specs, base, variant, pool):
     """Both designs with one option set: in the pool (at once) or one after the other."""
-    tasks = [(n, specs[n], {**base, **VARIANTS[variant]}) for n in VEHICLE_DESIGNS]
+    tasks = [(n, specs[n], SynthesisOptions.from_kwargs(VARIANTS[variant], base=base)) for n in VEHICLE_DESIGNS]
     t0 = time.perf_counter()
     out = list(pool.map(_one_design, tasks)) if pool is not None else [_one_design(t) for t in tasks]
     return dict(zip(VEHICLE_DESIGNS, out)), time.perf_counter() - t0

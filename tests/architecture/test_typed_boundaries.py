@@ -3,8 +3,11 @@
 A public function or method of ``ulmlpv/synthesis`` or ``ulmlpv/design`` whose parameters or
 result are annotated as a free-form mapping (``dict``, ``dict[str, Any]``, ``Mapping[str, Any]``)
 may serve its own room (the synthesis chain writes the record it is building), but nothing in
-another room imports it. The methods that turn a typed object into its JSON or keyword form,
-or back, are the exception by name (:data:`SERIAL_FORMS`).
+another room imports it, from its module or through its package's namespace. The methods that
+turn a typed object into its JSON or keyword form, or back, are the exception by name
+(:data:`SERIAL_FORMS`). The scan reads annotations: the python-control style ``**options`` of the
+synthesis entry points (option names, each typed by :class:`~ulmlpv.synthesis.SynthesisOptions`)
+and unannotated parameters are outside it.
 """
 
 from __future__ import annotations
@@ -50,8 +53,21 @@ def _loose_names() -> dict[tuple[str, str], str]:
     return out
 
 
+def _reexports(loose: dict[tuple[str, str], str]) -> dict[tuple[str, str], str]:
+    """The same names as the rooms' packages hand them out (``from ulmlpv.synthesis import X``)."""
+    out = dict(loose)
+    for room in ROOMS:
+        package = f"ulmlpv.{room}"
+        for node in ast.parse((ROOT / "ulmlpv" / room / "__init__.py").read_text()).body:
+            if isinstance(node, ast.ImportFrom) and node.module:
+                for alias in node.names:
+                    if (node.module, alias.name) in loose:
+                        out[(package, alias.asname or alias.name)] = loose[(node.module, alias.name)]
+    return out
+
+
 def test_no_free_form_dict_crosses_a_room_boundary():
-    loose = _loose_names()
+    loose = _reexports(_loose_names())
     assert loose, "the scan found nothing at all: it is not reading the rooms"
     crossing = []
     for path in sorted((ROOT / "ulmlpv").rglob("*.py")):

@@ -101,3 +101,28 @@ def test_stage_tolerances_override_the_common_ones_in_their_stage_only(monkeypat
 def test_unknown_stage_in_stage_tolerances_is_refused():
     with pytest.raises(UsageError, match="gamma_regoin"):
         SynthesisOptions.from_kwargs({"stage_tolerances": {"gamma_regoin": {}}})
+
+
+def test_a_numerical_stop_without_refinement_is_retried_with_it(monkeypatch):
+    """The no_refinement preset's stages: a numerical stop is tried again with Clarabel's
+    iterative refinement on, then along the ladder with it on; a user's own setting stands."""
+    calls = []
+
+    def failing(prob, backend, tolerances, blas_threads):
+        calls.append(dict(tolerances))
+        return SolveResult(None, SolverStatus.NUMERICAL_ERROR, 3, 0.5, 0.25, np.nan, "test")
+
+    monkeypatch.setattr(chain, "solve", failing)
+    ladder = ({"static_regularization_constant": 1e-7},)
+    opts = SynthesisOptions(solver_preset="no_refinement")
+    chain.timed_solve(LMIProblem(), opts, {}, "gamma_region", ladder)
+    assert calls[0]["iterative_refinement_enable"] is False
+    assert [c.get("iterative_refinement_enable", True) for c in calls[1:]] == [True, True]
+    assert calls[2]["static_regularization_constant"] == 1e-7
+    calls.clear()
+    chain.timed_solve(LMIProblem(), opts, {}, "gamma", ladder)  # a stage the preset leaves alone
+    assert len(calls) == 2 and "iterative_refinement_enable" not in calls[1]
+    calls.clear()
+    own = SynthesisOptions(solver_preset="no_refinement", tolerances={"iterative_refinement_enable": False})
+    chain.timed_solve(LMIProblem(), own, {}, "gamma_region", ladder)
+    assert len(calls) == 2 and all(c["iterative_refinement_enable"] is False for c in calls)

@@ -422,7 +422,8 @@ class SynthesisConfig(_Strict):
     """
 
     gamma_backoff: float = Field(defaults.GAMMA_BACKOFF, ge=1.0, le=10.0)
-    lyapunov_bound: float = Field(defaults.LYAPUNOV_BOUND, gt=0.0, le=1.0e12)
+    lyapunov_bound: float | None = Field(defaults.LYAPUNOV_BOUND, gt=0.0, le=1.0e12,
+                                         description="null: the library's default, the same 1e6")
     pole_region: PoleRegionConfig = PoleRegionConfig()
     grid_points: int = Field(defaults.GRID_CHECK_POINTS, ge=2, le=50,
                              description="per scheduling axis, a-posteriori check")

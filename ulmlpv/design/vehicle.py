@@ -118,9 +118,11 @@ def synthesis_options(sc: Scenario) -> SynthesisOptions:
     """
     s = sc.synthesis
     t = s.tolerance
-    return SynthesisOptions.from_kwargs({
-        "gamma_backoff": s.gamma_backoff, "lyap_bound": s.lyapunov_bound, "solver_preset": s.solver_preset,
-        "tolerances": {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t}})
+    kw = {"gamma_backoff": s.gamma_backoff, "solver_preset": s.solver_preset,
+          "tolerances": {"tol_gap_abs": t, "tol_gap_rel": t, "tol_feas": t}}
+    if s.lyapunov_bound is not None:
+        kw["lyap_bound"] = s.lyapunov_bound
+    return SynthesisOptions.from_kwargs(kw)
 
 
 # ----------------------------------------------------------------------------- run time

@@ -58,7 +58,8 @@ def blas_threads() -> tuple[int, ...]:
 
 @contextmanager
 def limited_blas_threads(threads: int | None) -> Iterator[None]:
-    """Run every BLAS pool at ``threads`` threads inside the block, restore the counts after.
+    """Set every loaded BLAS pool (OpenBLAS, and MKL or BLIS if loaded) to ``threads`` threads
+    inside the block, restore the counts after (a pool with fewer threads is raised to ``threads``).
 
     Parameters
     ----------

@@ -239,10 +239,11 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
         Stage name of the timings.
     retries : tuple of dict
         Clarabel settings tried in turn while the solve has no solution and stopped with
-        one of :data:`RETRY_STATUSES` (clarabel back-end only; ``()``: no retry). When the
-        stage's settings switch Clarabel's iterative refinement off
-        (:data:`NO_REFINEMENT_TOLERANCES`), the first retry switches it on again and so do
-        the ones after it.
+        one of :data:`RETRY_STATUSES` (clarabel back-end only; ``()``: none of these). When
+        the stage's preset switches Clarabel's iterative refinement off
+        (:data:`NO_REFINEMENT_TOLERANCES`) and ``opts.tolerances`` does not set it, a
+        numerical stop is first retried with the refinement on, and so are the retries after
+        it.
 
     Returns
     -------
@@ -252,7 +253,8 @@ def timed_solve(prob: LMIProblem, opts: Any, timings: dict[str, float], key: str
     tol = solver_settings(opts, key)
     r = solve(prob, backend=opts.backend, tolerances=tol, blas_threads=opts.blas_threads)
     ladder = [{**retry, **tol} for retry in retries]
-    if tol.get("iterative_refinement_enable") is False:
+    if (opts.stage_tolerances.get(key, {}).get("iterative_refinement_enable") is False
+            and "iterative_refinement_enable" not in opts.tolerances):
         # a preset switched the refinement off for speed: a numerical stop is retried with it on
         # first, then along the ladder with it on ("exact"'s tries)
         exact = {k: v for k, v in tol.items() if k != "iterative_refinement_enable"}

@@ -183,7 +183,7 @@ class SynthesisOptions:
         controller is verified as always). Empty by default.
     solver_preset : {"exact", "no_refinement", "early_stop"}
         A named ``stage_tolerances`` (:data:`ulmlpv.synthesis.chain.STAGE_TOLERANCE_PRESETS`),
-        used when ``stage_tolerances`` is not given: ``"exact"`` (the default, nothing changed),
+        used when ``stage_tolerances`` is empty: ``"exact"`` (the default, nothing changed),
         ``"no_refinement"`` (Clarabel's iterative refinement off in the two full-LMI solves,
         switched on again for a retry after a numerical stop),
         ``"early_stop"`` (the full-LMI gamma solve stopped at a gap of 1e-6).
@@ -275,6 +275,12 @@ class SynthesisOptions:
     full_information: bool = False
     frequency_scaling: str | float | None = None
 
+    def __post_init__(self) -> None:
+        # a preset named without stage tolerances means its stage tolerances, however the
+        # options are made (the constructor, ``replace``, :meth:`from_kwargs`)
+        if not self.stage_tolerances and self.solver_preset in STAGE_TOLERANCE_PRESETS:
+            self.stage_tolerances = {k: dict(v) for k, v in STAGE_TOLERANCE_PRESETS[self.solver_preset].items()}
+
     @classmethod
     def from_kwargs(cls, kw: dict[str, Any], base: SynthesisOptions | None = None) -> SynthesisOptions:
         """Options from the keyword arguments of an entry point, checked.
@@ -284,8 +290,9 @@ class SynthesisOptions:
         kw : dict
             Option names (the fields above) and values; missing ones take ``base``'s, or the defaults.
         base : SynthesisOptions, optional
-            Options to start from (as they are: their preset's stage tolerances and back-offs are
-            taken over unless ``kw`` sets ``solver_preset`` or ``gamma_backoff``).
+            Options to start from, every field as it is (a ``solver_preset`` in ``kw`` replaces
+            the base's stage tolerances with its own, unless ``kw`` gives ``stage_tolerances``;
+            a ``gamma_backoff`` above the base's ``larger_backoff`` carries that along).
 
         Raises
         ------
