@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import time
 import warnings
+from functools import cache
 from pathlib import Path
 
 from ulmlpv.config.loader import load_scenario
@@ -24,10 +25,16 @@ from ulmlpv.vehicle import scenario as vehicle_scenario
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@cache
+def _nominal(path: Path):
+    """The scenario's identified nominal model (the solver preset does not change it)."""
+    return vehicle_scenario.nominal_model(load_scenario(path).scenario)
+
+
 def _one(path: Path, name: str, overrides: list[str]) -> dict:
-    """One cold synthesis of ``name`` for a scenario (identification first, not timed)."""
+    """One cold synthesis of ``name`` for a scenario (identified once per scenario, not timed)."""
     sc = load_scenario(path, overrides).scenario
-    nm = vehicle_scenario.nominal_model(sc)
+    nm = _nominal(path)
     spec = vehicle_design.design_specs(sc, nm)[name]
     opts = vehicle_design.synthesis_options(sc)
     t0 = time.perf_counter()

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[2]
 ROOMS = ("synthesis", "design")
 #: Methods that are the JSON or keyword form of a typed object (``LoopCheck.record()``,
 #: ``SynthesisOptions.from_kwargs`` / ``keywords``, ``HinfInfo.to_dict``, ...).
-SERIAL_FORMS = {"record", "to_dict", "from_kwargs", "keywords", "from_info", "split"}
+SERIAL_FORMS = {"record", "to_dict", "from_kwargs", "keywords", "from_info"}
 FREE = re.compile(r"^(dict|Mapping|MutableMapping)(\[str, Any\])?( \| None)?$")
 
 

@@ -19,14 +19,14 @@ def test_both_wheels_openblas_pools_are_seen():
 
 
 def test_pools_are_capped_inside_and_restored_after():
-    before = blas_threads.blas_threads()
+    before = blas_threads.pool_threads()
     if not before:
         pytest.skip("no BLAS loaded")
     with blas_threads.limited_blas_threads(1):
-        assert set(blas_threads.blas_threads()) == {1}
-    assert blas_threads.blas_threads() == before
+        assert set(blas_threads.pool_threads()) == {1}
+    assert blas_threads.pool_threads() == before
     with blas_threads.limited_blas_threads(None):
-        assert blas_threads.blas_threads() == before
+        assert blas_threads.pool_threads() == before
 
 
 def _small_plant() -> Plant:

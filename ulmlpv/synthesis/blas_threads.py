@@ -19,7 +19,7 @@ from contextlib import contextmanager
 
 from threadpoolctl import threadpool_info, threadpool_limits
 
-__all__ = ["openblas_kernels", "blas_threads", "limited_blas_threads"]
+__all__ = ["openblas_kernels", "pool_threads", "limited_blas_threads"]
 
 
 def openblas_kernels() -> tuple[str, ...]:
@@ -42,15 +42,15 @@ def openblas_kernels() -> tuple[str, ...]:
                          if i.get("internal_api") == "openblas" and i.get("architecture")}))
 
 
-def blas_threads() -> tuple[int, ...]:
+def pool_threads() -> tuple[int, ...]:
     """The thread counts of the loaded BLAS pools, in threadpoolctl's order.
 
     Examples
     --------
     >>> import numpy
-    >>> from ulmlpv.synthesis.blas_threads import blas_threads, limited_blas_threads
+    >>> from ulmlpv.synthesis.blas_threads import limited_blas_threads, pool_threads
     >>> with limited_blas_threads(1):
-    ...     set(blas_threads()) <= {1}
+    ...     set(pool_threads()) <= {1}
     True
     """
     return tuple(int(i["num_threads"]) for i in threadpool_info() if i.get("user_api") == "blas")

@@ -279,7 +279,7 @@ class SynthesisOptions:
         # a preset named without stage tolerances means its stage tolerances, however the
         # options are made (the constructor, ``replace``, :meth:`from_kwargs`)
         if not self.stage_tolerances and self.solver_preset in STAGE_TOLERANCE_PRESETS:
-            self.stage_tolerances = {k: dict(v) for k, v in STAGE_TOLERANCE_PRESETS[self.solver_preset].items()}
+            self.stage_tolerances = _preset_stages(self.solver_preset)
 
     @classmethod
     def from_kwargs(cls, kw: dict[str, Any], base: SynthesisOptions | None = None) -> SynthesisOptions:
@@ -315,8 +315,9 @@ class SynthesisOptions:
         if o.solver_preset not in STAGE_TOLERANCE_PRESETS:
             raise UsageError(f"unknown solver_preset {o.solver_preset!r}",
                              hint=f"one of {', '.join(STAGE_TOLERANCE_PRESETS)}")
-        if "stage_tolerances" not in kw and (base is None or "solver_preset" in kw):
-            o.stage_tolerances = {k: dict(v) for k, v in STAGE_TOLERANCE_PRESETS[o.solver_preset].items()}
+        if base is not None and "solver_preset" in kw and "stage_tolerances" not in kw:
+            # a new preset over a base (without a base, __post_init__ has resolved it)
+            o.stage_tolerances = _preset_stages(o.solver_preset)
         fs = o.frequency_scaling
         if not (fs is None or fs == "auto" or (isinstance(fs, (int, float)) and fs > 0)):
             raise UsageError(f"frequency_scaling must be None, 'auto' or a positive "
@@ -349,6 +350,11 @@ class SynthesisOptions:
     def region(self) -> PoleRegion:
         """The closed-loop pole region of ``alpha_min``, ``r_max``, ``zeta_min``."""
         return PoleRegion(self.alpha_min, self.r_max, self.zeta_min)
+
+
+def _preset_stages(name: str) -> dict[str, dict[str, Any]]:
+    """A copy of the stage tolerances of the preset ``name`` (never the module's table itself)."""
+    return {k: dict(v) for k, v in STAGE_TOLERANCE_PRESETS[name].items()}
 
 
 _COMMON = ("B2", "C2", "D12", "D21", "D22")

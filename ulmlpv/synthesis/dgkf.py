@@ -135,7 +135,7 @@ def central_synthesis(plant: Plant, backoffs: tuple[float, ...], guess: float,
                 if chk.ok:
                     out.update(verified=True, gamma=gamma, controller=K, controller0=K0, attempt=att)
                     break
-                failures.append(f"closed loop {chk.failure()}" if not chk.stable else f"closed-loop {chk.failure()}")
+                failures.append(f"closed loop {chk.failure()}")
             if out["verified"]:
                 break
         if out["verified"]:
