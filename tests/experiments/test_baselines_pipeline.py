@@ -13,6 +13,7 @@ import pytest
 
 from ulmlpv.config.loader import load_scenario
 from ulmlpv.design.lpv import DesignResult, with_input_filter
+from ulmlpv.errors import NumericalError
 from ulmlpv.experiments import stages
 from ulmlpv.experiments.baselines import tune_baseline
 from ulmlpv.experiments.compare import compare
@@ -25,7 +26,8 @@ FAST = Path(__file__).resolve().parents[1] / "data" / "fast.yaml"
 OVERRIDES = [
     "compare.runs=2", "compare.tuned_baselines=true",
     "compare.baselines=[lpv_only, lpv_ff, lpv_2dof, ip, lpv_only_untuned]",
-    "tune_baseline.z1_corner=[0.5, 8]", "tune_baseline.runs=1", "simulation.random.duration_s=30",
+    "tune_baseline.z1_corner=[0.5, 8]", "tune_baseline.runs=1", "tune_baseline.pedal_cap_ratio=0.3",
+    "simulation.random.duration_s=30",
     "robustness.runs=1",
     "robustness.cases={step: {grade_step: {at_s: 10, to_pct: 4}}, fade: {brake_fade: 0.5}, heavy: {payload_kg: 300}}",
 ]
@@ -65,7 +67,8 @@ def out(tmp_path_factory):
         res["markdown"] = r.report + "\n\n" + robustness_markdown(r.robustness)
         again = Context(ctx.results_dir, quiet=True)
         compare(again, loaded, robustness=True)
-        res["tune_text"] = tune_baseline_text(tune_baseline(Context(ctx.results_dir, quiet=True), loaded).summary)
+        res["tune_summary"] = tune_baseline(Context(ctx.results_dir, quiet=True), loaded).summary
+        res["tune_text"] = tune_baseline_text(res["tune_summary"])
         res["results_dir"] = ctx.results_dir
         yield res, ctx, again
     finally:
@@ -76,10 +79,15 @@ def test_tuning_chooses_per_baseline_and_is_cached(out):
     res, ctx, again = out
     t = res["tuning"]
     assert set(t["chosen"]) == {"lpv_only", "lpv_ff", "lpv_2dof"} and t["tuning_runs"] == 1
-    assert t["pedal_cap"] == pytest.approx(t["lpv_ulm"]["pedal_activity"])
+    assert t["pedal_cap"] == pytest.approx(0.3 * t["lpv_ulm"]["pedal_activity"])
+    assert t["pedal_cap_source"].startswith("0.3 x LPV+ULM's pedal activity")
     assert set(t["effort_matched"]) == set(t["effort_matched_at_baseline"]) == set(t["chosen"])
-    for c in t["chosen"].values():
-        assert c["z1_corner"] in (0.5, 8.0) and (c["pedal_activity"] <= t["pedal_cap"] or not c["cap_met"])
+    tried = {p["z1_corner"] for p in out[0]["tune_summary"]["points"]}
+    assert {0.5, 8.0} <= tried and t["search"]["axes"] == ["z1_corner"]
+    assert t["search"]["fixed"] == {"z2_level": 0.01, "region_scale": 1.0}
+    for b, c in t["chosen"].items():
+        assert c["z1_corner"] in tried and c["pedal_activity"] <= t["pedal_cap"] and c["cap_met"]
+        assert t["search"]["position"][b] == {"z1_corner": "interior"} or not t["search"]["converged"]
     stages_run = [o.stage for o in ctx.outcomes]
     assert stages_run.count("tune-baseline") == 1 and "synth-lpv_2dof" in stages_run
     assert all(o.cache_hit for o in again.outcomes)  # every stage, the tuning included, is a cache hit
@@ -88,17 +96,24 @@ def test_tuning_chooses_per_baseline_and_is_cached(out):
     assert "chosen for lpv_2dof: k = " in res["tune_text"] and "seed 424242" in res["tune_text"]
 
 
-def test_a_cap_no_point_meets_is_said_on_every_run(out, caplog, monkeypatch):
-    """The least active point is used then, and a warning names the cap and what was used (cached too)."""
+def test_a_cap_no_point_meets_fails_with_the_figures_unless_the_least_active_point_is_chosen(out, caplog,
+                                                                                              monkeypatch):
+    """cap_unmet: error (the default) exits 3 naming the cap and the least active point, on every run (cached
+    too); cap_unmet: least_active uses that point and says so."""
     monkeypatch.setattr(stages, "design_task", _fake_design)
     monkeypatch.setattr(stages, "precheck", lambda spec, name: {"placement": "not checked (test double)"})
-    loaded = load_scenario(FAST, [*OVERRIDES, "tune_baseline.pedal_cap=1.0"])
+    low = [*OVERRIDES, "tune_baseline.pedal_cap=1.0", "tune_baseline.search_rounds=0"]
     for _ in range(2):  # computed, then from the cache
-        caplog.clear()
-        with caplog.at_level("WARNING", logger="ulmlpv.experiments"):
-            tune_baseline(Context(out[0]["results_dir"], quiet=True), loaded)
-        said = [r.getMessage() for r in caplog.records if "meets the pedal cap 1.0 %/s" in r.getMessage()]
-        assert len(said) == 3 and all("the least active point is used" in m for m in said), said
+        with pytest.raises(NumericalError, match=r"no admissible point of lpv_2dof, lpv_ff, lpv_only meets the "
+                           r"pedal cap 1\.0 %/s") as e:
+            tune_baseline(Context(out[0]["results_dir"], quiet=True), load_scenario(FAST, low))
+        assert "lpv_ff's least active point is k = 0.5" in e.value.message and "least_active" in e.value.hint
+    loaded = load_scenario(FAST, [*low, "tune_baseline.cap_unmet=least_active"])
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="ulmlpv.experiments"):
+        tune_baseline(Context(out[0]["results_dir"], quiet=True), loaded)
+    said = [r.getMessage() for r in caplog.records if "meets the pedal cap 1.0 %/s" in r.getMessage()]
+    assert len(said) == 3 and all("that point is used" in m for m in said), said
 
 
 def test_compare_carries_every_baseline_and_effort(out):

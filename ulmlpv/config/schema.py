@@ -534,10 +534,14 @@ class CompareConfig(_Strict):
 class TuneBaselineConfig(_Strict):
     """Tuning of each LPV baseline's own weights. Read by: tune-baseline, compare.
 
-    Grid: W_z1 = (0.5 s + k)/(s + k/100) for k in ``z1_corner`` (1/s; the default weights have
-    k = 0.5) times W_z2 = level for level in ``z2_level``; every point a cached synthesis. Each
-    baseline gets the verified point of least mean MAE on the tuning runs whose pedal activity
-    (and that of every run: no divergence, no oscillation) stays within ``pedal_cap``.
+    Coarse grid: W_z1 = (0.5 s + k)/(s + k/100) for k in ``z1_corner`` (1/s; the default weights
+    have k = 0.5) times W_z2 = level for level in ``z2_level`` times the pole region's radius scaled
+    by ``region_scale``; every point a cached synthesis. Each baseline gets the verified point of
+    least mean MAE on the tuning runs whose pedal activity (and that of every run: no divergence, no
+    oscillation) stays within the cap. An axis given more than one value is searched: where a
+    baseline's best point lies at its edge the search widens it, and around the best point it
+    refines until the neighbours are within ``resolution`` of each other (at most ``search_rounds``
+    rounds). An axis given one value is fixed.
     """
 
     controllers: list[Literal["lpv_only", "lpv_ff", "lpv_2dof"]] = Field(
@@ -545,9 +549,20 @@ class TuneBaselineConfig(_Strict):
     )
     z1_corner: list[float] = Field(default_factory=lambda: [0.5, 2.0, 8.0, 16.0], min_length=1, max_length=20)
     z2_level: list[float] = Field(default_factory=lambda: [0.01], min_length=1, max_length=10)
+    region_scale: list[float] = Field(
+        default_factory=lambda: [1.0], min_length=1, max_length=10,
+        description="multiples of the pole region's radius (synthesis.pole_region.max_modulus, or 0.5/h)")
     pedal_cap: float | None = Field(
-        None, gt=0.0, le=1.0e4, description="%/s; None = LPV+ULM's own pedal activity on the tuning runs"
-    )
+        None, gt=0.0, le=1.0e4, description="%/s; None = pedal_cap_ratio x LPV+ULM's own pedal activity on the "
+        "tuning runs")
+    pedal_cap_ratio: float = Field(1.0, gt=0.0, le=100.0,
+                                   description="the cap over LPV+ULM's own pedal activity (when pedal_cap is None)")
+    cap_unmet: Literal["error", "least_active"] = Field(
+        "error", description="when no admissible point of a baseline meets the cap: error (exit 3, with the "
+        "figures) or least_active (that baseline gets its least active admissible point, said in the report)")
+    resolution: float = Field(2.0, gt=1.0, le=100.0,
+                              description="finest ratio between neighbouring values of a searched axis")
+    search_rounds: int = Field(4, ge=0, le=20, description="rounds of widening and refinement; 0 = the grid only")
     runs: int = Field(5, ge=1, le=1000, description="tuning random profiles")
     seed: int = Field(424242, ge=0, le=2**63 - 1,
                       description="root seed of the tuning profiles (not the scenario's seed)")
@@ -557,8 +572,9 @@ class TuneBaselineConfig(_Strict):
 
     @model_validator(mode="after")
     def _grid(self):
-        if any(k <= 0 for k in self.z1_corner) or any(x <= 0 for x in self.z2_level):
-            raise ValueError("z1_corner and z2_level values must be > 0")
+        if any(k <= 0 for k in self.z1_corner) or any(x <= 0 for x in self.z2_level) \
+                or any(x <= 0 for x in self.region_scale):
+            raise ValueError("z1_corner, z2_level and region_scale values must be > 0")
         if any(a <= 0 for a in self.ulm_alphas):
             raise ValueError("ulm_alphas must be > 0")
         return self

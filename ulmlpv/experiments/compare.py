@@ -268,7 +268,7 @@ def tuning_digest(tuned: dict) -> dict:
         at_base[c] = matched_at_baseline([r["pedal_activity"] for r in ulm], [r["mae"] for r in ulm],
                                          ch["pedal_activity"], ch["mae"]) if len(ulm) > 1 else None
     return {"tuning_seed": tuned["tuning_seed"], "tuning_runs": tuned["tuning_runs"], "pedal_cap": tuned["pedal_cap"],
-            "pedal_cap_source": tuned["pedal_cap_source"], "chosen": tuned["chosen"],
+            "pedal_cap_source": tuned["pedal_cap_source"], "chosen": tuned["chosen"], "search": tuned.get("search"),
             "lpv_ulm": {"mae": ref.get("mae"), "pedal_activity": ref.get("pedal_activity")},
             "effort_matched": matched, "effort_matched_at_baseline": at_base}
 

@@ -361,6 +361,17 @@ class Progress:
         if self.total is None and total > 0:
             self.total = int(total)
 
+    def extend(self, more: int) -> None:
+        """Add designs found along the way (a search's new points) to a planned total.
+
+        Parameters
+        ----------
+        more : int
+            Designs added, cache hits included.
+        """
+        if self.total is not None and more > 0:
+            self.total += int(more)
+
     def step(self, what: str, hit: bool, seconds: float) -> str:
         """Count one finished design; the progress line to show.
 

@@ -105,11 +105,16 @@ def headline_markdown(res: dict) -> str:
         The two tables, a blank line between them, no trailing newline.
     """
     tuned = (res.get("tuning") or {}).get("chosen") or {}
+    axes = ((res.get("tuning") or {}).get("search") or {}).get("axes") or []
 
     def name(b: str) -> str:
         label = BASELINE_NAMES.get(b, b)
         c = tuned.get(b)
-        return label + (f", tuned (k = {c['z1_corner']:g})" if c else "")
+        if not c:
+            return label
+        more = (f", W_z2 = {c['z2_level']:g}" if "z2_level" in axes else "") + (
+            f", region x{c['region_scale']:g}" if "region_scale" in axes else "")
+        return label + f", tuned (k = {c['z1_corner']:g}{more})"
 
     ci = f"{100 * res['confidence']:.0f} %"
     lines = md_table([f"LPV+ULM against ({res['n_runs']} runs)", f"MAE reduction [{ci} CI]",
@@ -161,11 +166,18 @@ def tuning_markdown(res: dict) -> str:
     if not tun:
         return ""
     ab = tun.get("effort_matched_at_baseline") or {}
+    pos = (tun.get("search") or {}).get("position") or {}
+    names = {"z1_corner": "k", "z2_level": "W_z2", "region_scale": "radius"}
+
+    def where(b: str) -> str:
+        return ", ".join(f"{names[a]} {w}" for a, w in (pos.get(b) or {}).items()) or "grid only"
+
     return "\n".join(md_table(
-        ["baseline", "W_z1 corner k", "W_z2", "tuning MAE (m/s)", "tuning pedal activity (%/s)",
-         "reduction at LPV+ULM's activity", "reduction at the baseline's activity (LPV+ULM over alpha)"],
-        [[b, f"{c['z1_corner']:g}", f"{c['z2_level']:g}", f"{c['mae']:.4f}",
-          f"{c['pedal_activity']:.0f}" + ("" if c["cap_met"] else " (cap not met)"),
+        ["baseline", "W_z1 corner k", "W_z2", "pole-region radius x", "on the searched axes", "tuning MAE (m/s)",
+         "tuning pedal activity (%/s)", "reduction at LPV+ULM's activity",
+         "reduction at the baseline's activity (LPV+ULM over alpha)"],
+        [[b, f"{c['z1_corner']:g}", f"{c['z2_level']:g}", f"{c.get('region_scale', 1.0):g}", where(b),
+          f"{c['mae']:.4f}", f"{c['pedal_activity']:.0f}" + ("" if c["cap_met"] else " (cap not met)"),
           matched_cell(tun["effort_matched"].get(b)), matched_cell(ab.get(b), "mae_ulm_at_effort")]
          for b, c in tun["chosen"].items()]))
 

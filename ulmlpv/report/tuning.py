@@ -76,30 +76,56 @@ def tune_alpha_markdown(s: dict) -> str:
     return "\n".join(md) + f"\n\nchosen alpha: **{s['chosen_alpha']:.4g}**"
 
 
+def _varied(s: dict) -> list[tuple[str, str]]:
+    """The point coordinates a grid table shows: k and W_z2 always, the region scale when searched."""
+    cols = [("z1_corner", "k"), ("z2_level", "W_z2")]
+    if "region_scale" in (s.get("search") or {}).get("axes", []):
+        cols.append(("region_scale", "region x"))
+    return cols
+
+
+def _search_line(s: dict) -> str | None:
+    """How the search went: the axes searched and fixed, its rounds and points, where each choice lies."""
+    se = s.get("search")
+    if not se:
+        return None
+    fixed = ", ".join(f"{a} {v:g}" for a, v in se["fixed"].items())
+    where = "; ".join(f"{c}: " + ", ".join(f"{a} {w}" for a, w in pos.items()) for c, pos in se["position"].items()
+                      if pos)
+    return (f"search over {', '.join(se['axes']) or 'no axis'} (fixed: {fixed or 'none'}; resolution x"
+            f"{se['resolution']:g}): {se['coarse_points']} coarse points, {se['points'] - se['coarse_points']} added "
+            f"in {se['rounds']} of at most {se['rounds_max']} rounds" + ("" if se["converged"] else ", NOT converged")
+            + (f"; {where}" if where else ""))
+
+
 def _choice_lines(s: dict) -> list[str]:
-    """The pedal cap and the choice per baseline, one line each."""
+    """The pedal cap, the search and the choice per baseline, one line each."""
     rows = [f"pedal cap {s['pedal_cap']:.1f} %/s ({s['pedal_cap_source']}); {s['tuning_runs']} tuning runs, "
             f"seed {s['tuning_seed']}"]
+    if (line := _search_line(s)) is not None:
+        rows.append(line)
     for c, v in s["chosen"].items():
-        rows.append(f"chosen for {c}: k = {v['z1_corner']:g}, W_z2 = {v['z2_level']:g} (MAE {v['mae']:.4f}, "
+        region = "" if v.get("region_scale", 1.0) == 1.0 else f", region x{v['region_scale']:g}"
+        rows.append(f"chosen for {c}: k = {v['z1_corner']:g}, W_z2 = {v['z2_level']:g}{region} (MAE {v['mae']:.4f}, "
                     f"PA {v['pedal_activity']:.0f} %/s{'' if v['cap_met'] else ', NO point met the cap'})")
     return rows
 
 
 def tune_baseline_text(s: dict) -> str:
-    """The tuning grid (MAE and pedal activity per baseline), LPV+ULM over alpha, and the choices.
+    """The tuning points (MAE and pedal activity per baseline), LPV+ULM over alpha, the search and the choices.
 
     Parameters
     ----------
     s : dict
-        The tune-baseline summary (``points``, ``lpv_ulm``, ``chosen``, ``pedal_cap``, ...).
+        The tune-baseline summary (``points``, ``lpv_ulm``, ``chosen``, ``pedal_cap``, ``search``, ...).
     """
     ctrl = list(s["chosen"])
-    rows = [f"{'k':>6} {'W_z2':>7} " + "".join(f"{c + ' MAE':>14}{'PA %/s':>8}" for c in ctrl)]
+    cols = _varied(s)
+    rows = ["".join(f"{h:>9}" for _, h in cols) + " " + "".join(f"{c + ' MAE':>14}{'PA %/s':>8}" for c in ctrl)]
     for p in s["points"]:
         cells = "".join(f"{p[c]['mae']:>14.4f}{p[c]['pedal_activity']:>8.0f}" if p[c]["ok"] else f"{'failed':>22}"
                         for c in ctrl)
-        rows.append(f"{p['z1_corner']:>6g} {p['z2_level']:>7g} {cells}")
+        rows.append("".join(f"{p.get(k, 1.0):>9g}" for k, _ in cols) + " " + cells)
     rows.append("")
     for r in s["lpv_ulm"]:
         rows.append(f"lpv_ulm alpha {r['alpha']:g}: " + (f"MAE {r['mae']:.4f}, PA {r['pedal_activity']:.0f} %/s"
@@ -108,7 +134,7 @@ def tune_baseline_text(s: dict) -> str:
 
 
 def tune_baseline_markdown(s: dict) -> str:
-    """The tuning grid as a markdown table, then the cap and the choices.
+    """The tuning points as a markdown table, then the cap, the search and the choices.
 
     Parameters
     ----------
@@ -116,8 +142,9 @@ def tune_baseline_markdown(s: dict) -> str:
         The tune-baseline summary.
     """
     ctrl = list(s["chosen"])
-    md = md_table(["k", "W_z2", *(f"{c} MAE (m/s) / PA (%/s)" for c in ctrl)],
-                  [[f"{p['z1_corner']:g}", f"{p['z2_level']:g}",
-                    *(f"{p[c]['mae']:.4f} / {p[c]['pedal_activity']:.0f}" if p[c]["ok"] else "failed" for c in ctrl)]
+    cols = _varied(s)
+    md = md_table([h for _, h in cols] + [f"{c} MAE (m/s) / PA (%/s)" for c in ctrl],
+                  [[f"{p.get(k, 1.0):g}" for k, _ in cols]
+                   + [f"{p[c]['mae']:.4f} / {p[c]['pedal_activity']:.0f}" if p[c]["ok"] else "failed" for c in ctrl]
                    for p in s["points"]])
     return "\n".join(md) + "\n\n" + "\n".join(_choice_lines(s))
