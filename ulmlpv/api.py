@@ -39,6 +39,7 @@ import numpy as np
 from ulmlpv.config.loader import LoadedScenario, load_scenario
 from ulmlpv.design.lpv import DesignResult, controller_at, load_controller
 from ulmlpv.errors import UsageError
+from ulmlpv.experiments.alpha import resolve_alpha
 from ulmlpv.experiments.compare import compare as compare_stage
 from ulmlpv.experiments.export import check_exportable, export_stage
 from ulmlpv.experiments.outputs import check_out_dir
@@ -115,7 +116,7 @@ def _prepared(scenario: ScenarioLike, overrides: Sequence[str], seed: int | None
     loaded = load(scenario, overrides, seed)
     ctx = _context(results_dir, jobs, force)
     preflight(loaded, command, ctx.results_dir)
-    return loaded, ctx
+    return (loaded if command == "identify" else resolve_alpha(ctx, loaded)), ctx
 
 
 # ----------------------------------------------------------------------------- identify

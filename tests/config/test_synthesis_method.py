@@ -41,3 +41,9 @@ def test_bad_grid_settings_are_config_errors(paper_yaml, overrides, fragments):
         load_scenario(paper_yaml, overrides)
     for frag in fragments:
         assert frag in e.value.message, (frag, e.value.message)
+
+
+def test_alpha_auto_off_leaves_the_ulm_section_and_so_every_key_as_it_was(paper_yaml):
+    ulm = section(load_scenario(paper_yaml).scenario, "ulm")
+    assert "alpha_auto" not in ulm
+    assert section(load_scenario(paper_yaml, ["ulm.alpha_auto=true"]).scenario, "ulm")["alpha_auto"] is True

@@ -53,6 +53,21 @@ def test_only_a_plant_at_alpha_5_stops_with_the_diagnosis_before_any_solve(only_
     assert rec["status"] == "failed" and [s["stage"] for s in rec["stages"]] == ["identify"]
 
 
+def test_alpha_auto_climbs_past_what_the_pre_check_refuses_and_designs(only_plant, results):
+    """ulm.alpha_auto on the plant the paper's alpha 5 is refused for: the command climbs the ladder itself."""
+    res = run_cli("synth", only_plant, "--set", "ulm.alpha_auto=true", "--results-dir", results, "--format", "json",
+                  "-j", "2", env=ENV, timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    said = [line for line in res.stderr.splitlines() if "ulm.alpha_auto: alpha" in line]
+    assert said[0].startswith("ulm.alpha_auto: alpha 5 refused: lpv_ulm: no controller can place"), said
+    chosen = float(said[-1].split("ulm.alpha_auto: alpha ")[1].split()[0])
+    assert chosen in (7.071, 10.0) and "smaller refused" in said[-1]  # the pre-check's own hint says 10 passes
+    out = json.loads(res.stdout)
+    assert out["synth"]["lpv_ulm"]["verified"] and out["synth"]["lpv_only"]["verified"]
+    ulm = [(s["key"], s["cache_hit"]) for s in out["stages"] if s["stage"] == "synth"]
+    assert len(ulm) == 2 and ulm[0][0] == ulm[1][0] and ulm[1][1]  # the command's design is the ladder's, cached
+
+
 @pytest.fixture(scope="module")
 def pipeline(results):
     """synth (both designs, -j 2), simulate, compare on tests/data/shiftcar.yaml (alpha = 20): once for

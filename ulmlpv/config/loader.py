@@ -643,8 +643,8 @@ def section(scenario, dotted: str) -> Any:
     -----
     With ``synthesis.method: polytopic`` (the default) the ``synthesis`` section leaves out
     ``method`` and ``grid``: the polytopic design does not read them, and every cache key
-    stays what it was before the grid method existed. Likewise ``ulm.pedal_model: none`` (the default)
-    is left out of the ``ulm`` section.
+    stays what it was before the grid method existed. Likewise ``ulm.pedal_model: none`` and
+    ``ulm.alpha_auto: false`` (the defaults) are left out of the ``ulm`` section.
     """
     node: Any = scenario.model_dump(mode="json")
     syn = node["synthesis"]
@@ -652,6 +652,8 @@ def section(scenario, dotted: str) -> Any:
         del syn["method"], syn["grid"]
     if node["ulm"].get("pedal_model") == "none":  # the default: keep the keys of before the pedal model existed
         del node["ulm"]["pedal_model"]
+    if node["ulm"].get("alpha_auto") is False:  # the default: a fixed alpha, keyed as before alpha_auto existed
+        del node["ulm"]["alpha_auto"]
     for part in dotted.split("."):
         node = node[part]
     return node

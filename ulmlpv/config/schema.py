@@ -203,6 +203,9 @@ class UlmConfig(_Strict):
     alpha: float = Field(
         5.0, gt=0.0, le=1.0e4, description="m/s^2 per full pedal (pedal normalised to [-1, 1], as the paper's Fig. 7)"
     )
+    alpha_auto: bool = Field(
+        False, description="climb from alpha by factors of sqrt 2 to the first alpha whose LPV+ULM design passes "
+                           "the pre-check and verifies (ulmlpv.experiments.alpha); alpha is the ladder's start")
     form: Literal["feedforward", "disturbance"] = "feedforward"
     filter: FilterConfig = FilterConfig()
     acceleration: Literal["measured", "estimated"] = Field(
@@ -243,6 +246,8 @@ class UlmConfig(_Strict):
         if self.schedule_alpha and self.alpha_gain_ratio is not None:
             raise ValueError("schedule_alpha and alpha_gain_ratio exclude each other (alpha is scheduled by "
                              "1/alpha in the box, or follows the pedal gain b)")
+        if self.alpha_auto and (self.schedule_alpha or self.alpha_gain_ratio is not None):
+            raise ValueError("alpha_auto chooses a fixed alpha: it excludes schedule_alpha and alpha_gain_ratio")
         if self.shift_release_s > 0.0 and self.shift_hold_s is None:
             raise ValueError("shift_release_s ramps the estimate back in after a shift hold: it needs shift_hold_s")
         return self

@@ -40,6 +40,7 @@ from ulmlpv.config.loader import LoadedScenario
 from ulmlpv.config.schema import Scenario, TransferFunction
 from ulmlpv.design.vehicle import DESIGN_OF
 from ulmlpv.errors import ConfigError, NumericalError
+from ulmlpv.experiments.alpha import with_alpha
 from ulmlpv.experiments.cache import cache_key
 from ulmlpv.experiments.parallel import run_tasks
 from ulmlpv.experiments.profiles import RandomSpec, compare_scenario, profile_specs, with_random_count
@@ -135,21 +136,6 @@ def loaded_with_weights(loaded: LoadedScenario, point: dict) -> LoadedScenario:
         pr = pr.model_copy(update={"max_modulus": scale * radius})
         update["synthesis"] = sc.synthesis.model_copy(update={"pole_region": pr})
     sc = sc.model_copy(update=update)
-    return LoadedScenario(sc, loaded.path, loaded.raw, loaded.overrides, loaded.sources)
-
-
-def loaded_with_alpha(loaded: LoadedScenario, alpha: float) -> LoadedScenario:
-    """The scenario with another ``ulm.alpha`` (everything else unchanged).
-
-    Parameters
-    ----------
-    loaded : LoadedScenario
-        The scenario.
-    alpha : float
-        The new alpha (m/s^2 per full pedal).
-    """
-    sc = loaded.scenario
-    sc = sc.model_copy(update={"ulm": sc.ulm.model_copy(update={"alpha": float(alpha)})})
     return LoadedScenario(sc, loaded.path, loaded.raw, loaded.overrides, loaded.sources)
 
 
@@ -442,7 +428,7 @@ def tune_baseline_stage(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
     _check_disjoint(sc)
     alphas = list(dict.fromkeys([float(sc.ulm.alpha), *map(float, t.ulm_alphas)]))
     sctx = presynthesise(ctx, [(loaded_with_weights(loaded, pt), s) for pt in grid_points(t) for s in structures]
-                         + [(loaded_with_alpha(loaded, a), "lpv_ulm") for a in alphas])
+                         + [(with_alpha(loaded, a), "lpv_ulm") for a in alphas])
     upstream = {"identify": ident.key}
     points = _designs_at(sctx, loaded, grid_points(t), structures, upstream)
     ulm_designs = _ulm_designs(sctx, loaded, alphas, upstream)
@@ -555,7 +541,7 @@ def _ulm_designs(sctx: Context, loaded: LoadedScenario, alphas: list[float], ups
     out = {}
     for a in alphas:
         try:
-            syn = synth_stage(sctx, loaded_with_alpha(loaded, a), names=("lpv_ulm",))
+            syn = synth_stage(sctx, with_alpha(loaded, a), names=("lpv_ulm",))
         except NumericalError as exc:
             out[a] = {"note": exc.message}
             continue
@@ -571,7 +557,7 @@ def _ulm_curve(ctx: Context, loaded: LoadedScenario, nominal: Path, ulm_designs:
         if "path" not in d:
             curve.append({"alpha": a, "ok": False, "note": d["note"]})
             continue
-        ev = _evaluate(ctx, loaded_with_alpha(loaded, a).scenario, nominal, {"lpv_ulm": d["path"]}, ["lpv_ulm"])
+        ev = _evaluate(ctx, with_alpha(loaded, a).scenario, nominal, {"lpv_ulm": d["path"]}, ["lpv_ulm"])
         curve.append({"alpha": a, **ev["lpv_ulm"]})
     return curve
 
