@@ -7,8 +7,8 @@
 Each group below is one ``ulmlpv`` command with ``--format json``; its tables go into the
 blocks named after it (``<!-- generated:NAME -->`` ... ``<!-- /generated:NAME -->``, see
 :mod:`ulmlpv.report.docs`), each headed by the command that made it. A cold run of every group
-synthesises 11 controllers and runs about 1,200 closed loops (about 10 minutes on 2 cores; the
-demo's cache covers the first group).
+synthesises about 85 controllers (13 for the demo's group, about 70 for the search over W_z2) and
+runs about 1,600 closed loops (about 25 minutes on 2 cores; the demo's cache covers the first group).
 """
 
 from __future__ import annotations

@@ -572,7 +572,8 @@ def _evaluate_point(ctx: Context, sc: Scenario, nominal: Path, p: dict, controll
         p[c] = ev.get(c, {"ok": False, "mae": None, "pedal_activity": None, "switches": None,
                           "note": "synthesis failed or not verified"})
         p[c]["ok"] = bool(p[c]["ok"] and syn_ok)
-    ctx.log(f"tune-baseline: k {p['z1_corner']:g}, W_z2 {p['z2_level']:g}: " + ", ".join(
+    region = "" if p.get("region_scale", 1.0) == 1.0 else f", region x{p['region_scale']:g}"
+    ctx.log(f"tune-baseline: k {p['z1_corner']:g}, W_z2 {p['z2_level']:g}{region}: " + ", ".join(
         f"{c} MAE {p[c]['mae']:.4f} PA {p[c]['pedal_activity']:.0f}" if p[c]["ok"] else f"{c} failed"
         for c in controllers))
 
