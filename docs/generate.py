@@ -7,8 +7,9 @@
 Each group below is one ``ulmlpv`` command with ``--format json``; its tables go into the
 blocks named after it (``<!-- generated:NAME -->`` ... ``<!-- /generated:NAME -->``, see
 :mod:`ulmlpv.report.docs`), each headed by the command that made it. A cold run of every group
-synthesises about 85 controllers (13 for the demo's group, about 70 for the search over W_z2) and
-runs about 1,600 closed loops (about 25 minutes on 2 cores; the demo's cache covers the first group).
+synthesises about 110 controllers (13 for the demo's group, about 70 for the search over W_z2,
+about 25 for scenarios/car.yaml) and runs about 2,400 closed loops (about 35 minutes on 2 cores;
+the demo's cache covers the first group).
 """
 
 from __future__ import annotations

@@ -798,12 +798,14 @@ def _add_profiles(common: _Common, profile: list[Path] | None) -> None:
         common.add("simulation.random.count=0", _profile_label(profile))
 
 
-@app.command("tune-baseline", help="Tune each LPV baseline's weights (W_z1 corner, W_z2 level) for its own MAE under "
-                                   "a pedal-activity cap, on the tuning profiles (tune_baseline section); every grid "
-                                   "point a cached synthesis (8 on scenarios/paper.yaml). Writes tune_baseline.json "
-                                   "and pareto.png (MAE against pedal activity) into results/cache/<key>/ "
-                                   "(results/latest/tune-baseline). Cold on scenarios/paper.yaml, -j 2: about 1 min "
-                                   "on 2 cores.",
+@app.command("tune-baseline", help="Tune each LPV baseline's weights (W_z1 corner, W_z2 level, pole-region radius) "
+                                   "for its own MAE under a pedal-activity cap, on the tuning profiles (tune_baseline "
+                                   "section), searching every axis given more than one value until each choice is "
+                                   "interior; every point a cached synthesis (10 on scenarios/paper.yaml). A cap no "
+                                   "point meets is exit 3 unless tune_baseline.cap_unmet says otherwise. Writes "
+                                   "tune_baseline.json and pareto.png (MAE against pedal activity) into "
+                                   "results/cache/<key>/ (results/latest/tune-baseline). Cold on scenarios/paper.yaml, "
+                                   "-j 2: about 1.5 min on 2 cores.",
              epilog="\b\nExample:\n  ulmlpv tune-baseline scenarios/paper.yaml -j 2")
 @_stage_command(parallel=True)
 def tune_baseline(

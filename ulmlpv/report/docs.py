@@ -28,10 +28,15 @@ GROUPS: dict[str, tuple[list[str], dict[str, Callable[[dict], str]]]] = {
     "w_z2": (["compare", "scenarios/paper.yaml", "--set", "tune_baseline.z2_level=[0.005,0.01,0.02]",
               "--set", "tune_baseline.search_rounds=10"],
              {"headline-w_z2": headline_markdown, "tuning-w_z2": tuning_markdown}),
+    "car": (["compare", "scenarios/car.yaml"], {"headline-car": headline_markdown, "tuning-car": tuning_markdown}),
     "cycles": (["compare", "scenarios/paper.yaml", "--runs", "5", *(a for c in CYCLES for a in ("--profile", c))],
                {"cycles": cycles_markdown}),
+    "cycles-car": (["compare", "scenarios/car.yaml", "--runs", "5", *(a for c in CYCLES for a in ("--profile", c))],
+                   {"cycles-car": cycles_markdown}),
     "robustness": (["compare", "scenarios/paper.yaml", "--robustness"],
                    {"robustness": lambda res: robustness_markdown(res["robustness"]).removeprefix("## ")}),
+    "robustness-car": (["compare", "scenarios/car.yaml", "--robustness"],
+                       {"robustness-car": lambda res: robustness_markdown(res["robustness"]).removeprefix("## ")}),
 }
 
 #: One generated block: its opening marker, its body, its closing marker.
