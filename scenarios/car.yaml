@@ -52,9 +52,8 @@ simulation:
     # at an upshift. It acts on every controller alike (the iPI baseline loses most by it).
     tip_out_brake_delay_s: 0.3
 tune_baseline:
-  # LPV+ULM here uses about a third of the baselines' pedal activity (11.6 %/s on the tuning runs,
-  # the pedal model and the actuation layer smooth it), so a cap at its own activity leaves every
-  # baseline point above the cap. Each baseline gets its least-MAE point up to three times
+  # LPV+ULM here uses about a third of the baselines' pedal activity (11.6 %/s on the tuning runs),
+  # so a cap at its own activity leaves every baseline point above the cap. Each baseline gets its least-MAE point up to three times
   # LPV+ULM's activity instead (docs/results.md gives the uncapped points too).
   pedal_cap_ratio: 3.0
   # alpha follows the pedal gain (alpha_gain_ratio): ulm.alpha is not read, so no effort curve over it

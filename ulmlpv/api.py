@@ -116,7 +116,9 @@ def _prepared(scenario: ScenarioLike, overrides: Sequence[str], seed: int | None
     loaded = load(scenario, overrides, seed)
     ctx = _context(results_dir, jobs, force)
     preflight(loaded, command, ctx.results_dir)
-    return (loaded if command == "identify" else resolve_alpha(ctx, loaded)), ctx
+    if command != "identify":
+        loaded = resolve_alpha(ctx, loaded)[0]
+    return loaded, ctx
 
 
 # ----------------------------------------------------------------------------- identify

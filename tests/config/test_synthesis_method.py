@@ -43,7 +43,7 @@ def test_bad_grid_settings_are_config_errors(paper_yaml, overrides, fragments):
         assert frag in e.value.message, (frag, e.value.message)
 
 
-def test_alpha_auto_off_leaves_the_ulm_section_and_so_every_key_as_it_was(paper_yaml):
+def test_alpha_auto_off_is_not_part_of_the_ulm_section_so_fixed_alpha_keys_do_not_see_it(paper_yaml):
     ulm = section(load_scenario(paper_yaml).scenario, "ulm")
     assert "alpha_auto" not in ulm
     assert section(load_scenario(paper_yaml, ["ulm.alpha_auto=true"]).scenario, "ulm")["alpha_auto"] is True

@@ -110,6 +110,8 @@ def test_an_edge_is_widened_by_the_last_spacing_and_a_wide_gap_is_halved():
     one = [{"z1_corner": 8.0, "z2_level": 0.01, "region_scale": r} for r in (1.0, 1.5)]
     assert axis_proposals(one, one[0], "region_scale", 2.0) == [0.667]
     assert axis_proposals(one, one[1], "region_scale", 2.0) == []  # 2.25 is past the bound 2
+    fine = _line([1.0, 1.004])  # a midpoint that rounds onto a tried value keeps its digits
+    assert axis_proposals(fine, fine[0], "z1_corner", 1.001)[1] == pytest.approx(1.004 ** 0.5)
 
 
 def _evaluated(ks, mae, pa=lambda k: 10.0 * k):

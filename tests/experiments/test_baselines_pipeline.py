@@ -87,7 +87,8 @@ def test_tuning_chooses_per_baseline_and_is_cached(out):
     assert t["search"]["fixed"] == {"z2_level": 0.01, "region_scale": 1.0}
     for b, c in t["chosen"].items():
         assert c["z1_corner"] in tried and c["pedal_activity"] <= t["pedal_cap"] and c["cap_met"]
-        assert t["search"]["position"][b] == {"z1_corner": "interior"} or not t["search"]["converged"]
+        assert t["search"]["position"][b] == {"z1_corner": "interior"}
+    assert t["search"]["converged"] and t["search"]["rounds"] <= t["search"]["rounds_max"]
     stages_run = [o.stage for o in ctx.outcomes]
     assert stages_run.count("tune-baseline") == 1 and "synth-lpv_2dof" in stages_run
     assert all(o.cache_hit for o in again.outcomes)  # every stage, the tuning included, is a cache hit

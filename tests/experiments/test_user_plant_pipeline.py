@@ -60,12 +60,19 @@ def test_alpha_auto_climbs_past_what_the_pre_check_refuses_and_designs(only_plan
     assert res.returncode == 0, res.stderr[-2000:]
     said = [line for line in res.stderr.splitlines() if "ulm.alpha_auto: alpha" in line]
     assert said[0].startswith("ulm.alpha_auto: alpha 5 refused: lpv_ulm: no controller can place"), said
-    chosen = float(said[-1].split("ulm.alpha_auto: alpha ")[1].split()[0])
-    assert chosen in (7.071, 10.0) and "smaller refused" in said[-1]  # the pre-check's own hint says 10 passes
+    assert said[-1] == "ulm.alpha_auto: alpha 10 (2 smaller refused)"  # 7.071 fails the pre-check too
     out = json.loads(res.stdout)
     assert out["synth"]["lpv_ulm"]["verified"] and out["synth"]["lpv_only"]["verified"]
     ulm = [(s["key"], s["cache_hit"]) for s in out["stages"] if s["stage"] == "synth"]
     assert len(ulm) == 2 and ulm[0][0] == ulm[1][0] and ulm[1][1]  # the command's design is the ladder's, cached
+    rec = json.loads(Path(out["run_record"]).read_text())
+    assert rec["config"]["ulm"]["alpha"] == 10.0 and rec["config"]["ulm"]["alpha_auto"] is False
+    assert [r["alpha"] for r in rec["alpha_auto"]["refused"]] == [5.0, 7.071] and rec["alpha_auto"]["alpha"] == 10.0
+    # the chosen design is the one an explicit ulm.alpha = 10 names: the same cache key
+    again = run_cli("synth", only_plant, "--set", "ulm.alpha=10", "--results-dir", results, "--format", "json",
+                    env=ENV, timeout=900)
+    assert again.returncode == 0 and [s["key"] for s in json.loads(again.stdout)["stages"]
+                                      if s["stage"] == "synth"] == [ulm[0][0]]
 
 
 @pytest.fixture(scope="module")

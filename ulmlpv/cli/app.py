@@ -378,10 +378,13 @@ def _run_stage_command_logged(command: str, scenario: Path, common: _Common, bod
 
         with board(enabled=not common.quiet and sys.stderr.isatty()) as live_folder:
             state["live"] = live_folder  # removed by the interrupt handler, which exits at once
-            if command != "identify":
+            if command not in ("identify", "tune-alpha"):  # tune-alpha searches alpha itself
                 from ulmlpv.experiments.alpha import resolve_alpha
 
-                loaded = resolve_alpha(ctx, loaded)
+                loaded, choice = resolve_alpha(ctx, loaded)
+                if choice is not None:  # the record's config is what the command ran with
+                    _fill_record(record, scenario, loaded)
+                    record.set(alpha_auto=choice.record())
             result = body(ctx, loaded) or {}
         report = _publish(command, ctx, results_dir, common.out)
         record.finish("ok", exit_code=result.get("exit_code", EXIT_OK))

@@ -10,14 +10,17 @@ design climbs that ladder itself before its stage runs::
             whose synthesis is verified (the cached synth stage: the command's own synthesis of
             LPV+ULM is then a cache hit)
 
-and the command runs with that alpha (the iPI baseline, which shares alpha, included). Every
-refused rung is logged with its reason. ``ulm.alpha`` is where the ladder starts: the paper's 5 by
-default, so a plant that accepts it runs at the paper's setting.
+and the command runs with that alpha (the iPI baseline, which shares alpha, included), as if
+``ulm.alpha`` had been set to it: the same cache keys, and the run record's config says it.
+Every refused rung is logged with its reason. ``ulm.alpha`` is where the ladder starts: the
+paper's 5 by default, so a plant that accepts it runs at the paper's setting. The ladder reads
+the cache even under ``--force`` (its entries are content-keyed); the command's own stages then
+recompute as forced. ``tune-alpha`` does not climb it: it searches alpha itself.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ulmlpv.config.loader import LoadedScenario
 from ulmlpv.design.lpv import precheck
@@ -30,6 +33,8 @@ from ulmlpv.experiments.stages import identify, load_nominal, synth_stage
 ALPHA_STEP = 2.0 ** 0.5
 #: Rungs above ``ulm.alpha`` (sqrt 2 ** 12 = 64: from 5 up to 320).
 ALPHA_STEPS = 12
+#: The largest alpha a scenario accepts (``ulm.alpha``'s bound): the ladder stops below it.
+ALPHA_MAX = 1.0e4
 
 
 @dataclass(frozen=True)
@@ -64,8 +69,11 @@ def ladder(start: float) -> list[float]:
     --------
     >>> ladder(5.0)[:5]
     [5.0, 7.071, 10.0, 14.14, 20.0]
+    >>> ladder(5000.0)
+    [5000.0, 7071.0, 10000.0]
     """
-    return [float(f"{start * ALPHA_STEP ** k:.4g}") for k in range(ALPHA_STEPS + 1)]
+    rungs = [float(f"{start * ALPHA_STEP ** k:.4g}") for k in range(ALPHA_STEPS + 1)]
+    return [a for a in rungs if a <= ALPHA_MAX]
 
 
 def with_alpha(loaded: LoadedScenario, alpha: float) -> LoadedScenario:
@@ -80,6 +88,21 @@ def with_alpha(loaded: LoadedScenario, alpha: float) -> LoadedScenario:
     """
     sc = loaded.scenario
     sc = sc.model_copy(update={"ulm": sc.ulm.model_copy(update={"alpha": float(alpha)})})
+    return LoadedScenario(sc, loaded.path, loaded.raw, loaded.overrides, loaded.sources)
+
+
+def fixed_alpha(loaded: LoadedScenario, alpha: float) -> LoadedScenario:
+    """The scenario with ``ulm.alpha`` set and ``ulm.alpha_auto`` off: what a rung runs as.
+
+    Parameters
+    ----------
+    loaded : LoadedScenario
+        The scenario.
+    alpha : float
+        The alpha (m/s^2 per full pedal).
+    """
+    sc = loaded.scenario
+    sc = sc.model_copy(update={"ulm": sc.ulm.model_copy(update={"alpha": float(alpha), "alpha_auto": False})})
     return LoadedScenario(sc, loaded.path, loaded.raw, loaded.overrides, loaded.sources)
 
 
@@ -103,10 +126,11 @@ def choose_alpha(ctx: Context, loaded: LoadedScenario) -> AlphaChoice:
     InfeasibleError
         No rung is accepted (the message lists each rung's reason).
     """
+    ctx = replace(ctx, force=False)
     nm = load_nominal(identify(ctx, loaded))
     refused: list[tuple[float, str]] = []
     for a in ladder(loaded.scenario.ulm.alpha):
-        trial = with_alpha(loaded, a)
+        trial = fixed_alpha(loaded, a)
         try:
             precheck(design_specs(trial.scenario, nm)["lpv_ulm"], "lpv_ulm")
             syn = synth_stage(ctx, trial, names=("lpv_ulm",))
@@ -125,8 +149,9 @@ def choose_alpha(ctx: Context, loaded: LoadedScenario) -> AlphaChoice:
         details={"refused": [{"alpha": a, "why": w} for a, w in refused]})
 
 
-def resolve_alpha(ctx: Context, loaded: LoadedScenario) -> LoadedScenario:
-    """The scenario with ``ulm.alpha`` chosen when ``ulm.alpha_auto`` is on (unchanged otherwise).
+def resolve_alpha(ctx: Context, loaded: LoadedScenario) -> tuple[LoadedScenario, AlphaChoice | None]:
+    """The scenario with ``ulm.alpha`` chosen and ``alpha_auto`` off when ``ulm.alpha_auto`` is on
+    (unchanged otherwise), and the choice (None when there was none to make).
 
     Parameters
     ----------
@@ -136,5 +161,6 @@ def resolve_alpha(ctx: Context, loaded: LoadedScenario) -> LoadedScenario:
         The scenario.
     """
     if not loaded.scenario.ulm.alpha_auto:
-        return loaded
-    return with_alpha(loaded, choose_alpha(ctx, loaded).alpha)
+        return loaded, None
+    choice = choose_alpha(ctx, loaded)
+    return fixed_alpha(loaded, choice.alpha), choice

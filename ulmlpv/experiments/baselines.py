@@ -82,7 +82,7 @@ def z2_weight(level: float) -> dict:
 AXES = ("z1_corner", "z2_level", "region_scale")
 
 #: How far the search may widen each axis (a point beyond is not proposed; the choice then stays at
-#: the edge, and the summary says so).
+#: the edge, reported as ``edge`` and warned of).
 AXIS_BOUNDS = {"z1_corner": (1.0e-3, 1.0e3), "z2_level": (1.0e-5, 10.0), "region_scale": (0.05, 2.0)}
 
 #: Significant digits of a proposed value (a midpoint of 8 and 16 is 11.3, not 11.3137...).
@@ -191,7 +191,7 @@ def choose(points: list[dict], controller: str, cap: float) -> dict:
     ok = [p for p in points if p.get(controller) and p[controller]["ok"]]
     if not ok:
         raise NumericalError(f"tune-baseline: no grid point gives {controller} a verified, non-diverging controller",
-                             hint="widen tune_baseline.z1_corner / z2_level")
+                             hint="widen tune_baseline.z1_corner / z2_level / region_scale")
     within = [p for p in ok if p[controller]["pedal_activity"] <= cap]
     if within:
         best = min(within, key=lambda p: p[controller]["mae"])
@@ -267,7 +267,10 @@ def axis_proposals(points: list[dict], at: dict, axis: str, resolution: float) -
     elif hi / v > resolution * (1 + 1e-9):
         out.append(math.sqrt(v * hi))
     bounds = AXIS_BOUNDS[axis]
-    return [r for r in map(_round, out) if bounds[0] <= r <= bounds[1] and not _close(r, v)]
+    tried = [v, *(x for x in (lo, hi) if x is not None)]
+    # rounded to PROPOSAL_DIGITS unless that lands on a value tried already (a fine resolution)
+    out = [r if not any(_close(r, x) for x in tried) else x for x, r in ((x, _round(x)) for x in out)]
+    return [r for r in out if bounds[0] <= r <= bounds[1] and not any(_close(r, x) for x in tried)]
 
 
 def proposals(points: list[dict], controllers, cap: float, axes, resolution: float) -> list[dict]:
@@ -450,10 +453,12 @@ def tune_baseline_stage(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
                  | {"synth": {s: {kk: vv for kk, vv in v.items() if kk != "path"} for s, v in p["synth"].items()}}
                  for p in points]
         ratio = "" if t.pedal_cap_ratio == 1.0 else f"{t.pedal_cap_ratio:g} x "
+        alpha = (f"alpha = {sc.ulm.alpha:g}" if sc.ulm.alpha_gain_ratio is None
+                 else f"alpha following the pedal gain, ratio {sc.ulm.alpha_gain_ratio:g}")
         summary = {"procedure": __doc__.split("Procedure, ")[1].split("Every point is")[0].strip(),
                    "tuning_seed": t.seed, "tuning_runs": t.runs, "pedal_cap": cap,
                    "pedal_cap_source": "tune_baseline.pedal_cap" if t.pedal_cap is not None
-                   else f"{ratio}LPV+ULM's pedal activity at alpha = {sc.ulm.alpha:g} on the tuning runs",
+                   else f"{ratio}LPV+ULM's pedal activity at {alpha} on the tuning runs",
                    "search": search, "points": table, "lpv_ulm": ulm_curve, "chosen": chosen}
         summary = to_jsonable(summary)
         write_json(folder / "tune_baseline.json", summary)
@@ -487,7 +492,8 @@ def _search(ctx: Context, loaded: LoadedScenario, nominal: Path, points: list[di
     return {"axes": list(axes), "fixed": {a: float(getattr(t, a)[0]) for a in AXES if a not in axes},
             "resolution": t.resolution, "rounds": rounds, "rounds_max": t.search_rounds,
             "coarse_points": coarse, "points": len(points),
-            "converged": not proposals(points, t.controllers, cap, axes, t.resolution)}
+            "converged": None if t.search_rounds == 0 else not proposals(points, t.controllers, cap, axes,
+                                                                         t.resolution)}
 
 
 def _say_choices(ctx: Context, s: dict, cap_unmet: str) -> None:
@@ -501,7 +507,7 @@ def _say_choices(ctx: Context, s: dict, cap_unmet: str) -> None:
                           f"MAE {v['mae']:.4f} m/s")
             continue
         edges = [a for a, w in ((s.get("search") or {}).get("position", {}).get(c) or {}).items() if w == "edge"]
-        if edges:
+        if edges and (s.get("search") or {}).get("rounds_max"):  # search_rounds 0: the grid only, as asked
             ctx.warn(f"tune-baseline: {c}'s best point lies at the edge of the search on {', '.join(edges)} ({where}; "
                      f"{s['search']['rounds']} of {s['search']['rounds_max']} rounds): widen tune_baseline's lists")
     if not misses:

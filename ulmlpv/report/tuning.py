@@ -92,6 +92,8 @@ def _search_line(s: dict) -> str | None:
     fixed = ", ".join(f"{a} {v:g}" for a, v in se["fixed"].items())
     where = "; ".join(f"{c}: " + ", ".join(f"{a} {w}" for a, w in pos.items()) for c, pos in se["position"].items()
                       if pos)
+    if not se["rounds_max"]:
+        return f"grid only (search_rounds: 0), {se['coarse_points']} points" + (f"; {where}" if where else "")
     return (f"search over {', '.join(se['axes']) or 'no axis'} (fixed: {fixed or 'none'}; resolution x"
             f"{se['resolution']:g}): {se['coarse_points']} coarse points, {se['points'] - se['coarse_points']} added "
             f"in {se['rounds']} of at most {se['rounds_max']} rounds" + ("" if se["converged"] else ", NOT converged")
