@@ -77,22 +77,8 @@ def ladder(start: float) -> list[float]:
 
 
 def with_alpha(loaded: LoadedScenario, alpha: float) -> LoadedScenario:
-    """The scenario at another ``ulm.alpha`` (everything else, ``alpha_auto`` included, unchanged).
-
-    Parameters
-    ----------
-    loaded : LoadedScenario
-        The scenario.
-    alpha : float
-        The alpha (m/s^2 per full pedal).
-    """
-    sc = loaded.scenario
-    sc = sc.model_copy(update={"ulm": sc.ulm.model_copy(update={"alpha": float(alpha)})})
-    return LoadedScenario(sc, loaded.path, loaded.raw, loaded.overrides, loaded.sources)
-
-
-def fixed_alpha(loaded: LoadedScenario, alpha: float) -> LoadedScenario:
-    """The scenario with ``ulm.alpha`` set and ``ulm.alpha_auto`` off: what a rung runs as.
+    """The scenario with ``ulm.alpha`` set and ``ulm.alpha_auto`` off (everything else unchanged):
+    what a rung of the ladder, or any fixed alpha, runs as.
 
     Parameters
     ----------
@@ -130,7 +116,7 @@ def choose_alpha(ctx: Context, loaded: LoadedScenario) -> AlphaChoice:
     nm = load_nominal(identify(ctx, loaded))
     refused: list[tuple[float, str]] = []
     for a in ladder(loaded.scenario.ulm.alpha):
-        trial = fixed_alpha(loaded, a)
+        trial = with_alpha(loaded, a)
         try:
             precheck(design_specs(trial.scenario, nm)["lpv_ulm"], "lpv_ulm")
             syn = synth_stage(ctx, trial, names=("lpv_ulm",))
@@ -163,4 +149,4 @@ def resolve_alpha(ctx: Context, loaded: LoadedScenario) -> tuple[LoadedScenario,
     if not loaded.scenario.ulm.alpha_auto:
         return loaded, None
     choice = choose_alpha(ctx, loaded)
-    return fixed_alpha(loaded, choice.alpha), choice
+    return with_alpha(loaded, choice.alpha), choice

@@ -123,13 +123,13 @@ def loaded_with_weights(loaded: LoadedScenario, point: dict) -> LoadedScenario:
     loaded : LoadedScenario
         The scenario.
     point : dict
-        A tuning point ``{z1_corner, z2_level[, region_scale]}``.
+        A tuning point ``{z1_corner, z2_level, region_scale}``.
     """
     sc = loaded.scenario
     w = sc.design.weights.model_copy(update={"W_z1": TransferFunction(**z1_weight(point["z1_corner"])),
                                              "W_z2": TransferFunction(**z2_weight(point["z2_level"]))})
     update: dict = {"design": sc.design.model_copy(update={"weights": w})}
-    scale = float(point.get("region_scale", 1.0))
+    scale = float(point["region_scale"])
     if scale != 1.0:
         pr = sc.synthesis.pole_region
         radius = pr.max_modulus if pr.max_modulus is not None else 0.5 / sc.simulation.controller_dt
@@ -207,8 +207,7 @@ def _close(x: float, y: float) -> bool:
 
 def _line(points: list[dict], at: dict, axis: str) -> list[float]:
     """The values of ``axis`` tried with every other coordinate of ``at``, sorted."""
-    return sorted({p[axis] for p in points
-                   if all(_close(p.get(a, 1.0), at.get(a, 1.0)) for a in AXES if a != axis)})
+    return sorted({p[axis] for p in points if all(_close(p[a], at[a]) for a in AXES if a != axis)})
 
 
 def _neighbours(points: list[dict], at: dict, axis: str) -> tuple[float | None, float | None]:
@@ -303,8 +302,8 @@ def proposals(points: list[dict], controllers, cap: float, axes, resolution: flo
             continue
         for axis in axes:
             for v in axis_proposals(points, best, axis, resolution):
-                q = {a: (v if a == axis else float(best.get(a, 1.0))) for a in AXES}
-                if not any(all(_close(q[a], p.get(a, 1.0)) for a in AXES) for p in points + out):
+                q = {a: (v if a == axis else float(best[a])) for a in AXES}
+                if not any(all(_close(q[a], p[a]) for a in AXES) for p in points + out):
                     out.append(q)
     return out
 
@@ -446,7 +445,7 @@ def tune_baseline_stage(ctx: Context, loaded: LoadedScenario) -> StageOutcome:
         for p in points:
             _evaluate_point(ctx, sc, nominal, p, controllers)
         search = _search(ctx, loaded, nominal, points, structures, cap)
-        points.sort(key=lambda p: tuple(p.get(a, 1.0) for a in AXES))
+        points.sort(key=lambda p: tuple(p[a] for a in AXES))
         chosen = {c: _choice(points, c, cap) for c in controllers}
         search["position"] = {c: position(points, chosen[c], search["axes"]) for c in controllers}
         table = [{k: v for k, v in p.items() if k != "synth"}
@@ -500,7 +499,7 @@ def _say_choices(ctx: Context, s: dict, cap_unmet: str) -> None:
     """Warn of a choice at the edge of the search; choices that miss the cap fail together (or are warned of)."""
     misses, missed = [], []
     for c, v in (s.get("chosen") or {}).items():
-        where = f"k = {v['z1_corner']:g}, W_z2 = {v['z2_level']:g}, region x{v.get('region_scale', 1.0):g}"
+        where = f"k = {v['z1_corner']:g}, W_z2 = {v['z2_level']:g}, region x{v['region_scale']:g}"
         if not v.get("cap_met", True):
             missed.append(c)
             misses.append(f"{c}'s least active point is {where}: pedal activity {v['pedal_activity']:.1f} %/s, "
@@ -578,7 +577,7 @@ def _evaluate_point(ctx: Context, sc: Scenario, nominal: Path, p: dict, controll
         p[c] = ev.get(c, {"ok": False, "mae": None, "pedal_activity": None, "switches": None,
                           "note": "synthesis failed or not verified"})
         p[c]["ok"] = bool(p[c]["ok"] and syn_ok)
-    region = "" if p.get("region_scale", 1.0) == 1.0 else f", region x{p['region_scale']:g}"
+    region = "" if p["region_scale"] == 1.0 else f", region x{p['region_scale']:g}"
     ctx.log(f"tune-baseline: k {p['z1_corner']:g}, W_z2 {p['z2_level']:g}{region}: " + ", ".join(
         f"{c} MAE {p[c]['mae']:.4f} PA {p[c]['pedal_activity']:.0f}" if p[c]["ok"] else f"{c} failed"
         for c in controllers))
@@ -588,7 +587,7 @@ def _choice(points: list[dict], controller: str, cap: float) -> dict:
     """The chosen point of one baseline (:func:`choose`) as the summary reports it, with its weights."""
     best = choose(points, controller, cap)
     return {"z1_corner": best["z1_corner"], "z2_level": best["z2_level"],
-            "region_scale": float(best.get("region_scale", 1.0)), "cap_met": best["cap_met"],
+            "region_scale": best["region_scale"], "cap_met": best["cap_met"],
             "mae": best[controller]["mae"], "pedal_activity": best[controller]["pedal_activity"],
             "weights": {"W_z1": z1_weight(best["z1_corner"]), "W_z2": z2_weight(best["z2_level"])}}
 
@@ -635,7 +634,7 @@ def tuned_loaded(loaded: LoadedScenario, tuned_summary: dict, controller: str) -
         The baseline.
     """
     c = tuned_summary["chosen"][controller]
-    return loaded_with_weights(loaded, {a: c.get(a, 1.0) for a in AXES})
+    return loaded_with_weights(loaded, {a: c[a] for a in AXES})
 
 
 def tune_baseline(ctx: Context, loaded: LoadedScenario) -> StageResult:

@@ -176,7 +176,7 @@ def tuning_markdown(res: dict) -> str:
         ["baseline", "W_z1 corner k", "W_z2", "pole-region radius x", "on the searched axes", "tuning MAE (m/s)",
          "tuning pedal activity (%/s)", "reduction at LPV+ULM's activity",
          "reduction at the baseline's activity (LPV+ULM over alpha)"],
-        [[b, f"{c['z1_corner']:g}", f"{c['z2_level']:g}", f"{c.get('region_scale', 1.0):g}", where(b),
+        [[b, f"{c['z1_corner']:g}", f"{c['z2_level']:g}", f"{c['region_scale']:g}", where(b),
           f"{c['mae']:.4f}", f"{c['pedal_activity']:.0f}" + ("" if c["cap_met"] else " (cap not met)"),
           matched_cell(tun["effort_matched"].get(b)), matched_cell(ab.get(b), "mae_ulm_at_effort")]
          for b, c in tun["chosen"].items()]))

@@ -107,7 +107,7 @@ def _choice_lines(s: dict) -> list[str]:
     if (line := _search_line(s)) is not None:
         rows.append(line)
     for c, v in s["chosen"].items():
-        region = "" if v.get("region_scale", 1.0) == 1.0 else f", region x{v['region_scale']:g}"
+        region = "" if v["region_scale"] == 1.0 else f", region x{v['region_scale']:g}"
         rows.append(f"chosen for {c}: k = {v['z1_corner']:g}, W_z2 = {v['z2_level']:g}{region} (MAE {v['mae']:.4f}, "
                     f"PA {v['pedal_activity']:.0f} %/s{'' if v['cap_met'] else ', NO point met the cap'})")
     return rows
@@ -127,7 +127,7 @@ def tune_baseline_text(s: dict) -> str:
     for p in s["points"]:
         cells = "".join(f"{p[c]['mae']:>14.4f}{p[c]['pedal_activity']:>8.0f}" if p[c]["ok"] else f"{'failed':>22}"
                         for c in ctrl)
-        rows.append("".join(f"{p.get(k, 1.0):>9g}" for k, _ in cols) + " " + cells)
+        rows.append("".join(f"{p[k]:>9g}" for k, _ in cols) + " " + cells)
     rows.append("")
     for r in s["lpv_ulm"]:
         rows.append(f"lpv_ulm alpha {r['alpha']:g}: " + (f"MAE {r['mae']:.4f}, PA {r['pedal_activity']:.0f} %/s"
@@ -146,7 +146,7 @@ def tune_baseline_markdown(s: dict) -> str:
     ctrl = list(s["chosen"])
     cols = _varied(s)
     md = md_table([h for _, h in cols] + [f"{c} MAE (m/s) / PA (%/s)" for c in ctrl],
-                  [[f"{p.get(k, 1.0):g}" for k, _ in cols]
+                  [[f"{p[k]:g}" for k, _ in cols]
                    + [f"{p[c]['mae']:.4f} / {p[c]['pedal_activity']:.0f}" if p[c]["ok"] else "failed" for c in ctrl]
                    for p in s["points"]])
     return "\n".join(md) + "\n\n" + "\n".join(_choice_lines(s))
